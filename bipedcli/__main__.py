@@ -1,0 +1,7 @@
+"""``python -m bipedcli``."""
+
+import sys
+
+from bipedcli.cli.main import main
+
+sys.exit(main())

@@ -1,0 +1,120 @@
+"""The ``bipedcli`` Typer application: global options and subcommand registration.
+
+Errors are mapped to exit codes in exactly one place, :class:`BipedGroup.invoke`, using
+:func:`bipedcli.errors.exit_code_for`; this holds for the console script and for Typer's
+``CliRunner`` alike.
+"""
+
+from __future__ import annotations
+
+import traceback
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from typer.core import TyperGroup
+
+from bipedcli import __version__
+from bipedcli.cli.output import err_console
+from bipedcli.cli.state import STATE, CliState, env_library
+from bipedcli.errors import EXIT_INTERNAL, BipedError, exit_code_for
+
+_PASS_THROUGH: tuple[type[BaseException], ...] = (typer.Exit, typer.Abort)
+try:  # typer vendors click from 0.2x on; older versions use click itself
+    from typer._click.exceptions import ClickException as _ClickException
+except ImportError:  # pragma: no cover - depends on the installed typer
+    from click.exceptions import ClickException as _ClickException
+_PASS_THROUGH = (*_PASS_THROUGH, _ClickException)
+
+
+class BipedGroup(TyperGroup):
+    """Root command group that turns exceptions into one-line errors and exit codes."""
+
+    def invoke(self, ctx: Any) -> Any:
+        """Run the command; map anticipated errors to their exit code (see ``errors``)."""
+        try:
+            return super().invoke(ctx)
+        except _PASS_THROUGH:
+            raise
+        except (Exception, KeyboardInterrupt) as exc:
+            code = exit_code_for(exc)
+            if STATE.debug:
+                err_console.print(traceback.format_exc(), markup=False, highlight=False)
+            if isinstance(exc, BipedError):
+                err_console.print(f"error: {exc}", markup=False, style="red")
+            elif isinstance(exc, KeyboardInterrupt):
+                err_console.print("interrupted", markup=False)
+            else:
+                err_console.print(
+                    f"internal error: {type(exc).__name__}: {exc} "
+                    "(rerun with --debug for a traceback and please report it)",
+                    markup=False,
+                    style="red",
+                )
+            raise typer.Exit(code if code else EXIT_INTERNAL) from exc
+
+
+HELP = """Optimize, simulate and analyse planar biped gaits with a shared HDF5 gait library.
+
+Examples:
+
+  bipedcli library ls
+
+  bipedcli --json library show 3fa2
+
+  BIPEDCLI_LIBRARY=~/gaits bipedcli library verify
+"""
+
+app = typer.Typer(
+    cls=BipedGroup,
+    help=HELP,
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode="rich",
+)
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(f"bipedcli {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main_callback(
+    library: Annotated[
+        Path | None,
+        typer.Option(
+            "--library",
+            help="User gait library folder (env BIPEDCLI_LIBRARY). New entries are written "
+            "here; the shipped reference library is always readable too.",
+            show_default=False,
+        ),
+    ] = None,
+    json_output: Annotated[
+        bool, typer.Option("--json", help="Print machine-readable JSON on stdout.")
+    ] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress or messages on stderr.")
+    ] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on errors.")] = False,
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version_callback, is_eager=True, help="Show the version."
+        ),
+    ] = False,
+) -> None:
+    """Global options; they go before the subcommand."""
+    new = CliState(library=library or env_library(), json=json_output, quiet=quiet, debug=debug)
+    for field in ("library", "json", "quiet", "debug"):
+        setattr(STATE, field, getattr(new, field))
+
+
+def register_subcommands() -> None:
+    """Attach every implemented subcommand (only those that do something)."""
+    # Subcommand modules are imported here so `--help` lists exactly what exists.
+
+
+register_subcommands()
