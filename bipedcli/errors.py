@@ -48,7 +48,7 @@ class LibraryError(InputError):
     """The gait library cannot be used: not a library, newer schema, unwritable, corrupt."""
 
 
-class JobFailed(BipedError):
+class JobFailedError(BipedError):
     """The job ran but did not succeed: infeasible optimization, a fall, failed verification."""
 
     exit_code = EXIT_JOB_FAILED
