@@ -1,0 +1,99 @@
+"""The CLI frame: help, version, global options and the exit-code table."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import typer
+
+from bipedcli import __version__
+from bipedcli.cli.app import app
+from bipedcli.errors import (
+    EXIT_INTERNAL,
+    EXIT_JOB_FAILED,
+    EXIT_USAGE,
+    InputError,
+    JobFailedError,
+    NotFoundError,
+    exit_code_for,
+)
+
+
+def test_version_through_console_script() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "bipedcli", "--version"], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == f"bipedcli {__version__}"
+
+
+def test_help_lists_global_options(run_cli) -> None:
+    result = run_cli("--help")
+    assert result.exit_code == 0
+    for option in ("--library", "--json", "--quiet", "--debug", "--version"):
+        assert option in result.stdout
+
+
+def test_unknown_subcommand_is_usage_error(run_cli) -> None:
+    result = run_cli("no-such-command")
+    assert result.exit_code == EXIT_USAGE
+
+
+@pytest.mark.parametrize(
+    ("exc", "code"),
+    [
+        (InputError("bad value 'x'"), EXIT_USAGE),
+        (NotFoundError("no gait 'abcd'"), EXIT_USAGE),
+        (JobFailedError("infeasible"), EXIT_JOB_FAILED),
+        (RuntimeError("bug"), EXIT_INTERNAL),
+        (KeyboardInterrupt(), 130),
+    ],
+)
+def test_exit_code_table(exc: BaseException, code: int) -> None:
+    assert exit_code_for(exc) == code
+
+
+def _install_failing_command(exc: BaseException) -> None:
+    @app.command("_raise", hidden=True)
+    def _raise() -> None:
+        raise exc
+
+
+@pytest.fixture
+def failing_command():
+    """Register a hidden command raising a given exception; remove it afterwards."""
+    before = list(app.registered_commands)
+    yield _install_failing_command
+    app.registered_commands[:] = before
+
+
+@pytest.mark.parametrize(
+    ("exc", "code", "prefix"),
+    [
+        (InputError("unknown preset 'foo' (allowed: table_2_3)"), EXIT_USAGE, "error: unknown"),
+        (JobFailedError("solve infeasible"), EXIT_JOB_FAILED, "error: solve"),
+        (ZeroDivisionError("division by zero"), EXIT_INTERNAL, "internal error: ZeroDivision"),
+    ],
+)
+def test_errors_are_one_line_without_traceback(run_cli, failing_command, exc, code, prefix):
+    failing_command(exc)
+    result = run_cli("_raise")
+    assert result.exit_code == code
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith(prefix)
+    assert "Traceback" not in result.stderr
+    assert result.stdout == ""
+
+
+def test_debug_shows_traceback(run_cli, failing_command) -> None:
+    failing_command(InputError("bad"))
+    result = run_cli("--debug", "_raise")
+    assert result.exit_code == EXIT_USAGE
+    assert "Traceback" in result.stderr
+
+
+def test_typer_exit_passes_through(run_cli, failing_command) -> None:
+    failing_command(typer.Exit(4))
+    assert run_cli("_raise").exit_code == 4
