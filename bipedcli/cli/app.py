@@ -115,6 +115,9 @@ def main_callback(
 def register_subcommands() -> None:
     """Attach every implemented subcommand (only those that do something)."""
     # Subcommand modules are imported here so `--help` lists exactly what exists.
+    from bipedcli.cli.library import library_app
+
+    app.add_typer(library_app, name="library")
 
 
 register_subcommands()

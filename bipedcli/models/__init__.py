@@ -15,9 +15,9 @@ from typing import Any
 _LAZY = {
     "five_link": "bipedcli.models.five_link",
     "FiveLinkModel": "bipedcli.models.five_link",
-    "slip": "bipedcli.models.slip",
-    "slipsl": "bipedcli.models.slip",
-    "vslipsl": "bipedcli.models.slip",
+    "slip": "bipedcli.models.slip_family",
+    "slipsl": "bipedcli.models.slip_family",
+    "vslipsl": "bipedcli.models.slip_family",
 }
 
 __all__ = sorted(_LAZY)

@@ -1,0 +1,347 @@
+"""The layered gait library: the user library (read/write) over the shipped one (read-only)."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from bipedcli import ALGORITHM_VERSION
+from bipedcli.errors import InputError, LibraryError, NotFoundError
+from bipedcli.store.canonical import entry_id, normalize
+from bipedcli.store.entry import Entry, EntrySummary
+from bipedcli.store.h5io import check_file
+from bipedcli.store.layer import LibraryLayer
+from bipedcli.store.paths import shipped_library_path, user_library_path
+from bipedcli.store.verify import VerifyReport
+
+#: Shortest id prefix accepted (like git).
+MIN_PREFIX = 4
+
+
+@dataclass
+class GcReport:
+    """Result of :meth:`Library.gc`.
+
+    Attributes
+    ----------
+    removed_temp : list of Path
+        Stale temporary files deleted.
+    bad_files : list of tuple
+        ``(path, problem)`` of entry files that cannot be read (left in place; remove them
+        with ``library rm``).
+    entries : int
+        Number of readable entries in the user library after gc.
+    """
+
+    removed_temp: list[Path] = field(default_factory=list)
+    bad_files: list[tuple[Path, str]] = field(default_factory=list)
+    entries: int = 0
+
+
+def _same_folder(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve()
+    except OSError:
+        return False
+
+
+class Library:
+    """The gait library seen by a command: user layer plus shipped reference layer.
+
+    Reads see both layers (the user layer wins for an id present in both); writes go to the
+    user layer only. Build it with :func:`open_library`.
+
+    Parameters
+    ----------
+    user : LibraryLayer
+        The writable user library.
+    shipped : LibraryLayer or None
+        The read-only reference library (``None`` if absent or the same folder as ``user``).
+    """
+
+    def __init__(self, user: LibraryLayer, shipped: LibraryLayer | None) -> None:
+        self.user = user
+        self.shipped = shipped
+        #: ``(path, problem)`` of unreadable entries met by the last :meth:`list`.
+        self.bad_files: list[tuple[Path, str]] = []
+
+    @property
+    def layers(self) -> list[LibraryLayer]:
+        """Layers in lookup order."""
+        return [self.user] + ([self.shipped] if self.shipped is not None else [])
+
+    @property
+    def path(self) -> Path:
+        """User library folder."""
+        return self.user.root
+
+    # -- ids ------------------------------------------------------------------------------
+    def resolve(self, prefix: str) -> tuple[str, LibraryLayer]:
+        """Full id and layer for an id or unique id prefix (at least 4 hex digits).
+
+        Raises
+        ------
+        InputError
+            Prefix too short, not hex, or ambiguous (candidates listed).
+        NotFoundError
+            No entry starts with ``prefix``.
+        """
+        p = prefix.strip().lower()
+        if len(p) < MIN_PREFIX or any(c not in "0123456789abcdef" for c in p):
+            raise InputError(
+                f"entry id {prefix!r} is not valid; give at least {MIN_PREFIX} hex digits"
+            )
+        found: dict[str, LibraryLayer] = {}
+        for layer in self.layers:
+            for eid in layer.ids():
+                if eid.startswith(p) and eid not in found:
+                    found[eid] = layer
+        if not found:
+            places = " or ".join(str(layer.root) for layer in self.layers)
+            raise NotFoundError(f"no entry with id {prefix!r} in {places}")
+        if len(found) > 1:
+            cands = ", ".join(sorted(e[:12] for e in found)[:8])
+            raise InputError(f"entry id prefix {prefix!r} is ambiguous: {cands}; give more digits")
+        return next(iter(found.items()))
+
+    # -- API ------------------------------------------------------------------------------
+    def put(self, entry: Entry, *, overwrite: bool = False) -> str:
+        """Store ``entry`` atomically in the user library and return its id.
+
+        Storing the same (kind, subkind, spec) twice is not an error: the existing entry is
+        kept unless ``overwrite``. ``entry.id``, ``created`` and ``host`` are filled in.
+
+        Raises
+        ------
+        InputError
+            A field of the entry is not allowed.
+        LibraryError
+            The user library cannot be written.
+        """
+        entry.check()
+        eid = entry.compute_id()
+        if entry.id is not None and entry.id != eid:
+            raise InputError(f"entry id {entry.id[:12]} does not match its spec hash {eid[:12]}")
+        entry.id = eid
+        self.user.write(entry, eid, overwrite=overwrite)
+        entry.path = self.user.entry_path(eid)
+        entry.layer = self.user.name
+        return eid
+
+    def get(self, id_or_prefix: str) -> Entry:
+        """Read an entry (metadata and arrays) by id or unique prefix."""
+        eid, layer = self.resolve(id_or_prefix)
+        return layer.read(eid)
+
+    def find(self, kind: str, subkind: str, spec: Mapping[str, Any],
+             algorithm_version: int = ALGORITHM_VERSION) -> Entry | None:
+        """The entry computed from exactly this spec, or ``None``."""
+        eid = entry_id(kind, subkind, spec, algorithm_version)
+        for layer in self.layers:
+            if layer.has(eid):
+                return layer.read(eid)
+        return None
+
+    def get_or_compute(
+        self, kind: str, subkind: str, spec: Mapping[str, Any],
+        compute: Callable[[], Entry], force: bool = False, *, wait: bool = True,
+    ) -> tuple[Entry, bool]:
+        """Return the stored entry for ``spec``, computing and storing it on a miss.
+
+        With ``wait`` (default), concurrent callers for the same key on one machine
+        (``make -j8``) are serialised by an advisory lock (``locks/<id>.lock``, released by
+        the OS even if the holder is killed): one computes, the others then find its entry.
+
+        Parameters
+        ----------
+        kind, subkind, spec
+            The cache key (see :func:`bipedcli.store.entry_id`).
+        compute : callable
+            ``compute() -> Entry`` with the same kind, subkind and spec; called on a miss.
+        force : bool
+            Recompute and replace the stored entry even on a hit.
+        wait : bool
+            Take the per-key lock before computing.
+
+        Returns
+        -------
+        entry : Entry
+        hit : bool
+            ``True`` if the entry came from the library.
+        """
+        want = entry_id(kind, subkind, spec)
+        if not force:
+            found = self.find(kind, subkind, spec)
+            if found is not None:
+                return found, True
+        lock = self.user.key_lock(want) if wait else contextlib.nullcontext()
+        with lock:
+            if not force:
+                found = self.find(kind, subkind, spec)
+                if found is not None:
+                    return found, True
+            entry = compute()
+            if entry.compute_id() != want:
+                raise ValueError(
+                    "compute() returned an entry whose kind/subkind/spec differ from the "
+                    "requested key"
+                )
+            self.put(entry, overwrite=force)
+        return entry, False
+
+    def list(
+        self, kind: str | None = None, subkind: str | None = None, status: str | None = None,
+        tag: str | None = None,
+        where: Mapping[str, Any] | Callable[[EntrySummary], bool] | None = None,
+    ) -> list[EntrySummary]:
+        """Summaries of the entries of all layers, filtered, newest first.
+
+        Unreadable entry files are skipped and recorded in :attr:`bad_files`.
+
+        Parameters
+        ----------
+        kind, subkind, status, tag : str, optional
+            Keep entries with this kind / subkind / status / tag.
+        where : mapping or callable, optional
+            ``{"spec.speed": 1.2, "metrics.cot": 0.1}`` (dotted paths into the summary;
+            numbers compared after normalisation) or a predicate on :class:`EntrySummary`.
+        """
+        self.bad_files = []
+        seen: set[str] = set()
+        rows: list[EntrySummary] = []
+        for layer in self.layers:
+            for eid, summary, error in layer.summaries():
+                if summary is None:
+                    self.bad_files.append((layer.entry_path(eid), str(error)))
+                    continue
+                if eid in seen:
+                    continue
+                seen.add(eid)
+                if kind is not None and summary.kind != kind:
+                    continue
+                if subkind is not None and summary.subkind != subkind:
+                    continue
+                if status is not None and summary.status != status:
+                    continue
+                if tag is not None and tag not in summary.tags:
+                    continue
+                if where is not None and not _matches(summary, where):
+                    continue
+                rows.append(summary)
+        rows.sort(key=lambda s: (s.created, s.id), reverse=True)
+        return rows
+
+    def rm(self, id_or_prefix: str) -> str:
+        """Delete an entry of the user library; return its full id.
+
+        Raises
+        ------
+        LibraryError
+            The entry belongs to the read-only shipped library.
+        """
+        eid, layer = self.resolve(id_or_prefix)
+        if layer is not self.user:
+            raise LibraryError(
+                f"entry {eid[:12]} is in the read-only shipped library {layer.root}; "
+                "it cannot be removed"
+            )
+        layer.remove(eid)
+        return eid
+
+    def gc(self) -> GcReport:
+        """Delete stale temporary files of the user library and rebuild its index cache."""
+        report = GcReport()
+        for path in self.user.stale_temp_files():
+            try:
+                path.unlink()
+                report.removed_temp.append(path)
+            except FileNotFoundError:
+                continue
+            except OSError as exc:
+                raise LibraryError(f"cannot remove {path}: {exc.strerror}") from exc
+        self.user.remove_idle_locks()
+        index = self.user.root / ".index.json"
+        if index.exists() and self.user.writable:
+            try:
+                index.unlink()
+            except OSError as exc:
+                raise LibraryError(f"cannot remove {index}: {exc.strerror}") from exc
+        for eid, summary, error in self.user.summaries():
+            if summary is None:
+                report.bad_files.append((self.user.entry_path(eid), str(error)))
+            else:
+                report.entries += 1
+        return report
+
+    def verify(self, physics: bool = False) -> VerifyReport:
+        """Check every entry of every layer; see :func:`bipedcli.store.verify.verify_library`."""
+        from bipedcli.store.verify import verify_library
+
+        return verify_library(self, physics=physics)
+
+    def check_file(self, path: Path) -> list[str]:
+        """Problems of a single entry file (empty if valid)."""
+        return check_file(path)
+
+
+def _lookup(data: dict[str, Any], dotted: str) -> Any:
+    cur: Any = data
+    for part in dotted.split("."):
+        if not isinstance(cur, dict) or part not in cur:
+            raise KeyError(dotted)
+        cur = cur[part]
+    return cur
+
+
+def _matches(summary: EntrySummary, where: Any) -> bool:
+    if callable(where):
+        return bool(where(summary))
+    doc = summary.to_dict()
+    for key, want in where.items():
+        try:
+            have = _lookup(doc, key)
+        except KeyError:
+            return False
+        if isinstance(want, float) and isinstance(have, (int, float)):
+            if not math.isclose(float(have), float(normalize(want)), rel_tol=1e-11):
+                return False
+        elif normalize(have, key) != normalize(want, key):
+            return False
+    return True
+
+
+def open_library(path: Path | str | None = None) -> Library:
+    """Open the gait library a command should use.
+
+    Parameters
+    ----------
+    path : Path or str, optional
+        User library folder. ``None`` means ``--library`` of the running command, else
+        ``BIPEDCLI_LIBRARY``, else ``$XDG_DATA_HOME/bipedcli/library``.
+
+    Returns
+    -------
+    Library
+        User layer (writable; created on the first write) over the shipped reference layer
+        (read-only; ``BIPEDCLI_SHIPPED_LIBRARY`` overrides its location). When both are the
+        same folder it is opened once, writable.
+
+    Raises
+    ------
+    LibraryError
+        A folder that is not a library, or one of a newer major schema version.
+    """
+    user_root = user_library_path(path)
+    user = LibraryLayer(user_root, "user", writable=True)
+    shipped_root = shipped_library_path()
+    shipped = None
+    if shipped_root is not None and shipped_root.exists() and not _same_folder(
+        shipped_root, user_root
+    ):
+        shipped = LibraryLayer(shipped_root, "shipped", writable=False)
+    return Library(user, shipped)
+
