@@ -13,8 +13,8 @@ import importlib
 from typing import Any
 
 _LAZY = {
-    "five_link": "bipedcli.models.five_link",
-    "FiveLinkModel": "bipedcli.models.five_link",
+    "five_link": "bipedcli.models.biped",
+    "FiveLinkModel": "bipedcli.models.biped",
     "slip": "bipedcli.models.slip_family",
     "slipsl": "bipedcli.models.slip_family",
     "vslipsl": "bipedcli.models.slip_family",
