@@ -457,3 +457,14 @@ def test_public_store_api_is_documented():
             for meth_name, meth in vars(obj).items():
                 if inspect.isfunction(meth) and not meth_name.startswith("_"):
                     assert inspect.getdoc(meth), f"{name}.{meth_name}"
+
+
+def test_scalar_and_empty_arrays_keep_their_shape(tmp_library):
+    lib = open_library(tmp_library)
+    entry = Entry(kind="gait", subkind="walk", spec={"scalar": True},
+                  arrays={"T": (np.asarray(0.8), "s"), "z": (np.zeros((12, 0)), "1")})
+    got = lib.get(lib.put(entry))
+    assert got.array("T").shape == ()
+    assert float(got.array("T")) == 0.8
+    assert got.array("z").shape == (12, 0)
+    assert lib.verify().ok

@@ -117,7 +117,9 @@ def write_entry_file(path: Path, entry: Entry, doc: dict[str, Any]) -> None:
         fh.attrs["schema_version"] = doc["schema_version"]
         grp = fh.create_group(ARRAYS_GROUP)
         for name in sorted(entry.arrays):
-            arr = np.ascontiguousarray(entry.arrays[name][0])
+            arr = np.asarray(entry.arrays[name][0])
+            if arr.ndim:  # ascontiguousarray would turn a 0-d array into shape (1,)
+                arr = np.ascontiguousarray(arr)
             dset = grp.create_dataset(name, data=arr)
             dset.attrs["unit"] = entry.arrays[name][1]
             dset.attrs["sha256"] = doc["arrays"][name]["sha256"]
