@@ -169,7 +169,13 @@ def test_verify_ok_then_names_corrupt_file_and_ls_still_lists_others(run_cli, fi
     assert data["ok"] is False and data["problems"][0]["path"] == str(bad)
 
 
-def test_verify_physics_without_registered_checks_says_so(run_cli, filled):
+def test_verify_physics_without_registered_checks_says_so(run_cli, filled, monkeypatch):
+    from bipedcli.cli import library as library_cli
+
+    from bipedcli.store import verify as store_verify
+
+    monkeypatch.setattr(library_cli, "PHYSICS_CHECK_MODULES", ())
+    monkeypatch.setattr(store_verify, "_CHECKS", [])
     root, _ = filled
     res = run_cli("--library", str(root), "library", "verify", "--physics")
     assert res.exit_code == 0 and "no physics checks are registered" in res.stderr

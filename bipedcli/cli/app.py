@@ -116,8 +116,10 @@ def register_subcommands() -> None:
     """Attach every implemented subcommand (only those that do something)."""
     # Subcommand modules are imported here so `--help` lists exactly what exists.
     from bipedcli.cli.library import library_app
+    from bipedcli.cli.optimize import app as optimize_app
 
     app.add_typer(library_app, name="library")
+    app.add_typer(optimize_app, name="optimize")
 
 
 register_subcommands()

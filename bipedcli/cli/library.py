@@ -220,6 +220,18 @@ def import_command(
     emit(result, doc["id"])
 
 
+#: Modules that register physics checks with :func:`bipedcli.store.register_check`.
+PHYSICS_CHECK_MODULES = ("bipedcli.optimize.gaits.reintegrate",)
+
+
+def load_physics_checks() -> None:
+    """Import the modules whose import registers the physics checks."""
+    import importlib
+
+    for name in PHYSICS_CHECK_MODULES:
+        importlib.import_module(name)
+
+
 @library_app.command("verify")
 def verify_command(
     physics: Annotated[
@@ -233,7 +245,12 @@ def verify_command(
       bipedcli library verify
 
       bipedcli --library ~/gaits library verify --physics
+
+    With --physics every stored 5-link gait is re-integrated with SciPy from its stored inputs
+    (element by element; see bipedcli.optimize.gaits.reintegrate for the tolerance).
     """
+    if physics:
+        load_physics_checks()
     lib = _lib()
     report = lib.verify(physics=physics)
     if physics and not report.physics_available:

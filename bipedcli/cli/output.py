@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from bipedcli.cli.state import STATE
@@ -64,7 +65,7 @@ def table(title: str | None, columns: Sequence[str], rows: Iterable[Sequence[Any
     """Build a rich table with the given column names and rows (cells are stringified)."""
     tab = Table(title=title, show_lines=False)
     for col in columns:
-        tab.add_column(col)
+        tab.add_column(escape(col))
     for row in rows:
         tab.add_row(*(format_cell(c) for c in row))
     return tab
@@ -76,7 +77,7 @@ def format_cell(value: Any) -> str:
         return f"{float(value):.4g}"
     if value is None:
         return "-"
-    return str(value)
+    return escape(str(value))
 
 
 def emit(data: Any, render: Table | str | None = None) -> None:

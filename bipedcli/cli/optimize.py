@@ -1,0 +1,192 @@
+"""``bipedcli optimize``: direct-collocation gaits into the library (thesis chapters 4-6)."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from bipedcli.cli.output import emit, info, table
+from bipedcli.cli.progress import IpoptProgress
+from bipedcli.cli.state import STATE
+from bipedcli.errors import InputError, JobFailedError
+from bipedcli.store import Entry, open_library
+
+app = typer.Typer(
+    help="Optimize gaits by direct collocation (CasADi + IPOPT) and store them in the library.",
+    no_args_is_help=True,
+)
+
+_WALK_KEYS = ("chapter", "criterion", "biarticular", "kappa_bar", "r", "wobbling_mass",
+              "nodes", "degree", "linear_solver", "warm_start", "set")
+
+
+def _parse_sets(items: list[str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items:
+        if "=" not in item:
+            raise InputError(f"--set {item!r} must look like name=value (e.g. knee_st_max_deg=30)")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _read_spec_file(path: Path) -> dict[str, Any]:
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"spec file {str(path)!r} does not exist") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"spec file {str(path)!r} is not valid TOML: {exc}") from None
+    table_ = data.get("walk", data)
+    unknown = sorted(set(table_) - set(_WALK_KEYS))
+    if unknown:
+        raise InputError(
+            f"spec file {str(path)!r}: unknown key {unknown[0]!r}; allowed: {', '.join(_WALK_KEYS)}"
+        )
+    return table_
+
+
+def _summary(entry: Entry, cached: bool) -> dict[str, Any]:
+    return {
+        "id": entry.id,
+        "kind": entry.kind,
+        "subkind": entry.subkind,
+        "status": entry.status,
+        "cached": cached,
+        "metrics": entry.metrics,
+        "solver": {k: entry.solver.get(k) for k in
+                   ("status", "iterations", "objective", "max_violation", "t_build_s",
+                    "t_solve_s", "t_total_s")},
+    }
+
+
+def _render(entry: Entry, cached: bool) -> None:
+    s = entry.solver
+    rows: list[tuple[str, Any]] = [
+        ("id", entry.id),
+        ("gait", f"{entry.subkind} ({'cached' if cached else 'solved'})"),
+        ("status", f"{entry.status} ({s.get('status')}, {s.get('iterations')} iterations)"),
+        ("wall time [s]", f"build {s.get('t_build_s', 0):.2f}, solve {s.get('t_solve_s', 0):.2f}"),
+    ]
+    rows += [(k, v) for k, v in entry.metrics.items()]
+    emit(_summary(entry, cached), table(None, ["quantity", "value"], rows))
+
+
+def _finish(entry: Entry, cached: bool) -> None:
+    _render(entry, cached)
+    if entry.status != "ok":
+        raise JobFailedError(
+            f"{entry.subkind} gait {entry.id[:12]} {entry.status} "
+            f"(IPOPT: {entry.solver.get('status')}); stored for inspection, rerun with --force"
+        )
+
+
+@app.command("walk")
+def walk(
+    ctx: typer.Context,
+    chapter: Annotated[int, typer.Option(help="Thesis chapter: 4 (fully actuated), 5 "
+                                         "(point foot, wobbling mass), 6 (point foot).")] = 6,
+    criterion: Annotated[str | None, typer.Option(
+        help="ch. 4: min-sr | max-speed | min-torque; ch. 5: max-speed; ch. 6: min-effort.")
+    ] = None,
+    biarticular: Annotated[bool, typer.Option(
+        "--biarticular/--nominal", help="Model with biarticular RF/HA springs.")] = False,
+    kappa_bar: Annotated[float | None, typer.Option(
+        help="Fix the spring stiffness kappa_bar [Nm] (with --r) instead of optimizing it.")
+    ] = None,
+    r: Annotated[float | None, typer.Option(help="Fix the lever ratio r [-] (with --kappa-bar).")
+                 ] = None,
+    wobbling_mass: Annotated[str, typer.Option(
+        help="Chapter 5 wobbling mass: none | locked | active.")] = "none",
+    nodes: Annotated[int | None, typer.Option(help="Finite elements N (default: chapter's).")
+                     ] = None,
+    degree: Annotated[int | None, typer.Option(help="Collocation degree d (default 3).")] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", help="Override a setting, e.g. knee_st_max_deg=30, torque_limit=80.")] = None,
+    warm_start: Annotated[str | None, typer.Option(
+        help="Gait id (prefix) whose solution is the initial guess.")] = None,
+    linear_solver: Annotated[str, typer.Option(help="IPOPT linear solver: mumps | spral.")
+                             ] = "mumps",
+    spec: Annotated[Path | None, typer.Option(
+        help="TOML file with these options (a [walk] table); flags given here win.")] = None,
+    force: Annotated[bool, typer.Option(help="Re-solve even if the gait is stored.")] = False,
+) -> None:
+    """Optimize a periodic walking gait (one step, impact + relabelling, eqs. 4.14-4.24).
+
+    A gait already in the library is returned without solving (use --force to re-solve).
+    Failed or infeasible solves are stored too and exit with code 1.
+
+    Examples:
+
+      bipedcli optimize walk --chapter 6 --biarticular
+
+      bipedcli optimize walk --chapter 4 --biarticular --criterion min-sr
+
+      bipedcli optimize walk --chapter 5 --wobbling-mass active --biarticular
+
+      bipedcli --json optimize walk --chapter 6 --set knee_st_max_deg=30 --nodes 24 --force
+    """
+    from bipedcli.optimize.gaits.runner import WalkRequest, optimize_walk
+
+    values: dict[str, Any] = _read_spec_file(spec) if spec else {}
+    given = {k for k, v in ctx.params.items()
+             if ctx.get_parameter_source(k).name not in ("DEFAULT", "DEFAULT_MAP")}
+    flags = {"chapter": chapter, "criterion": criterion, "biarticular": biarticular,
+             "kappa_bar": kappa_bar, "r": r, "wobbling_mass": wobbling_mass, "nodes": nodes,
+             "degree": degree, "linear_solver": linear_solver, "warm_start": warm_start}
+    for k, v in flags.items():
+        if k in given or k not in values:
+            values[k] = v
+    sets = {str(k): str(v) for k, v in dict(values.pop("set", {}) or {}).items()}
+    sets.update(_parse_sets(set_ or []))
+    wm = values["wobbling_mass"]
+    if wm not in ("none", "locked", "active", None):
+        raise InputError(f"--wobbling-mass {wm!r} unknown; allowed: none, locked, active")
+    request = WalkRequest(
+        chapter=int(values["chapter"]), criterion=values["criterion"],
+        biarticular=bool(values["biarticular"]), kappa_bar=values["kappa_bar"], r=values["r"],
+        wobbling_mass=None if wm in ("none", None) else wm, overrides=sets,
+        nodes=values["nodes"], degree=values["degree"],
+        linear_solver=values["linear_solver"], warm_start=values["warm_start"],
+    )
+    lib = open_library(STATE.library)
+    label = f"walk ch{request.chapter}{' BA' if request.biarticular else ''}"
+    with IpoptProgress(label) as progress:
+        entry, cached = optimize_walk(request, lib, force=force, progress=progress)
+    if cached:
+        info(f"gait {entry.id[:12]} found in the library (no solve; --force re-solves)")
+    _finish(entry, cached)
+
+
+@app.command("stepdown")
+def stepdown(
+    from_: Annotated[str, typer.Option("--from", help="Chapter 6 walking gait id (prefix).")],
+    drop: Annotated[float, typer.Option(help="Step-down height [m]; lands within 1 cm below.")
+                    ] = 0.10,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", help="Override a setting, e.g. knee_st_max_deg=50.")] = None,
+    force: Annotated[bool, typer.Option(help="Re-solve even if the gait is stored.")] = False,
+) -> None:
+    """Optimize the stepping-down gait that continues a walking gait (thesis section 6.2.2).
+
+    It starts at the walking gait's final state, keeps its spring parameters and lands the
+    swing foot between -drop-0.01 and -drop m.
+
+    Examples:
+
+      bipedcli optimize stepdown --from f956 --drop 0.10
+
+      bipedcli --json optimize stepdown --from f956 --force
+    """
+    from bipedcli.optimize.gaits.runner import optimize_stepdown
+
+    lib = open_library(STATE.library)
+    with IpoptProgress("stepdown") as progress:
+        entry, cached = optimize_stepdown(from_, lib, drop=drop, force=force,
+                                          progress=progress, overrides=_parse_sets(set_ or []))
+    if cached:
+        info(f"gait {entry.id[:12]} found in the library (no solve; --force re-solves)")
+    _finish(entry, cached)

@@ -1,0 +1,412 @@
+"""Optimize 5-link gaits into the library: spec -> cache lookup -> solve on a miss -> entry.
+
+The canonical spec of a gait holds everything that changes the result: the problem kind,
+chapter and criterion, the model variant, every constraint setting, the collocation grid, the
+IPOPT options that matter and the warm-start source. It is hashed into the entry id by
+:mod:`bipedcli.store`, so asking twice for the same gait returns the stored one without
+solving (``force=True`` re-solves).
+"""
+
+from __future__ import annotations
+
+import functools
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from bipedcli.errors import InputError
+from bipedcli.models import five_link
+from bipedcli.models.biped import FiveLinkModel
+from bipedcli.optimize import Guess, Result, Solver, SolverOptions
+from bipedcli.optimize.gaits.builder import stepdown_problem, walking_problem
+from bipedcli.optimize.gaits.guess import default_stepdown_guess, default_walking_guess
+from bipedcli.optimize.gaits.metrics import gait_metrics
+from bipedcli.optimize.gaits.settings import GaitSettings, apply_overrides, settings_for
+from bipedcli.optimize.gaits.trajectory import dense, result_from_entry
+from bipedcli.store import Entry, Library
+
+ProgressFn = Callable[[int, float, float, float], Any]
+
+#: Initial biarticular parameters for optimized springs (mid-range of what the thesis found).
+BA_GUESS = {"kappa_bar": 50.0, "r": 2.0}
+
+
+@dataclass(frozen=True)
+class WalkRequest:
+    """What the user asked for (CLI flags or a TOML spec), before canonicalisation.
+
+    Attributes
+    ----------
+    chapter : int
+        4, 5 or 6.
+    criterion : str or None
+        Criterion (default: the chapter's first).
+    biarticular : bool
+        Model with biarticular springs.
+    kappa_bar, r : float or None
+        Fixed spring parameters [Nm, -]; when both are None and ``biarticular`` is set, they
+        are optimized with the trajectory.
+    wobbling_mass : str or None
+        ``None``, ``"locked"`` or ``"active"``.
+    preset : str
+        Robot preset.
+    overrides : dict of str to str
+        ``--set`` settings overrides.
+    nodes, degree : int or None
+        Collocation grid (default: the chapter's).
+    linear_solver : str
+        IPOPT linear solver.
+    warm_start : str or None
+        Gait id whose solution is the initial guess.
+    """
+
+    chapter: int = 6
+    criterion: str | None = None
+    biarticular: bool = False
+    kappa_bar: float | None = None
+    r: float | None = None
+    wobbling_mass: str | None = None
+    preset: str = "table_2_3"
+    overrides: dict[str, str] = field(default_factory=dict)
+    nodes: int | None = None
+    degree: int | None = None
+    linear_solver: str = "mumps"
+    warm_start: str | None = None
+
+
+def actuation_of(chapter: int) -> str:
+    """Chapter 4 uses the fully actuated robot, chapters 5 and 6 the point-foot one."""
+    return "full" if chapter == 4 else "under"
+
+
+def resolve(request: WalkRequest) -> tuple[dict[str, Any], GaitSettings]:
+    """Canonical spec and settings of a walking-gait request (validates everything)."""
+    st = settings_for(request.chapter, request.criterion)
+    if request.nodes is not None:
+        st = apply_overrides(st, {"nodes": str(request.nodes)})
+    if request.degree is not None:
+        st = apply_overrides(st, {"degree": str(request.degree)})
+    st = apply_overrides(st, dict(request.overrides))
+    if st.nodes < 2 or st.degree < 1:
+        raise InputError(f"collocation grid N={st.nodes}, d={st.degree}: need N >= 2, d >= 1")
+    if st.scheme not in ("legendre", "radau"):
+        raise InputError(f"scheme {st.scheme!r} unknown; allowed: legendre, radau")
+    fixed = (request.kappa_bar, request.r)
+    if (fixed[0] is None) != (fixed[1] is None):
+        raise InputError("give both --kappa-bar and --r to fix the springs, or neither")
+    if fixed[0] is not None and not request.biarticular:
+        raise InputError("--kappa-bar/--r need --biarticular")
+    if request.wobbling_mass not in (None, "locked", "active"):
+        raise InputError(
+            f"wobbling mass {request.wobbling_mass!r} unknown; allowed: none, locked, active"
+        )
+    if request.chapter != 5 and request.wobbling_mass is not None:
+        raise InputError("the wobbling mass belongs to the chapter 5 problems (--chapter 5)")
+    SolverOptions(linear_solver=request.linear_solver)  # validates the name
+    model_spec = {
+        "preset": request.preset if request.chapter != 5 else "ch5",
+        "actuation": actuation_of(request.chapter),
+        "biarticular": bool(request.biarticular),
+        "springs": None if fixed[0] is None else {"kappa_bar": fixed[0], "r": fixed[1]},
+        "wobbling_mass": request.wobbling_mass,
+    }
+    spec = {
+        "problem": "walk",
+        "model": model_spec,
+        "optimize_ba": bool(request.biarticular and fixed[0] is None),
+        "settings": st.to_dict(),
+        "ipopt": {"linear_solver": request.linear_solver, "tol": 1e-8},
+        "warm_start": request.warm_start,
+    }
+    return spec, st
+
+
+def build_model(model_spec: dict[str, Any]) -> FiveLinkModel:
+    """The 5-link model of a canonical model spec."""
+    ba = None
+    if model_spec["biarticular"]:
+        ba = dict(model_spec["springs"] or BA_GUESS)
+    return five_link(preset=model_spec["preset"], actuation=model_spec["actuation"],
+                     biarticular=ba, wobbling_mass=model_spec["wobbling_mass"])
+
+
+@functools.lru_cache(maxsize=16)
+def _walking_solver(model_key: str, settings_key: str, optimize_ba: bool, linear_solver: str,
+                    max_iter: int) -> Solver:
+    """Build (once per structure) the NLP and IPOPT solver object of a walking problem."""
+    import json
+
+    model = build_model(json.loads(model_key))
+    st = _settings_from_dict(json.loads(settings_key))
+    problem = walking_problem(model, st, optimize_ba)
+    return Solver(problem, SolverOptions(scheme=st.scheme, degree=st.degree,
+                                         linear_solver=linear_solver, max_iter=max_iter))
+
+
+def _settings_from_dict(d: dict[str, Any]) -> GaitSettings:
+    d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+    return GaitSettings(**d)
+
+
+def walking_solver(spec: dict[str, Any]) -> Solver:
+    """The cached solver of a walking-gait spec (structure only: constants vary freely)."""
+    import json
+
+    st = dict(spec["settings"])
+    # values passed as NLP constants do not change the structure
+    st_key = {k: v for k, v in st.items() if k not in ("torque_limit", "step_length")}
+    st_key.update(torque_limit=200.0, step_length=0.25)
+    return _walking_solver(json.dumps(spec["model"], sort_keys=True),
+                           json.dumps(st_key, sort_keys=True), spec["optimize_ba"],
+                           spec["ipopt"]["linear_solver"], int(st["max_iter"]))
+
+
+def _model_p(model: FiveLinkModel, result: Result, optimize_ba: bool) -> np.ndarray:
+    p = np.array(model.p_default, dtype=float)
+    if optimize_ba:
+        p[0], p[1] = result.p[0], result.p[1]
+    return p
+
+
+def solve_walk(spec: dict[str, Any], library: Library | None = None,
+               progress: ProgressFn | None = None) -> tuple[Result, FiveLinkModel, np.ndarray]:
+    """Solve a walking-gait spec (no caching); returns the result, model and model ``p``."""
+    st = _settings_from_dict(spec["settings"])
+    model = build_model(spec["model"])
+    solver = walking_solver(spec)
+    constants = {"torque_limit": st.torque_limit, "step_length": st.step_length}
+    warm = None
+    guess: Guess | None = None
+    if spec.get("warm_start"):
+        if library is None:
+            raise InputError("a warm start needs a library")
+        warm = result_from_entry(library.get(spec["warm_start"]))
+    else:
+        guess = default_walking_guess(model, st.step_length, st.step_time or 0.6)
+        if spec["optimize_ba"]:
+            guess = Guess(phases=guess.phases, p=[BA_GUESS["kappa_bar"], BA_GUESS["r"]])
+    if st.criterion == "min-torque":
+        result = _bisect_torque(solver, st, guess, warm, progress)
+    else:
+        result = solver.solve(guess=guess, constants=constants, warm_start=warm,
+                              progress=progress)
+    return result, model, _model_p(model, result, spec["optimize_ba"])
+
+
+def _bisect_torque(solver: Solver, st: GaitSettings, guess: Guess | None,
+                   warm: Result | None, progress: ProgressFn | None,
+                   resolution: float = 0.1) -> Result:
+    """Smallest torque bound with a feasible gait (section 4.2.3), by bisection.
+
+    The thesis stepped the bound down by 0.1 Nm from 50 Nm until IPOPT failed; bisection
+    reaches the same 0.1 Nm resolution in about log2(500) solves. Each trial is warm-started
+    from the last feasible solution; the result is the solution at the smallest feasible bound
+    (``constants["torque_limit"]``), or the failed solve at the starting bound.
+    """
+    hi = st.torque_limit
+    best = solver.solve(guess=guess, constants={"torque_limit": hi,
+                                                "step_length": st.step_length},
+                        warm_start=warm, progress=progress)
+    if not best.success:
+        return best
+    lo = 0.0
+    while hi - lo > resolution:
+        mid = 0.5 * (lo + hi)
+        trial = solver.solve(constants={"torque_limit": mid, "step_length": st.step_length},
+                             warm_start=best, progress=progress)
+        if trial.success:
+            best, hi = trial, mid
+        else:
+            lo = mid
+    return best
+
+
+def status_of(result: Result) -> str:
+    """Library status of a solve: ``ok``, ``infeasible`` or ``failed``."""
+    if result.success:
+        return "ok"
+    if "Infeasible" in result.status:
+        return "infeasible"
+    return "failed"
+
+
+UNITS_NOTE = "q: rad (x_wm: m), qdot: rad/s (x_wm: m/s); u: Nm (u_wm: N)"
+
+
+def make_entry(subkind: str, spec: dict[str, Any], result: Result, model: FiveLinkModel,
+               p_model: np.ndarray, extra_metrics: dict[str, float] | None = None,
+               tags: list[str] | None = None) -> Entry:
+    """Turn a solve into a gait entry (arrays with units, metrics, solver statistics)."""
+    t, x, u = dense(result)
+    metrics: dict[str, Any] = gait_metrics(model, t, x, u, p_model)
+    metrics.update(result.params)
+    metrics["objective"] = result.objective
+    metrics["max_violation"] = result.max_violation
+    if "torque_limit" in result.constants:
+        metrics["torque_limit"] = result.constants["torque_limit"]
+    metrics.update(extra_metrics or {})
+    x_units = ",".join(["rad" if n != "x_wm" else "m" for n in model.q_names]
+                       + ["rad/s" if n != "x_wm" else "m/s" for n in model.q_names])
+    u_units = ",".join("N" if n == "u_wm" else "Nm" for n in model.u_names)
+    arrays = {name: (np.asarray(v), unit if isinstance(unit, str) else ",".join(unit))
+              for name, (v, unit) in result.to_arrays({"x": x_units, "u": u_units}).items()}
+    arrays = {k: (v, u_ if u_ else "1") for k, (v, u_) in arrays.items()}
+    arrays["p"] = (np.asarray(result.p), "Nm,1" if result.param_names else "1")
+    arrays["p_model"] = (np.asarray(p_model), "Nm,1,rad,rad,m")
+    solver_info = {
+        "status": result.status, "success": bool(result.success),
+        "iterations": int(result.iterations), "objective": float(result.objective),
+        "max_violation": float(result.max_violation), "t_build_s": float(result.t_build),
+        "t_solve_s": float(result.t_solve), "violations": result.violations,
+        "ipopt_stats": {k: v for k, v in result.stats.items()
+                        if isinstance(v, (int, float, str, bool))},
+    }
+    meta = {
+        "param_names": list(result.param_names), "constants": dict(result.constants),
+        "degree": result.degree, "scheme": result.scheme,
+        "phase_names": [ph.name for ph in result.phases],
+        "q_names": list(model.q_names), "u_names": list(model.u_names),
+        "p_model_names": list(model.p_names), "model": repr(model),
+        "units": UNITS_NOTE, "solved_on": socket.gethostname(),
+    }
+    return Entry(kind="gait", subkind=subkind, spec=spec, status=status_of(result),
+                 metrics=metrics, solver=solver_info, tags=list(tags or []), meta=meta,
+                 arrays=arrays, versions={"ipopt": ipopt_version()})
+
+
+@functools.lru_cache(maxsize=1)
+def ipopt_version() -> str | None:
+    """IPOPT version bundled with CasADi (``None`` when it cannot be determined cheaply)."""
+    try:
+        from importlib.metadata import version
+
+        casadi_version = version("casadi")
+    except Exception:  # pragma: no cover - metadata missing
+        return None
+    # CasADi wheels bundle a fixed IPOPT; record which CasADi provided it.
+    return f"bundled with casadi {casadi_version}"
+
+
+def optimize_walk(request: WalkRequest, library: Library, force: bool = False,
+                  progress: ProgressFn | None = None, tags: list[str] | None = None
+                  ) -> tuple[Entry, bool]:
+    """Get a walking gait from the library or solve and store it.
+
+    Parameters
+    ----------
+    request : WalkRequest
+        What to solve.
+    library : Library
+        Where to look and store.
+    force : bool
+        Re-solve even when the gait is stored.
+    progress : callable, optional
+        IPOPT iteration callback.
+    tags : list of str, optional
+        Tags stored with a newly solved entry.
+
+    Returns
+    -------
+    tuple of (Entry, bool)
+        The entry and whether it came from the cache.
+    """
+    spec, _ = resolve(request)
+    if spec["warm_start"]:
+        spec["warm_start"] = library.get(spec["warm_start"]).id  # full id in the spec
+
+    def compute() -> Entry:
+        t0 = time.perf_counter()
+        result, model, p_model = solve_walk(spec, library, progress)
+        entry = make_entry("walk", spec, result, model, p_model, tags=tags)
+        entry.solver["t_total_s"] = time.perf_counter() - t0
+        return entry
+
+    return library.get_or_compute("gait", "walk", spec, compute, force=force)
+
+
+#: Stance-knee flexion bound of the stepping-down gait [rad]. With the walking bound of
+#: 22.5 deg the hip cannot get low enough for the swing foot to reach -0.10 m (stance-leg
+#: length >= 0.94 m, swing-leg reach <= 0.95 m with 0.48 m links), so the stepping-down
+#: problem is geometrically infeasible as written; we relax the stance knee to 60 deg (a
+#: documented deviation, overridable with ``--set knee_st_max_deg=...``). The swing knee
+#: ends the walking gait at its 15 deg lower bound while still extending and cannot stop
+#: instantly, so its lower bound is relaxed to 5 deg (``--set knee_sw_min_deg=...``).
+STEPDOWN_KNEE_ST_MAX = 60.0 * 3.141592653589793 / 180.0
+STEPDOWN_KNEE_SW_MIN = 5.0 * 3.141592653589793 / 180.0
+
+
+def optimize_stepdown(from_id: str, library: Library, drop: float = 0.10,
+                      force: bool = False, progress: ProgressFn | None = None,
+                      overrides: dict[str, str] | None = None) -> tuple[Entry, bool]:
+    """Stepping-down gait continuing a chapter 6 walking gait (section 6.2.2).
+
+    Parameters
+    ----------
+    from_id : str
+        Walking gait id (prefix accepted).
+    library : Library
+        Where to look and store.
+    drop : float
+        Step-down height, m: the swing foot lands between ``-drop - 0.01`` and ``-drop``
+        (thesis: 0.10 m).
+    force : bool
+        Re-solve even when stored.
+    progress : callable, optional
+        IPOPT iteration callback.
+    """
+    if not 0.0 < drop <= 0.3:
+        raise InputError(f"drop {drop!r} m out of range; allowed: 0 < drop <= 0.3")
+    walk = library.get(from_id)
+    if walk.kind != "gait" or walk.subkind != "walk":
+        raise InputError(f"gait {walk.id[:12]} is a {walk.kind}/{walk.subkind}, not a walking gait")
+    if walk.status != "ok":
+        raise InputError(f"walking gait {walk.id[:12]} has status {walk.status!r}, need 'ok'")
+    wspec = walk.spec
+    st = _settings_from_dict(wspec["settings"])
+    st = replace(st, knee_st=(st.knee_st[0], max(st.knee_st[1], STEPDOWN_KNEE_ST_MAX)),
+                 knee_sw=(min(st.knee_sw[0], STEPDOWN_KNEE_SW_MIN), st.knee_sw[1]))
+    st = apply_overrides(st, dict(overrides or {}))
+    spec = {
+        "problem": "stepdown", "from": walk.id, "drop": [-drop - 0.01, -drop],
+        "settings": st.to_dict(), "model": wspec["model"], "ipopt": wspec["ipopt"],
+    }
+
+    def compute() -> Entry:
+        t0 = time.perf_counter()
+        wres = result_from_entry(walk)
+        p_model = walk.array("p_model")
+        model_spec = dict(wspec["model"])
+        if model_spec["biarticular"]:
+            model_spec["springs"] = {"kappa_bar": float(p_model[0]), "r": float(p_model[1])}
+        model = build_model(model_spec)
+        x_start = wres.phases[0].xT
+        problem = stepdown_problem(model, st, x_start, (-drop - 0.01, -drop))
+        solver = Solver(problem, SolverOptions(scheme=st.scheme, degree=st.degree,
+                                               linear_solver=wspec["ipopt"]["linear_solver"],
+                                               max_iter=min(st.max_iter, 1000)))
+        guess = default_stepdown_guess(model, x_start, st.step_length, -drop - 0.005)
+        result = solver.solve(guess=guess, constants={"torque_limit": st.torque_limit,
+                                                      "step_length": st.step_length},
+                              progress=progress)
+        entry = make_entry("stepdown", spec, result, model, np.asarray(model.p_default))
+        entry.solver["t_total_s"] = time.perf_counter() - t0
+        return entry
+
+    return library.get_or_compute("gait", "stepdown", spec, compute, force=force)
+
+
+__all__ = [
+    "WalkRequest",
+    "build_model",
+    "make_entry",
+    "optimize_stepdown",
+    "optimize_walk",
+    "resolve",
+    "solve_walk",
+    "walking_solver",
+]
+

@@ -1,0 +1,225 @@
+"""Constraint settings of the 5-link gait problems, one place per chapter.
+
+Angle bounds come from :func:`bipedcli.models.conventions.chapter_bounds` (the single place
+that maps the thesis's per-chapter angle conventions into ours); this module adds what the
+optimization needs on top of them (criteria, torque limits, grid sizes, duration bounds) and
+the choices the thesis leaves open, each documented here and overridable with ``--set``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from bipedcli.errors import InputError
+from bipedcli.models.conventions import chapter_bounds
+
+#: Criteria per chapter (thesis sections 4.2.1-4.2.3, 5.2 eq. 5.17, 6.2 eq. 6.12).
+CRITERIA = {
+    4: ("min-sr", "max-speed", "min-torque"),
+    5: ("max-speed",),
+    6: ("min-effort",),
+}
+
+_DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class GaitSettings:
+    """All numbers that define a 5-link walking-gait problem (SI units, radians).
+
+    Attributes
+    ----------
+    chapter : int
+        Thesis chapter whose constraint set is used (4, 5 or 6).
+    criterion : str
+        ``min-sr`` (eq. 4.24), ``max-speed`` (minimise T at fixed step length, eq. 5.17),
+        ``min-torque`` (feasibility at fixed T under a torque bound, section 4.2.3) or
+        ``min-effort`` (integral of u'u, eq. 6.12).
+    nodes : int
+        Finite elements N.
+    degree : int
+        Collocation degree d.
+    scheme : str
+        ``legendre`` (default: all collocation points interior, so the thesis's
+        "intermediate grid point" constraints hold at every point) or ``radau``.
+    step_length : float
+        Swing-foot position at touch-down relative to the stance foot, m (eq. 4.19).
+    knee_st, knee_sw : tuple of float
+        Knee flexion bounds (stance, swing), rad.
+    torso : tuple of float
+        Torso angle bounds from the vertical, rad.
+    joint_speed : float
+        Bound on every joint rate (ankle = stance shank rate, knees, hips), rad/s (eq. 4.17).
+    torque_limit : float
+        Bound on every joint torque, Nm (eq. 5.26; 200 Nm otherwise, the simulation
+        saturation; the min-torque criterion bisects it).
+    obstacle : tuple of float
+        Virtual ellipse (d, w, h), m (eq. 4.23 / 5.24).
+    zmp : tuple of float or None
+        ZMP bounds for the fully actuated robot, m (eq. 4.18).
+    grf_y_min : float or None
+        Lower bound on the vertical ground reaction force on the stance foot, N (our
+        addition: unilateral contact; ``None`` disables it).
+    alpha_dot_min : float or None
+        Lower bound on the virtual-leg angle rate, rad/s (eq. 5.22).
+    com_xdot_min : float or None
+        Lower bound on the forward CoM velocity, m/s (eq. 5.21).
+    swing_xdot_min : float or None
+        Lower bound on the forward swing-foot velocity at the collocation points, m/s.
+    end_ydot_max, end_xdot_max : float or None
+        Bounds on the swing-foot velocity at touch-down, m/s (section 5.2 / 6.2.1).
+    step_time : float or None
+        Fixed step duration T, s (min-torque criterion: 0.8 s), else free.
+    t_bounds : tuple of float
+        Bounds of a free step duration, s (our choice; the thesis gives none).
+    kappa_bar, r : tuple of float
+        Bounds of the optimized biarticular parameters (eq. 4.22), Nm and -.
+    max_iter : int
+        IPOPT iteration limit (a bound is infeasible when IPOPT fails within it).
+    """
+
+    chapter: int
+    criterion: str
+    nodes: int = 12
+    degree: int = 3
+    scheme: str = "legendre"
+    step_length: float = 0.25
+    knee_st: tuple[float, float] = (0.0, 0.0)
+    knee_sw: tuple[float, float] = (0.0, 0.0)
+    torso: tuple[float, float] = (0.0, 0.0)
+    joint_speed: float = 10.0
+    torque_limit: float = 200.0
+    obstacle: tuple[float, float, float] = (0.0, 0.1, 0.02)
+    zmp: tuple[float, float] | None = None
+    grf_y_min: float | None = 0.0
+    alpha_dot_min: float | None = None
+    com_xdot_min: float | None = None
+    swing_xdot_min: float | None = 0.0
+    end_ydot_max: float | None = None
+    end_xdot_max: float | None = None
+    step_time: float | None = None
+    t_bounds: tuple[float, float] = (0.05, 2.0)
+    kappa_bar: tuple[float, float] = (0.0, 2000.0)
+    r: tuple[float, float] = (0.01, 5.0)
+    max_iter: int = 3000
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (tuples as lists) for canonical specs and storage."""
+        d = asdict(self)
+        d.pop("extra")
+        return d
+
+
+def settings_for(chapter: int, criterion: str | None = None) -> GaitSettings:
+    """The thesis's constraint set of a chapter, in our convention.
+
+    Parameters
+    ----------
+    chapter : int
+        4, 5 or 6.
+    criterion : str, optional
+        One of :data:`CRITERIA` for the chapter (default: the first).
+
+    Returns
+    -------
+    GaitSettings
+        Settings with every value taken from the thesis (or a documented choice).
+    """
+    if chapter not in CRITERIA:
+        raise InputError(f"unknown chapter {chapter!r}; allowed: 4, 5, 6")
+    allowed = CRITERIA[chapter]
+    criterion = criterion or allowed[0]
+    if criterion not in allowed:
+        raise InputError(
+            f"criterion {criterion!r} is not defined for chapter {chapter}; "
+            f"allowed: {', '.join(allowed)}"
+        )
+    b = chapter_bounds(chapter)
+    ob = b["obstacle"]
+    common = dict(
+        chapter=chapter,
+        criterion=criterion,
+        step_length=b["step_length"],
+        knee_st=tuple(b["knee_flexion_st"]),
+        knee_sw=tuple(b["knee_flexion_sw"]),
+        torso=tuple(b["torso"]),
+        joint_speed=b["joint_speed"],
+        obstacle=(ob["d"], ob["w"], ob["h"]),
+        kappa_bar=tuple(b["kappa_bar"]),
+        r=tuple(b["r"]),
+    )
+    if chapter == 4:
+        s = GaitSettings(nodes=12, zmp=tuple(b["zmp"]), **common)
+        if criterion == "max-speed":
+            s = replace(s, torque_limit=50.0)  # section 4.2.2
+        elif criterion == "min-torque":
+            s = replace(s, torque_limit=50.0, step_time=0.8)  # section 4.2.3
+        return s
+    end = b["swing_foot_end"]
+    s = GaitSettings(
+        nodes=12 if chapter == 5 else 24,
+        alpha_dot_min=b["alpha_dot_min"],
+        com_xdot_min=0.0,
+        end_ydot_max=end["ydot_max"],
+        end_xdot_max=end["xdot_max"],
+        **common,
+    )
+    if chapter == 5:
+        s = replace(s, torque_limit=b["torque_limit"])
+    return s
+
+
+def apply_overrides(settings: GaitSettings, overrides: dict[str, str]) -> GaitSettings:
+    """Apply ``--set name=value`` overrides (``*_deg`` names take degrees).
+
+    Parameters
+    ----------
+    settings : GaitSettings
+        The base settings.
+    overrides : dict of str to str
+        Field name (or ``<field>_deg`` for angle fields, or ``<field>_min`` / ``<field>_max``
+        for one end of a range) to value.
+
+    Returns
+    -------
+    GaitSettings
+        The updated settings.
+    """
+    names = {f.name: f for f in fields(GaitSettings) if f.name not in ("chapter", "extra")}
+    changes: dict[str, Any] = {}
+    for key, raw in overrides.items():
+        scale = 1.0
+        name = key
+        if name.endswith("_deg"):
+            name, scale = name[:-4], _DEG
+        end = None
+        if name not in names and name.endswith(("_min", "_max")):
+            name, end = name[:-4], name[-3:]
+        if name not in names:
+            allowed = ", ".join(sorted(names))
+            raise InputError(f"unknown setting {key!r}; allowed: {allowed} (+ _deg/_min/_max)")
+        current = changes.get(name, getattr(settings, name))
+        try:
+            if isinstance(current, str):
+                value: Any = raw
+            elif isinstance(current, tuple) or end is not None:
+                if end is None:
+                    parts = [float(v) * scale for v in raw.split(":")]
+                    if len(parts) != len(current):
+                        raise ValueError
+                    value = tuple(parts)
+                else:
+                    lo, hi = current
+                    v = float(raw) * scale
+                    value = (v, hi) if end == "min" else (lo, v)
+            elif isinstance(current, int) and not isinstance(current, bool):
+                value = int(raw)
+            else:
+                value = None if raw.lower() in ("none", "off") else float(raw) * scale
+        except ValueError:
+            raise InputError(f"bad value {raw!r} for setting {key!r}") from None
+        changes[name] = value
+    return replace(settings, **changes)
