@@ -171,7 +171,6 @@ def test_verify_ok_then_names_corrupt_file_and_ls_still_lists_others(run_cli, fi
 
 def test_verify_physics_without_registered_checks_says_so(run_cli, filled, monkeypatch):
     from bipedcli.cli import library as library_cli
-
     from bipedcli.store import verify as store_verify
 
     monkeypatch.setattr(library_cli, "PHYSICS_CHECK_MODULES", ())

@@ -173,10 +173,13 @@ def test_constants_change_without_rebuild_and_warm_start_pays() -> None:
     assert warm.objective == pytest.approx(cold.objective, rel=1e-6)
     assert warm.objective > first.objective  # a tighter bound cannot cost less
     assert warm.iterations < cold.iterations
-    # multiplier warm start: a second solver object, built once and then reused
-    w1 = solver.solve(constants={"u_max": 5.5}, warm_start=first, multipliers=True)
+    # the multiplier warm start uses a second solver object, built once (its construction is
+    # charged to the first warm solve) and then reused; primal-only uses the cold object
+    assert warm.t_build > 0
     warm_obj = solver.warm_nlpsol
-    assert w1.success and w1.t_build > 0
+    primal = solver.solve(constants={"u_max": 5.0}, warm_start=first, multipliers=False)
+    assert primal.success and primal.t_build == 0.0
+    assert primal.iterations < cold.iterations
     results = solver.continuation("u_max", [5.0, 4.5], first=first, multipliers=True)
     assert solver.warm_nlpsol is warm_obj and solver.nlpsol is nlpsol
     assert [r.success for r in results] == [True, True]

@@ -391,7 +391,11 @@ def test_index_cache_is_rebuildable_and_not_trusted_when_stale(tmp_library):
     assert report.entries == 1 and report.bad_files == []
 
 
-def test_registered_checks_run_and_physics_only_on_request(tmp_library):
+def test_registered_checks_run_and_physics_only_on_request(tmp_library, monkeypatch):
+    from bipedcli.store import verify as store_verify
+
+    # only this test's checks: the real ones (e.g. gait re-integration) may be registered
+    monkeypatch.setattr(store_verify, "_CHECKS", [])
     lib = open_library(tmp_library)
     lib.put(make_entry(0))
     lib.put(make_entry(1, kind="run", subkind="hzd"))

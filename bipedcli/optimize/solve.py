@@ -4,9 +4,8 @@
 :meth:`Solver.solve` (different constants, guesses, warm starts) and every
 :meth:`Solver.continuation` step reuses it. Warm starts with multipliers use a second solver
 object (IPOPT's ``warm_start_init_point`` is a construction-time option), built lazily on the
-first multiplier warm start and reused afterwards. The default warm start is primal only
-(same solver object), which on the test problems was as good as or better than warm-starting
-the multipliers.
+first warm start and reused afterwards (``multipliers=False`` warm-starts the primal
+values only, with the cold solver object).
 """
 
 from __future__ import annotations
@@ -267,7 +266,7 @@ class Solver:
               constants: Mapping[str, float] | Sequence[float] | None = None,
               warm_start: Result | None = None,
               progress: ProgressCallback | None = None,
-              multipliers: bool = False) -> Result:
+              multipliers: bool = True) -> Result:
         """Solve once; never raises for a failed or infeasible solve (check ``success``).
 
         Parameters
@@ -285,8 +284,9 @@ class Solver:
             An exception raised in it stops IPOPT and is re-raised here.
         multipliers : bool
             Also pass the multipliers of ``warm_start`` and use the warm-start solver object
-            (``warm_start_init_point``, ``mu_init = warm_mu_init``). Off by default: on the
-            test problems the primal-only warm start needed as few or fewer iterations.
+            (``warm_start_init_point``, ``mu_init = warm_mu_init``; built on first use). On
+            the 5-link-sized benchmark this halved the iterations of a primal-only warm
+            start (6 vs 11); on a pendulum swing-up it was about even.
 
         Returns
         -------
@@ -327,7 +327,7 @@ class Solver:
                      first: Result | None = None, progress: ProgressCallback | None = None,
                      constants: Mapping[str, float] | None = None,
                      stop_on_failure: bool = False,
-                     multipliers: bool = False,
+                     multipliers: bool = True,
                      on_step: Callable[[float, Result], Any] | None = None) -> list[Result]:
         """Solve along one constant, each step warm-started from the previous success.
 
