@@ -266,7 +266,7 @@ class Solver:
               constants: Mapping[str, float] | Sequence[float] | None = None,
               warm_start: Result | None = None,
               progress: ProgressCallback | None = None,
-              multipliers: bool = True) -> Result:
+              multipliers: bool = True, close_start: bool = False) -> Result:
         """Solve once; never raises for a failed or infeasible solve (check ``success``).
 
         Parameters
@@ -287,6 +287,11 @@ class Solver:
             (``warm_start_init_point``, ``mu_init = warm_mu_init``; built on first use). On
             the 5-link-sized benchmark this halved the iterations of a primal-only warm
             start (6 vs 11); on a pendulum swing-up it was about even.
+        close_start : bool
+            Start from ``guess`` with the warm-start solver object and zero multipliers, so
+            IPOPT does not push the start point into the interior of its bounds (a cold
+            start moves it by up to 1 % of each bound range). For a guess that is already a
+            near-optimal feasible point, e.g. a nominal optimum embedded in the BA problem.
 
         Returns
         -------
@@ -308,6 +313,10 @@ class Solver:
             args["x0"] = self.initial_guess(Guess.from_result(warm_start), cvec)
         else:
             args["x0"] = self.initial_guess(guess, cvec)
+            if close_start:
+                args["lam_x0"] = np.zeros(self.nlp.n_w)
+                args["lam_g0"] = np.zeros(self.nlp.n_g)
+                solver = self.warm_nlpsol
         self._cb.target = progress
         self._cb.solver = solver
         self._cb.error = None

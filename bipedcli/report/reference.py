@@ -10,24 +10,52 @@ them; ``... table`` prints our numbers beside the thesis's (``bipedcli/data/thes
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from bipedcli.optimize.gaits.runner import WalkRequest
+import numpy as np
+
+from bipedcli.optimize.gaits.runner import WalkRequest, resolve
+from bipedcli.store import Entry, Library, open_library
 
 
 @dataclass(frozen=True)
 class Reference:
-    """One reference gait: a name, the request, the thesis numbers and a stepdown flag."""
+    """One reference gait.
+
+    Attributes
+    ----------
+    name : str
+        Reference name (also the entry tag ``reference:<name>``).
+    request : WalkRequest
+        The optimization problem.
+    thesis : dict
+        The thesis's numbers for it.
+    stepdown : bool
+        Also build the stepping-down gait from it (chapter 6).
+    nominal : str or None
+        For a problem with optimized biarticular springs, the reference of the same problem
+        without springs. The BA model contains the nominal one (kappa_bar = 0), so the BA
+        problem is solved twice, from the default guess and from the nominal optimum
+        (:data:`~bipedcli.optimize.gaits.runner.NOMINAL_EMBED_KAPPA`), and the better
+        optimum is the reference; both solves stay in the library.
+    """
 
     name: str
     request: WalkRequest
     thesis: dict[str, Any]
     stepdown: bool = False
+    nominal: str | None = None
+
+    @property
+    def tag(self) -> str:
+        """The library tag marking the chosen entry."""
+        return f"reference:{self.name}"
 
 
 def thesis_results() -> dict[str, Any]:
@@ -37,7 +65,7 @@ def thesis_results() -> dict[str, Any]:
 
 
 def reference_gaits() -> list[Reference]:
-    """All shipped reference gaits with their thesis counterparts."""
+    """All shipped reference gaits with their thesis counterparts (nominal before BA)."""
     th = thesis_results()
     refs: list[Reference] = []
     ch4 = th["ch4"]
@@ -46,42 +74,99 @@ def reference_gaits() -> list[Reference]:
         for model, ba in (("nominal", False), ("ba", True)):
             refs.append(Reference(f"ch4-{crit}-{model}",
                                   WalkRequest(chapter=4, criterion=crit, biarticular=ba),
-                                  dict(ch4[key][model])))
-    for m in th["ch5"]["models"]:
+                                  dict(ch4[key][model]),
+                                  nominal=f"ch4-{crit}-nominal" if ba else None))
+    models = th["ch5"]["models"]
+    for m in models:
         wm = None if m["wm"] == "no" else m["wm"]
+        twin = next((n for n in models if n["wm"] == m["wm"] and not n["ba"]), None)
         refs.append(Reference(f"ch5-model{m['id']}",
                               WalkRequest(chapter=5, biarticular=m["ba"], wobbling_mass=wm),
-                              {k: v for k, v in m.items() if k not in ("id", "wm", "ba")}))
+                              {k: v for k, v in m.items() if k not in ("id", "wm", "ba")},
+                              nominal=f"ch5-model{twin['id']}" if m["ba"] and twin else None))
     ch6 = th["ch6"]
     refs += [
-        Reference("ch6-ba", WalkRequest(chapter=6, biarticular=True),
-                  {**ch6["optimized_ba"], "sr": ch6["sr_flat"]["optimized_ba"]}, stepdown=True),
         Reference("ch6-default", WalkRequest(chapter=6),
                   {"sr": ch6["sr_flat"]["default"]}, stepdown=True),
+        Reference("ch6-ba", WalkRequest(chapter=6, biarticular=True),
+                  {**ch6["optimized_ba"], "sr": ch6["sr_flat"]["optimized_ba"]}, stepdown=True,
+                  nominal="ch6-default"),
         Reference("ch6-robust", WalkRequest(chapter=6, biarticular=True, kappa_bar=105.0, r=2.2),
                   {"sr": ch6["sr_flat"]["robust_ba"]}, stepdown=True),
     ]
     return refs
 
 
+@functools.cache
+def _by_name() -> dict[str, Reference]:
+    return {ref.name: ref for ref in reference_gaits()}
+
+
+def _quality(entry: Entry) -> float:
+    """Lower is better: the torque bound for min-torque gaits, else the objective."""
+    if entry.spec["settings"].get("criterion") == "min-torque":
+        return float(entry.metrics.get("torque_limit", np.inf))
+    return float(entry.solver.get("objective", np.inf))
+
+
+def candidates(ref: Reference, lib: Library) -> list[Entry]:
+    """The stored solves of a reference problem (default guess, and from its nominal twin)."""
+    spec, _ = resolve(ref.request)
+    found = [lib.find("gait", "walk", spec)]
+    if ref.nominal is not None:
+        twin = select(_by_name()[ref.nominal], lib)
+        if twin is not None:
+            warm = replace(ref.request, warm_start=twin.id)
+            found.append(lib.find("gait", "walk", resolve(warm)[0]))
+    return [e for e in found if e is not None]
+
+
+def select(ref: Reference, lib: Library) -> Entry | None:
+    """The reference entry: the best successful candidate (or the first one if none is ok)."""
+    found = candidates(ref, lib)
+    ok = [e for e in found if e.status == "ok"]
+    if ok:
+        return min(ok, key=_quality)
+    return found[0] if found else None
+
+
+def _retag(ref: Reference, lib: Library, chosen: Entry) -> None:
+    """Make ``chosen`` the only candidate carrying the reference tag."""
+    for e in candidates(ref, lib):
+        want = e.id == chosen.id
+        if (ref.tag in e.tags) != want:
+            e.tags = [t for t in e.tags if t != ref.tag] + ([ref.tag] if want else [])
+            lib.put(e, overwrite=True)
+
+
 def build(library: Path, names: list[str] | None = None, force: bool = False) -> int:
     """Solve (or find) every reference gait in ``library``; returns the number of failures."""
     from bipedcli.optimize.gaits.runner import optimize_stepdown, optimize_walk
-    from bipedcli.store import open_library
 
     lib = open_library(library)
     failures = 0
     for ref in reference_gaits():
         if names and ref.name not in names:
             continue
-        entry, hit = optimize_walk(ref.request, lib, force=force, tags=[f"reference:{ref.name}"])
-        print(f"{ref.name:22s} {entry.id[:12]} {entry.status:10s} "
-              f"{'cached' if hit else 'solved'} {entry.solver.get('iterations')} it", flush=True)
-        failures += entry.status != "ok"
-        if ref.stepdown and entry.status == "ok":
-            sd, hit = optimize_stepdown(entry.id, lib, force=force)
+        requests = [("default", ref.request)]
+        if ref.nominal is not None:
+            twin = select(_by_name()[ref.nominal], lib)
+            if twin is not None and twin.status == "ok":
+                requests.append(("from " + ref.nominal, replace(ref.request, warm_start=twin.id)))
+        for label, req in requests:
+            entry, hit = optimize_walk(req, lib, force=force)
+            print(f"{ref.name:22s} {entry.id[:12]} {entry.status:10s} "
+                  f"{'cached' if hit else 'solved'} {entry.solver.get('iterations'):>5} it "
+                  f"quality {_quality(entry):.4g} ({label})", flush=True)
+        chosen = select(ref, lib)
+        assert chosen is not None
+        _retag(ref, lib, chosen)
+        failures += chosen.status != "ok"
+        if ref.stepdown and chosen.status == "ok":
+            sd, hit = optimize_stepdown(chosen.id, lib, force=force, tags=[ref.tag + "-stepdown"])
             print(f"{ref.name + '-stepdown':22s} {sd.id[:12]} {sd.status:10s} "
-                  f"{'cached' if hit else 'solved'} {sd.solver.get('iterations')} it", flush=True)
+                  f"{'cached' if hit else 'solved'} {sd.solver.get('iterations'):>5} it",
+                  flush=True)
             failures += sd.status != "ok"
     return failures
 
@@ -93,15 +178,11 @@ _THESIS_KEYS = {"max_abs_u": "max_torque", "torque_limit": "torque_bound"}
 
 def table(library: Path) -> str:
     """Markdown table: our metrics beside the thesis's, for every reference gait found."""
-    from bipedcli.optimize.gaits.runner import resolve
-    from bipedcli.store import open_library
-
     lib = open_library(library)
     lines = ["| gait | status | " + " | ".join(f"{h} ours / thesis" for _, h in _COLUMNS)
              + " |", "|---|---|" + "---|" * len(_COLUMNS)]
     for ref in reference_gaits():
-        spec, _ = resolve(ref.request)
-        entry = lib.find("gait", "walk", spec)
+        entry = select(ref, lib)
         if entry is None:
             lines.append(f"| {ref.name} | not built | " + " | ".join("-" for _ in _COLUMNS)
                          + " |")

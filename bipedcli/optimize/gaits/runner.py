@@ -25,7 +25,12 @@ from bipedcli.optimize import Guess, Result, Solver, SolverOptions
 from bipedcli.optimize.gaits.builder import stepdown_problem, walking_problem
 from bipedcli.optimize.gaits.guess import default_stepdown_guess, default_walking_guess
 from bipedcli.optimize.gaits.metrics import gait_metrics
-from bipedcli.optimize.gaits.settings import GaitSettings, apply_overrides, settings_for
+from bipedcli.optimize.gaits.settings import (
+    GaitSettings,
+    apply_overrides,
+    settings_for,
+    validate_settings,
+)
 from bipedcli.optimize.gaits.trajectory import dense, result_from_entry
 from bipedcli.store import Entry, Library
 
@@ -33,6 +38,12 @@ ProgressFn = Callable[[int, float, float, float], Any]
 
 #: Initial biarticular parameters for optimized springs (mid-range of what the thesis found).
 BA_GUESS = {"kappa_bar": 50.0, "r": 2.0}
+
+#: Spring stiffness [Nm] given to a biarticular problem warm-started from a gait without
+#: optimized springs: with kappa_bar -> 0 the BA model is the nominal one, so the nominal
+#: optimum is (almost) a feasible point of the BA problem and the BA solve can only improve
+#: on it. This is how the reference builds make "BA >= nominal" hold despite local optima.
+NOMINAL_EMBED_KAPPA = 1.0
 
 
 @dataclass(frozen=True)
@@ -90,11 +101,7 @@ def resolve(request: WalkRequest) -> tuple[dict[str, Any], GaitSettings]:
         st = apply_overrides(st, {"nodes": str(request.nodes)})
     if request.degree is not None:
         st = apply_overrides(st, {"degree": str(request.degree)})
-    st = apply_overrides(st, dict(request.overrides))
-    if st.nodes < 2 or st.degree < 1:
-        raise InputError(f"collocation grid N={st.nodes}, d={st.degree}: need N >= 2, d >= 1")
-    if st.scheme not in ("legendre", "radau"):
-        raise InputError(f"scheme {st.scheme!r} unknown; allowed: legendre, radau")
+    st = validate_settings(apply_overrides(st, dict(request.overrides)))
     fixed = (request.kappa_bar, request.r)
     if (fixed[0] is None) != (fixed[1] is None):
         raise InputError("give both --kappa-bar and --r to fix the springs, or neither")
@@ -181,25 +188,31 @@ def solve_walk(spec: dict[str, Any], library: Library | None = None,
     constants = {"torque_limit": st.torque_limit, "step_length": st.step_length}
     warm = None
     guess: Guess | None = None
+    close = False
     if spec.get("warm_start"):
         if library is None:
             raise InputError("a warm start needs a library")
         warm = result_from_entry(library.get(spec["warm_start"]))
+        if spec["optimize_ba"] and np.size(warm.p) != 2:
+            # a gait without optimized springs: embed it with (almost) zero stiffness
+            guess = Guess(phases=Guess.from_result(warm).phases,
+                          p=[NOMINAL_EMBED_KAPPA, BA_GUESS["r"]])
+            warm, close = None, True
     else:
         guess = default_walking_guess(model, st.step_length, st.step_time or 0.6)
         if spec["optimize_ba"]:
             guess = Guess(phases=guess.phases, p=[BA_GUESS["kappa_bar"], BA_GUESS["r"]])
     if st.criterion == "min-torque":
-        result = _bisect_torque(solver, st, guess, warm, progress)
+        result = _bisect_torque(solver, st, guess, warm, progress, close_start=close)
     else:
         result = solver.solve(guess=guess, constants=constants, warm_start=warm,
-                              progress=progress)
+                              progress=progress, close_start=close)
     return result, model, _model_p(model, result, spec["optimize_ba"])
 
 
 def _bisect_torque(solver: Solver, st: GaitSettings, guess: Guess | None,
                    warm: Result | None, progress: ProgressFn | None,
-                   resolution: float = 0.1) -> Result:
+                   resolution: float = 0.1, close_start: bool = False) -> Result:
     """Smallest torque bound with a feasible gait (section 4.2.3), by bisection.
 
     The thesis stepped the bound down by 0.1 Nm from 50 Nm until IPOPT failed; bisection
@@ -210,7 +223,7 @@ def _bisect_torque(solver: Solver, st: GaitSettings, guess: Guess | None,
     hi = st.torque_limit
     best = solver.solve(guess=guess, constants={"torque_limit": hi,
                                                 "step_length": st.step_length},
-                        warm_start=warm, progress=progress)
+                        warm_start=warm, progress=progress, close_start=close_start)
     if not best.success:
         return best
     lo = 0.0
@@ -341,7 +354,8 @@ STEPDOWN_KNEE_SW_MIN = 5.0 * 3.141592653589793 / 180.0
 
 def optimize_stepdown(from_id: str, library: Library, drop: float = 0.10,
                       force: bool = False, progress: ProgressFn | None = None,
-                      overrides: dict[str, str] | None = None) -> tuple[Entry, bool]:
+                      overrides: dict[str, str] | None = None,
+                      tags: list[str] | None = None) -> tuple[Entry, bool]:
     """Stepping-down gait continuing a chapter 6 walking gait (section 6.2.2).
 
     Parameters
@@ -357,6 +371,13 @@ def optimize_stepdown(from_id: str, library: Library, drop: float = 0.10,
         Re-solve even when stored.
     progress : callable, optional
         IPOPT iteration callback.
+    tags : list of str, optional
+        Tags stored with a newly solved entry.
+
+    Returns
+    -------
+    tuple of (Entry, bool)
+        The entry and whether it came from the cache.
     """
     if not 0.0 < drop <= 0.3:
         raise InputError(f"drop {drop!r} m out of range; allowed: 0 < drop <= 0.3")
@@ -369,7 +390,7 @@ def optimize_stepdown(from_id: str, library: Library, drop: float = 0.10,
     st = _settings_from_dict(wspec["settings"])
     st = replace(st, knee_st=(st.knee_st[0], max(st.knee_st[1], STEPDOWN_KNEE_ST_MAX)),
                  knee_sw=(min(st.knee_sw[0], STEPDOWN_KNEE_SW_MIN), st.knee_sw[1]))
-    st = apply_overrides(st, dict(overrides or {}))
+    st = validate_settings(apply_overrides(st, dict(overrides or {})))
     spec = {
         "problem": "stepdown", "from": walk.id, "drop": [-drop - 0.01, -drop],
         "settings": st.to_dict(), "model": wspec["model"], "ipopt": wspec["ipopt"],
@@ -392,7 +413,8 @@ def optimize_stepdown(from_id: str, library: Library, drop: float = 0.10,
         result = solver.solve(guess=guess, constants={"torque_limit": st.torque_limit,
                                                       "step_length": st.step_length},
                               progress=progress)
-        entry = make_entry("stepdown", spec, result, model, np.asarray(model.p_default))
+        entry = make_entry("stepdown", spec, result, model, np.asarray(model.p_default),
+                           tags=tags)
         entry.solver["t_total_s"] = time.perf_counter() - t0
         return entry
 

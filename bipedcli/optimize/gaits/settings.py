@@ -172,6 +172,53 @@ def settings_for(chapter: int, criterion: str | None = None) -> GaitSettings:
     return s
 
 
+#: Two-sided ranges ``(lo, hi)`` of :class:`GaitSettings` that must not be empty.
+_RANGES = ("knee_st", "knee_sw", "torso", "t_bounds", "kappa_bar", "r", "zmp")
+#: Settings that must be strictly positive when set.
+_POSITIVE = ("step_length", "joint_speed", "torque_limit", "step_time")
+
+
+def validate_settings(st: GaitSettings) -> GaitSettings:
+    """Reject settings no problem can be built from (after ``--set`` overrides).
+
+    Raises
+    ------
+    InputError
+        Naming the offending setting and value: an unknown criterion for the chapter, a grid
+        out of range, an empty range (``lo > hi``), a non-positive step length, joint speed,
+        torque limit, step time or iteration limit, or a non-finite number.
+    """
+    from bipedcli.optimize.collocation import validate_scheme
+
+    allowed = CRITERIA[st.chapter]
+    if st.criterion not in allowed:
+        raise InputError(f"criterion {st.criterion!r} is not defined for chapter {st.chapter}; "
+                         f"allowed: {', '.join(allowed)}")
+    if st.nodes < 2 or st.degree < 1:
+        raise InputError(f"collocation grid N={st.nodes}, d={st.degree}: need N >= 2, d >= 1")
+    if st.scheme not in ("legendre", "radau"):
+        raise InputError(f"scheme {st.scheme!r} unknown; allowed: legendre, radau")
+    validate_scheme(st.scheme, st.degree)
+    for name, value in st.to_dict().items():
+        values = value if isinstance(value, (list, tuple)) else [value]
+        for v in values:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise InputError(f"setting {name} = {v!r} is not a finite number")
+    for name in _RANGES:
+        rng = getattr(st, name)
+        if rng is not None and rng[0] > rng[1]:
+            raise InputError(f"setting {name} = {tuple(rng)!r} is an empty range (min > max)")
+    for name in _POSITIVE:
+        v = getattr(st, name)
+        if v is not None and not v > 0:
+            raise InputError(f"setting {name} = {v!r} out of range; need > 0")
+    if st.max_iter < 1:
+        raise InputError(f"setting max_iter = {st.max_iter!r} out of range; need >= 1")
+    if not (st.obstacle[1] > 0 and st.obstacle[2] > 0):
+        raise InputError(f"setting obstacle = {tuple(st.obstacle)!r}: need width and height > 0")
+    return st
+
+
 def apply_overrides(settings: GaitSettings, overrides: dict[str, str]) -> GaitSettings:
     """Apply ``--set name=value`` overrides (``*_deg`` names take degrees).
 
@@ -221,5 +268,8 @@ def apply_overrides(settings: GaitSettings, overrides: dict[str, str]) -> GaitSe
                 value = None if raw.lower() in ("none", "off") else float(raw) * scale
         except ValueError:
             raise InputError(f"bad value {raw!r} for setting {key!r}") from None
+        if name in _RANGES and value is not None and value[0] > value[1]:
+            raise InputError(f"setting {key}={raw} leaves {name} an empty range "
+                             f"(min {value[0]:.6g} > max {value[1]:.6g}, SI units)")
         changes[name] = value
     return replace(settings, **changes)
