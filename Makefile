@@ -14,10 +14,17 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-## The main job: list and show the shipped library.
+## The main job: the shipped reference gaits, listed, one shown, all re-integrated.
 demo: $(STAMP)
-	$(BIN)/bipedcli library ls
-	$(BIN)/bipedcli library verify
+	$(BIN)/bipedcli library ls --kind gait
+	$(BIN)/bipedcli library show ch6-ba
+	$(BIN)/bipedcli library verify --physics
+
+## Regenerate the shipped reference gaits into library/ (solves only what is missing;
+## `make gaits GAITS_ARGS=--force` re-solves everything).
+gaits: $(STAMP)
+	$(BIN)/python -m bipedcli.report.reference build --library library $(GAITS_ARGS)
+	$(BIN)/python -m bipedcli.report.reference table --library library
 
 ## The whole test suite, with the lint gate (what CI runs). pytest exit 5 (no tests) fails.
 test: $(STAMP)
@@ -28,8 +35,9 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check . || true
 
+## Benchmarks (plain scripts printing tables; figures go into the README by hand).
 bench: $(STAMP)
-	$(BIN)/python -m pytest bench -q
+	@for f in bench/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache build dist

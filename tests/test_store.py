@@ -472,3 +472,17 @@ def test_scalar_and_empty_arrays_keep_their_shape(tmp_library):
     assert float(got.array("T")) == 0.8
     assert got.array("z").shape == (12, 0)
     assert lib.verify().ok
+
+
+def test_reference_names_resolve_like_ids(tmp_library, run_cli):
+    lib = open_library(tmp_library)
+    eid = lib.put(make_entry(0, tags=["reference:ch6-ba"]))
+    other = lib.put(make_entry(1, tags=["reference:ch6-default"]))
+    assert lib.get("ch6-ba").id == eid
+    with pytest.raises(InputError, match=r"'ch6-nope'.*names: ch6-ba, ch6-default"):
+        lib.get("ch6-nope")
+    lib.put(make_entry(2, tags=["reference:ch6-ba"]))
+    with pytest.raises(InputError, match="ambiguous"):
+        lib.get("ch6-ba")
+    res = run_cli("--library", str(tmp_library), "library", "show", "ch6-default")
+    assert res.exit_code == 0 and other in res.stdout

@@ -49,6 +49,10 @@ def _same_folder(a: Path, b: Path) -> bool:
         return False
 
 
+#: Tag prefix of the shipped reference gaits; ``reference:<name>`` makes ``<name>`` an id.
+REFERENCE_TAG = "reference:"
+
+
 class Library:
     """The gait library seen by a command: user layer plus shipped reference layer.
 
@@ -81,17 +85,22 @@ class Library:
 
     # -- ids ------------------------------------------------------------------------------
     def resolve(self, prefix: str) -> tuple[str, LibraryLayer]:
-        """Full id and layer for an id or unique id prefix (at least 4 hex digits).
+        """Full id and layer for an id, a unique id prefix (at least 4 hex digits) or a name.
+
+        A name is a reference gait's name (``ch6-ba``, ``ch6-ba-stepdown``): the entry tagged
+        ``reference:<name>``, looked up layer by layer (the user library first).
 
         Raises
         ------
         InputError
-            Prefix too short, not hex, or ambiguous (candidates listed).
+            Prefix too short or ambiguous (candidates listed), or neither hex nor a name.
         NotFoundError
             No entry starts with ``prefix``.
         """
         p = prefix.strip().lower()
-        if len(p) < MIN_PREFIX or any(c not in "0123456789abcdef" for c in p):
+        if any(c not in "0123456789abcdef" for c in p):
+            return self._resolve_name(prefix.strip())
+        if len(p) < MIN_PREFIX:
             raise InputError(
                 f"entry id {prefix!r} is not valid; give at least {MIN_PREFIX} hex digits"
             )
@@ -107,6 +116,22 @@ class Library:
             cands = ", ".join(sorted(e[:12] for e in found)[:8])
             raise InputError(f"entry id prefix {prefix!r} is ambiguous: {cands}; give more digits")
         return next(iter(found.items()))
+
+    def _resolve_name(self, name: str) -> tuple[str, LibraryLayer]:
+        tag = f"{REFERENCE_TAG}{name}"
+        tagged = self.list(tag=tag)
+        for layer in self.layers:
+            ids = sorted(s.id for s in tagged if s.layer == layer.name)
+            if len(ids) == 1:
+                return ids[0], layer
+            if ids:
+                cands = ", ".join(e[:12] for e in ids[:8])
+                raise InputError(f"name {name!r} is ambiguous in {layer.root}: {cands}")
+        names = sorted({t[len(REFERENCE_TAG):] for s in self.list() for t in s.tags
+                        if t.startswith(REFERENCE_TAG)})
+        allowed = ", ".join(names) if names else "none in this library"
+        raise InputError(f"entry {name!r} is neither an id (at least {MIN_PREFIX} hex digits) "
+                         f"nor a reference gait name; names: {allowed}")
 
     # -- API ------------------------------------------------------------------------------
     def put(self, entry: Entry, *, overwrite: bool = False) -> str:
