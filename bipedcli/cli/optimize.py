@@ -6,6 +6,7 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 
 from bipedcli.cli.output import emit, info, table
@@ -84,6 +85,53 @@ def _finish(entry: Entry, cached: bool) -> None:
         )
 
 
+def _parse_family(text: str) -> tuple[str, list[str]]:
+    """``KEY=START:STOP:STEP`` (inclusive of STOP within rounding) or ``KEY=v1,v2,...``."""
+    if "=" not in text:
+        raise InputError(f"--continuation {text!r} must look like KEY=START:STOP:STEP "
+                         "or KEY=v1,v2,...")
+    key, rhs = (part.strip() for part in text.split("=", 1))
+    try:
+        if ":" in rhs:
+            start, stop, step = (float(v) for v in rhs.split(":"))
+            if step == 0 or (stop - start) / step < 0:
+                raise ValueError
+            n = int(np.floor((stop - start) / step + 1e-9)) + 1
+            values = [f"{start + i * step:.10g}" for i in range(n)]
+        else:
+            values = [str(float(v)) for v in rhs.split(",") if v.strip()]
+    except ValueError:
+        raise InputError(f"--continuation {text!r}: values must be START:STOP:STEP with a "
+                         "step that reaches STOP, or a comma list of numbers") from None
+    if not values or len(values) > 200:
+        raise InputError(f"--continuation {text!r} gives {len(values)} values; allowed 1-200")
+    return key, values
+
+
+def resolve_request(request: Any, key: str, values: list[str]) -> None:
+    """Validate every family member before solving any (bad values change nothing)."""
+    from dataclasses import replace
+
+    from bipedcli.optimize.gaits.runner import resolve
+
+    for v in values:
+        resolve(replace(request, overrides={**request.overrides, key: v}))
+
+
+def _finish_family(key: str, values: list[str], members: list[tuple[Entry, bool]]) -> None:
+    rows = [(v, e.id[:12], e.status, "cached" if hit else "solved",
+             e.metrics.get("avg_speed"), e.metrics.get("sr"), e.solver.get("iterations"))
+            for v, (e, hit) in zip(values, members, strict=True)]
+    emit({"key": key, "members": [dict(_summary(e, hit), value=v)
+                                  for v, (e, hit) in zip(values, members, strict=True)]},
+         table(f"family along {key}", [key, "id", "status", "source", "speed [m/s]", "SR",
+                                       "iterations"], rows))
+    bad = [v for v, (e, _) in zip(values, members, strict=True) if e.status != "ok"]
+    if bad:
+        raise JobFailedError(f"{len(bad)} of {len(values)} members failed ({key} = "
+                             f"{', '.join(bad)}); stored for inspection")
+
+
 @app.command("walk")
 def walk(
     ctx: typer.Context,
@@ -107,7 +155,13 @@ def walk(
     set_: Annotated[list[str] | None, typer.Option(
         "--set", help="Override a setting, e.g. knee_st_max_deg=30, torque_limit=80.")] = None,
     warm_start: Annotated[str | None, typer.Option(
-        help="Gait id (prefix) whose solution is the initial guess.")] = None,
+        help="Gait id (prefix) or name whose solution is the initial guess, or 'nearest' "
+             "(the stored gait of the same problem family with the closest settings).")
+    ] = None,
+    continuation: Annotated[str | None, typer.Option(
+        "--continuation", metavar="KEY=START:STOP:STEP",
+        help="Solve a family along one --set key (or KEY=v1,v2,...), each member "
+             "warm-started from the previous one; all are stored.")] = None,
     linear_solver: Annotated[str, typer.Option(help="IPOPT linear solver: mumps | spral.")
                              ] = "mumps",
     spec: Annotated[Path | None, typer.Option(
@@ -128,8 +182,13 @@ def walk(
       bipedcli optimize walk --chapter 5 --wobbling-mass active --biarticular
 
       bipedcli --json optimize walk --chapter 6 --set knee_st_max_deg=30 --nodes 24 --force
+
+      bipedcli optimize walk --chapter 4 --criterion min-sr --continuation step_length=0.2:0.3:0.05
+
+      bipedcli optimize walk --chapter 6 --set step_length=0.3 --warm-start nearest
     """
     from bipedcli.optimize.gaits.runner import WalkRequest, optimize_walk
+    from bipedcli.optimize.gaits.runner import continuation as solve_family
 
     values: dict[str, Any] = _read_spec_file(spec) if spec else {}
     given = {k for k, v in ctx.params.items()
@@ -154,6 +213,13 @@ def walk(
     )
     lib = open_library(STATE.library)
     label = f"walk ch{request.chapter}{' BA' if request.biarticular else ''}"
+    if continuation is not None:
+        key, family = _parse_family(continuation)
+        resolve_request(request, key, family)
+        with IpoptProgress(f"{label} {key}") as progress:
+            members = solve_family(request, lib, key, family, force=force, progress=progress)
+        _finish_family(key, family, members)
+        return
     with IpoptProgress(label) as progress:
         entry, cached = optimize_walk(request, lib, force=force, progress=progress)
     if cached:

@@ -10,6 +10,7 @@ solving (``force=True`` re-solves).
 from __future__ import annotations
 
 import functools
+import json
 import socket
 import time
 from collections.abc import Callable
@@ -328,7 +329,10 @@ def optimize_walk(request: WalkRequest, library: Library, force: bool = False,
         The entry and whether it came from the cache.
     """
     spec, _ = resolve(request)
-    if spec["warm_start"]:
+    if spec["warm_start"] == NEAREST:
+        near = nearest_gait(spec, library)
+        spec["warm_start"] = near.id if near is not None else None
+    elif spec["warm_start"]:
         spec["warm_start"] = library.get(spec["warm_start"]).id  # full id in the spec
 
     def compute() -> Entry:
@@ -339,6 +343,93 @@ def optimize_walk(request: WalkRequest, library: Library, force: bool = False,
         return entry
 
     return library.get_or_compute("gait", "walk", spec, compute, force=force)
+
+
+#: ``warm_start`` value asking for the nearest stored gait of the same problem family.
+NEAREST = "nearest"
+
+
+def _structure(spec: dict[str, Any]) -> tuple[Any, ...]:
+    """What two walking specs must share for one to warm-start the other's NLP exactly."""
+    st = spec["settings"]
+    return (spec["problem"], json.dumps(spec["model"], sort_keys=True), spec["optimize_ba"],
+            st["chapter"], st["criterion"], st["nodes"], st["degree"], st["scheme"])
+
+
+def _settings_distance(a: dict[str, Any], b: dict[str, Any]) -> float:
+    """Sum of relative differences of the numeric settings (lists element-wise)."""
+    def flat(v: Any) -> list[float]:
+        if isinstance(v, bool) or v is None:
+            return []
+        if isinstance(v, (int, float)):
+            return [float(v)]
+        if isinstance(v, (list, tuple)):
+            return [x for e in v for x in flat(e)]
+        return []
+    d = 0.0
+    for key in sorted(set(a) | set(b)):
+        va, vb = flat(a.get(key)), flat(b.get(key))
+        if len(va) != len(vb):
+            d += 1.0
+            continue
+        d += sum(abs(x - y) / max(abs(x), abs(y), 1e-9) for x, y in zip(va, vb, strict=True))
+    return d
+
+
+def nearest_gait(spec: dict[str, Any], library: Library) -> Entry | None:
+    """The stored successful gait of the same problem family closest in its settings.
+
+    Same family means the same NLP structure (model, optimized springs, chapter, criterion,
+    grid, scheme), so its solution and multipliers warm-start IPOPT directly. Distance: the
+    sum of relative differences of the numeric settings. ``None`` when there is none.
+    """
+    want = _structure(spec)
+    best: tuple[float, str] | None = None
+    for s in library.list(kind="gait", subkind="walk", status="ok"):
+        if "settings" not in s.spec or _structure(s.spec) != want:
+            continue
+        d = _settings_distance(spec["settings"], s.spec["settings"])
+        if best is None or (d, s.id) < best:
+            best = (d, s.id)
+    return None if best is None else library.get(best[1])
+
+
+def continuation(request: WalkRequest, library: Library, key: str, values: list[str],
+                 force: bool = False, progress: ProgressFn | None = None
+                 ) -> list[tuple[Entry, bool]]:
+    """Solve a family along one setting, each member warm-started from its predecessor.
+
+    Parameters
+    ----------
+    request : WalkRequest
+        The problem; its ``warm_start`` (if any) starts the first member.
+    library : Library
+        Where to look and store.
+    key : str
+        A ``--set`` setting name (``step_length``, ``torque_limit``, ``knee_st_max_deg``...).
+    values : list of str
+        The setting's values in order.
+    force : bool
+        Re-solve members even when stored.
+    progress : callable, optional
+        IPOPT iteration callback.
+
+    Returns
+    -------
+    list of (Entry, bool)
+        Every member (failed ones included) and whether it came from the cache. A failed
+        member does not start the next one: the last success does.
+    """
+    out: list[tuple[Entry, bool]] = []
+    warm = request.warm_start
+    for value in values:
+        member = replace(request, overrides={**request.overrides, key: value}, warm_start=warm)
+        entry, hit = optimize_walk(member, library, force=force, progress=progress,
+                                   tags=[f"family:{key}"])
+        out.append((entry, hit))
+        if entry.status == "ok":
+            warm = entry.id
+    return out
 
 
 #: Stance-knee flexion bound of the stepping-down gait [rad]. With the walking bound of
@@ -422,9 +513,12 @@ def optimize_stepdown(from_id: str, library: Library, drop: float = 0.10,
 
 
 __all__ = [
+    "NEAREST",
     "WalkRequest",
     "build_model",
+    "continuation",
     "make_entry",
+    "nearest_gait",
     "optimize_stepdown",
     "optimize_walk",
     "resolve",
