@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import pytest
@@ -35,7 +36,7 @@ def test_family_members_are_warm_started_in_order(family):
     library = open_library(lib)
     entries = [library.get(m["id"]) for m in members]
     assert entries[0].spec["warm_start"] is None
-    for prev, cur in zip(entries, entries[1:], strict=False):
+    for prev, cur in itertools.pairwise(entries):
         assert cur.spec["warm_start"] == prev.id
     lengths = [e.metrics["step_length"] for e in entries]
     assert lengths == pytest.approx([0.22, 0.24, 0.26], abs=1e-6)
