@@ -17,9 +17,22 @@ def _isolated_home(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest
     monkeypatch.setenv("HOME", str(home))
     monkeypatch.setenv("XDG_DATA_HOME", str(home / ".local" / "share"))
     monkeypatch.delenv("BIPEDCLI_LIBRARY", raising=False)
+    # no shipped reference gaits unless a test asks for them (fixture ``shipped_library``)
+    monkeypatch.setenv("BIPEDCLI_SHIPPED_LIBRARY", "")
     # compiled-function cache may be shared between tests: it is content addressed
     monkeypatch.setenv("BIPEDCLI_CACHE", os.environ.get("BIPEDCLI_TEST_CACHE", str(home / "cache")))
     yield
+
+
+@pytest.fixture
+def shipped_library(monkeypatch: pytest.MonkeyPatch) -> Path:
+    """Make the repository's shipped reference library visible; returns its folder."""
+    monkeypatch.delenv("BIPEDCLI_SHIPPED_LIBRARY", raising=False)
+    from bipedcli.store.paths import shipped_library_path
+
+    path = shipped_library_path()
+    assert path is not None and (path / "entries").is_dir(), "no shipped library found"
+    return path
 
 
 @pytest.fixture

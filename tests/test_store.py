@@ -150,7 +150,7 @@ def test_id_prefixes_like_git(tmp_library):
     assert lib.get(eid[:10]).id == eid and lib.get(eid.upper()[:8]).id == eid
     with pytest.raises(InputError, match="at least 4 hex digits"):
         lib.get(eid[:3])
-    with pytest.raises(InputError, match="not valid"):
+    with pytest.raises(InputError, match="neither an id"):
         lib.get("zzzzzz")
     with pytest.raises(NotFoundError, match="no entry with id"):
         lib.get("0000000000000000000000")

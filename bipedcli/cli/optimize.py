@@ -51,6 +51,8 @@ def _read_spec_file(path: Path) -> dict[str, Any]:
 
 
 def _summary(entry: Entry, cached: bool) -> dict[str, Any]:
+    from bipedcli.report.reference import thesis_for_spec
+
     return {
         "id": entry.id,
         "kind": entry.kind,
@@ -61,6 +63,7 @@ def _summary(entry: Entry, cached: bool) -> dict[str, Any]:
         "solver": {k: entry.solver.get(k) for k in
                    ("status", "iterations", "objective", "max_violation", "t_build_s",
                     "t_solve_s", "t_total_s")},
+        "thesis": thesis_for_spec(entry.spec) if entry.subkind == "walk" else None,
     }
 
 
@@ -73,7 +76,10 @@ def _render(entry: Entry, cached: bool) -> None:
         ("wall time [s]", f"build {s.get('t_build_s', 0):.2f}, solve {s.get('t_solve_s', 0):.2f}"),
     ]
     rows += [(k, v) for k, v in entry.metrics.items()]
-    emit(_summary(entry, cached), table(None, ["quantity", "value"], rows))
+    summary = _summary(entry, cached)
+    thesis = summary["thesis"] or {}
+    rows += [(f"thesis {k}", v) for k, v in thesis.items()]
+    emit(summary, table(None, ["quantity", "value"], rows))
 
 
 def _finish(entry: Entry, cached: bool) -> None:

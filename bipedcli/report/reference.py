@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from bipedcli.optimize.gaits.runner import WalkRequest, resolve
-from bipedcli.store import Entry, Library, open_library
+from bipedcli.store import Entry, Library, canonical_json, open_library
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,22 @@ def reference_gaits() -> list[Reference]:
                   {"sr": ch6["sr_flat"]["robust_ba"]}, stepdown=True),
     ]
     return refs
+
+
+def thesis_for_spec(spec: dict[str, Any]) -> dict[str, Any] | None:
+    """The thesis's numbers for the reference problem a gait spec solves (any warm start).
+
+    Returns ``{"reference": name, **numbers}`` or ``None`` when the spec is not one of the
+    reference problems (another grid, other settings...).
+    """
+    def key(s: dict[str, Any]) -> str:
+        return canonical_json({k: v for k, v in s.items() if k != "warm_start"})
+
+    want = key(spec)
+    for ref in reference_gaits():
+        if key(resolve(ref.request)[0]) == want:
+            return {"reference": ref.name, **ref.thesis}
+    return None
 
 
 @functools.cache

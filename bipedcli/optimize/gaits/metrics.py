@@ -3,6 +3,8 @@
 Definitions (all per step, SI units):
 
 * ``step_time`` T [s], ``step_length`` L [m] (swing-foot x at touch-down),
+  ``landing_height`` [m] (swing-foot y at touch-down: 0 on flat ground, -0.10 to -0.11 m for
+  the stepping-down gait),
   ``avg_speed`` = L / T [m/s];
 * ``sr`` (specific resistance, eq. 4.24) = ∫ Σ_i |u_i w_i| dt / (M g L), with ``w_i`` the
   rate of actuator i's own joint (relative knee/hip flexion rates; the ankle's is the stance
@@ -72,6 +74,7 @@ def gait_metrics(model: FiveLinkModel, t: np.ndarray, x: np.ndarray, u: np.ndarr
     out = {
         "step_time": T,
         "step_length": L,
+        "landing_height": float(sw_end[1]),
         "avg_speed": L / T if T > 0 else float("nan"),
         "sr": abs_work / (weight * L) if L > 0 else float("nan"),
         "cot": pos_work / (weight * L) if L > 0 else float("nan"),

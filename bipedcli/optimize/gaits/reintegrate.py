@@ -24,8 +24,12 @@ from scipy.integrate import solve_ivp
 
 from bipedcli.store import Entry, register_check
 
-#: Pass/fail tolerance of the element-wise re-integration error, rad and rad/s.
-TOLERANCE = 1e-4
+#: Pass/fail tolerance of the element-wise re-integration error, rad and rad/s. Measured on
+#: the shipped reference gaits (degree 3): chapter 6 (N = 24) 2e-9 to 1e-5, chapter 5
+#: (N = 12) up to 2e-4, chapter 4 (N = 12, steps up to 0.8 s, so 67 ms elements) up to
+#: 5.3e-4 — the collocation discretisation error of the thesis's grids. A finer grid
+#: (``--nodes``) shrinks it.
+TOLERANCE = 1e-3
 
 
 def reintegration_errors(entry: Entry) -> dict[str, float]:
