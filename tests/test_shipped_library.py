@@ -1,0 +1,44 @@
+"""The shipped reference gaits: present, named, physically verified, small."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bipedcli.report.reference import reference_gaits, select
+from bipedcli.store import open_library
+
+
+def test_every_reference_gait_is_shipped_ok_and_named(shipped_library, tmp_path):
+    lib = open_library(tmp_path / "user")
+    for ref in reference_gaits():
+        entry = lib.get(ref.name)
+        assert entry.layer == "shipped" and entry.status == "ok", ref.name
+        assert select(ref, lib).id == entry.id, f"{ref.name}: tag is not on the best solve"
+        if ref.stepdown:
+            sd = lib.get(f"{ref.name}-stepdown")
+            assert sd.spec["from"] == entry.id
+            assert -0.11 - 1e-6 <= sd.metrics["landing_height"] <= -0.10 + 1e-6
+
+
+def test_shipped_library_passes_verify_physics_and_stays_small(shipped_library, run_cli,
+                                                               tmp_path):
+    res = run_cli("--json", "--library", str(tmp_path / "user"), "library", "verify",
+                  "--physics")
+    assert res.exit_code == 0, res.output
+    report = json.loads(res.stdout)
+    n = len(list((shipped_library / "entries").glob("*.h5")))
+    assert report["physics_checked"] == n >= len(reference_gaits())
+    size = sum(p.stat().st_size for p in (shipped_library / "entries").iterdir())
+    assert size < 5e6
+
+
+@pytest.mark.parametrize("criterion", ["min-sr", "max-speed", "min-torque"])
+def test_shipped_ba_gaits_beat_nominal_on_their_chapter_4_criterion(shipped_library, tmp_path,
+                                                                     criterion):
+    """BA contains nominal (kappa_bar = 0): its optimum can only be better (thesis Table 4.1)."""
+    lib = open_library(tmp_path / "user")
+    nominal, ba = (lib.get(f"ch4-{criterion}-{m}") for m in ("nominal", "ba"))
+    key = {"min-sr": "sr", "max-speed": "step_time", "min-torque": "torque_limit"}[criterion]
+    assert ba.metrics[key] < nominal.metrics[key]
