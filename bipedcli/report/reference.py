@@ -187,7 +187,7 @@ def build(library: Path, names: list[str] | None = None, force: bool = False) ->
     return failures
 
 
-_COLUMNS = (("avg_speed", "speed [m/s]"), ("sr", "SR"), ("max_abs_u", "max |u| [Nm]"),
+_COLUMNS = (("avg_speed", "speed [m/s]"), ("sr", "SR"), ("max_abs_u", "max abs(u) [Nm]"),
             ("torque_limit", "torque bound [Nm]"), ("kappa_bar", "kappa_bar [Nm]"), ("r", "r"))
 _THESIS_KEYS = {"max_abs_u": "max_torque", "torque_limit": "torque_bound"}
 
