@@ -187,31 +187,61 @@ def build(library: Path, names: list[str] | None = None, force: bool = False) ->
     return failures
 
 
-_COLUMNS = (("avg_speed", "speed [m/s]"), ("sr", "SR"), ("max_abs_u", "max abs(u) [Nm]"),
-            ("torque_limit", "torque bound [Nm]"), ("kappa_bar", "kappa_bar [Nm]"), ("r", "r"))
+#: Compared quantities: (metric key, column header).
+COLUMNS = (("avg_speed", "speed [m/s]"), ("sr", "SR"), ("max_abs_u", "max abs(u) [Nm]"),
+           ("torque_limit", "torque bound [Nm]"), ("kappa_bar", "kappa_bar [Nm]"), ("r", "r"))
 _THESIS_KEYS = {"max_abs_u": "max_torque", "torque_limit": "torque_bound"}
 
 
-def table(library: Path) -> str:
-    """Markdown table: our metrics beside the thesis's, for every reference gait found."""
-    lib = open_library(library)
-    lines = ["| gait | status | " + " | ".join(f"{h} ours / thesis" for _, h in _COLUMNS)
-             + " |", "|---|---|" + "---|" * len(_COLUMNS)]
+def comparison_rows(lib: Library, chapter: int | None = None) -> list[dict[str, Any]]:
+    """One row per reference gait: name, status, entry id, our and the thesis's numbers.
+
+    Parameters
+    ----------
+    lib : Library
+        Where to look (the best stored solve of each reference problem is used).
+    chapter : int, optional
+        Only this chapter's references.
+
+    Returns
+    -------
+    list of dict
+        ``{"name", "chapter", "status", "id", "ours": {key: value}, "thesis": {key: value}}``
+        with the keys of :data:`COLUMNS` (``None`` where a number does not exist).
+    """
+    rows = []
     for ref in reference_gaits():
-        entry = select(ref, lib)
-        if entry is None:
-            lines.append(f"| {ref.name} | not built | " + " | ".join("-" for _ in _COLUMNS)
-                         + " |")
+        if chapter is not None and ref.request.chapter != chapter:
             continue
-        cells = []
-        for key, _ in _COLUMNS:
-            ours = entry.metrics.get(key)
-            theirs = ref.thesis.get(_THESIS_KEYS.get(key, key))
+        entry = select(ref, lib)
+        ours: dict[str, Any] = {}
+        theirs: dict[str, Any] = {}
+        for key, _ in COLUMNS:
+            theirs[key] = ref.thesis.get(_THESIS_KEYS.get(key, key))
+            value = None if entry is None else entry.metrics.get(key)
             if key == "torque_limit" and ref.request.criterion != "min-torque":
-                ours = None
-            cells.append(f"{_fmt(ours)} / {_fmt(theirs)}")
-        lines.append(f"| {ref.name} | {entry.status} | " + " | ".join(cells) + " |")
+                value = None
+            ours[key] = value
+        rows.append({"name": ref.name, "chapter": ref.request.chapter,
+                     "status": "not built" if entry is None else entry.status,
+                     "id": None if entry is None else entry.id, "ours": ours,
+                     "thesis": theirs})
+    return rows
+
+
+def markdown_table(rows: list[dict[str, Any]]) -> str:
+    """The rows of :func:`comparison_rows` as a Markdown table (ours / thesis per cell)."""
+    lines = ["| gait | status | " + " | ".join(f"{h} ours / thesis" for _, h in COLUMNS)
+             + " |", "|---|---|" + "---|" * len(COLUMNS)]
+    for row in rows:
+        cells = [f"{_fmt(row['ours'][k])} / {_fmt(row['thesis'][k])}" for k, _ in COLUMNS]
+        lines.append(f"| {row['name']} | {row['status']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def table(library: Path) -> str:
+    """Markdown table: our metrics beside the thesis's, for every reference gait."""
+    return markdown_table(comparison_rows(open_library(library)))
 
 
 def _fmt(v: Any) -> str:

@@ -1,0 +1,82 @@
+"""``bipedcli report``: our results beside the thesis's, and figures of stored gaits."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from bipedcli.cli.output import emit, table
+from bipedcli.cli.state import STATE
+from bipedcli.errors import InputError
+from bipedcli.store import open_library
+
+app = typer.Typer(help="Tables of our results beside the thesis's, and figures of stored gaits.",
+                  no_args_is_help=True)
+
+
+@app.command("table")
+def table_command(
+    chapter: Annotated[int | None, typer.Option(
+        help="Only the reference gaits of this chapter (4, 5 or 6).")] = None,
+    markdown: Annotated[bool, typer.Option(
+        help="Print the Markdown table used in the README instead of a rich table.")] = False,
+) -> None:
+    """Reference gaits in the library beside the thesis's numbers (Tables 4.1, 5.3, ch. 6).
+
+    Each row is the best stored solve of a reference problem (see `make gaits`); a problem
+    with no stored solve is listed as "not built".
+
+    Examples:
+
+      bipedcli report table
+
+      bipedcli report table --chapter 4 --markdown
+
+      bipedcli --json report table | jq '.[] | {name, ours}'
+    """
+    from bipedcli.report.reference import COLUMNS, comparison_rows, markdown_table
+
+    if chapter is not None and chapter not in (4, 5, 6):
+        raise InputError(f"--chapter {chapter!r} unknown; allowed: 4, 5, 6")
+    lib = open_library(STATE.library)
+    rows = comparison_rows(lib, chapter)
+    if markdown and not STATE.json:
+        typer.echo(markdown_table(rows))
+        return
+    cells: list[list[Any]] = []
+    for row in rows:
+        cells.append([row["name"], row["status"]] + [
+            f"{_fmt(row['ours'].get(k))} / {_fmt(row['thesis'].get(k))}" for k, _ in COLUMNS])
+    emit(rows, table("ours / thesis", ["gait", "status"] + [h for _, h in COLUMNS], cells))
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+@app.command("plot")
+def plot_command(
+    entry_id: Annotated[str, typer.Argument(metavar="ID", help="Gait id, prefix or name.")],
+    output: Annotated[Path, typer.Option("--output", "-o",
+                                         help="Figure file: .png, .pdf or .svg.")],
+    snapshots: Annotated[int, typer.Option(help="Stick figures drawn over the step.")] = 7,
+) -> None:
+    """Draw a stored 5-link gait: link angles, inputs and a stick-figure strip.
+
+    Examples:
+
+      bipedcli report plot ch6-ba -o ch6-ba.png
+
+      bipedcli report plot ch6-ba-stepdown -o stepdown.pdf --snapshots 9
+    """
+    from bipedcli.report.plots import plot_gait
+
+    entry = open_library(STATE.library).get(entry_id)
+    path = plot_gait(entry, output, snapshots=snapshots)
+    emit({"id": entry.id, "file": str(path)}, str(path))

@@ -1,0 +1,58 @@
+"""``bipedcli report``: comparison tables and gait figures through the real CLI."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bipedcli.report.reference import reference_gaits
+
+
+def test_table_json_has_every_reference_with_ours_and_thesis(shipped_library, run_cli):
+    res = run_cli("--json", "report", "table")
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.stdout)
+    assert [r["name"] for r in rows] == [ref.name for ref in reference_gaits()]
+    row = next(r for r in rows if r["name"] == "ch4-min-sr-ba")
+    assert row["status"] == "ok" and row["thesis"]["sr"] == 0.02
+    assert row["ours"]["sr"] > 0 and row["ours"]["kappa_bar"] is not None
+
+
+def test_table_chapter_filter_and_markdown(shipped_library, run_cli):
+    res = run_cli("report", "table", "--chapter", "5", "--markdown")
+    assert res.exit_code == 0, res.output
+    lines = res.stdout.strip().splitlines()
+    assert lines[0].startswith("| gait |") and len(lines) == 2 + 6
+    assert all(line.count("|") == lines[0].count("|") for line in lines)
+
+
+def test_table_without_gaits_says_not_built(run_cli, tmp_library):
+    res = run_cli("--json", "--library", str(tmp_library), "report", "table", "--chapter", "6")
+    assert res.exit_code == 0
+    assert {r["status"] for r in json.loads(res.stdout)} == {"not built"}
+
+
+def test_plot_writes_a_figure(shipped_library, run_cli, tmp_path):
+    out = tmp_path / "gait.png"
+    res = run_cli("report", "plot", "ch6-ba-stepdown", "-o", str(out), "--snapshots", "4")
+    assert res.exit_code == 0, res.output
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+    assert str(out) in res.stdout
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["report", "plot", "ch6-ba", "-o", "x.gif"], "unknown format '.gif'"),
+    (["report", "plot", "ch6-ba", "-o", "/no/such/folder/x.png"], "does not exist"),
+    (["report", "plot", "ch6-ba", "-o", "x.png", "--snapshots", "1"], "allowed 2-30"),
+    (["report", "plot", "no-such-gait", "-o", "x.png"], "neither an id"),
+    (["report", "table", "--chapter", "3"], "allowed: 4, 5, 6"),
+])
+def test_bad_report_input_is_one_line_exit_2(shipped_library, run_cli, tmp_path, monkeypatch,
+                                             args, message):
+    monkeypatch.chdir(tmp_path)
+    res = run_cli(*args)
+    assert res.exit_code == 2
+    assert res.stderr.startswith("error:") and message in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
