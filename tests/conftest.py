@@ -52,3 +52,27 @@ def run_cli() -> Callable[..., object]:
         return runner.invoke(app, list(args), catch_exceptions=False, **kwargs)
 
     return _run
+
+
+@pytest.fixture(scope="session")
+def sim_gaits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    """Coarse gaits solved once per session for the simulation tests.
+
+    ``ch4``: fully actuated BA min-SR gait (N = 6); ``ch6``: point-foot BA gait (N = 8) and
+    its stepping-down gait. Returns the library path and the gait ids.
+    """
+    from bipedcli.optimize.gaits.runner import WalkRequest, optimize_stepdown, optimize_walk
+    from bipedcli.store import open_library
+
+    root = tmp_path_factory.mktemp("simgaits")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("BIPEDCLI_CACHE", os.environ.get("BIPEDCLI_TEST_CACHE", str(root / "cache")))
+        mp.setenv("BIPEDCLI_SHIPPED_LIBRARY", "")
+        lib = open_library(root / "lib")
+        ch4, _ = optimize_walk(WalkRequest(chapter=4, criterion="min-sr", biarticular=True,
+                                           nodes=6), lib)
+        ch6, _ = optimize_walk(WalkRequest(chapter=6, biarticular=True, nodes=8), lib)
+        sd, _ = optimize_stepdown(ch6.id, lib)
+    assert ch4.status == "ok" and ch6.status == "ok" and sd.status == "ok"
+    return {"library": root / "lib", "ch4": ch4.id, "ch6": ch6.id, "ch6_stepdown": sd.id,
+            "cache": root / "cache"}

@@ -117,11 +117,15 @@ def register_subcommands() -> None:
     # Subcommand modules are imported here so `--help` lists exactly what exists.
     from bipedcli.cli.library import library_app
     from bipedcli.cli.optimize import app as optimize_app
+    from bipedcli.cli.poincare import poincare
     from bipedcli.cli.report import app as report_app
+    from bipedcli.cli.simulate import simulate
 
     app.add_typer(library_app, name="library")
     app.add_typer(optimize_app, name="optimize")
     app.add_typer(report_app, name="report")
+    app.command("poincare")(poincare)
+    app.command("simulate")(simulate)
 
 
 register_subcommands()

@@ -19,7 +19,8 @@ FORMATS = (".png", ".pdf", ".svg")
 _CHAIN = ("stance_foot", "stance_knee", "hip", "swing_knee", "swing_foot")
 
 
-def _check_output(path: Path) -> None:
+def check_output(path: Path) -> None:
+    """Refuse an output file of an unknown format or in a missing folder (exit 2)."""
     if path.suffix.lower() not in FORMATS:
         raise InputError(f"plot file {str(path)!r}: unknown format {path.suffix or '(none)'!r}; "
                          f"allowed: {', '.join(FORMATS)}")
@@ -57,7 +58,7 @@ def plot_gait(entry: Entry, path: Path, snapshots: int = 7) -> Path:
     if not 2 <= snapshots <= 30:
         raise InputError(f"--snapshots {snapshots!r} out of range; allowed 2-30")
     path = Path(path)
-    _check_output(path)
+    check_output(path)
 
     import matplotlib
 
@@ -94,6 +95,63 @@ def plot_gait(entry: Entry, path: Path, snapshots: int = 7) -> Path:
     fig.suptitle(f"{entry.subkind} {entry.id[:12]}: T = {m.get('step_time', float('nan')):.3f} s, "
                  f"v = {m.get('avg_speed', float('nan')):.3f} m/s, "
                  f"SR = {m.get('sr', float('nan')):.3g}", fontsize=10)
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=150)
+    except OSError as exc:
+        raise LibraryError(f"cannot write plot file {str(path)!r}: {exc.strerror}") from None
+    finally:
+        plt.close(fig)
+    return path
+
+
+def plot_poincare(entry: Entry, path: Path) -> Path:
+    """Draw a Poincaré analysis: section points with step numbers, multipliers vs unit circle.
+
+    Parameters
+    ----------
+    entry : Entry
+        A ``poincare`` entry.
+    path : Path
+        Output file (``.png``, ``.pdf`` or ``.svg``).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    if entry.kind != "poincare":
+        raise InputError(f"entry {entry.id[:12]} is a {entry.kind}, not a poincare analysis")
+    path = Path(path)
+    check_output(path)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = entry.array("section_points")
+    names = entry.meta.get("section_names", ["z1", "z2"])
+    fig, (ax_s, ax_m) = plt.subplots(1, 2, figsize=(10.0, 4.5))
+    if len(pts):
+        ax_s.plot(pts[:, 0], pts[:, 1], "-o", ms=3, color="C0")
+        for k, p in enumerate(pts):
+            ax_s.annotate(str(k + 1), (p[0], p[1]), textcoords="offset points", xytext=(3, 3),
+                          fontsize=7)
+    ax_s.set_xlabel(names[0] + (" [rad]" if names[0] == "theta_p" else ""))
+    ax_s.set_ylabel(names[1] + (" [m]" if names[1] == "y_com" else ""))
+    ax_s.set_title(f"section points ({entry.subkind})")
+    ax_s.ticklabel_format(useOffset=False)
+    plt.setp(ax_s.get_xticklabels(), rotation=30, ha="right")
+    circle = np.linspace(0.0, 2.0 * np.pi, 400)
+    ax_m.plot(np.cos(circle), np.sin(circle), color="0.6", lw=1)
+    if "multipliers" in entry.arrays:
+        m = entry.array("multipliers")
+        ax_m.plot(m[:, 0], m[:, 1], "x", color="C3", ms=8)
+    ax_m.set_aspect("equal")
+    ax_m.set_xlabel("Re")
+    ax_m.set_ylabel("Im")
+    verdict = entry.solver.get("verdict", entry.status)
+    ax_m.set_title(f"Floquet multipliers: {verdict}")
     fig.tight_layout()
     try:
         fig.savefig(path, dpi=150)

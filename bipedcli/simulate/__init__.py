@@ -7,7 +7,12 @@
 ``dense``   cheap dense output / event root finding on SciPy's solvers (engine internals);
 ``terrain`` ground profiles (flat, sloped, rough of thesis 6.1.3, steps, CSV) and the
             soft-ground force of eq. 6.10;
-``pushes``  :class:`Push` windows applied at the hip.
+``pushes``  :class:`Push` windows applied at the hip;
+``walker``  the closed-loop 5-link robot on the engine (:class:`~bipedcli.simulate.walker.
+            ClosedLoop`: controller + dynamics compiled into one call, touch-down/reset,
+            falls, pushes, rigid or soft ground);
+``runs``    run requests -> canonical spec -> cached ``run`` library entries with metrics
+            (:func:`~bipedcli.simulate.runs.simulate_run`, used by ``bipedcli simulate``).
 """
 
 from bipedcli.simulate.events import Event, EventRecord

@@ -104,3 +104,13 @@ def root(
 ) -> float:
     """Time in [a, b] where guard ``i`` crosses zero on the dense output (as ``solve_ivp``)."""
     return float(brentq(lambda s: gvec(s, sol(s))[i], a, b, xtol=4 * _EPS, rtol=4 * _EPS))
+
+
+def root_scalar(
+    g: Callable[[float, NDArray[np.float64]], float],
+    sol: Callable[[float], NDArray[np.float64]],
+    a: float,
+    b: float,
+) -> float:
+    """Time in [a, b] where a scalar guard ``g(t, x)`` crosses zero on the dense output."""
+    return float(brentq(lambda s: g(s, sol(s)), a, b, xtol=4 * _EPS, rtol=4 * _EPS))

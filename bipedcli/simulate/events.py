@@ -61,6 +61,15 @@ class Event:
     arm_after : float
         Crossings earlier than this many seconds [s] after entering the mode are ignored
         (e.g. the swing foot scuffing the ground just after lift-off); 0: always armed.
+    locate : callable, optional
+        A cheap scalar ``g(t, x)`` with the same zero as the guard, used instead of the
+        (vector) guard to locate the crossing once it is detected.
+    keep_step : bool
+        Transition only: restart the integrator with the step size it had reached instead
+        of selecting a new initial step (for resets that leave the state continuous, e.g. a
+        controller switching to the next piece of a piecewise reference). Such transitions
+        are exempt from the Zeno check (``SimOptions.min_dwell``), which guards the physical
+        ones.
     """
 
     name: str
@@ -71,6 +80,8 @@ class Event:
     reason: str | Callable[[float, NDArray[np.float64]], str] | None = None
     info: Callable[[float, NDArray[np.float64]], dict[str, Any]] | None = None
     arm_after: float = 0.0
+    locate: Callable[[float, NDArray[np.float64]], float] | None = None
+    keep_step: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in EVENT_KINDS:

@@ -42,6 +42,7 @@ from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, OdeSolver, Radau
 from bipedcli.errors import InputError
 from bipedcli.simulate.dense import dense_output as _dense
 from bipedcli.simulate.dense import root as _root
+from bipedcli.simulate.dense import root_scalar as _root_scalar
 from bipedcli.simulate.events import Event, EventRecord
 from bipedcli.simulate.pushes import Push, total_force
 from bipedcli.simulate.result import SimResult, SimStats
@@ -57,6 +58,8 @@ METHODS: dict[str, type[OdeSolver]] = {
 }
 _IMPLICIT = {"Radau", "BDF", "LSODA"}
 _EPS = np.finfo(float).eps
+#: Continuous (``keep_step``) transitions allowed within ``min_dwell`` of each other.
+_MAX_CONTINUOUS = 100
 
 RhsFn = Callable[[float, NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
 GuardsFn = Callable[[float, NDArray[np.float64], NDArray[np.float64]], ArrayLike]
@@ -312,11 +315,18 @@ class Simulator:
         return np.minimum(t0 + o.output_dt * np.arange(m), t0 + duration)
 
     def _make_solver(
-        self, cm: _CompiledMode, t: float, x: NDArray[np.float64], t_bound: float
+        self,
+        cm: _CompiledMode,
+        t: float,
+        x: NDArray[np.float64],
+        t_bound: float,
+        h_carry: float | None = None,
     ) -> OdeSolver:
         o = self.options
         kw: dict[str, Any] = {"rtol": o.rtol, "atol": o.atol, "max_step": o.max_step}
-        if o.first_step is not None:
+        if h_carry is not None and h_carry > 0:
+            kw["first_step"] = min(h_carry, o.max_step, t_bound - t)
+        elif o.first_step is not None:
             kw["first_step"] = min(o.first_step, t_bound - t)
         if o.method in _IMPLICIT and cm.jac is not None:
             kw["jac"] = cm.jac
@@ -402,6 +412,8 @@ class Simulator:
             return stop
 
         limit = [False]  # set when max_events ended the run (outcome "completed")
+        h_carry: float | None = None  # step size carried over a keep_step transition
+        last_cont_t, n_cont = -math.inf, 0  # keep_step transitions piling up at one instant
 
         def ended() -> str:
             return "completed" if limit[0] else "stopped"
@@ -433,7 +445,8 @@ class Simulator:
             hit: tuple[float, int] | None = None
             x_hit = x
             if seg_end > t:
-                solver = self._make_solver(cm, t, x, seg_end)
+                solver = self._make_solver(cm, t, x, seg_end, h_carry)
+                h_carry = None
                 g_old = cm.gvec(t, x) if cm.gvec is not None else None
                 while True:
                     msg = solver.step()
@@ -453,7 +466,11 @@ class Simulator:
                             roots = []
                             for i in np.flatnonzero(act):
                                 gi = int(i)
-                                tr = _root(cm.gvec, sol, gi, t_old, t_new)
+                                loc = cm.events[gi].locate
+                                if loc is not None:
+                                    tr = _root_scalar(loc, sol, t_old, t_new)
+                                else:
+                                    tr = _root(cm.gvec, sol, gi, t_old, t_new)
                                 roots.append((tr, cm.priority[gi], gi))
                             roots.sort()
                             for tr, _, gi in roots:
@@ -501,6 +518,12 @@ class Simulator:
                     break
                 if hit is None:
                     t, x = seg_end, solver.y.copy()
+                elif hit[1] >= 0 and cm.events[hit[1]].keep_step:
+                    # the last accepted step size (not the solver's grown proposal, which
+                    # after a restart is rejected more often than not)
+                    h_abs = getattr(solver, "h_abs", None)
+                    h_last = solver.t - solver.t_old if solver.t_old is not None else None
+                    h_carry = None if h_abs is None or h_last is None else min(h_abs, h_last)
             if hit is not None:
                 t_e, gi = hit
                 t, x = t_e, np.array(x_hit, dtype=float)
@@ -529,7 +552,20 @@ class Simulator:
                     mode_after=str(new_mode),
                     info=info,
                 )
-                if t_e - last_tr_t < o.min_dwell or t_e <= last_tr_t:
+                continuous = ev.keep_step  # a reference switch, not a physical transition
+                if continuous:
+                    n_cont = n_cont + 1 if t_e - last_cont_t < o.min_dwell else 0
+                    last_cont_t = t_e
+                if continuous and n_cont >= _MAX_CONTINUOUS:
+                    events.append(rec)
+                    outcome = "failed"
+                    reason = (
+                        f"zeno: {n_cont + 1} continuous transitions {ev.name!r} within "
+                        f"min_dwell={o.min_dwell:g} s at t={t_e:.9g} s (the reset does not "
+                        "clear its guard)"
+                    )
+                    break
+                if not continuous and (t_e - last_tr_t < o.min_dwell or t_e <= last_tr_t):
                     events.append(rec)
                     outcome = "failed"
                     reason = (
@@ -538,7 +574,8 @@ class Simulator:
                     )
                     break
                 stats.n_transitions += 1
-                last_tr_t, last_tr_name = t_e, ev.name
+                if not continuous:
+                    last_tr_t, last_tr_name = t_e, ev.name
                 mode, x, mode_entry = str(new_mode), x_plus, t_e
                 stop = notify(rec)
                 if stop:

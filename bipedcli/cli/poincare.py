@@ -1,0 +1,139 @@
+"""``bipedcli poincare``: return maps, fixed points and Floquet multipliers of closed-loop gaits."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from bipedcli.cli.output import emit, info, table
+from bipedcli.cli.state import STATE
+from bipedcli.errors import InputError, JobFailedError
+from bipedcli.store import Entry, open_library
+
+
+def poincare(
+    target: Annotated[str, typer.Argument(
+        metavar="RUN_OR_GAIT", help="A run id, or a gait id/name to simulate (cached) first.")],
+    controller: Annotated[str, typer.Option(
+        help="With a gait: controller, ffpd | phase.")] = "phase",
+    gains: Annotated[str | None, typer.Option(
+        help="With a gait: controller gains (see `bipedcli simulate --help`).")] = None,
+    steps: Annotated[int, typer.Option(help="With a gait: steps to simulate.")] = 12,
+    section: Annotated[str, typer.Option(
+        help="Listed section: vlo (vertical leg orientation) | touchdown.")] = "vlo",
+    transient: Annotated[int, typer.Option(
+        help="Map iterations from the gait's start before the fixed-point search.")] = 3,
+    h: Annotated[float, typer.Option(help="Relative finite-difference step.")] = 1e-4,
+    tol: Annotated[float, typer.Option(help="Fixed-point tolerance [rad, rad/s].")] = 1e-9,
+    perturb: Annotated[int, typer.Option(
+        help="Basin probe: number of random perturbations of the fixed point.")] = 0,
+    scale: Annotated[float, typer.Option(help="Basin probe: relative perturbation size.")
+                     ] = 0.01,
+    workers: Annotated[int, typer.Option(help="Basin probe: local processes.")] = 1,
+    seed: Annotated[int, typer.Option(help="Basin probe: random seed.")] = 0,
+    plot: Annotated[Path | None, typer.Option(
+        help="Draw the section points and the multipliers (.png, .pdf, .svg).")] = None,
+    force: Annotated[bool, typer.Option(help="Recompute even if stored.")] = False,
+) -> None:
+    """Stability of a closed-loop gait as numbers: section points, fixed point, multipliers.
+
+    The section points of the run's steps are listed with their distance to the last one
+    (thesis Figs. 2.12, 4.9). The fixed point and the Floquet multipliers use the
+    touch-down-to-touch-down map of the same closed loop on flat rigid ground (conjugate to
+    the map of any other section: same non-zero multipliers). Verdict: stable if every
+    modulus is below 1 - 1e-3, unstable above 1 + 1e-3, else marginal.
+
+    Examples:
+
+      bipedcli poincare ch6-ba
+
+      bipedcli poincare 3fa2c1 --section touchdown --json
+
+      bipedcli poincare ch6-ba --perturb 40 --scale 0.02 --workers 2 --plot ch6.png
+    """
+    from bipedcli.analysis.poincare_run import PoincareRequest, analyse, run_request_of
+    from bipedcli.simulate.runs import RunRequest, simulate_run
+
+    if workers < 1:
+        raise InputError(f"--workers {workers!r} must be >= 1")
+    if steps < 2:
+        raise InputError(f"--steps {steps!r}: need at least 2 steps for a return map")
+    if plot is not None:
+        from bipedcli.report.plots import check_output
+
+        check_output(plot)
+    settings = PoincareRequest(run=None, section=section, transient=transient, h=h, tol=tol,
+                               perturb=perturb, scale=scale, seed=seed)
+    settings.validate()  # before anything is simulated or written
+    lib = open_library(STATE.library)
+    entry = lib.get(target)
+    if entry.kind == "run":
+        run = entry
+        if run.status != "ok":
+            raise InputError(f"run {run.id[:12]} has status {run.status!r} "
+                             f"({run.metrics.get('fall_reason', 'no reason')}); a return map "
+                             "needs a run that walked")
+        request = run_request_of(run)
+    elif entry.kind == "gait":
+        request = RunRequest(gait=entry.id, controller=controller, gains=gains,
+                             steps=steps, duration=60.0)
+        run, _ = simulate_run(request, lib)
+        if run.status != "ok":
+            raise JobFailedError(f"the gait fell under {controller}: "
+                                 f"{run.metrics.get('fall_reason')} (run {run.id[:12]})")
+    else:
+        raise InputError(f"entry {entry.id[:12]} is a {entry.kind}; give a run or a gait")
+    if run.metrics.get("steps", 0) < 2:
+        raise InputError(f"run {run.id[:12]} has {run.metrics.get('steps', 0)} steps; "
+                         "need at least 2 section crossings")
+    req = replace(settings, run=request)
+    result, cached = analyse(req, lib, run, force=force, workers=workers, progress=info)
+    if cached:
+        info(f"analysis {result.id[:12]} found in the library (--force recomputes)")
+    _render(result, run, cached)
+    if plot is not None:
+        from bipedcli.report.plots import plot_poincare
+
+        info(f"wrote {plot_poincare(result, plot)}")
+    if result.status != "ok":
+        raise JobFailedError(f"analysis failed: {result.solver.get('reason')} "
+                             f"(stored as {result.id[:12]})")
+
+
+def _render(entry: Entry, run: Entry, cached: bool) -> None:
+    pts = entry.array("section_points")
+    dist = entry.array("distance_to_last")
+    names = entry.meta.get("section_names", [])
+    data: dict[str, Any] = {
+        "id": entry.id, "run": run.id, "status": entry.status, "cached": cached,
+        "verdict": entry.solver.get("verdict"), "metrics": entry.metrics,
+        "section": entry.subkind, "section_names": names,
+        "section_points": pts.tolist(), "distance_to_last": dist.tolist(),
+    }
+    if "multipliers" in entry.arrays:
+        mult = entry.array("multipliers")
+        data["multipliers"] = mult.tolist()
+        data["moduli"] = entry.array("moduli").tolist()
+        data["fixed_point"] = entry.array("fixed_point").tolist()
+    if STATE.json:
+        emit(data, None)
+        return
+    shown = names[:3]
+    rows = [[k + 1, *(float(v) for v in p[:3]), float(d)] for k, (p, d) in
+            enumerate(zip(pts, dist, strict=True))]
+    emit(data, table(f"section points ({entry.subkind})",
+                     ["step", *shown, "relative distance to last"], rows))
+    summary = [("analysis id", entry.id), ("run", run.id[:12]),
+               ("verdict", entry.solver.get("verdict", entry.status))]
+    summary += [(k, v) for k, v in entry.metrics.items()]
+    if "moduli" in entry.arrays:
+        mult = entry.array("multipliers")
+        big = [f"{m[0]:+.4f}{m[1]:+.4f}j" for m, r in zip(mult, entry.array("moduli"),
+                                                          strict=True) if r > 1e-6]
+        summary.append(("multipliers (|.| > 1e-6)", ", ".join(big) or "none"))
+    from bipedcli.cli.output import stdout_console
+
+    stdout_console().print(table("stability", ["quantity", "value"], summary))

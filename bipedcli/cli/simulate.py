@@ -1,0 +1,140 @@
+"""``bipedcli simulate``: a stored gait walking in closed loop (thesis chapters 4 and 6)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+import typer
+
+from bipedcli.cli.output import emit, info, table
+from bipedcli.cli.progress import SimProgress
+from bipedcli.cli.state import STATE
+from bipedcli.errors import InputError, JobFailedError
+from bipedcli.store import Entry, open_library
+
+_SUMMARY_KEYS = ("outcome", "fall_reason", "fall_time", "t_end", "steps", "distance",
+                 "avg_speed", "sr", "cot", "max_abs_u", "zmp_min", "zmp_max", "tracking_rms",
+                 "mean_step_time", "mean_step_length", "reference_switches", "remaps",
+                 "saturated_fraction", "max_penetration", "min_ground_force",
+                 "real_time_factor")
+
+
+def _floats(text: str | None, what: str) -> tuple[float, ...]:
+    if not text:
+        return ()
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"{what} {text!r} must be comma-separated numbers") from None
+
+
+def _summary(entry: Entry, cached: bool) -> dict[str, Any]:
+    return {"id": entry.id, "kind": entry.kind, "subkind": entry.subkind,
+            "status": entry.status, "cached": cached,
+            "outcome": entry.metrics.get("outcome"), "metrics": entry.metrics,
+            "spec": entry.spec}
+
+
+def _render(entry: Entry, cached: bool) -> None:
+    s = entry.solver
+    sp = entry.spec
+    c = sp.get("controller", {})
+    ig = sp.get("integrator", {})
+    rows: list[tuple[str, Any]] = [
+        ("run id", entry.id),
+        ("gait", sp.get("gait", "")[:12]),
+        ("controller", f"{c.get('name')} (gains {c.get('gains')}, {c.get('interpolation')})"),
+        ("terrain", ", ".join(f"{k}={v}" for k, v in sp.get("terrain", {}).items())),
+        ("pushes", len(sp.get("pushes", []))),
+        ("ground", ", ".join(f"{k_}={v}" for k_, v in sp.get("ground", {}).items())),
+        ("integrator", f"{ig['method']} rtol={ig['rtol']:g} atol={ig['atol']:g} "
+                       f"max_step={ig['max_step']}"),
+        ("status", f"{entry.status} ({'cached' if cached else 'simulated'})"),
+        ("wall time [s]", f"{s.get('sim_wall_time_s', 0.0):.3f} simulation, "
+                          f"{s.get('t_total_s', 0.0):.3f} total"),
+    ]
+    rows += [(k, entry.metrics.get(k)) for k in _SUMMARY_KEYS if k in entry.metrics]
+    emit(_summary(entry, cached), table(None, ["quantity", "value"], rows))
+
+
+def simulate(
+    gait: Annotated[str, typer.Argument(help="Gait id (prefix) or reference name, e.g. ch6-ba.")],
+    controller: Annotated[str, typer.Option(help="ffpd (section 4.3) | phase (section 6.3).")
+                          ] = "phase",
+    gains: Annotated[str | None, typer.Option(
+        help="ffpd: 550-40 | table-4.3 | Kp,Kd; phase: Kp,Kd (default 9700,220).")] = None,
+    interpolation: Annotated[str, typer.Option(
+        help="ffpd reference between collocation points: linear | collocation.")] = "linear",
+    stepdown: Annotated[str, typer.Option(
+        help="phase: stepping-down gait: auto | none | gait id.")] = "auto",
+    terrain: Annotated[str, typer.Option(help="flat | rough | steps | slope | csv.")] = "flat",
+    delta: Annotated[float, typer.Option(help="Rough terrain amplitude [m], 0..0.1.")] = 0.0,
+    seed: Annotated[int, typer.Option(help="Rough terrain seed.")] = 0,
+    step_edges: Annotated[str | None, typer.Option(
+        help="steps terrain: edge positions [m], e.g. 1.0,2.0.")] = None,
+    step_heights: Annotated[str | None, typer.Option(
+        help="steps terrain: heights after each edge [m], e.g. 0.02,0.0.")] = None,
+    slope_deg: Annotated[float, typer.Option(help="slope terrain angle [deg].")] = 0.0,
+    terrain_file: Annotated[str | None, typer.Option(
+        help="csv terrain: two columns x,y [m].")] = None,
+    duration: Annotated[float, typer.Option(help="Simulated time [s].")] = 10.0,
+    steps: Annotated[int | None, typer.Option(help="Stop after this many steps.")] = None,
+    push: Annotated[list[str] | None, typer.Option(
+        help="Push at the hip t0:t1:fx:fy [s, s, N, N]; repeatable.")] = None,
+    method: Annotated[str | None, typer.Option(
+        help="Integrator: RK45 | DOP853 | LSODA | ... (default RK45).")] = None,
+    rtol: Annotated[float | None, typer.Option(help="Relative tolerance (default 1e-5).")] = None,
+    atol: Annotated[float | None, typer.Option(help="Absolute tolerance (default 1e-5).")] = None,
+    max_step: Annotated[float | None, typer.Option(
+        help="Largest integrator step [s] (default: none).")] = None,
+    torque_limit: Annotated[float, typer.Option(help="Actuator saturation [Nm].")] = 200.0,
+    ground: Annotated[str, typer.Option(
+        help="rigid | soft (floating base on a spring-damper ground, eq. 6.10).")] = "rigid",
+    k: Annotated[float, typer.Option("--k", help="Soft-ground stiffness [N/m].")] = 90e3,
+    d: Annotated[float, typer.Option("--d", help="Soft-ground damping [N s/m].")] = 10.0,
+    fail_on_fall: Annotated[bool, typer.Option(
+        help="Exit with code 1 when the robot falls.")] = False,
+    force: Annotated[bool, typer.Option(help="Re-run even if the run is stored.")] = False,
+) -> None:
+    """Simulate a stored gait in closed loop and store the run in the library.
+
+    A run already in the library (same gait, controller, terrain, pushes, settings)
+    is read back instead of simulated again (--force re-runs).
+    A fall is a result, not an error (exit 0) unless --fail-on-fall is given.
+
+    Examples:
+
+      bipedcli simulate ch6-ba --controller phase --terrain rough --delta 0.05 --seed 3
+
+      bipedcli simulate ch4-min-sr-ba --controller ffpd --gains table-4.3
+
+      bipedcli simulate ch4-min-sr-ba --controller ffpd --push 5.0:5.1:-100:0
+
+      bipedcli --json simulate 3fa2 --controller phase --duration 20 --fail-on-fall
+
+      bipedcli simulate ch6-ba --ground soft --k 90e3 --d 10 --json
+    """
+    from bipedcli.simulate.runs import RunRequest, simulate_run
+
+    if push is not None and len(push) == 0:
+        push = None
+    req = RunRequest(
+        gait=gait, controller=controller, gains=gains, interpolation=interpolation,
+        stepdown=stepdown, terrain=terrain, delta=delta, seed=seed,
+        step_edges=_floats(step_edges, "--step-edges"),
+        step_heights=_floats(step_heights, "--step-heights"), slope_deg=slope_deg,
+        terrain_file=terrain_file, duration=duration, steps=steps, pushes=tuple(push or ()),
+        method=method, rtol=rtol, atol=atol, max_step=max_step, torque_limit=torque_limit,
+        ground=ground, k=k, d=d,
+    )
+    lib = open_library(STATE.library)
+    with SimProgress(f"simulate {gait}") as progress:
+        entry, cached = simulate_run(req, lib, force=force, progress=progress)
+    if cached:
+        info(f"run {entry.id[:12]} found in the library (not simulated again; --force re-runs)")
+    _render(entry, cached)
+    if entry.status == "failed":
+        raise JobFailedError(f"run {entry.id[:12]} failed: {entry.solver.get('reason')}")
+    if fail_on_fall and entry.status != "ok":
+        raise JobFailedError(f"robot fell at t={entry.metrics.get('fall_time'):.3f} s: "
+                             f"{entry.metrics.get('fall_reason')} (run {entry.id[:12]})")

@@ -1,0 +1,161 @@
+"""Phase-based feedback linearization on the virtual stance-leg angle (thesis section 6.3).
+
+References ``theta*(alpha)``, ``theta_dot*(alpha)`` are the walking gait's states at the
+stored collocation points, linearly interpolated in alpha (the line stance foot -> hip,
+``docs/conventions.md``). The actuated outputs are (eq. 6.17)::
+
+    y = T (q*(alpha_hat) - q),   y_dot = T (qdot*(alpha_hat) - qdot)
+
+with ``T`` the constant 4 x 5 task matrix of our outputs: stance-knee flexion, swing-hip
+flexion, swing-knee flexion and the absolute torso angle theta_5 (the thesis's
+theta_2..theta_5 of chapter 6: relative knee/hip angles and the torso from the horizontal).
+The input linearizes ``T qddot = v`` (eqs. 6.15, 6.16)::
+
+    u = (T M^-1 S)^-1 (v + T M^-1 (H - tau)),   v = Kp y + Kd y_dot
+
+Step logic (section 6.3):
+
+* alpha at lift-off below the gait's range: the remapped ``alpha_hat = alpha + a alpha + b``
+  of eq. 6.14 merges linearly into alpha at the middle grid point (k = N/2);
+* alpha at lift-off above the range ``alpha*(T)``: the gait has failed;
+* alpha passing ``alpha*(T)`` before touch-down: the reference switches to the stepping-down
+  gait (when one is given), whose states are appended to the table in alpha.
+
+Default gains Kp = 9700, Kd = 220 (section 6.4.1).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from bipedcli.control.base import BIG, Controller, ReferenceTable, StepPlan
+from bipedcli.control.reference import alpha_table
+from bipedcli.errors import InputError
+from bipedcli.models.biped import FiveLinkModel
+from bipedcli.store import Entry
+
+DEFAULT_KP = 9700.0
+DEFAULT_KD = 220.0
+
+
+def parse_gains(text: str | None) -> tuple[str, float, float]:
+    """``"Kp,Kd"`` (or ``"default"``/None) -> ``(label, Kp [1/s^2], Kd [1/s])``."""
+    if text is None or str(text).strip() in ("default", "9700-220"):
+        return "9700-220", DEFAULT_KP, DEFAULT_KD
+    parts = str(text).replace(":", ",").replace("-", ",").split(",")
+    try:
+        kp, kd = (float(v) for v in parts)
+    except ValueError:
+        raise InputError(f"--gains {text!r} for phase must be 'Kp,Kd' (e.g. 9700,220) or "
+                         "'default'") from None
+    if kp < 0 or kd < 0:
+        raise InputError(f"--gains {text!r}: gains must be >= 0")
+    return f"{kp:g}-{kd:g}", kp, kd
+
+
+def task_matrix(model: FiveLinkModel) -> ca.DM:
+    """``T``: rows stance-knee, swing-hip, swing-knee flexion and torso angle (eq. 6.17)."""
+    n = model.n_q
+    T = ca.DM.zeros(4, n)
+    # joint angles (conventions.md): knee_st = th1 - th2, hip_sw = th5 - th3,
+    # knee_sw = th4 - th3, torso = th5
+    T[0, 0], T[0, 1] = 1.0, -1.0
+    T[1, 4], T[1, 2] = 1.0, -1.0
+    T[2, 3], T[2, 2] = 1.0, -1.0
+    T[3, 4] = 1.0
+    return T
+
+
+class PhaseController(Controller):
+    """Feedback linearization with references in alpha, eq. 6.14 remapping, step-down switch.
+
+    Parameters
+    ----------
+    model : FiveLinkModel
+        The point-foot robot (4 inputs).
+    p_model : ndarray
+        Model parameters of the gait (springs).
+    walk : Entry
+        The walking gait.
+    stepdown : Entry, optional
+        Its stepping-down gait.
+    gains : str, optional
+        ``"Kp,Kd"`` (default 9700, 220).
+    """
+
+    name = "phase"
+
+    def __init__(self, model: FiveLinkModel, p_model: NDArray[np.float64], walk: Entry,
+                 stepdown: Entry | None = None, gains: str | None = None) -> None:
+        if model.n_u != 4 or model.floating_base:
+            raise InputError("the phase controller needs the point-foot robot (chapter 6 "
+                             "gaits); use --controller ffpd for fully actuated gaits")
+        self.gains_label, self.kp, self.kd = parse_gains(gains)
+        self.table: ReferenceTable = alpha_table(model, p_model, walk, stepdown)
+        self.n_gain = 2
+        self.stepdown_id = stepdown.id if stepdown is not None else None
+        t = np.asarray(walk.array("phases/0/t"), dtype=float)
+        tg = np.asarray(walk.array("phases/0/t_grid"), dtype=float)
+        x = np.asarray(walk.array("phases/0/x"), dtype=float)
+        k_mid = int(np.argmin(np.abs(t - tg[(tg.size - 1) // 2])))  # grid point k = N/2
+        self.alpha_merge = float(model.alpha(x[k_mid, : model.n_q], p=p_model))
+        self.step_time = float(walk.array("phases/0/T"))
+
+    def gain_vector(self) -> NDArray[np.float64]:
+        """``[Kp, Kd]``."""
+        return np.array([self.kp, self.kd])
+
+    def describe(self) -> dict[str, Any]:
+        """Canonical spec."""
+        return {"name": self.name, "gains": self.gains_label, "kp": self.kp, "kd": self.kd,
+                "interpolation": "linear", "stepdown": self.stepdown_id}
+
+    def phase_expr(self, model: FiveLinkModel, t: ca.SX, q: ca.SX, p: ca.SX,
+                   t_imp: ca.SX, remap: ca.SX) -> ca.SX:
+        """``alpha_hat = alpha + a alpha + b`` below ``alpha_merge``, alpha above (eq. 6.14)."""
+        alpha = model.fn.alpha(q, p)
+        a, b, merge = remap[0], remap[1], remap[2]
+        return ca.if_else(alpha < merge, alpha + a * alpha + b, alpha)
+
+    def phase_numeric(self, t: float, t_imp: float, alpha: float,
+                      remap: tuple[float, float, float]) -> float:
+        """Numeric ``alpha_hat`` [rad]."""
+        a, b, merge = remap
+        return alpha + a * alpha + b if alpha < merge else alpha
+
+    def law(self, model: FiveLinkModel, q: ca.SX, qdot: ca.SX, p: ca.SX, ref: ca.SX,
+            u_ff: ca.SX, gains: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """Eqs. 6.15-6.17; the error is ``y`` (4 outputs)."""
+        n = model.n_q
+        T = ca.SX(task_matrix(model))
+        y = ca.mtimes(T, ref[:n] - q)  # eq. 6.17
+        yd = ca.mtimes(T, ref[n:] - qdot)
+        v = gains[0] * y + gains[1] * yd  # eq. 6.16
+        M = model.fn.mass_matrix(q, p)
+        S = model.fn.input_matrix(q, p)
+        H = model.fn.bias(q, qdot, p)
+        tau = model.fn.spring_torque(q, ca.SX.zeros(model.n_u), p)
+        from bipedcli.models.chain import spd_solve
+
+        MiS_rhs = spd_solve(M, ca.horzcat(S, H - tau))
+        A = ca.mtimes(T, MiS_rhs[:, : model.n_u])
+        bvec = ca.mtimes(T, MiS_rhs[:, model.n_u])
+        u = ca.solve(A, v + bvec)  # eq. 6.15
+        return u, y
+
+    def begin_step(self, s0: float) -> StepPlan:
+        """Eq. 6.14 remapping below the range; failure above it (section 6.3)."""
+        lo, hi = self.table.range
+        if s0 > hi:
+            return StepPlan(failure=f"alpha at lift-off {s0:.4f} rad above the gait's range "
+                            f"[{lo:.4f}, {hi:.4f}] rad")
+        if s0 < lo and s0 < self.alpha_merge:
+            a = (lo - s0) / (s0 - self.alpha_merge)  # eq. 6.14
+            b = -a * self.alpha_merge
+            return StepPlan(remap=(a, b, self.alpha_merge),
+                            info={"remap_a": a, "remap_b": b, "alpha_lo": s0})
+        return StepPlan(remap=(0.0, 0.0, -BIG))

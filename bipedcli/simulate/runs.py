@@ -1,0 +1,465 @@
+"""Closed-loop runs as library entries: request -> canonical spec -> cache -> simulate -> entry.
+
+A run's canonical spec holds everything that changes the result: the gait id (and the
+stepping-down gait's), the controller with its gains and interpolation, the terrain spec (for
+a CSV profile its digest), the pushes, the integrator settings, the torque limit, the fall
+thresholds, the duration and step limit. It is hashed into the entry id by
+:mod:`bipedcli.store`, so the same run asked twice is read back (``force=True`` re-runs).
+
+Metrics (whole run; SI units)
+-----------------------------
+``steps`` touch-downs; ``distance`` hip travel in x [m]; ``avg_speed`` = distance / simulated
+time [m/s]; ``sr`` (eqs. 4.24 / 6.18) = integral of sum_i |u_i w_i| over the actuated joints,
+``w_i`` the rate of actuator i's own (relative) joint angle, divided by ``M g distance``;
+``cot`` the same with positive work only; ``max_abs_u`` [Nm]; ``zmp_min/zmp_max`` [m] relative
+to the stance foot (fully actuated robot); ``tracking_rms`` [rad] RMS of the controller's
+tracking error (ffpd: all five link angles; phase: the four outputs of eq. 6.17);
+``mean_step_time`` [s], ``mean_step_length`` [m].
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bipedcli.control import CONTROLLERS, FFPD, PhaseController
+from bipedcli.control.base import Controller
+from bipedcli.control.reference import INTERPOLATIONS
+from bipedcli.errors import InputError, NotFoundError
+from bipedcli.models import five_link
+from bipedcli.models.biped import JOINT_NAMES, FiveLinkModel
+from bipedcli.simulate import terrain as terrain_mod
+from bipedcli.simulate.hybrid import SimOptions
+from bipedcli.simulate.pushes import Push, parse_pushes
+from bipedcli.simulate.terrain import DELTA_MAX, Terrain
+from bipedcli.simulate.walker import (
+    DEFAULT_OPTIONS,
+    TORQUE_LIMIT,
+    ClosedLoop,
+    FallLimits,
+    WalkResult,
+)
+from bipedcli.store import Entry, Library
+
+TERRAINS = ("flat", "rough", "steps", "slope", "csv")
+#: Output sample interval of stored runs [s] (1 kHz).
+OUTPUT_DT = 1e-3
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """What the user asked for, before canonicalisation.
+
+    Attributes
+    ----------
+    gait : str
+        Gait id (prefix) or reference name (``ch6-ba``: the entry tagged ``reference:ch6-ba``).
+    controller : str
+        ``ffpd`` or ``phase``.
+    gains : str, optional
+        ffpd: ``550-40``, ``table-4.3`` or ``Kp,Kd``; phase: ``Kp,Kd`` (default 9700,220).
+    interpolation : str
+        ffpd reference interpolation: ``linear`` (thesis) or ``collocation``.
+    stepdown : str
+        phase: ``auto`` (the stored stepping-down gait of this walking gait, if any),
+        ``none``, or a gait id.
+    terrain : str
+        ``flat``, ``rough``, ``steps``, ``slope`` or ``csv``.
+    delta : float
+        Rough-terrain amplitude [m], in [0, 0.1].
+    seed : int
+        Rough-terrain seed.
+    step_edges, step_heights : tuple of float
+        ``steps`` terrain: edge positions [m] and heights [m] after each edge.
+    slope_deg : float
+        ``slope`` terrain inclination [deg].
+    terrain_file : str, optional
+        ``csv`` terrain profile.
+    duration : float
+        Simulated time [s] (> 0).
+    steps : int, optional
+        Stop after this many touch-downs.
+    pushes : tuple of str
+        ``t0:t1:fx:fy`` windows [s, s, N, N].
+    method, rtol, atol, max_step : optional
+        Integrator settings (defaults: :data:`bipedcli.simulate.walker.DEFAULT_OPTIONS`).
+    torque_limit : float
+        Actuator saturation [Nm].
+    ground : str
+        ``rigid`` (pinned model, inelastic impact) or ``soft`` (floating base, eq. 6.10).
+    k, d : float
+        Soft-ground stiffness [N/m] and damping [N s/m] (thesis: 90e3 and 10).
+    """
+
+    gait: str
+    controller: str = "phase"
+    gains: str | None = None
+    interpolation: str = "linear"
+    stepdown: str = "auto"
+    terrain: str = "flat"
+    delta: float = 0.0
+    seed: int = 0
+    step_edges: tuple[float, ...] = ()
+    step_heights: tuple[float, ...] = ()
+    slope_deg: float = 0.0
+    terrain_file: str | None = None
+    duration: float = 10.0
+    steps: int | None = None
+    pushes: tuple[str, ...] = ()
+    method: str | None = None
+    rtol: float | None = None
+    atol: float | None = None
+    max_step: float | None = None
+    torque_limit: float = TORQUE_LIMIT
+    ground: str = "rigid"
+    k: float = 90e3
+    d: float = 10.0
+    limits: FallLimits = field(default_factory=FallLimits)
+
+
+@dataclass
+class Prepared:
+    """A validated request: everything needed to simulate, plus the canonical spec."""
+
+    spec: dict[str, Any]
+    walk: Entry
+    model: FiveLinkModel
+    p_model: np.ndarray
+    controller: Controller
+    terrain: Terrain
+    pushes: tuple[Push, ...]
+    options: SimOptions
+    request: RunRequest
+
+
+# ---------------------------------------------------------------------- resolution
+def find_gait(library: Library, name: str) -> Entry:
+    """A gait by id prefix or reference name (tag ``reference:<name>``).
+
+    Several entries with the same reference tag (user and shipped library): the ``ok`` one
+    of the user library wins, the newest if there are several.
+    """
+    hits = library.list(kind="gait", tag=f"reference:{name}")
+    if hits:
+        # prefer ok entries, then the user library over the shipped one, then the newest
+        hits.sort(key=lambda h: (h.status != "ok", h.layer != "user", h.created), reverse=False)
+        best = [h for h in hits if (h.status, h.layer) == (hits[0].status, hits[0].layer)]
+        return library.get(max(best, key=lambda h: h.created).id)
+    if all(c in "0123456789abcdef" for c in name.lower()) and len(name) >= 4:
+        entry = library.get(name.lower())
+    else:
+        raise NotFoundError(f"gait {name!r} not found: not a reference name in the library "
+                            "nor an id prefix (see 'bipedcli library ls')")
+    if entry.kind != "gait":
+        raise InputError(f"entry {entry.id[:12]} is a {entry.kind}, not a gait")
+    return entry
+
+
+def find_stepdown(library: Library, walk: Entry) -> Entry | None:
+    """The stored ``ok`` stepping-down gait continuing ``walk`` (None if there is none)."""
+    for s in library.list(kind="gait", subkind="stepdown", status="ok"):
+        if s.spec.get("from") == walk.id:
+            return library.get(s.id)
+    return None
+
+
+def gait_model(walk: Entry) -> tuple[FiveLinkModel, np.ndarray]:
+    """The model (with the gait's spring parameters) and ``p_model`` of a gait entry."""
+    ms = dict(walk.spec.get("model") or {})
+    if not ms:
+        raise InputError(f"gait {walk.id[:12]} has no model spec")
+    p_model = np.asarray(walk.array("p_model"), dtype=float)
+    ba = None
+    if ms.get("biarticular"):
+        ba = {"kappa_bar": float(p_model[0]), "r": float(p_model[1])}
+    model = five_link(preset=ms["preset"], actuation=ms["actuation"], biarticular=ba,
+                      wobbling_mass=ms.get("wobbling_mass"))
+    if model.wobbling_mass is not None:
+        raise InputError(f"gait {walk.id[:12]} uses a wobbling mass; simulation supports the "
+                         "chapter 4 and 6 robots (no wobbling mass)")
+    return model, p_model
+
+
+def make_terrain(req: RunRequest) -> Terrain:
+    """The terrain of a request (validated)."""
+    if req.terrain not in TERRAINS:
+        raise InputError(f"--terrain {req.terrain!r} unknown; allowed: {', '.join(TERRAINS)}")
+    if not (isinstance(req.delta, (int, float)) and 0.0 <= float(req.delta) <= DELTA_MAX):
+        raise InputError(f"--delta {req.delta!r} m is out of range; allowed: 0 to {DELTA_MAX} m")
+    if req.terrain == "flat":
+        return terrain_mod.flat()
+    if req.terrain == "rough":
+        return terrain_mod.rough(float(req.delta), int(req.seed),
+                                 length=max(20.0, 3.0 * req.duration))
+    if req.terrain == "steps":
+        if not req.step_edges:
+            raise InputError("--terrain steps needs --step-edges (and --step-heights)")
+        return terrain_mod.steps(req.step_edges, req.step_heights)
+    if req.terrain == "slope":
+        return terrain_mod.sloped(math.radians(float(req.slope_deg)))
+    if not req.terrain_file:
+        raise InputError("--terrain csv needs --terrain-file PATH")
+    return terrain_mod.from_csv(req.terrain_file)
+
+
+def make_options(req: RunRequest) -> SimOptions:
+    """Integrator settings: the defaults with the request's overrides."""
+    changes: dict[str, Any] = {"output_dt": OUTPUT_DT}
+    for name in ("method", "rtol", "atol", "max_step"):
+        v = getattr(req, name)
+        if v is not None:
+            changes[name] = v
+    return replace(DEFAULT_OPTIONS, **changes)
+
+
+def prepare(req: RunRequest, library: Library) -> Prepared:
+    """Validate a request against the library and build the canonical spec.
+
+    Raises
+    ------
+    InputError
+        Bad option values (one line naming the value and what is allowed).
+    NotFoundError
+        Unknown gait.
+    """
+    if req.controller not in CONTROLLERS:
+        raise InputError(f"--controller {req.controller!r} unknown; allowed: "
+                         f"{', '.join(CONTROLLERS)}")
+    if not (isinstance(req.duration, (int, float)) and math.isfinite(req.duration)
+            and req.duration > 0):
+        raise InputError(f"--duration {req.duration!r} s must be a positive number")
+    if req.steps is not None and req.steps < 1:
+        raise InputError(f"--steps {req.steps!r} must be an integer >= 1")
+    if req.interpolation not in INTERPOLATIONS:
+        raise InputError(f"--interpolation {req.interpolation!r} unknown; allowed: "
+                         f"{', '.join(INTERPOLATIONS)}")
+    if not (math.isfinite(req.torque_limit) and req.torque_limit > 0):
+        raise InputError(f"--torque-limit {req.torque_limit!r} Nm must be > 0")
+    if req.ground not in ("rigid", "soft"):
+        raise InputError(f"--ground {req.ground!r} unknown; allowed: rigid, soft")
+    if req.ground == "soft" and not (math.isfinite(req.k) and req.k > 0
+                                     and math.isfinite(req.d) and req.d >= 0):
+        raise InputError(f"--k {req.k!r} N/m must be > 0 and --d {req.d!r} N s/m >= 0")
+    terrain = make_terrain(req)
+    pushes = parse_pushes(req.pushes)
+    options = make_options(req)
+    walk = find_gait(library, req.gait)
+    if walk.subkind != "walk":
+        raise InputError(f"gait {walk.id[:12]} is a {walk.subkind} gait; simulate a walking gait")
+    if walk.status != "ok":
+        raise InputError(f"gait {walk.id[:12]} has status {walk.status!r}; need 'ok'")
+    model, p_model = gait_model(walk)
+    ctrl: Controller
+    if req.controller == "ffpd":
+        ctrl = FFPD(model, walk, req.gains, req.interpolation)
+    else:
+        if req.interpolation != "linear":
+            raise InputError("--interpolation collocation is an ffpd option; phase "
+                             "references are linear in alpha (section 6.3)")
+        sd: Entry | None = None
+        if req.stepdown == "auto":
+            sd = find_stepdown(library, walk)
+        elif req.stepdown not in ("none", ""):
+            sd = library.get(req.stepdown)
+            if sd.subkind != "stepdown":
+                raise InputError(f"--stepdown {req.stepdown!r} is not a stepping-down gait")
+        ctrl = PhaseController(model, p_model, walk, sd, req.gains)
+    tspec = terrain.describe()
+    spec = {
+        "gait": walk.id,
+        "controller": ctrl.describe(),
+        "terrain": tspec,
+        "pushes": [p.describe() for p in pushes],
+        "integrator": options.describe(),
+        "duration": float(req.duration),
+        "steps": req.steps,
+        "torque_limit": float(req.torque_limit),
+        "limits": req.limits.describe(),
+        "ground": ({"kind": "soft", "k": float(req.k), "d": float(req.d)}
+                   if req.ground == "soft" else {"kind": "rigid"}),
+    }
+    return Prepared(spec, walk, model, p_model, ctrl, terrain, pushes, options, req)
+
+
+# ---------------------------------------------------------------------- metrics
+def _joint_rates(model: FiveLinkModel, qdot: np.ndarray) -> np.ndarray:
+    import casadi as ca
+
+    q = ca.SX.sym("q", model.n_q)
+    J = ca.Function("J", [q], [ca.jacobian(model.fn.joint_angles(q, model.p_default), q)])
+    Jm = np.asarray(J(np.zeros(model.n_q)))  # joint angles are linear in q
+    return qdot @ Jm.T
+
+
+def run_metrics(prep: Prepared, wr: WalkResult, smp: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Scalar metrics of a run (see the module docstring)."""
+    model = prep.model
+    n = model.n_q
+    t = smp["t"]
+    X = smp.get("xq", smp["x"])
+    U = smp["u"]
+    rates = _joint_rates(model, X[:, n:])
+    joint_of = {f"u_{j}": i for i, j in enumerate(JOINT_NAMES)}
+    cols = [i for i, name in enumerate(model.u_names) if name in joint_of]
+    power = U[:, cols] * rates[:, [joint_of[model.u_names[i]] for i in cols]]
+    hip_x = smp["points"][:, 2, 0]
+    distance = float(hip_x[-1] - hip_x[0]) if t.size else 0.0
+    t_end = float(wr.sim.t_end)
+    weight = model.mass * model.params["g"]
+    abs_work = float(np.trapezoid(np.abs(power).sum(axis=1), t)) if t.size > 1 else 0.0
+    pos_work = float(np.trapezoid(np.clip(power, 0, None).sum(axis=1), t)) if t.size > 1 else 0.0
+    tds = [e for e in wr.events if e["kind"] == "touchdown"]
+    td_t = np.array([0.0] + [e["t"] for e in tds])
+    td_x = np.array([0.0] + [e["x"] for e in tds])
+    m: dict[str, Any] = {
+        "outcome": "walked" if wr.walked else "fell",
+        "fall_reason": wr.fall,
+        "fall_time": t_end if not wr.walked else None,
+        "t_end": t_end,
+        "steps": len(tds),
+        "distance": distance,
+        "avg_speed": distance / t_end if t_end > 0 else float("nan"),
+        "sr": abs_work / (weight * distance) if distance > 0 else float("nan"),
+        "cot": pos_work / (weight * distance) if distance > 0 else float("nan"),
+        "max_abs_u": float(np.max(np.abs(U[:, cols]))) if U.size else 0.0,
+        "tracking_rms": float(np.sqrt(np.mean(smp["error"] ** 2))) if t.size else float("nan"),
+        "mean_step_time": float(np.mean(np.diff(td_t))) if len(tds) else float("nan"),
+        "mean_step_length": float(np.mean(np.diff(td_x))) if len(tds) else float("nan"),
+        "reference_switches": sum(1 for e in wr.events if e["kind"] == "reference_switch"),
+        "remaps": sum(1 for e in wr.events if e["kind"] == "remap"),
+        "saturated_fraction": float(np.mean(np.any(np.abs(smp["u_raw"]) > prep.request.torque_limit,
+                                                   axis=1))) if t.size else 0.0,
+    }
+    if prep.request.ground == "soft":
+        m["max_penetration"] = float(np.max(smp["contact"][:, 0])) if t.size else float("nan")
+        m["min_ground_force"] = float(np.min(smp["contact"][:, 2])) if t.size else float("nan")
+    elif model.actuation == "full" and t.size:
+        zmp = np.asarray(model.zmp(X[:, :n], X[:, n:], U, p=prep.p_model)).reshape(-1)
+        m["zmp_min"] = float(zmp.min())
+        m["zmp_max"] = float(zmp.max())
+    return m
+
+
+# ---------------------------------------------------------------------- entry
+def simulate_prepared(prep: Prepared, progress: Callable[[float, float], Any] | None = None
+                      ) -> tuple[WalkResult, dict[str, np.ndarray]]:
+    """Run a prepared request; returns the walk result and its per-sample arrays."""
+    req = prep.request
+    ground = (req.k, req.d) if req.ground == "soft" else None
+    cl = ClosedLoop(prep.model, prep.p_model, prep.controller, prep.terrain, prep.pushes,
+                    prep.options, req.limits, req.torque_limit, ground=ground)
+    wr = cl.run(prep.request.duration, prep.request.steps, progress=progress)
+    return wr, cl.samples(wr)
+
+
+def make_run_entry(prep: Prepared, wr: WalkResult, smp: dict[str, np.ndarray],
+                   wall_total: float) -> Entry:
+    """Turn a run into a ``run`` entry (arrays with units, events, metrics, statistics)."""
+    model = prep.model
+    n = model.n_q
+    metrics = run_metrics(prep, wr, smp)
+    metrics["real_time_factor"] = (wr.sim.t_end / wr.cpu_time) if wr.cpu_time > 0 else None
+    tx, ty = prep.terrain.samples()
+    tds = [e for e in wr.events if e["kind"] == "touchdown"]
+    if prep.request.ground == "soft":
+        x_units = ",".join(["m", "m"] + ["rad"] * n + ["m/s", "m/s"] + ["rad/s"] * n)
+    else:
+        x_units = ",".join(["rad"] * n + ["rad/s"] * n)
+    u_units = ",".join("Nm" for _ in model.u_names)
+    phase_unit = "s" if prep.controller.name == "ffpd" else "rad"
+    arrays: dict[str, tuple[np.ndarray, str]] = {
+        "t": (smp["t"], "s"),
+        "x": (smp["x"], x_units),
+        "u": (smp["u"], u_units),
+        "phase": (smp["phase"], phase_unit),
+        "reference": (smp["reference"], "1"),
+        "segment": (smp["segment"], "1"),
+        "error": (smp["error"], "rad"),
+        "points": (smp["points"], "m"),
+        "stance": (smp["stance"], "m"),
+        "step": (smp["step"], "1"),
+        "terrain/x": (np.asarray(tx, dtype=float), "m"),
+        "terrain/y": (np.asarray(ty, dtype=float), "m"),
+        "touchdowns": (np.array([[e["t"], e["x"], e["y"]] for e in tds]).reshape(-1, 3),
+                       "s,m,m"),
+        "p_model": (prep.p_model, "Nm,1,rad,rad,m"),
+    }
+    if prep.request.ground == "soft":
+        arrays["contact"] = (smp["contact"], "m,N,N")
+    status = "ok" if wr.walked else "fell"
+    if wr.sim.outcome == "failed":
+        status = "failed"
+    st = wr.sim.stats
+    solver = {"outcome": wr.sim.outcome, "reason": wr.sim.reason, **st.to_dict(),
+              "sim_wall_time_s": wr.wall_time, "sim_cpu_time_s": wr.cpu_time,
+              "t_total_s": wall_total}
+    meta = {
+        "events": wr.events,
+        "point_names": list(model.point_names),
+        "q_names": list(model.q_names), "u_names": list(model.u_names),
+        "model": repr(model), "gait_tags": prep.walk.tags,
+        "reference_labels": ["walk", "stepdown"],
+        "units": "x: rad, rad/s; u: Nm; points: (sample, point, xy) m world; phase: "
+                 + phase_unit,
+        "run_on": socket.gethostname(),
+    }
+    return Entry(kind="run", subkind=prep.controller.name, spec=prep.spec, status=status,
+                 metrics=metrics, solver=solver, meta=meta, arrays=arrays)
+
+
+def simulate_run(req: RunRequest, library: Library, force: bool = False,
+                 progress: Callable[[float, float], Any] | None = None) -> tuple[Entry, bool]:
+    """Get a run from the library or simulate and store it.
+
+    Parameters
+    ----------
+    req : RunRequest
+        What to simulate.
+    library : Library
+        Where the gait is read and the run stored.
+    force : bool
+        Re-run even when stored.
+    progress : callable, optional
+        ``progress(t, duration)`` at every touch-down [s, s] (a progress display).
+
+    Returns
+    -------
+    tuple of (Entry, bool)
+        The run entry and whether it came from the cache.
+    """
+    prep = prepare(req, library)
+    if req.terrain == "csv" and req.terrain_file:
+        digest = hashlib.sha256(Path(req.terrain_file).read_bytes()).hexdigest()
+        prep.spec["terrain"] = {**prep.spec["terrain"], "file_sha256": digest}
+
+    def compute() -> Entry:
+        t0 = time.perf_counter()
+        wr, smp = simulate_prepared(prep, progress)
+        return make_run_entry(prep, wr, smp, time.perf_counter() - t0)
+
+    return library.get_or_compute("run", prep.controller.name, prep.spec, compute, force=force)
+
+
+__all__ = [
+    "OUTPUT_DT",
+    "TERRAINS",
+    "Prepared",
+    "RunRequest",
+    "find_gait",
+    "find_stepdown",
+    "make_run_entry",
+    "prepare",
+    "run_metrics",
+    "simulate_prepared",
+    "simulate_run",
+]
+
+

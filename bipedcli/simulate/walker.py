@@ -1,0 +1,609 @@
+"""Closed-loop 5-link walking on the hybrid engine: one compiled call per right-hand side.
+
+:class:`ClosedLoop` couples a pinned single-stance 5-link model, a controller of
+:mod:`bipedcli.control`, a terrain and pushes into a :class:`~bipedcli.simulate.HybridSystem`
+with one mode (single stance; the legs are relabelled at every touch-down) and runs it.
+
+Continuous part
+    ``xdot = [qdot; M^-1 (S sat(u) + tau(q, u) - C qdot - G + J_hip^T w)]`` where ``u`` is the
+    controller law, ``sat`` the torque saturation (default +-200 Nm), ``w`` the push force at
+    the hip (Jacobian transpose). Controller law and dynamics are one CasADi function compiled
+    to C (:mod:`bipedcli.codegen`) with a flat parameter vector ``P`` that holds the active
+    reference segment; built once per model and controller structure and cached.
+Reference knots
+    The phase variable crossing a knot of the (piecewise) reference is an engine transition
+    with the identity reset: the supervisor writes the next segment into ``P`` and the
+    integrator restarts, so it never steps across a kink.
+Touch-down
+    The swing foot reaching the terrain height under it, moving down, once it is at least
+    ``min_progress`` ahead of the stance foot and ``min_step_time`` into the step; the reset
+    map (impact eq. 2.11 + relabelling eq. 3.8) is applied, the new stance foot is placed at
+    the old swing foot's world position and the controller starts a new step.
+Falls (stop events)
+    hip or torso top below a height above the terrain, torso angle out of range, a knee
+    hyperextended, a knee below the terrain, the phase variable below its range, a step
+    longer than ``max_step_time``, or the controller refusing a step (alpha too large).
+
+World coordinates: the pinned model's coordinates are relative to the stance foot, whose
+world position the supervisor tracks (``stance``).
+
+Soft ground (``ground=(k, d)``)
+    The floating-base model (eq. 6.7) with the stance foot on a spring-damper ground
+    (eq. 6.10, gated by contact) and ``lambda_x`` holding it from slipping (eqs. 6.8, 6.9);
+    the controller is the rigid-ground one and sees only the link angles (blind). At
+    touch-down the legs are relabelled with continuous velocities (the elastic contact of
+    section 6.1.2) and a horizontal impulse stops the new stance foot (our choice). Known
+    limitation, as in eq. 6.9: ``lambda_x`` also acts while the stance foot bounces off the
+    lightly damped ground.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bipedcli.control.base import Controller, Segment
+from bipedcli.errors import InputError
+from bipedcli.models.biped import FiveLinkModel
+from bipedcli.simulate.events import Event, EventRecord
+from bipedcli.simulate.hybrid import HybridSystem, Mode, SimOptions, Simulator
+from bipedcli.simulate.pushes import Push
+from bipedcli.simulate.result import SimResult
+from bipedcli.simulate.terrain import Terrain
+from bipedcli.simulate.walker_fns import build_functions, floating_twin, p_layout
+
+#: Default actuator torque limit [Nm] (thesis: +-200 Nm).
+TORQUE_LIMIT = 200.0
+MODE = "single_stance"
+#: How reference knots are handled (see :class:`ClosedLoop`).
+KNOT_MODES = ("restart", "free")
+
+
+@dataclass(frozen=True)
+class FallLimits:
+    """Thresholds of the fall and touch-down events (SI units, radians).
+
+    Attributes
+    ----------
+    hip_min : float
+        Hip height above the terrain under it below which the robot has fallen [m].
+    torso_top_min : float
+        Same for the top of the torso [m].
+    torso_max : float
+        Largest |theta_5| (torso from the vertical) [rad].
+    knee_min : float
+        Smallest knee flexion (below: hyperextended) [rad].
+    min_progress : float
+        Swing foot ahead of the stance foot before a touch-down counts [m].
+    min_step_time : float
+        Time into the step before a touch-down counts [s].
+    max_step_time : float or None
+        Longest step [s]; None: three times the gait's step time, at least 1.5 s.
+    phase_margin : float
+        How far the phase variable may fall below the reference's range [rad] (phase only).
+    """
+
+    hip_min: float = 0.5
+    torso_top_min: float = 0.8
+    torso_max: float = 1.0
+    knee_min: float = -0.1
+    min_progress: float = 0.02
+    min_step_time: float = 0.02
+    max_step_time: float | None = None
+    phase_margin: float = 0.3
+
+    def describe(self) -> dict[str, Any]:
+        """Canonical JSON-able form."""
+        return dict(self.__dict__)
+
+
+@dataclass
+class StepLog:
+    """Start of one step: impact time [s], stance foot (world) [m], eq. 6.14 remap, and the
+    ground height under the stance foot [m] (soft ground)."""
+
+    t: float
+    stance: tuple[float, float]
+    remap: tuple[float, float, float]
+    y_ground: float = 0.0
+
+
+@dataclass
+class WalkResult:
+    """A closed-loop run: the engine's result plus what the supervisor recorded.
+
+    Attributes
+    ----------
+    sim : SimResult
+        Engine result (relative coordinates, knot transitions included).
+    steps : list of StepLog
+        One per step, the first at t = 0.
+    fall : str or None
+        The fall reason (None: walked).
+    events : list of dict
+        Touch-downs, lift-offs, reference switches, pushes and the fall (JSON-able).
+    wall_time : float
+        Wall-clock time of the simulation itself [s].
+    cpu_time : float
+        CPU time of this process during the simulation [s] (robust to other load).
+    """
+
+    sim: SimResult
+    steps: list[StepLog]
+    fall: str | None
+    events: list[dict[str, Any]]
+    wall_time: float
+    cpu_time: float = 0.0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def walked(self) -> bool:
+        """True when the robot did not fall."""
+        return self.fall is None
+
+
+# ---------------------------------------------------------------------- the closed loop
+class ClosedLoop:
+    """A 5-link robot walking under a controller on a terrain.
+
+    Parameters
+    ----------
+    model : FiveLinkModel
+        Pinned single-stance model (the gait's).
+    p_model : ndarray
+        Model parameter vector (``model.p_names``) [SI].
+    controller : Controller
+        The controller with its references.
+    terrain : Terrain
+        Ground profile.
+    pushes : sequence of Push
+        Forces at the hip [N] over time windows.
+    options : SimOptions, optional
+        Integrator settings (default :data:`DEFAULT_OPTIONS`).
+    limits : FallLimits, optional
+        Fall thresholds.
+    torque_limit : float
+        Actuator saturation [Nm].
+    knots : {"restart", "free"}
+        ``restart``: restart the integrator at every reference knot (engine transition);
+        ``free``: select the segment inside the right-hand side and let the step-size control
+        handle the kinks.
+    ground : tuple of float, optional
+        ``(k [N/m], d [N s/m])``: soft ground (eqs. 6.7-6.10) with the floating-base model;
+        None: rigid ground with the pinned model and the inelastic impact (eq. 2.11).
+    """
+
+    def __init__(self, model: FiveLinkModel, p_model: NDArray[np.float64],
+                 controller: Controller, terrain: Terrain, pushes: Sequence[Push] = (),
+                 options: SimOptions | None = None, limits: FallLimits | None = None,
+                 torque_limit: float = TORQUE_LIMIT, knots: str = "restart",
+                 ground: tuple[float, float] | None = None) -> None:
+        if knots not in KNOT_MODES:
+            raise InputError(f"knots={knots!r} unknown; allowed: {', '.join(KNOT_MODES)}")
+        self.knots = knots
+        self.model = model
+        self.p_model = np.asarray(p_model, dtype=float)
+        self.ctrl = controller
+        self.terrain = terrain
+        self.pushes = tuple(pushes)
+        self.options = options if options is not None else DEFAULT_OPTIONS
+        self.limits = limits if limits is not None else FallLimits()
+        self.torque_limit = float(torque_limit)
+        self.soft = ground is not None
+        self._qo = 2 if self.soft else 0  # offset of theta_1 in the state
+        self.rhs_c, self.aux_c, self.geom_c = build_functions(model, controller, self.soft)
+        self.lay = p_layout(model, controller, self.soft)
+        self.P = np.zeros(self.lay["n"].stop)
+        self.P[self.lay["p"]] = self.p_model
+        self.P[self.lay["u_max"]] = self.torque_limit
+        self.P[self.lay["gains"]] = controller.gain_vector()
+        if ground is not None:
+            k, d = (float(v) for v in ground)
+            if not (k > 0 and d >= 0 and math.isfinite(k) and math.isfinite(d)):
+                raise InputError(f"soft ground k={k!r} N/m must be > 0 and d={d!r} N s/m >= 0")
+            self.P[self.lay["ground"]] = (k, d, 0.0)
+            self._fm = floating_twin(model)
+        T = getattr(controller, "step_time", 1.0)
+        lm = self.limits
+        self.max_step_time = lm.max_step_time if lm.max_step_time is not None else max(
+            1.5, 3.0 * T)
+        self._flat = terrain.describe().get("kind") == "flat"
+        self._h0 = float(terrain.height(0.0))
+        self._reset_fn = model.fn.reset
+        self._edges = [float(e) for e in controller.table.edges]
+        self._is_time = controller.name == "ffpd"
+        self._l1, self._l2 = float(model.params["l1"]), float(model.params["l2"])
+        self._alpha_fn = model.fn.alpha
+
+    # ------------------------------------------------------------------ supervisor state
+    def _set_segment(self, i: int) -> None:
+        segs = self.ctrl.table.segments
+        i = max(0, min(i, len(segs) - 1))
+        seg: Segment = segs[i]
+        self.seg_i, self.seg = i, seg
+        self.P[self.lay["s"]] = seg.s
+        self.P[self.lay["r"]] = seg.r.reshape(-1)
+        self.P[self.lay["u_ff"]] = seg.u_ff
+
+    def _start_step(self, t: float, q: NDArray[np.float64]) -> dict[str, Any]:
+        alpha = float(self._alpha_fn(q, self.p_model))
+        s_raw = self.ctrl.phase_numeric(t, t, alpha, (0.0, 0.0, -1e9))
+        plan = self.ctrl.begin_step(s_raw)
+        self.t_imp = t
+        self.remap = plan.remap
+        self.P[self.lay["t_imp"]] = t
+        self.P[self.lay["remap"]] = plan.remap
+        s = self.ctrl.phase_numeric(t, t, alpha, plan.remap)
+        # a phase on (or within rounding of) a knot starts in the segment after it, so the
+        # knot guard does not fire at the very start of the step
+        self._set_segment(self.ctrl.table.index(s + 1e-9 * max(1.0, abs(s))))
+        y_g = float(self.P[self.lay["ground"].start + 2]) if self.soft else self.stance[1]
+        self.step_log.append(StepLog(t, (self.stance[0], self.stance[1]), plan.remap, y_g))
+        if plan.failure:
+            self.pending_fall = plan.failure
+        return {"alpha": alpha, **plan.info}
+
+    # ------------------------------------------------------------------ engine callbacks
+    def _phase(self, t: float, x: NDArray[np.float64]) -> float:
+        """Phase variable in Python (same as the compiled one; pinned model, alpha of
+        ``docs/conventions.md``)."""
+        if self._is_time:
+            return t - self.t_imp
+        o = self._qo
+        c1 = self._l1 * math.sin(x[o]) + self._l2 * math.sin(x[o + 1])
+        c2 = self._l1 * math.cos(x[o]) + self._l2 * math.cos(x[o + 1])
+        alpha = math.atan2(c1, c2)
+        a, b, merge = self.remap
+        return alpha + a * alpha + b if alpha < merge else alpha
+
+    def _rhs_free(self, t: float, x: NDArray[np.float64], w: NDArray[np.float64]
+                  ) -> NDArray[np.float64]:
+        s = self._phase(t, x)
+        seg = self.seg
+        if not seg.lo <= s < seg.hi:
+            self._set_segment(bisect.bisect_right(self._edges, s))
+        return self._rhs(t, x, w)
+
+    def _rhs(self, t: float, x: NDArray[np.float64], w: NDArray[np.float64]
+             ) -> NDArray[np.float64]:
+        P = self.P
+        P[5] = w[0]
+        P[6] = w[1]
+        self._tb[0] = t
+        self._xb[:] = x
+        self.rhs_c.call_into(self._rhs_out, self._tb, self._xb, P)
+        return self._xdot.copy()
+
+    def _guards(self, t: float, x: NDArray[np.float64], w: NDArray[np.float64]
+                ) -> NDArray[np.float64]:
+        self._tb[0] = t
+        self._xb[:] = x
+        self.geom_c.call_into(self._geom_out, self._tb, self._xb, self.P)
+        g = self._g
+        xs, ys = (x[0], x[1]) if self.soft else self.stance
+        px = g[1:13:2] + xs
+        py = g[2:13:2] + ys
+        h = np.full(6, self._h0) if self._flat else np.asarray(self.terrain.height(px))
+        lm = self.limits
+        out = np.empty(13)
+        s = g[0]
+        sw_rel = g[9]
+        armed = sw_rel > lm.min_progress and t - self.t_imp > lm.min_step_time
+        out[0] = py[4] - h[4] if armed else 1.0
+        seg = self.seg
+        if self.knots == "restart":
+            out[1] = s - seg.hi
+            out[2] = seg.lo - s
+        else:
+            out[1] = out[2] = -1.0
+        out[3] = py[2] - h[2] - lm.hip_min
+        out[4] = py[5] - h[5] - lm.torso_top_min
+        out[5] = g[13] - lm.torso_max
+        out[6] = -lm.torso_max - g[13]
+        out[7] = lm.knee_min - g[14]
+        out[8] = lm.knee_min - g[15]
+        out[9] = py[1] - h[1]
+        out[10] = py[3] - h[3]
+        out[11] = (t - self.t_imp) - self.max_step_time
+        out[12] = (s - (self.ctrl.table.range[0] - lm.phase_margin)
+                   if self.ctrl.name == "phase" else 1.0)
+        return out
+
+    def _stance_now(self, x: NDArray[np.float64]) -> tuple[float, float]:
+        return (float(x[0]), float(x[1])) if self.soft else self.stance
+
+    def _touchdown_info(self, t: float, x: NDArray[np.float64]) -> dict[str, Any]:
+        self._guards(t, x, self._w0)
+        xs, ys = self._stance_now(x)
+        return {"x": float(xs + self._g[9]), "y": float(ys + self._g[10])}
+
+    def _touchdown(self, t: float, x: NDArray[np.float64]) -> tuple[str, NDArray[np.float64],
+                                                                     dict[str, Any]]:
+        n = self.model.n_q
+        self._guards(t, x, self._w0)
+        old_stance = self._stance_now(x)
+        new_stance = (old_stance[0] + float(self._g[9]), old_stance[1] + float(self._g[10]))
+        if self.soft:
+            x_plus = self._soft_touchdown(x)
+        else:
+            qp, qdp = self._reset_fn(x[:n], x[n:], self.p_model)
+            x_plus = np.concatenate([np.asarray(qp).reshape(-1), np.asarray(qdp).reshape(-1)])
+        self.stance = new_stance
+        self.n_steps += 1
+        o = self._qo
+        info = self._start_step(t, x_plus[o:o + n])
+        info.update({"step": self.n_steps, "lift_off_x": old_stance[0],
+                     "lift_off_y": old_stance[1]})
+        return MODE, x_plus, info
+
+    def _soft_touchdown(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Soft-ground touch-down: relabel (eq. 3.8, the old swing foot becomes the stance
+        foot with its velocity), no impulse vertically (the elastic contact of section
+        6.1.2: the ground spring takes the foot), and a horizontal impulse that stops the new
+        stance foot from slipping (our choice: the no-slip constraint of eq. 6.9 as an
+        impact; without it the foot would keep its horizontal touch-down velocity)."""
+        fm = self._fm
+        nf = fm.n_q
+        qp, qdp = fm.fn.relabel(x[:nf], x[nf:], self.p_model)
+        qp = np.asarray(qp, dtype=float).reshape(-1)
+        qdp = np.asarray(qdp, dtype=float).reshape(-1)
+        M = np.asarray(fm.fn.mass_matrix(qp, self.p_model), dtype=float)
+        mi_ex = np.linalg.solve(M, np.eye(nf)[:, 0])
+        qdp = qdp - mi_ex * (qdp[0] / mi_ex[0])
+        self.P[self.lay["ground"].start + 2] = float(self.terrain.height(float(qp[0])))
+        return np.concatenate([qp, qdp])
+
+    def _knot(self, direction: int) -> Callable[[float, NDArray[np.float64]], tuple[Any, ...]]:
+        def reset(t: float, x: NDArray[np.float64]) -> tuple[str, NDArray[np.float64],
+                                                              dict[str, Any]]:
+            old = self.seg.label
+            self._set_segment(self.seg_i + direction)
+            info: dict[str, Any] = {"segment": self.seg_i}
+            if self.seg.label != old:
+                info["switch"] = f"{old}->{self.seg.label}"
+            return MODE, x, info
+        return reset
+
+    def _listener(self, rec: EventRecord) -> str | None:
+        if rec.name == "touchdown":
+            if self.progress is not None:
+                self.progress(rec.t, self.duration)
+            if self.pending_fall:
+                return self.pending_fall
+            if self.max_steps is not None and self.n_steps >= self.max_steps:
+                self.reached_steps = True
+                return f"reached {self.max_steps} steps"
+        return None
+
+    def _system(self) -> HybridSystem:
+        lm = self.limits
+        stops = [
+            ("hip_low", 3, -1, f"hip below {lm.hip_min:g} m above the terrain"),
+            ("torso_low", 4, -1, f"torso top below {lm.torso_top_min:g} m above the terrain"),
+            ("torso_forward", 5, 1, f"torso angle above {lm.torso_max:g} rad"),
+            ("torso_backward", 6, 1, f"torso angle below {-lm.torso_max:g} rad"),
+            ("knee_st_hyperextended", 7, 1, "stance knee hyperextended"),
+            ("knee_sw_hyperextended", 8, 1, "swing knee hyperextended"),
+            ("stance_knee_ground", 9, -1, "stance knee below the terrain"),
+            ("swing_knee_ground", 10, -1, "swing knee below the terrain"),
+            ("step_never_ends", 11, 1, f"step longer than {self.max_step_time:g} s"),
+            ("phase_low", 12, -1, "phase variable below the reference range"),
+        ]
+        events = [
+            Event("touchdown", 0, "transition", -1.0, reset=self._touchdown,
+                  info=self._touchdown_info),
+            Event("knot", 1, "transition", 1.0, reset=self._knot(+1), keep_step=True,
+                  locate=lambda t, x: self._phase(t, x) - self.seg.hi),
+            Event("knot_back", 2, "transition", 1.0, reset=self._knot(-1), keep_step=True,
+                  locate=lambda t, x: self.seg.lo - self._phase(t, x)),
+        ]
+        events += [Event(name, i, "stop", d, reason=r) for name, i, d, r in stops]
+        rhs = self._rhs if self.knots == "restart" else self._rhs_free
+        mode = Mode(MODE, rhs, events, guards=self._guards)
+        return HybridSystem([mode], on_event=self._listener)
+
+    # ------------------------------------------------------------------ run
+    def initial_state(self) -> NDArray[np.float64]:
+        """The gait's initial (post-impact) state ``x = [q; qdot]`` (floating base: the
+        stance foot at rest on the ground surface at x = 0)."""
+        seg = self.ctrl.table.segments[1]
+        x = np.array(seg.r[0], dtype=float)
+        if not self.soft:
+            return x
+        n = self.model.n_q
+        return np.concatenate([[0.0, self._h0], x[:n], [0.0, 0.0], x[n:]])
+
+    def run(self, duration: float, steps: int | None = None,
+            x0: NDArray[np.float64] | None = None,
+            progress: Callable[[float, float], Any] | None = None) -> WalkResult:
+        """Walk for ``duration`` seconds (or until ``steps`` touch-downs, or a fall).
+
+        Parameters
+        ----------
+        duration : float
+            Simulated time [s].
+        steps : int, optional
+            Stop after this many touch-downs.
+        x0 : ndarray, optional
+            Initial state (default: the gait's first point).
+        progress : callable, optional
+            ``progress(t, duration)`` called at every touch-down [s, s].
+
+        Returns
+        -------
+        WalkResult
+            Engine result and supervisor records.
+        """
+        n = self.model.n_q
+        nx = 2 * (n + self._qo)
+        self._tb = np.zeros(1)
+        self._xb = np.zeros(nx)
+        self._xdot = np.zeros(nx)
+        self._rhs_out = [self._xdot]
+        self._g = np.zeros(16)
+        self._geom_out = [self._g]
+        self._w0 = np.zeros(2)
+        self.stance = (0.0, self._h0)
+        self.step_log: list[StepLog] = []
+        self.n_steps = 0
+        self.max_steps = steps
+        self.progress = progress
+        self.duration = float(duration)
+        self.reached_steps = False
+        self.pending_fall: str | None = None
+        self.P[self.lay["w"]] = 0.0
+        if self.soft:
+            self.P[self.lay["ground"].start + 2] = self._h0
+        x_init = self.initial_state() if x0 is None else np.asarray(x0, dtype=float)
+        self._start_step(0.0, x_init[self._qo:self._qo + n])
+        sim = Simulator(self._system(), self.options)
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        res = sim.run(MODE, x_init, duration, pushes=self.pushes)
+        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+        fall: str | None = None
+        if self.pending_fall:
+            fall = self.pending_fall
+        elif res.outcome == "completed" or self.reached_steps:
+            fall = None
+        else:
+            fall = res.reason or res.outcome
+        return WalkResult(sim=res, steps=list(self.step_log), fall=fall,
+                          events=self._events(res, fall), wall_time=wall, cpu_time=cpu)
+
+    def _events(self, res: SimResult, fall: str | None) -> list[dict[str, Any]]:
+        out: list[dict[str, Any]] = []
+        for ev in res.events:
+            if ev.name == "touchdown":
+                inf = ev.info
+                out.append({"t": ev.t, "kind": "lift_off", "x": inf.get("lift_off_x"),
+                            "y": inf.get("lift_off_y")})
+                out.append({"t": ev.t, "kind": "touchdown", "x": inf.get("x"),
+                            "y": inf.get("y"), "step": inf.get("step"),
+                            "alpha": inf.get("alpha")})
+                if "remap_a" in inf:
+                    out.append({"t": ev.t, "kind": "remap", "a": inf["remap_a"],
+                                "b": inf["remap_b"], "alpha_lo": inf["alpha_lo"]})
+            elif ev.name in ("knot", "knot_back"):
+                if "switch" in ev.info:
+                    out.append({"t": ev.t, "kind": "reference_switch",
+                                "switch": ev.info["switch"]})
+            elif ev.kind in ("push_start", "push_end"):
+                out.append({"t": ev.t, "kind": ev.kind, **ev.info})
+            elif ev.kind == "stop":
+                out.append({"t": ev.t, "kind": "fall", "reason": fall or ev.name,
+                            "event": ev.name})
+        if fall and not any(e["kind"] == "fall" for e in out):
+            out.append({"t": float(res.t_end), "kind": "fall", "reason": fall})
+        return out
+
+    # ------------------------------------------------------------------ samples
+    def samples(self, wr: WalkResult) -> dict[str, NDArray[np.float64]]:
+        """Per-sample inputs, phase, active segment, tracking error and world points.
+
+        Parameters
+        ----------
+        wr : WalkResult
+            A result of :meth:`run` on this object.
+
+        Returns
+        -------
+        dict
+            ``t`` (N,), ``x`` (N, 2 n_q), ``u``, ``u_raw`` (N, n_u), ``phase`` (N,),
+            ``segment`` (N,) int, ``reference`` (N,) int (0 walk, 1 stepdown), ``error``
+            (N, n_e), ``points`` (N, 6, 2) world [m], ``stance`` (N, 2), ``step`` (N,) int,
+            ``xq`` (N, 2 n_q) the link angles and rates (= ``x`` on rigid ground; ``x`` is the
+            floating-base state on soft ground), ``contact`` (N, 3): penetration [m],
+            lambda_x, lambda_y [N] (zeros on rigid ground).
+        """
+        t, X = wr.sim.t, wr.sim.x
+        N = t.size
+        n = self.model.n_q
+        t_steps = np.array([s.t for s in wr.steps])
+        k = np.clip(np.searchsorted(t_steps, t, side="left") - 1, 0, len(wr.steps) - 1)
+        k[t <= 0.0] = 0
+        n_u = self.model.n_u
+        U = np.zeros((N, n_u))
+        Ur = np.zeros((N, n_u))
+        S = np.zeros(N)
+        seg_idx = np.zeros(N, dtype=np.int64)
+        ref_kind = np.zeros(N, dtype=np.int64)
+        e_size = self.aux_c.nnz_out(2)
+        E = np.zeros((N, e_size))
+        pts = np.zeros((N, 6, 2))
+        stance = np.zeros((N, 2))
+        P = self.P.copy()
+        P[self.lay["w"]] = 0.0
+        tb, xb = np.zeros(1), np.zeros(X.shape[1])
+        u, s1, e, pv, ur, cb = (np.zeros(n_u), np.zeros(1), np.zeros(e_size), np.zeros(12),
+                                np.zeros(n_u), np.zeros(3))
+        C = np.zeros((N, 3))
+        table = self.ctrl.table
+        # phase and active segment of every sample, vectorized (same definitions as _phase)
+        o = self._qo
+        t_imp = np.array([st.t for st in wr.steps])[k]
+        if self._is_time:
+            s_all = t - t_imp
+        else:
+            alpha = np.arctan2(self._l1 * np.sin(X[:, o]) + self._l2 * np.sin(X[:, o + 1]),
+                               self._l1 * np.cos(X[:, o]) + self._l2 * np.cos(X[:, o + 1]))
+            rm = np.array([st.remap for st in wr.steps])[k]
+            s_all = np.where(alpha < rm[:, 2], alpha + rm[:, 0] * alpha + rm[:, 1], alpha)
+        seg_all = np.searchsorted(table.edges, s_all, side="right")
+        lay_s, lay_r, lay_u = self.lay["s"], self.lay["r"], self.lay["u_ff"]
+        lay_t, lay_m = self.lay["t_imp"], self.lay["remap"]
+        g_at = self.lay["ground"].start + 2 if self.soft else None
+        last_seg, last_step = -1, -1
+        aux_out = [u, s1, e, pv, ur, cb]
+        for i in range(N):
+            ki = int(k[i])
+            if ki != last_step:
+                st = wr.steps[ki]
+                P[lay_t] = st.t
+                P[lay_m] = st.remap
+                if g_at is not None:
+                    P[g_at] = st.y_ground
+                last_step = ki
+            j = int(seg_all[i])
+            if j != last_seg:
+                seg = table.segments[j]
+                P[lay_s] = seg.s
+                P[lay_r] = seg.r.reshape(-1)
+                P[lay_u] = seg.u_ff
+                last_seg = j
+            tb[0] = t[i]
+            xb[:] = X[i]
+            self.aux_c.call_into(aux_out, tb, xb, P)
+            U[i] = u
+            Ur[i] = ur
+            S[i] = s1[0]
+            E[i] = e
+            C[i] = cb
+            pts[i] = pv.reshape(6, 2)
+            seg_idx[i] = j
+        if self.soft:
+            stance[:] = X[:, 0:2]
+        else:
+            stance[:] = np.array([st.stance for st in wr.steps])[k]
+        pts += stance[:, None, :]
+        labels = np.array([seg.label == "stepdown" for seg in table.segments])
+        ref_kind[:] = labels[seg_idx]
+        return {"t": t, "x": X, "u": U, "u_raw": Ur, "phase": S, "segment": seg_idx,
+                "reference": ref_kind, "error": E, "points": pts, "stance": stance,
+                "step": k.astype(np.int64), "contact": C,
+                "xq": np.hstack([X[:, o:o + n], X[:, 2 * o + n:]]) if (o := self._qo) else X}
+
+
+#: Default integrator settings: RK45, rtol = atol = 1e-5, no max step. The engine restarts at
+#: every reference knot, so no step crosses a kink and the thesis's 1 ms max step is not
+#: needed. Measured against rtol = atol = 1e-8 with a 1 ms max step (the thesis's setting) on
+#: the chapter 4 and 6 reference gaits, flat and rough terrain: same outcome, same steps, the
+#: same fall time to 1 ms, speed and SR within 0.1 % (``bench/bench_simulate.py`` for the
+#: speed; ``tests/test_simulate_walk.py::test_defaults_reproduce_tight_reference``).
+DEFAULT_OPTIONS = SimOptions(method="RK45", rtol=1e-5, atol=1e-5, max_step=math.inf)

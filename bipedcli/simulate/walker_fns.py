@@ -1,0 +1,136 @@
+"""Compiled closed-loop functions of :mod:`bipedcli.simulate.walker` (one C call each).
+
+``build_functions(model, controller, soft)`` builds, compiles (:mod:`bipedcli.codegen`) and
+caches the right-hand side (controller law + saturation + dynamics + push), the per-sample
+outputs and the guard geometry of a model and controller *structure*; everything that varies
+(model parameters, push force, active reference segment, gains, step data, soft-ground
+constants) is in the flat parameter vector ``P`` laid out by :func:`p_layout`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any
+
+import casadi as ca
+
+from bipedcli.codegen import CompiledFunction, compile_functions
+from bipedcli.control.base import Controller, lagrange_eval
+from bipedcli.models import five_link
+from bipedcli.models.biped import FiveLinkModel
+from bipedcli.models.chain import spd_solve
+
+_N_FIXED = 12  # p (5), w (2), t_imp, remap (3), u_max
+
+
+_CACHE: dict[tuple[Any, ...], tuple[CompiledFunction, ...]] = {}
+
+
+def p_layout(model: FiveLinkModel, ctrl: Controller, soft: bool = False) -> dict[str, slice]:
+    """Slices of the flat parameter vector ``P`` (``soft``: plus k, d, ground height)."""
+    K = ctrl.table.K
+    nr = 2 * model.n_q
+    off = _N_FIXED
+    lay = {"p": slice(0, 5), "w": slice(5, 7), "t_imp": slice(7, 8), "remap": slice(8, 11),
+           "u_max": slice(11, 12), "s": slice(off, off + K)}
+    off += K
+    lay["r"] = slice(off, off + K * nr)
+    off += K * nr
+    lay["u_ff"] = slice(off, off + model.n_u)
+    off += model.n_u
+    lay["gains"] = slice(off, off + ctrl.n_gain)
+    off += ctrl.n_gain
+    if soft:
+        lay["ground"] = slice(off, off + 3)
+        off += 3
+    lay["n"] = slice(0, off)
+    return lay
+
+
+def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
+                    ) -> tuple[CompiledFunction, ...]:
+    """Compiled ``rhs``, ``aux`` and ``geom`` of a model and controller structure (cached).
+
+    ``rhs(t, x, P) -> xdot``; ``aux(t, x, P) -> (u, s, e, points, u_raw, contact)``;
+    ``geom(t, x, P) -> [s, points (2x6 column-major), theta5, knee_st, knee_sw]``. Points are
+    relative to the stance foot.
+
+    With ``soft=True`` the state is the floating-base one (eq. 6.7, ``x = [x_st, y_st,
+    theta; velocities]``) on soft ground (eqs. 6.8-6.10): ``P`` ends with ``k`` [N/m], ``d``
+    [N s/m] and the ground height under the stance foot [m]; the controller sees the link
+    angles only (it is the rigid-ground controller, walking blind); ``contact`` is the
+    penetration [m] and the ground force ``(lambda_x, lambda_y)`` [N].
+    """
+    K = ctrl.table.K
+    key = (repr(model.variant), tuple(sorted(model.params.items())), type(ctrl).__name__, K,
+           ctrl.n_gain, soft)
+    if key in _CACHE:
+        return _CACHE[key]
+    n = model.n_q
+    lay = p_layout(model, ctrl, soft)
+    t = ca.SX.sym("t")
+    nb = 2 if soft else 0
+    x = ca.SX.sym("x", 2 * (n + nb))
+    P = ca.SX.sym("P", lay["n"].stop)
+    qf, qdf = x[: n + nb], x[n + nb:]
+    q, qd = qf[nb:], qdf[nb:]
+    p = P[lay["p"]]
+    w = P[lay["w"]]
+    nr = 2 * n
+    s_pts = [P[lay["s"].start + j] for j in range(K)]
+    r0 = lay["r"].start
+    r_pts = [P[r0 + j * nr: r0 + (j + 1) * nr] for j in range(K)]
+    s = ctrl.phase_expr(model, t, q, p, P[lay["t_imp"]][0], P[lay["remap"]])
+    ref = lagrange_eval(s, s_pts, r_pts)
+    u_raw, e = ctrl.law(model, q, qd, p, ref, P[lay["u_ff"]], P[lay["gains"]])
+    u_max = P[lay["u_max"]][0]
+    u = ca.fmin(ca.fmax(u_raw, -u_max), u_max)
+    pts = model.fn.points(q, p)  # relative to the stance foot
+    phi = model.fn.joint_angles(q, p)
+    if not soft:
+        J_hip = ca.jacobian(pts[:, 2], q)
+        M = model.fn.mass_matrix(q, p)
+        rhs_f = (ca.mtimes(model.fn.input_matrix(q, p), u) + model.fn.spring_torque(q, u, p)
+                 - model.fn.bias(q, qd, p) + ca.mtimes(J_hip.T, w))
+        qdd = spd_solve(M, rhs_f)
+        contact = ca.SX.zeros(3)
+    else:
+        fm = floating_twin(model)
+        k_g, d_g, y_g = (P[lay["ground"].start + i] for i in range(3))
+        pts_f = fm.fn.points(qf, p)
+        J_hip = ca.jacobian(pts_f[:, 2], qf)
+        M = fm.fn.mass_matrix(qf, p)
+        f0 = (ca.mtimes(fm.fn.input_matrix(qf, p), u) + fm.fn.spring_torque(qf, u, p)
+              - fm.fn.bias(qf, qdf, p) + ca.mtimes(J_hip.T, w))
+        lam_y = fm.fn.ground_force(qf, qdf, k_g, d_g, y_g, p)  # eq. 6.10 (gated)
+        f0[1] += lam_y
+        a0 = spd_solve(M, f0)
+        ex = spd_solve(M, ca.SX(ca.DM.eye(n + nb)[:, 0]))
+        lam_x = -a0[0] / ex[0]  # eq. 6.8/6.9: lambda_x keeps the stance foot from slipping
+        qdd = a0 + lam_x * ex
+        contact = ca.vertcat(y_g - qf[1], lam_x, lam_y)
+    digest = hashlib.sha256(repr(key).encode()).hexdigest()[:10]
+    tag = f"{ctrl.name}{K}{'s' if soft else ''}_{digest}"
+    rhs = ca.Function(f"walker_rhs_{tag}", [t, x, P], [ca.vertcat(qdf, qdd)],
+                      ["t", "x", "P"], ["xdot"])
+    aux = ca.Function(f"walker_aux_{tag}", [t, x, P],
+                      [u, s, e, ca.vec(pts), u_raw, contact], ["t", "x", "P"],
+                      ["u", "s", "e", "points", "u_raw", "contact"])
+    geom = ca.Function(f"walker_geom_{tag}", [t, x, P],
+                       [ca.vertcat(s, ca.vec(pts), q[4], phi[1], phi[3])], ["t", "x", "P"],
+                       ["g"])
+    fns = tuple(compile_functions([rhs, aux, geom]))
+    _CACHE[key] = fns
+    return fns
+
+
+def floating_twin(model: FiveLinkModel) -> FiveLinkModel:
+    """The floating-base variant (eq. 6.7) of a pinned model, same parameters."""
+    v = model.variant
+    rigid = {k: val for k, val in model.params.items() if k in _RIGID_KEYS}
+    return five_link(preset=v["preset"], actuation=v["actuation"], biarticular=v["biarticular"],
+                     variable_stiffness=v["variable_stiffness"], wobbling_mass=v["wobbling_mass"],
+                     floating_base=True, **rigid)
+
+
+_RIGID_KEYS = (*(f"{a}{i}" for a in ("l", "m", "I") for i in range(1, 6)), "g")

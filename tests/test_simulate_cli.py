@@ -1,0 +1,105 @@
+"""``bipedcli simulate`` through the real CLI: run entries, caching, bad options."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bipedcli.store import open_library
+
+
+@pytest.fixture
+def lib_path(sim_gaits, monkeypatch) -> Path:
+    monkeypatch.setenv("BIPEDCLI_SHIPPED_LIBRARY", "")
+    monkeypatch.setenv("BIPEDCLI_CACHE", str(sim_gaits["cache"]))
+    return Path(sim_gaits["library"])
+
+
+def _files(path: Path) -> list[str]:
+    return sorted(p.name for p in (path / "entries").iterdir())
+
+
+def test_simulate_json_stores_a_cached_run_entry(run_cli, lib_path, sim_gaits):
+    gid = sim_gaits["ch6"][:10]
+    args = ("--library", str(lib_path), "--json", "simulate", gid, "--controller", "phase",
+            "--terrain", "rough", "--delta", "0.01", "--seed", "3", "--duration", "3",
+            "--push", "1.0:1.1:-20:0")
+    res = run_cli(*args)
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["cached"] is False and out["outcome"] in ("walked", "fell")
+    for key in ("steps", "distance", "avg_speed", "sr", "cot", "max_abs_u", "tracking_rms"):
+        assert key in out["metrics"]
+    entry = open_library(lib_path).get(out["id"])
+    assert entry.kind == "run" and entry.subkind == "phase"
+    assert entry.spec["gait"] == sim_gaits["ch6"]
+    assert entry.spec["terrain"]["kind"] == "rough" and entry.spec["terrain"]["seed"] == 3
+    assert entry.spec["pushes"] == [{"t0": 1.0, "t1": 1.1, "fx": -20.0, "fy": 0.0}]
+    n = entry.array("t").size
+    assert entry.array("x").shape == (n, 10) and entry.array("u").shape == (n, 4)
+    assert entry.array("points").shape == (n, 6, 2) and entry.unit("points") == "m"
+    assert entry.array("phase").shape == (n,) and entry.unit("phase") == "rad"
+    assert entry.array("reference").shape == (n,)
+    kinds = {e["kind"] for e in entry.meta["events"]}
+    assert {"touchdown", "lift_off", "push_start", "push_end"} <= kinds
+    td = entry.array("touchdowns")
+    assert td.shape[1] == 3 and np.all(np.diff(td[:, 1]) > 0)
+    # the terrain is stored and under every touch-down
+    tx, ty = entry.array("terrain/x"), entry.array("terrain/y")
+    np.testing.assert_allclose(np.interp(td[:, 1], tx, ty), td[:, 2], atol=1e-7)
+    again = json.loads(run_cli(*args).stdout)
+    assert again["id"] == out["id"] and again["cached"] is True
+    forced = json.loads(run_cli(*args, "--force").stdout)
+    assert forced["id"] == out["id"] and forced["cached"] is False
+
+
+def test_simulate_human_summary_and_fail_on_fall(run_cli, lib_path, sim_gaits):
+    gid = sim_gaits["ch6"][:10]
+    res = run_cli("--library", str(lib_path), "simulate", gid, "--duration", "4",
+                  "--push", "1.0:1.3:-600:0")
+    assert res.exit_code == 0, res.output
+    assert "outcome" in res.stdout and "fell" in res.stdout
+    res = run_cli("--library", str(lib_path), "simulate", gid, "--duration", "4",
+                  "--push", "1.0:1.3:-600:0", "--fail-on-fall")
+    assert res.exit_code == 1
+    assert "fell" in res.stderr and len(res.stderr.strip().splitlines()) <= 2
+
+
+@pytest.mark.parametrize(
+    "extra,needle",
+    [
+        (("--duration", "-1"), "--duration"),
+        (("--controller", "pid"), "--controller 'pid' unknown"),
+        (("--terrain", "rough", "--delta", "0.2"), "--delta"),
+        (("--terrain", "moon"), "--terrain 'moon'"),
+        (("--push", "1:0.5:10:0"), "push"),
+        (("--gains", "fast"), "--gains"),
+        (("--method", "Euler"), "Euler"),
+    ],
+)
+def test_bad_options_exit_2_and_write_nothing(run_cli, lib_path, sim_gaits, extra, needle):
+    before = _files(lib_path)
+    res = run_cli("--library", str(lib_path), "simulate", sim_gaits["ch6"][:10], *extra)
+    assert res.exit_code == 2, res.output
+    assert needle in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr
+    assert _files(lib_path) == before
+
+
+def test_unknown_gait_exit_2(run_cli, lib_path):
+    before = _files(lib_path)
+    res = run_cli("--library", str(lib_path), "simulate", "no-such-gait")
+    assert res.exit_code == 2
+    assert "no-such-gait" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    res = run_cli("--library", str(lib_path), "simulate", "ffffffff")
+    assert res.exit_code == 2
+    assert _files(lib_path) == before
+
+
+def test_simulate_help_has_examples(run_cli):
+    res = run_cli("simulate", "--help")
+    assert res.exit_code == 0
+    assert "Examples" in res.stdout and "--controller" in res.stdout
