@@ -40,10 +40,18 @@ class MapSpec:
         are replaced by flat ground, none and one step.
     library : str or None
         User library folder (the shipped library is always visible).
+    method : str
+        Integrator of the map (default DOP853).
+    tol : float
+        Its rtol = atol (default 1e-10, no step limit): the map must be smooth well below
+        the finite-difference step for the Jacobian and the Newton search (at the simulation
+        default of 1e-5 the map is noisy at about 1e-6).
     """
 
     request: Any
     library: str | None
+    method: str = "DOP853"
+    tol: float = 1e-10
 
     def build(self) -> StepMap:
         """The step map (compiled functions come from the disk cache in a new process)."""
@@ -52,7 +60,8 @@ class MapSpec:
 
         lib = open_library(Path(self.library) if self.library else None)
         req = replace(self.request, terrain="flat", delta=0.0, pushes=(), steps=1,
-                      duration=10.0)
+                      duration=10.0, method=self.method, rtol=self.tol, atol=self.tol,
+                      max_step=math.inf)
         return StepMap(prepare(req, lib))
 
 

@@ -63,6 +63,10 @@ class PoincareRequest:
         Steps per probe sample.
     seed : int
         Probe seed.
+    map_method : str
+        Integrator of the step map.
+    map_tol : float
+        Its rtol = atol.
     """
 
     run: Any
@@ -75,6 +79,8 @@ class PoincareRequest:
     scale: float = 0.01
     probe_steps: int = 10
     seed: int = 0
+    map_method: str = "DOP853"
+    map_tol: float = 1e-10
 
     def validate(self) -> None:
         """Raise :class:`InputError` naming the first bad value."""
@@ -91,6 +97,8 @@ class PoincareRequest:
             raise InputError(f"--perturb {self.perturb!r} out of range; allowed 0-10000")
         if self.perturb and not 0 < self.scale <= 1:
             raise InputError(f"--scale {self.scale!r} out of range; allowed 0 < scale <= 1")
+        if not 1e-13 <= self.map_tol <= 1e-4:
+            raise InputError(f"--map-tol {self.map_tol!r} out of range; allowed 1e-13 to 1e-4")
         if not 1 <= self.probe_steps <= 200:
             raise InputError(f"--probe-steps {self.probe_steps!r} out of range; allowed 1-200")
 
@@ -152,6 +160,7 @@ def analyse(req: PoincareRequest, library: Library, run_entry: Entry, force: boo
         "scale": req.scale if req.perturb else None,
         "probe_steps": req.probe_steps if req.perturb else None,
         "seed": req.seed if req.perturb else None, "analysis_version": ANALYSIS_VERSION,
+        "map_integrator": {"method": req.map_method, "rtol": req.map_tol, "atol": req.map_tol},
     }
 
     def compute() -> Entry:
@@ -162,7 +171,7 @@ def analyse(req: PoincareRequest, library: Library, run_entry: Entry, force: boo
         # relative distance to the last point: the coordinates have different units
         ref = np.maximum(np.abs(pts[-1]), 1e-3) if len(pts) else 1.0
         dist = np.asarray(convergence(list(pts / ref)), dtype=float)
-        mapspec = MapSpec(req.run, str(library.user.root))
+        mapspec = MapSpec(req.run, str(library.user.root), req.map_method, req.map_tol)
         P = mapspec.build()
         if progress:
             progress("transient steps")
