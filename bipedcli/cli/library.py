@@ -221,7 +221,8 @@ def import_command(
 
 
 #: Modules that register physics checks with :func:`bipedcli.store.register_check`.
-PHYSICS_CHECK_MODULES = ("bipedcli.optimize.gaits.reintegrate",)
+PHYSICS_CHECK_MODULES = ("bipedcli.optimize.gaits.reintegrate",
+                         "bipedcli.optimize.slipsl.reintegrate")
 
 
 def load_physics_checks() -> None:

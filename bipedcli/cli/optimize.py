@@ -23,6 +23,16 @@ app = typer.Typer(
 _WALK_KEYS = ("chapter", "criterion", "biarticular", "kappa_bar", "r", "wobbling_mass",
               "nodes", "degree", "linear_solver", "warm_start", "set")
 
+#: Expected TOML type of each spec key (types, description for the error message).
+_SPEC_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
+    "chapter": ((int,), "an integer"), "criterion": ((str,), "a string"),
+    "biarticular": ((bool,), "true or false"), "kappa_bar": ((int, float), "a number"),
+    "r": ((int, float), "a number"), "wobbling_mass": ((str,), "a string"),
+    "nodes": ((int,), "an integer"), "degree": ((int,), "an integer"),
+    "linear_solver": ((str,), "a string"), "warm_start": ((str,), "a string (gait id)"),
+    "set": ((dict,), "a table of name = value"),
+}
+
 
 def _parse_sets(items: list[str]) -> dict[str, str]:
     out: dict[str, str] = {}
@@ -42,11 +52,30 @@ def _read_spec_file(path: Path) -> dict[str, Any]:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"spec file {str(path)!r} is not valid TOML: {exc}") from None
     table_ = data.get("walk", data)
+    if not isinstance(table_, dict):
+        raise InputError(f"spec file {str(path)!r}: 'walk' must be a table, got {table_!r}")
     unknown = sorted(set(table_) - set(_WALK_KEYS))
     if unknown:
         raise InputError(
             f"spec file {str(path)!r}: unknown key {unknown[0]!r}; allowed: {', '.join(_WALK_KEYS)}"
         )
+    for key, value in table_.items():
+        want = _SPEC_TYPES[key]
+        if not isinstance(value, want[0]) or (isinstance(value, bool) and bool not in want[0]):
+            raise InputError(f"spec file {str(path)!r}: {key} = {value!r} must be {want[1]}")
+    for key in ("kappa_bar", "r"):  # as the float flags, so a spec and its flags share an id
+        if key in table_:
+            table_[key] = float(table_[key])
+    sets = dict(table_.get("set", {}))
+    for key, value in sets.items():
+        if isinstance(value, list) and all(isinstance(v, (int, float))
+                                           and not isinstance(v, bool) for v in value):
+            sets[key] = ":".join(str(v) for v in value)  # a range/tuple: [lo, hi]
+        elif not isinstance(value, (str, int, float)) or isinstance(value, bool):
+            raise InputError(f"spec file {str(path)!r}: set.{key} = {value!r} must be a "
+                             "number, a string or a list of numbers")
+    if "set" in table_:
+        table_["set"] = sets
     return table_
 
 
@@ -262,3 +291,13 @@ def stepdown(
     if cached:
         info(f"gait {entry.id[:12]} found in the library (no solve; --force re-solves)")
     _finish(entry, cached)
+
+
+def _register_slipsl() -> None:
+    """``optimize slipsl`` lives in :mod:`bipedcli.cli.optimize_slipsl` (thesis chapter 2)."""
+    from bipedcli.cli.optimize_slipsl import slipsl
+
+    app.command("slipsl")(slipsl)
+
+
+_register_slipsl()

@@ -5,6 +5,8 @@ three criteria x nominal/BA; Table 5.3: six wobbling-mass/BA models; chapter 6: 
 BA gait, the default model and the "robust" springs, each with its stepping-down gait).
 ``python -m bipedcli.report.reference build --library library`` (``make gaits``) regenerates
 them; ``... table`` prints our numbers beside the thesis's (``bipedcli/data/thesis_results.toml``).
+The SLIP-SL trajectories A-D of Figure 2.7 (:data:`SLIPSL_REFERENCES`) have their own actions,
+``slipsl-build`` and ``slipsl-table``.
 """
 
 from __future__ import annotations
@@ -252,10 +254,73 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+# ----------------------------------------------------------------------------- SLIP-SL
+#: The SLIP-SL trajectories of Figure 2.7 (thesis section 2.2), tagged ``reference:slipsl-X``.
+SLIPSL_REFERENCES = ("A", "B", "C", "D")
+
+
+def slipsl_thesis(name: str) -> dict[str, Any]:
+    """Figure 2.7's numbers of trajectory ``name`` (``thesis_results.toml [ch2.slipsl]``)."""
+    for tr in thesis_results()["ch2"]["slipsl"]["trajectories"]:
+        if tr["name"] == name:
+            return dict(tr)
+    return {}
+
+
+def build_slipsl(library: Path, names: list[str] | None = None, force: bool = False) -> int:
+    """Solve (or find) the SLIP-SL trajectories A-D in ``library``; returns the failures."""
+    from bipedcli.optimize.slipsl.runner import optimize_slipsl, trajectory_request
+
+    lib = open_library(library)
+    failures = 0
+    for name in SLIPSL_REFERENCES:
+        if names and name not in names:
+            continue
+        tag = f"reference:slipsl-{name}"
+        entry, hit = optimize_slipsl(trajectory_request(name), lib, force=force,
+                                     tags=[tag, f"trajectory:{name}"])
+        if tag not in entry.tags:
+            entry.tags = [*entry.tags, tag]
+            lib.put(entry, overwrite=True)
+        print(f"slipsl-{name:16s} {entry.id[:12]} {entry.status:10s} "
+              f"{'cached' if hit else 'solved'} {entry.solver.get('iterations'):>5} it",
+              flush=True)
+        failures += entry.status != "ok"
+    return failures
+
+
+_SLIPSL_COLUMNS = ("cot", "avg_speed", "step_length", "k0_ss", "k0_ds", "k_swLeg",
+                   "k_swFoot", "L0_ss", "L0_ds", "r0", "theta0")
+
+
+def slipsl_table(library: Path) -> str:
+    """Markdown table of the SLIP-SL trajectories A-D beside Figure 2.7."""
+    from bipedcli.optimize.slipsl.runner import resolve as resolve_slipsl
+    from bipedcli.optimize.slipsl.runner import trajectory_request
+
+    lib = open_library(library)
+    lines = ["| trajectory | status | " + " | ".join(f"{c} ours / thesis"
+                                                   for c in _SLIPSL_COLUMNS) + " |",
+             "|---|---|" + "---|" * len(_SLIPSL_COLUMNS)]
+    for name in SLIPSL_REFERENCES:
+        entry = lib.find("gait", "slipsl", resolve_slipsl(trajectory_request(name))[0])
+        th = slipsl_thesis(name)
+        theirs = {**th, **th.get("params", {})}
+        if entry is None:
+            lines.append(f"| {name} | not built | " + " | ".join("-" for _ in _SLIPSL_COLUMNS)
+                         + " |")
+            continue
+        cells = [f"{_fmt(entry.metrics.get(c))} / {_fmt(theirs.get(c))}"
+                 for c in _SLIPSL_COLUMNS]
+        lines.append(f"| {name} | {entry.status} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m bipedcli.report.reference build|table --library PATH``."""
     parser = argparse.ArgumentParser(prog="python -m bipedcli.report.reference")
-    parser.add_argument("action", choices=("build", "table", "list"))
+    parser.add_argument("action", choices=("build", "table", "list", "slipsl-build",
+                                           "slipsl-table"))
     parser.add_argument("--library", type=Path, default=Path("library"))
     parser.add_argument("--only", nargs="*", help="reference names to build")
     parser.add_argument("--force", action="store_true")
@@ -266,6 +331,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.action == "build":
         return 1 if build(args.library, args.only, args.force) else 0
+    if args.action == "slipsl-build":
+        return 1 if build_slipsl(args.library, args.only, args.force) else 0
+    if args.action == "slipsl-table":
+        print(slipsl_table(args.library))
+        return 0
     print(table(args.library))
     return 0
 
