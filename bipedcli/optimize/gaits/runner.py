@@ -199,6 +199,9 @@ def solve_walk(spec: dict[str, Any], library: Library | None = None,
             guess = Guess(phases=Guess.from_result(warm).phases,
                           p=[NOMINAL_EMBED_KAPPA, BA_GUESS["r"]])
             warm, close = None, True
+        elif not spec["optimize_ba"] and np.size(warm.p) != 0:
+            # a gait with optimized springs seeding a problem without: keep the trajectory
+            guess, warm = Guess(phases=Guess.from_result(warm).phases), None
     else:
         guess = default_walking_guess(model, st.step_length, st.step_time or 0.6)
         if spec["optimize_ba"]:
@@ -333,7 +336,9 @@ def optimize_walk(request: WalkRequest, library: Library, force: bool = False,
         near = nearest_gait(spec, library)
         spec["warm_start"] = near.id if near is not None else None
     elif spec["warm_start"]:
-        spec["warm_start"] = library.get(spec["warm_start"]).id  # full id in the spec
+        source = library.get(spec["warm_start"])
+        _check_warm_source(spec, source)
+        spec["warm_start"] = source.id  # full id in the spec
 
     def compute() -> Entry:
         t0 = time.perf_counter()
@@ -343,6 +348,22 @@ def optimize_walk(request: WalkRequest, library: Library, force: bool = False,
         return entry
 
     return library.get_or_compute("gait", "walk", spec, compute, force=force)
+
+
+def _check_warm_source(spec: dict[str, Any], source: Entry) -> None:
+    """Reject a warm-start gait whose states or inputs differ from the problem's (up front,
+    before the library is touched)."""
+    if source.kind != "gait" or "model" not in source.spec:
+        raise InputError(f"--warm-start {source.id[:12]} is a {source.kind}/{source.subkind} "
+                         "entry, not a 5-link gait")
+    a, b = source.spec["model"], spec["model"]
+    key_a = (a.get("actuation"), a.get("wobbling_mass"))
+    key_b = (b["actuation"], b["wobbling_mass"])
+    if key_a != key_b:
+        raise InputError(
+            f"--warm-start {source.id[:12]}: its model (actuation {key_a[0]}, wobbling mass "
+            f"{key_a[1]}) has other states/inputs than this problem's (actuation {key_b[0]}, "
+            f"wobbling mass {key_b[1]})")
 
 
 #: ``warm_start`` value asking for the nearest stored gait of the same problem family.
