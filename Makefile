@@ -14,17 +14,25 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-## The main job: the shipped reference gaits, listed, one shown, all re-integrated.
+## The main job, end to end from the shipped library (no optimization needed): the reference
+## gaits verified by re-integration, the chapter 6 gait walking blind over rough terrain, its
+## stability as Floquet multipliers, and our numbers beside the thesis's. Results go to
+## $(DEMO_LIB) (cached: a second `make demo` is instant).
+DEMO_LIB ?= .demo-library
 demo: $(STAMP)
 	$(BIN)/bipedcli library ls --kind gait
-	$(BIN)/bipedcli library show ch6-ba
 	$(BIN)/bipedcli library verify --physics
+	$(BIN)/bipedcli --library $(DEMO_LIB) simulate ch6-ba --terrain rough --delta 0.02 --seed 3 --duration 10 --fail-on-fall
+	$(BIN)/bipedcli --library $(DEMO_LIB) poincare ch6-ba --plot $(DEMO_LIB)/ch6-ba-poincare.png
+	$(BIN)/bipedcli report table
 
 ## Regenerate the shipped reference gaits into library/ (solves only what is missing;
 ## `make gaits GAITS_ARGS=--force` re-solves everything).
 gaits: $(STAMP)
 	$(BIN)/python -m bipedcli.report.reference build --library library $(GAITS_ARGS)
+	$(BIN)/python -m bipedcli.report.reference slipsl-build --library library $(GAITS_ARGS)
 	$(BIN)/python -m bipedcli.report.reference table --library library
+	$(BIN)/python -m bipedcli.report.reference slipsl-table --library library
 
 ## The whole test suite, with the lint gate (what CI runs). pytest exit 5 (no tests) fails.
 test: $(STAMP)
@@ -40,4 +48,4 @@ bench: $(STAMP)
 	@for f in bench/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache build dist
+	rm -rf $(VENV) .pytest_cache .ruff_cache build dist $(DEMO_LIB)

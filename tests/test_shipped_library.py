@@ -22,6 +22,12 @@ def test_every_reference_gait_is_shipped_ok_and_named(shipped_library, tmp_path)
             assert -0.11 - 1e-6 <= sd.metrics["landing_height"] <= -0.10 + 1e-6
 
 
+@pytest.mark.parametrize("name", ["A", "B", "C", "D"])
+def test_slipsl_trajectories_are_shipped(shipped_library, tmp_path, name):
+    entry = open_library(tmp_path / "user").get(f"slipsl-{name}")
+    assert entry.subkind == "slipsl" and entry.status == "ok" and entry.layer == "shipped"
+
+
 def test_shipped_library_passes_verify_physics_and_stays_small(shipped_library, run_cli,
                                                                tmp_path):
     res = run_cli("--json", "--library", str(tmp_path / "user"), "library", "verify",
