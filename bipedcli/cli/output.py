@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
@@ -19,9 +20,17 @@ from bipedcli.cli.state import STATE
 err_console = Console(stderr=True, highlight=False, soft_wrap=True)
 
 
+#: Table width when stdout is not a terminal (pipes, logs, make): wide enough for the
+#: comparison tables; ``COLUMNS`` overrides it.
+PIPE_WIDTH = 160
+
+
 def stdout_console() -> Console:
     """A console writing to the *current* ``sys.stdout`` (CliRunner replaces it)."""
-    return Console(file=sys.stdout, highlight=False, soft_wrap=True)
+    console = Console(file=sys.stdout, highlight=False, soft_wrap=True)
+    if not console.is_terminal and "COLUMNS" not in os.environ:
+        console.width = PIPE_WIDTH
+    return console
 
 
 def to_jsonable(value: Any) -> Any:
@@ -64,8 +73,8 @@ def warn(message: str) -> None:
 def table(title: str | None, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> Table:
     """Build a rich table with the given column names and rows (cells are stringified)."""
     tab = Table(title=title, show_lines=False)
-    for col in columns:
-        tab.add_column(escape(col))
+    for i, col in enumerate(columns):
+        tab.add_column(escape(col), no_wrap=i == 0)  # names and ids stay whole
     for row in rows:
         tab.add_row(*(format_cell(c) for c in row))
     return tab
