@@ -81,3 +81,15 @@ def test_a_run_that_fell_is_rejected_clearly(shipped_library, run_cli, lib):
     res = run_cli("--library", str(lib), "poincare", run["id"][:12])
     assert res.exit_code == 2 and "needs a run that walked" in res.stderr
     assert sorted(p.name for p in (lib / "entries").iterdir()) == before
+
+
+def test_zero_dynamics_multiplier_for_phase_control_only(shipped_library, run_cli, lib, tmp_path):
+    out = _poincare(run_cli, lib, "ch6-ba", "--zero-dynamics")
+    zd = out["metrics"]["zero_dynamics_multiplier"]
+    assert 0 < zd < 1 and out["metrics"]["zero_dynamics_refinement"] < 1e-4
+    assert out["metrics"]["section_converged"] is True
+    other = tmp_path / "lib"
+    res = run_cli("--library", str(other), "poincare", "ch4-min-sr-ba", "--controller", "ffpd",
+                  "--zero-dynamics")
+    assert res.exit_code == 2 and "needs the phase controller" in res.stderr
+    assert not (other / "entries").exists() or not any((other / "entries").iterdir())

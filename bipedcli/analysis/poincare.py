@@ -374,3 +374,46 @@ def convergence(points: Sequence[ArrayLike]) -> list[float]:
     if not pts:
         return []
     return [float(np.max(np.abs(p - pts[-1]))) for p in pts]
+
+
+def restricted_multiplier(P: ReturnMap, z_star: ArrayLike, n_q: int, h: float = 1e-4
+                          ) -> tuple[float, float]:
+    """Multiplier of the step map restricted to the hybrid zero dynamics (1-DOF underactuation).
+
+    On the zero-dynamics manifold of an underactuated gait under virtual constraints, the
+    post-impact configuration is fixed and the post-impact velocity is a multiple of one
+    direction, so the restricted map is scalar: with ``z(s) = [q*, s qdot*]``,
+    ``rho(s) = <qdot(P(z(s))), qdot*> / |qdot*|^2`` (rho(1) = 1 at the fixed point) and the
+    multiplier is ``rho'(1)``, by central differences (step ``h``, checked against ``h/2``).
+
+    Parameters
+    ----------
+    P : callable
+        The full step map on ``[q; qdot]``.
+    z_star : array_like
+        Its fixed point.
+    n_q : int
+        Number of configuration coordinates.
+    h : float
+        Finite-difference step in ``s``.
+
+    Returns
+    -------
+    tuple of float
+        ``(rho'(1), |rho'(1) at h - rho'(1) at h/2|)``.
+    """
+    z_star = np.asarray(z_star, dtype=float)
+    q, qd = z_star[:n_q], z_star[n_q:]
+    norm2 = float(qd @ qd)
+    if norm2 == 0.0:
+        raise InputError("the fixed point has zero velocity: no zero dynamics to restrict to")
+
+    def rho(s: float) -> float:
+        out = _call(P, np.concatenate([q, s * qd]))
+        return float(out[n_q:] @ qd) / norm2
+
+    def slope(step: float) -> float:
+        return (rho(1.0 + step) - rho(1.0 - step)) / (2.0 * step)
+
+    full, half = slope(h), slope(h / 2.0)
+    return full, abs(full - half)

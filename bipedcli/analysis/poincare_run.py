@@ -26,6 +26,7 @@ from bipedcli.analysis.poincare import (
     convergence,
     find_fixed_point,
     iterate,
+    restricted_multiplier,
     stability,
 )
 from bipedcli.errors import InputError
@@ -67,6 +68,9 @@ class PoincareRequest:
         Integrator of the step map.
     map_tol : float
         Its rtol = atol.
+    zero_dynamics : bool
+        Also the multiplier of the map restricted to the hybrid zero dynamics
+        (:func:`~bipedcli.analysis.poincare.restricted_multiplier`; phase controller only).
     """
 
     run: Any
@@ -81,6 +85,7 @@ class PoincareRequest:
     seed: int = 0
     map_method: str = "DOP853"
     map_tol: float = 1e-10
+    zero_dynamics: bool = False
 
     def validate(self) -> None:
         """Raise :class:`InputError` naming the first bad value."""
@@ -99,6 +104,9 @@ class PoincareRequest:
             raise InputError(f"--scale {self.scale!r} out of range; allowed 0 < scale <= 1")
         if not 1e-13 <= self.map_tol <= 1e-4:
             raise InputError(f"--map-tol {self.map_tol!r} out of range; allowed 1e-13 to 1e-4")
+        if self.zero_dynamics and self.run is not None and self.run.controller != "phase":
+            raise InputError("--zero-dynamics needs the phase controller (virtual constraints "
+                             f"in alpha); got --controller {self.run.controller}")
         if not 1 <= self.probe_steps <= 200:
             raise InputError(f"--probe-steps {self.probe_steps!r} out of range; allowed 1-200")
 
@@ -161,6 +169,7 @@ def analyse(req: PoincareRequest, library: Library, run_entry: Entry, force: boo
         "probe_steps": req.probe_steps if req.perturb else None,
         "seed": req.seed if req.perturb else None, "analysis_version": ANALYSIS_VERSION,
         "map_integrator": {"method": req.map_method, "rtol": req.map_tol, "atol": req.map_tol},
+        "zero_dynamics": req.zero_dynamics,
     }
 
     def compute() -> Entry:
@@ -211,6 +220,12 @@ def analyse(req: PoincareRequest, library: Library, run_entry: Entry, force: boo
             "section_points": len(pts),
             "last_distance": float(dist[-2]) if len(dist) > 1 else None,
         }
+        metrics["verdict"] = st.verdict
+        metrics["section_converged"] = bool(len(dist) > 1 and dist[-2] < 1e-3)
+        if req.zero_dynamics:
+            zd, zd_ref = restricted_multiplier(P, fp.z, model.n_q, h=req.h)
+            metrics["zero_dynamics_multiplier"] = zd
+            metrics["zero_dynamics_refinement"] = zd_ref
         solver = {"verdict": st.verdict, "refined": st.refined, "newton": fp.method,
                   "iterations": fp.iterations, "map_calls": P.calls}
         if req.perturb:

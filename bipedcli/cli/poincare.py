@@ -34,6 +34,9 @@ def poincare(
                      ] = 0.01,
     workers: Annotated[int, typer.Option(help="Basin probe: local processes.")] = 1,
     seed: Annotated[int, typer.Option(help="Basin probe: random seed.")] = 0,
+    zero_dynamics: Annotated[bool, typer.Option(
+        help="Also the multiplier of the map restricted to the hybrid zero dynamics "
+             "(phase controller).")] = False,
     plot: Annotated[Path | None, typer.Option(
         help="Draw the section points and the multipliers (.png, .pdf, .svg).")] = None,
     force: Annotated[bool, typer.Option(help="Recompute even if stored.")] = False,
@@ -66,7 +69,8 @@ def poincare(
 
         check_output(plot)
     settings = PoincareRequest(run=None, section=section, transient=transient, h=h, tol=tol,
-                               perturb=perturb, scale=scale, seed=seed)
+                               perturb=perturb, scale=scale, seed=seed,
+                               zero_dynamics=zero_dynamics)
     settings.validate()  # before anything is simulated or written
     lib = open_library(STATE.library)
     entry = lib.get(target)
@@ -80,6 +84,7 @@ def poincare(
     elif entry.kind == "gait":
         request = RunRequest(gait=entry.id, controller=controller, gains=gains,
                              steps=steps, duration=60.0)
+        replace(settings, run=request).validate()
         run, _ = simulate_run(request, lib)
         if run.status != "ok":
             raise JobFailedError(f"the gait fell under {controller}: "
@@ -90,6 +95,7 @@ def poincare(
         raise InputError(f"run {run.id[:12]} has {run.metrics.get('steps', 0)} steps; "
                          "need at least 2 section crossings")
     req = replace(settings, run=request)
+    req.validate()
     result, cached = analyse(req, lib, run, force=force, workers=workers, progress=info)
     if cached:
         info(f"analysis {result.id[:12]} found in the library (--force recomputes)")
