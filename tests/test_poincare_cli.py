@@ -34,9 +34,16 @@ def test_ch6_gait_under_phase_control_is_stable_and_cached(shipped_library, run_
     assert (tmp_path / "pc.png").stat().st_size > 10_000
     again = _poincare(run_cli, lib, "ch6-ba")
     assert again["cached"] and again["id"] == out["id"]
-    # the same analysis from the run it used
+    # the same analysis from the run it used; its section points are the engine's vlo events
     from_run = _poincare(run_cli, lib, out["run"])
     assert from_run["id"] == out["id"]
+    from bipedcli.store import open_library
+
+    events = open_library(lib).get(out["run"]).meta["events"]
+    vlo = [e for e in events if e["kind"] == "vlo"]
+    touchdowns = [e for e in events if e["kind"] == "touchdown"]
+    assert len(vlo) == len(out["section_points"]) and abs(len(vlo) - len(touchdowns)) <= 1
+    assert all(v["t"] < td["t"] for v, td in zip(vlo, touchdowns, strict=False))
 
 
 def test_gain_sets_give_different_verdicts_on_the_ch4_gait(shipped_library, run_cli, lib):

@@ -10,7 +10,8 @@ same non-zero multipliers; the touch-down section is used for the analysis becau
 controllers restart there (time since impact, alpha remapping), so the next step depends on
 the mechanical state alone.
 
-Section coordinates of the thesis for plots (Figs. 2.12, 4.9) come from :func:`vlo_points`:
+Section coordinates of the thesis for plots (Figs. 2.12, 4.9) come from the run's recorded
+``vlo`` events (:func:`vlo_points_from_events`):
 at each vertical-leg-orientation crossing (x_CoM = x of the stance foot, moving forward),
 ``theta_P = atan2(ydot_CoM, xdot_CoM)`` [rad], ``y_CoM`` [m] and the total energy ``E`` [J].
 """
@@ -98,12 +99,33 @@ class StepMap:
         return None
 
 
+def section_coordinates(model: Any, p_model: NDArray[np.float64], xs: NDArray[np.float64],
+                        t: float) -> dict[str, Any]:
+    """Thesis section coordinates of one state: theta_P [rad], y_CoM [m], total energy [J]."""
+    n = model.n_q
+    q, qd = xs[:n], xs[n:]
+    c = np.asarray(model.fn.com(q, p_model)).reshape(-1)
+    cd = np.asarray(model.fn.com_velocity(q, qd, p_model)).reshape(-1)
+    energy = float(np.asarray(model.fn.kinetic_energy(q, qd, p_model)).reshape(-1)[0]
+                   + np.asarray(model.fn.potential_energy(q, p_model)).reshape(-1)[0])
+    return {"t": float(t), "theta_p": float(math.atan2(cd[1], cd[0])), "y_com": float(c[1]),
+            "energy": energy, "state": np.asarray(xs, dtype=float).tolist()}
+
+
+def vlo_points_from_events(model: Any, p_model: NDArray[np.float64],
+                           events: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Section points from a run's recorded ``vlo`` events (located by the engine's root
+    finding on the dense output, section event of :class:`~bipedcli.simulate.walker.ClosedLoop`)."""
+    return [section_coordinates(model, p_model, np.asarray(e["state"], dtype=float), e["t"])
+            for e in events if e.get("kind") == "vlo"]
+
+
 def vlo_points(model: Any, p_model: NDArray[np.float64], t: NDArray[np.float64],
                x: NDArray[np.float64]) -> list[dict[str, float]]:
     """Section points at vertical leg orientation from a sampled run (pinned coordinates).
 
-    Crossings of ``x_CoM - x_stance = 0`` upward are located between output samples by linear
-    interpolation of the sampled state (1 kHz output: error O(1e-6) in the coordinates).
+    Fallback for runs stored without ``vlo`` events: crossings of ``x_CoM - x_stance = 0``
+    upward are located between output samples by linear interpolation of the sampled state.
 
     Parameters
     ----------
@@ -129,12 +151,5 @@ def vlo_points(model: Any, p_model: NDArray[np.float64], t: NDArray[np.float64],
         if g[i] < 0.0 <= g[i + 1] and abs(x[i + 1, 0] - x[i, 0]) < 0.5:  # not across an impact
             a = -g[i] / (g[i + 1] - g[i])
             xs = (1 - a) * x[i] + a * x[i + 1]
-            q, qd = xs[:n], xs[n:]
-            c = np.asarray(model.fn.com(q, p_model)).reshape(-1)
-            cd = np.asarray(model.fn.com_velocity(q, qd, p_model)).reshape(-1)
-            energy = float(np.asarray(model.fn.kinetic_energy(q, qd, p_model)).reshape(-1)[0]
-                           + np.asarray(model.fn.potential_energy(q, p_model)).reshape(-1)[0])
-            out.append({"t": float((1 - a) * t[i] + a * t[i + 1]),
-                        "theta_p": float(math.atan2(cd[1], cd[0])), "y_com": float(c[1]),
-                        "energy": energy, "state": xs.tolist()})
+            out.append(section_coordinates(model, p_model, xs, (1 - a) * t[i] + a * t[i + 1]))
     return out

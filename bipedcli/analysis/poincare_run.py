@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from bipedcli.analysis.gait_map import SECTIONS, MapSpec, vlo_points
+from bipedcli.analysis.gait_map import SECTIONS, MapSpec, vlo_points, vlo_points_from_events
 from bipedcli.analysis.poincare import (
     basin_probe,
     convergence,
@@ -33,7 +33,7 @@ from bipedcli.errors import InputError
 from bipedcli.store import Entry, Library
 
 #: Bumped by hand when the analysis would give other numbers for the same spec.
-ANALYSIS_VERSION = 1
+ANALYSIS_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -120,7 +120,11 @@ def section_points(run: Entry, model: Any, p_model: np.ndarray, section: str
     """
     t, x = run.array("t"), run.array("x")
     if section == "vlo":
-        pts = vlo_points(model, p_model, t, x)
+        events = run.meta.get("events", [])
+        if any(e.get("kind") == "vlo" for e in events):
+            pts = vlo_points_from_events(model, p_model, events)
+        else:  # runs stored before the section event existed
+            pts = vlo_points(model, p_model, t, x)
         arr = np.array([[p["theta_p"], p["y_com"], p["energy"]] for p in pts]).reshape(-1, 3)
         return arr, ["theta_p", "y_com", "energy"], "rad,m,J"
     tds = run.array("touchdowns") if "touchdowns" in run.arrays else np.zeros((0, 3))

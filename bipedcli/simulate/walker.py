@@ -57,7 +57,7 @@ from bipedcli.simulate.hybrid import HybridSystem, Mode, SimOptions, Simulator
 from bipedcli.simulate.pushes import Push
 from bipedcli.simulate.result import SimResult
 from bipedcli.simulate.terrain import Terrain
-from bipedcli.simulate.walker_fns import build_functions, floating_twin, p_layout
+from bipedcli.simulate.walker_fns import build_functions, floating_twin, p_layout, vlo_function
 
 #: Default actuator torque limit [Nm] (thesis: +-200 Nm).
 TORQUE_LIMIT = 200.0
@@ -199,6 +199,7 @@ class ClosedLoop:
         self.soft = ground is not None
         self._qo = 2 if self.soft else 0  # offset of theta_1 in the state
         self.rhs_c, self.aux_c, self.geom_c = build_functions(model, controller, self.soft)
+        self._vlo_c = None if self.soft else vlo_function(model)
         self.lay = p_layout(model, controller, self.soft)
         self.P = np.zeros(self.lay["n"].stop)
         self.P[self.lay["p"]] = self.p_model
@@ -405,9 +406,17 @@ class ClosedLoop:
                   locate=lambda t, x: self.seg.lo - self._phase(t, x)),
         ]
         events += [Event(name, i, "stop", d, reason=r) for name, i, d, r in stops]
+        if self._vlo_c is not None:
+            # Poincare section of the thesis (Figs. 2.12, 4.9): vertical leg orientation,
+            # x_CoM = x of the stance foot, crossed forward (recorded, run continues)
+            events.append(Event("vlo", self._vlo_guard, "record", 1.0))
         rhs = self._rhs if self.knots == "restart" else self._rhs_free
         mode = Mode(MODE, rhs, events, guards=self._guards)
         return HybridSystem([mode], on_event=self._listener)
+
+    def _vlo_guard(self, t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> float:
+        """x_CoM relative to the stance foot [m] (pinned coordinates)."""
+        return float(self._vlo_c.fast(x, self.p_model)[0])
 
     # ------------------------------------------------------------------ run
     def initial_state(self) -> NDArray[np.float64]:
@@ -496,6 +505,8 @@ class ClosedLoop:
                                 "switch": ev.info["switch"]})
             elif ev.kind in ("push_start", "push_end"):
                 out.append({"t": ev.t, "kind": ev.kind, **ev.info})
+            elif ev.name == "vlo":
+                out.append({"t": ev.t, "kind": "vlo", "state": np.asarray(ev.x).tolist()})
             elif ev.kind == "stop":
                 out.append({"t": ev.t, "kind": "fall", "reason": fall or ev.name,
                             "event": ev.name})

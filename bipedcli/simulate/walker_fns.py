@@ -134,3 +134,13 @@ def floating_twin(model: FiveLinkModel) -> FiveLinkModel:
 
 
 _RIGID_KEYS = (*(f"{a}{i}" for a in ("l", "m", "I") for i in range(1, 6)), "g")
+
+
+def vlo_function(model: FiveLinkModel) -> CompiledFunction:
+    """Compiled ``(x, p) -> x_CoM - x_stance`` [m] of the pinned model (cached on disk)."""
+    x = ca.SX.sym("x", 2 * model.n_q)
+    p = ca.SX.sym("p", len(model.p_names))
+    com = model.fn.com(x[:model.n_q], p)
+    f = ca.Function(f"walker_vlo_{hashlib.sha256(repr(model).encode()).hexdigest()[:10]}",
+                    [x, p], [com[0]], ["x", "p"], ["vlo"])
+    return compile_functions([f])[0]
