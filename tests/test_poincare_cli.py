@@ -46,6 +46,14 @@ def test_ch6_gait_under_phase_control_is_stable_and_cached(shipped_library, run_
     assert all(v["t"] < td["t"] for v, td in zip(vlo, touchdowns, strict=False))
 
 
+def test_alpha_section_lists_one_point_per_step(shipped_library, run_cli, lib):
+    out = _poincare(run_cli, lib, "ch6-ba", "--section", "alpha=0.0")
+    assert out["section"] == "alpha" and len(out["section_points"]) >= 10
+    vlo = _poincare(run_cli, lib, "ch6-ba")
+    assert out["metrics"]["max_modulus"] == pytest.approx(vlo["metrics"]["max_modulus"])
+    assert out["distance_to_last"][0] > out["distance_to_last"][-2]
+
+
 def test_gain_sets_give_different_verdicts_on_the_ch4_gait(shipped_library, run_cli, lib):
     ok = _poincare(run_cli, lib, "ch4-min-sr-ba", "--controller", "ffpd", "--gains", "550-40")
     assert ok["verdict"] == "stable"
@@ -64,6 +72,7 @@ def test_basin_probe_runs_in_processes(shipped_library, run_cli, lib):
 @pytest.mark.parametrize(("args", "message"), [
     (["ch6-ba", "--section", "apex"], "allowed: touchdown, vlo"),
     (["ch6-ba", "--steps", "1"], "at least 2 steps"),
+    (["ch6-ba", "--section", "alpha=2"], "alpha must be a number in (-1, 1) rad"),
     (["ch6-ba", "--h", "0"], "--h 0.0 out of range"),
     (["ch6-ba", "--perturb", "3", "--scale", "2"], "--scale 2.0 out of range"),
     (["ch6-ba", "--plot", "x.bmp"], "unknown format"),

@@ -26,8 +26,42 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-#: Sections understood by ``bipedcli poincare --section``.
+#: Sections understood by ``bipedcli poincare --section`` (plus ``alpha=<rad>``).
 SECTIONS = ("touchdown", "vlo")
+
+
+def parse_alpha_section(section: str) -> float | None:
+    """The alpha value [rad] of an ``alpha=<rad>`` section, or None for a named section."""
+    if not section.startswith("alpha="):
+        return None
+    try:
+        value = float(section.split("=", 1)[1])
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and -1.0 < value < 1.0):
+        from bipedcli.errors import InputError
+
+        raise InputError(f"--section {section!r}: alpha must be a number in (-1, 1) rad")
+    return value
+
+
+def alpha_points(model: Any, p_model: NDArray[np.float64], t: NDArray[np.float64],
+                 x: NDArray[np.float64], alpha: float) -> list[dict[str, Any]]:
+    """Section points where the virtual stance-leg angle crosses ``alpha`` [rad] upward.
+
+    Located between the run's output samples by linear interpolation of the sampled state
+    (1 kHz output), within a step (not across an impact).
+    """
+    n = model.n_q
+    a = np.array([float(np.asarray(model.fn.alpha(xi[:n], p_model)).reshape(-1)[0])
+                  for xi in x]) - alpha
+    out = []
+    for i in range(len(t) - 1):
+        if a[i] < 0.0 <= a[i + 1] and abs(x[i + 1, 0] - x[i, 0]) < 0.5:
+            w = -a[i] / (a[i + 1] - a[i])
+            xs = (1 - w) * x[i] + w * x[i + 1]
+            out.append(section_coordinates(model, p_model, xs, (1 - w) * t[i] + w * t[i + 1]))
+    return out
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,14 @@ from typing import Any
 
 import numpy as np
 
-from bipedcli.analysis.gait_map import SECTIONS, MapSpec, vlo_points, vlo_points_from_events
+from bipedcli.analysis.gait_map import (
+    SECTIONS,
+    MapSpec,
+    alpha_points,
+    parse_alpha_section,
+    vlo_points,
+    vlo_points_from_events,
+)
 from bipedcli.analysis.poincare import (
     basin_probe,
     convergence,
@@ -46,8 +53,9 @@ class PoincareRequest:
         The closed loop (its gait, controller, gains, integrator; terrain and pushes of the
         listed run only).
     section : str
-        ``vlo`` (vertical leg orientation, default) or ``touchdown``: the section whose points
-        are listed. The fixed point and multipliers always use the touch-down map.
+        ``vlo`` (vertical leg orientation, default), ``touchdown`` or ``alpha=<rad>`` (the
+        virtual stance-leg angle crossing a value): the section whose points are listed.
+        The fixed point and multipliers always use the touch-down map.
     transient : int
         Map iterations from the gait's initial state before the Newton search.
     h : float
@@ -89,9 +97,9 @@ class PoincareRequest:
 
     def validate(self) -> None:
         """Raise :class:`InputError` naming the first bad value."""
-        if self.section not in SECTIONS:
+        if self.section not in SECTIONS and parse_alpha_section(self.section) is None:
             raise InputError(f"--section {self.section!r} unknown; allowed: "
-                             f"{', '.join(SECTIONS)}")
+                             f"{', '.join(SECTIONS)}, alpha=<rad>")
         if not 0 < self.h < 0.1:
             raise InputError(f"--h {self.h!r} out of range; allowed 0 < h < 0.1")
         if not 0 < self.tol < 1e-3:
@@ -119,6 +127,11 @@ def section_points(run: Entry, model: Any, p_model: np.ndarray, section: str
     state at each touch-down (the run's sampled state just after it).
     """
     t, x = run.array("t"), run.array("x")
+    alpha = parse_alpha_section(section)
+    if alpha is not None:
+        pts = alpha_points(model, p_model, t, x, alpha)
+        arr = np.array([[p["theta_p"], p["y_com"], p["energy"]] for p in pts]).reshape(-1, 3)
+        return arr, ["theta_p", "y_com", "energy"], "rad,m,J"
     if section == "vlo":
         events = run.meta.get("events", [])
         if any(e.get("kind") == "vlo" for e in events):
@@ -243,12 +256,16 @@ def analyse(req: PoincareRequest, library: Library, run_entry: Entry, force: boo
         solver["t_total_s"] = time.perf_counter() - t0
         return _entry(spec, "ok", metrics, solver, meta, arrays)
 
-    return library.get_or_compute("poincare", req.section, spec, compute, force=force)
+    return library.get_or_compute("poincare", _subkind(req.section), spec, compute, force=force)
+
+
+def _subkind(section: str) -> str:
+    return "alpha" if section.startswith("alpha=") else section
 
 
 def _entry(spec: dict[str, Any], status: str, metrics: dict[str, Any], solver: dict[str, Any],
            meta: dict[str, Any], arrays: dict[str, tuple[np.ndarray, str]]) -> Entry:
-    return Entry(kind="poincare", subkind=spec["section"], spec=spec, status=status,
+    return Entry(kind="poincare", subkind=_subkind(spec["section"]), spec=spec, status=status,
                  metrics=metrics, solver=solver, meta=meta, arrays=arrays)
 
 

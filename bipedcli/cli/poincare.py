@@ -23,7 +23,8 @@ def poincare(
         help="With a gait: controller gains (see `bipedcli simulate --help`).")] = None,
     steps: Annotated[int, typer.Option(help="With a gait: steps to simulate.")] = 12,
     section: Annotated[str, typer.Option(
-        help="Listed section: vlo (vertical leg orientation) | touchdown.")] = "vlo",
+        help="Listed section: vlo (vertical leg orientation) | touchdown | alpha=<rad>.")
+    ] = "vlo",
     transient: Annotated[int, typer.Option(
         help="Map iterations from the gait's start before the fixed-point search.")] = 3,
     h: Annotated[float, typer.Option(help="Relative finite-difference step.")] = 1e-4,
