@@ -97,3 +97,23 @@ def test_debug_shows_traceback(run_cli, failing_command) -> None:
 def test_typer_exit_passes_through(run_cli, failing_command) -> None:
     failing_command(typer.Exit(4))
     assert run_cli("_raise").exit_code == 4
+
+
+def test_error_messages_are_printed_verbatim(run_cli, tmp_path):
+    """User input in an error is not interpreted as rich markup or emoji codes."""
+    res = run_cli("--library", str(tmp_path / "lib"), "optimize", "walk", "--continuation",
+                  "step_length=0.7:abc:0.1")
+    assert res.exit_code == 2
+    assert "'step_length=0.7:abc:0.1'" in res.stderr
+
+
+@pytest.mark.parametrize("command", [["simulate"], ["optimize", "walk"], ["poincare"],
+                                     ["report", "table"], ["library", "ls"]])
+def test_help_has_examples_and_keeps_bracketed_units(run_cli, command):
+    res = run_cli(*command, "--help")
+    assert res.exit_code == 0 and "Examples:" in res.stdout
+    assert "bipedcli " in res.stdout.split("Examples:")[1]
+
+
+def test_units_in_brackets_survive_in_help(run_cli):
+    assert "[m]" in run_cli("simulate", "--help").stdout

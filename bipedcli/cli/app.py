@@ -58,11 +58,12 @@ HELP = """Optimize, simulate and analyse planar biped gaits with a shared HDF5 g
 
 Examples:
 
-  bipedcli library ls
-
-  bipedcli --json library show 3fa2
-
-  BIPEDCLI_LIBRARY=~/gaits bipedcli library verify
+\b
+  bipedcli library ls --kind gait
+  bipedcli optimize walk --chapter 6 --biarticular
+  bipedcli simulate ch6-ba --terrain rough --delta 0.02 --seed 3
+  bipedcli poincare ch6-ba --plot ch6-ba.png
+  bipedcli --json report table
 """
 
 app = typer.Typer(
@@ -71,7 +72,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
-    rich_markup_mode="rich",
+    rich_markup_mode=None,  # help text is plain: "[m]", "[s]" are units, not styles
 )
 
 

@@ -22,17 +22,16 @@ and the read-only shipped library; writes go to the user library only.
 
 Examples:
 
+\b
   bipedcli library ls --kind gait
-
   bipedcli --json library show 3fa2
-
   bipedcli --library ~/gaits library verify
 """
 
 library_app = typer.Typer(
     help=LIBRARY_HELP,
     no_args_is_help=True,
-    rich_markup_mode="rich",
+    rich_markup_mode=None,  # help text is plain: "[m]", "[s]" are units, not styles
 )
 
 
@@ -76,10 +75,9 @@ def ls_command(
 
     Examples:
 
+    \b
       bipedcli library ls
-
       bipedcli library ls --kind gait --model walk --status ok
-
       bipedcli --json library ls --tag family:speed
     """
     lib = _lib()
@@ -106,8 +104,8 @@ def show_command(
 
     Examples:
 
+    \b
       bipedcli library show 3fa2
-
       bipedcli --json library show 3fa2c81d
     """
     from bipedcli.store.export import entry_document
@@ -157,10 +155,9 @@ def export_command(
 
     Examples:
 
+    \b
       bipedcli library export 3fa2 --format csv -o gait.csv
-
       bipedcli library export 3fa2 --format json | jq .metrics
-
       bipedcli library export 3fa2 --format h5 -o gait.h5
     """
     from bipedcli.store.export import (
@@ -200,8 +197,8 @@ def import_command(
 
     Examples:
 
+    \b
       bipedcli library import gait.h5
-
       bipedcli --library ~/gaits library import /tmp/3fa2c81d.h5
     """
     from bipedcli.store import check_file
@@ -243,10 +240,9 @@ def verify_command(
 
     Examples:
 
+    \b
       bipedcli library verify
-
       bipedcli --library ~/gaits library verify --physics
-
     With --physics every stored 5-link gait is re-integrated with SciPy from its stored inputs
     (element by element; see bipedcli.optimize.gaits.reintegrate for the tolerance).
     """
@@ -287,8 +283,8 @@ def rm_command(
 
     Examples:
 
+    \b
       bipedcli library rm 3fa2
-
       bipedcli --library ~/gaits library rm 3fa2c81d
     """
     eid = _lib().rm(entry_id)
@@ -304,8 +300,8 @@ def gc_command() -> None:
 
     Examples:
 
+    \b
       bipedcli library gc
-
       bipedcli --json --library ~/gaits library gc
     """
     report = _lib().gc()

@@ -210,16 +210,12 @@ def walk(
 
     Examples:
 
+    \b
       bipedcli optimize walk --chapter 6 --biarticular
-
       bipedcli optimize walk --chapter 4 --biarticular --criterion min-sr
-
       bipedcli optimize walk --chapter 5 --wobbling-mass active --biarticular
-
       bipedcli --json optimize walk --chapter 6 --set knee_st_max_deg=30 --nodes 24 --force
-
       bipedcli optimize walk --chapter 4 --criterion min-sr --continuation step_length=0.2:0.3:0.05
-
       bipedcli optimize walk --chapter 6 --set step_length=0.3 --warm-start nearest
     """
     from bipedcli.optimize.gaits.runner import WalkRequest, optimize_walk
@@ -278,8 +274,8 @@ def stepdown(
 
     Examples:
 
+    \b
       bipedcli optimize stepdown --from f956 --drop 0.10
-
       bipedcli --json optimize stepdown --from f956 --force
     """
     from bipedcli.optimize.gaits.runner import optimize_stepdown

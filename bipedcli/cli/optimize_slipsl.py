@@ -108,14 +108,11 @@ def slipsl(
 
     Examples:
 
+    \b
       bipedcli optimize slipsl --trajectory A
-
       bipedcli optimize slipsl --avg-speed 1.1
-
       bipedcli --json optimize slipsl --step-length 0.3 --nodes 20
-
       bipedcli optimize slipsl --family speed=0.7:1.5:0.1
-
       bipedcli optimize slipsl --trajectory B --set y_com_max=0.85 --force
     """
     from bipedcli.optimize.slipsl.runner import (

@@ -17,7 +17,7 @@ from rich.table import Table
 from bipedcli.cli.state import STATE
 
 #: stderr console for messages, warnings and progress bars.
-err_console = Console(stderr=True, highlight=False, soft_wrap=True)
+err_console = Console(stderr=True, highlight=False, soft_wrap=True, emoji=False)
 
 
 #: Table width when stdout is not a terminal (pipes, logs, make): wide enough for the
@@ -27,7 +27,7 @@ PIPE_WIDTH = 160
 
 def stdout_console() -> Console:
     """A console writing to the *current* ``sys.stdout`` (CliRunner replaces it)."""
-    console = Console(file=sys.stdout, highlight=False, soft_wrap=True)
+    console = Console(file=sys.stdout, highlight=False, soft_wrap=True, emoji=False)
     if not console.is_terminal and "COLUMNS" not in os.environ:
         console.width = PIPE_WIDTH
     return console

@@ -52,10 +52,9 @@ def poincare(
 
     Examples:
 
+    \b
       bipedcli poincare ch6-ba
-
       bipedcli poincare 3fa2c1 --section touchdown --json
-
       bipedcli poincare ch6-ba --perturb 40 --scale 0.02 --workers 2 --plot ch6.png
     """
     from bipedcli.analysis.poincare_run import PoincareRequest, analyse, run_request_of

@@ -30,10 +30,9 @@ def table_command(
 
     Examples:
 
+    \b
       bipedcli report table
-
       bipedcli report table --chapter 4 --markdown
-
       bipedcli --json report table | jq '.[] | {name, ours}'
     """
     from bipedcli.report.reference import COLUMNS, comparison_rows, markdown_table
@@ -71,8 +70,8 @@ def plot_command(
 
     Examples:
 
+    \b
       bipedcli report plot ch6-ba -o ch6-ba.png
-
       bipedcli report plot ch6-ba-stepdown -o stepdown.pdf --snapshots 9
     """
     from bipedcli.report.plots import plot_gait

@@ -104,14 +104,11 @@ def simulate(
 
     Examples:
 
+    \b
       bipedcli simulate ch6-ba --controller phase --terrain rough --delta 0.05 --seed 3
-
       bipedcli simulate ch4-min-sr-ba --controller ffpd --gains table-4.3
-
       bipedcli simulate ch4-min-sr-ba --controller ffpd --push 5.0:5.1:-100:0
-
       bipedcli --json simulate 3fa2 --controller phase --duration 20 --fail-on-fall
-
       bipedcli simulate ch6-ba --ground soft --k 90e3 --d 10 --json
     """
     from bipedcli.simulate.runs import RunRequest, simulate_run
