@@ -35,7 +35,7 @@ def table_command(
       bipedcli report table --chapter 4 --markdown
       bipedcli --json report table | jq '.[] | {name, ours}'
     """
-    from bipedcli.report.reference import COLUMNS, comparison_rows, markdown_table
+    from bipedcli.report.reference import COLUMNS, comparison_rows, fmt_value, markdown_table
 
     if chapter is not None and chapter not in (4, 5, 6):
         raise InputError(f"--chapter {chapter!r} unknown; allowed: 4, 5, 6")
@@ -46,17 +46,10 @@ def table_command(
         return
     cells: list[list[Any]] = []
     for row in rows:
-        cells.append([row["name"], row["status"]] + [
-            f"{_fmt(row['ours'].get(k))} / {_fmt(row['thesis'].get(k))}" for k, _ in COLUMNS])
+        pairs = [f"{fmt_value(row['ours'].get(k))} / {fmt_value(row['thesis'].get(k))}"
+                 for k, _ in COLUMNS]
+        cells.append([row["name"], row["status"], *pairs])
     emit(rows, table("ours / thesis", ["gait", "status"] + [h for _, h in COLUMNS], cells))
-
-
-def _fmt(v: Any) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, float):
-        return f"{v:.3g}"
-    return str(v)
 
 
 @app.command("plot")

@@ -7,6 +7,7 @@ the output file's suffix (``.png``, ``.pdf``, ``.svg``).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +27,20 @@ def check_output(path: Path) -> None:
                          f"allowed: {', '.join(FORMATS)}")
     if not path.parent.exists():
         raise InputError(f"plot file {str(path)!r}: folder {str(path.parent)!r} does not exist")
+
+
+def _save(fig: Any, path: Path) -> Path:
+    """Write and close a figure; an unwritable file is a one-line error."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=150)
+    except OSError as exc:
+        raise LibraryError(f"cannot write plot file {str(path)!r}: {exc.strerror}") from None
+    finally:
+        plt.close(fig)
+    return path
 
 
 def plot_gait(entry: Entry, path: Path, snapshots: int = 7) -> Path:
@@ -95,14 +110,7 @@ def plot_gait(entry: Entry, path: Path, snapshots: int = 7) -> Path:
     fig.suptitle(f"{entry.subkind} {entry.id[:12]}: T = {m.get('step_time', float('nan')):.3f} s, "
                  f"v = {m.get('avg_speed', float('nan')):.3f} m/s, "
                  f"SR = {m.get('sr', float('nan')):.3g}", fontsize=10)
-    fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=150)
-    except OSError as exc:
-        raise LibraryError(f"cannot write plot file {str(path)!r}: {exc.strerror}") from None
-    finally:
-        plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_poincare(entry: Entry, path: Path) -> Path:
@@ -152,11 +160,4 @@ def plot_poincare(entry: Entry, path: Path) -> Path:
     ax_m.set_ylabel("Im")
     verdict = entry.solver.get("verdict", entry.status)
     ax_m.set_title(f"Floquet multipliers: {verdict}")
-    fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=150)
-    except OSError as exc:
-        raise LibraryError(f"cannot write plot file {str(path)!r}: {exc.strerror}") from None
-    finally:
-        plt.close(fig)
-    return path
+    return _save(fig, path)

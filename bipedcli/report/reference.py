@@ -236,7 +236,7 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
     lines = ["| gait | status | " + " | ".join(f"{h} ours / thesis" for _, h in COLUMNS)
              + " |", "|---|---|" + "---|" * len(COLUMNS)]
     for row in rows:
-        cells = [f"{_fmt(row['ours'][k])} / {_fmt(row['thesis'][k])}" for k, _ in COLUMNS]
+        cells = [f"{fmt_value(row['ours'][k])} / {fmt_value(row['thesis'][k])}" for k, _ in COLUMNS]
         lines.append(f"| {row['name']} | {row['status']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -246,7 +246,8 @@ def table(library: Path) -> str:
     return markdown_table(comparison_rows(open_library(library)))
 
 
-def _fmt(v: Any) -> str:
+def fmt_value(v: Any) -> str:
+    """A table cell: ``-`` for missing, 3 significant digits for floats."""
     if v is None:
         return "-"
     if isinstance(v, float):
@@ -310,7 +311,7 @@ def slipsl_table(library: Path) -> str:
             lines.append(f"| {name} | not built | " + " | ".join("-" for _ in _SLIPSL_COLUMNS)
                          + " |")
             continue
-        cells = [f"{_fmt(entry.metrics.get(c))} / {_fmt(theirs.get(c))}"
+        cells = [f"{fmt_value(entry.metrics.get(c))} / {fmt_value(theirs.get(c))}"
                  for c in _SLIPSL_COLUMNS]
         lines.append(f"| {name} | {entry.status} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
