@@ -76,6 +76,10 @@ def poincare(
     entry = lib.get(target)
     if entry.kind == "run":
         run = entry
+        if run.subkind not in ("ffpd", "phase"):
+            raise InputError(f"run {run.id[:12]} is a {run.subkind} run; poincare analyses "
+                             "5-link runs under ffpd or phase (a task-fl run stores its own "
+                             "VLO section points)")
         if run.status != "ok":
             raise InputError(f"run {run.id[:12]} has status {run.status!r} "
                              f"({run.metrics.get('fall_reason', 'no reason')}); a return map "
