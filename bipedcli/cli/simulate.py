@@ -17,6 +17,10 @@ _SUMMARY_KEYS = ("outcome", "fall_reason", "fall_time", "t_end", "steps", "dista
                  "mean_step_time", "mean_step_length", "reference_switches", "remaps",
                  "saturated_fraction", "max_penetration", "min_ground_force",
                  "real_time_factor")
+#: Extra rows of a task-fl run (section 2.4: CoP of the 0.30 m foot, template's CoT/speed).
+_TASKFL_KEYS = ("liftoffs", "cop_min", "cop_max", "cop_violation", "cop_violation_fraction",
+                "max_abs_u_raw", "com_rms", "swing_rms", "trunk_rms", "phase_order_ok",
+                "reference_cot", "reference_avg_speed")
 
 
 def _floats(text: str | None, what: str) -> tuple[float, ...]:
@@ -53,16 +57,22 @@ def _render(entry: Entry, cached: bool) -> None:
         ("wall time [s]", f"{s.get('sim_wall_time_s', 0.0):.3f} simulation, "
                           f"{s.get('t_total_s', 0.0):.3f} total"),
     ]
-    rows += [(k, entry.metrics.get(k)) for k in _SUMMARY_KEYS if k in entry.metrics]
+    keys = _SUMMARY_KEYS + (_TASKFL_KEYS if entry.subkind == "task-fl" else ())
+    if entry.subkind == "task-fl":
+        rows[2] = ("controller", f"task-fl (gains {c.get('gains')}, W diag {c.get('W_diag')}, "
+                                 f"feedforward {c.get('feedforward')})")
+    rows += [(k, entry.metrics.get(k)) for k in keys if k in entry.metrics]
     emit(_summary(entry, cached), table(None, ["quantity", "value"], rows))
 
 
 def simulate(
     gait: Annotated[str, typer.Argument(help="Gait id (prefix) or reference name, e.g. ch6-ba.")],
-    controller: Annotated[str, typer.Option(help="ffpd (section 4.3) | phase (section 6.3).")
-                          ] = "phase",
+    controller: Annotated[str, typer.Option(
+        help="ffpd (section 4.3) | phase (section 6.3) | task-fl (section 2.3, SLIP-SL gaits)."
+    )] = "phase",
     gains: Annotated[str | None, typer.Option(
-        help="ffpd: 550-40 | table-4.3 | Kp,Kd; phase: Kp,Kd (default 9700,220).")] = None,
+        help="ffpd: 550-40 | table-4.3 | Kp,Kd; phase: Kp,Kd (default 9700,220); "
+             "task-fl: table-2.2 | six numbers.")] = None,
     interpolation: Annotated[str, typer.Option(
         help="ffpd reference between collocation points: linear | collocation.")] = "linear",
     stepdown: Annotated[str, typer.Option(
@@ -94,7 +104,16 @@ def simulate(
     d: Annotated[float, typer.Option("--d", help="Soft-ground damping [N s/m].")] = 10.0,
     fail_on_fall: Annotated[bool, typer.Option(
         help="Exit with code 1 when the robot falls.")] = False,
+    weights: Annotated[str | None, typer.Option(
+        help="task-fl: diagonal of W in eq. 2.41, five numbers > 0 (default identity).")
+                       ] = None,
+    feedforward: Annotated[bool, typer.Option(
+        help="task-fl: add the template's acceleration to eqs. 2.32/2.40 (not in the thesis)."
+    )] = False,
     force: Annotated[bool, typer.Option(help="Re-run even if the run is stored.")] = False,
+    model: Annotated[str, typer.Option(
+        help="5link | slipsl | vslipsl: simulate a SLIP-SL gait's template itself (section "
+             "3.3.1; vslipsl: stiffness control of section 3.2.1).")] = "5link",
 ) -> None:
     """Simulate a stored gait in closed loop and store the run in the library.
 
@@ -110,11 +129,33 @@ def simulate(
       bipedcli simulate ch4-min-sr-ba --controller ffpd --push 5.0:5.1:-100:0
       bipedcli --json simulate 3fa2 --controller phase --duration 20 --fail-on-fall
       bipedcli simulate ch6-ba --ground soft --k 90e3 --d 10 --json
+
+      bipedcli simulate slipsl-A --controller task-fl --gains table-2.2 --duration 10
+
+      bipedcli simulate slipsl-A --model vslipsl --push 2.0:2.1:50:50 --duration 10
     """
     from bipedcli.simulate.runs import RunRequest, simulate_run
 
     if push is not None and len(push) == 0:
         push = None
+    if model != "5link":  # the SLIP-SL / VSLIP-SL template itself (bipedcli.simulate.template)
+        from bipedcli.cli.simulate_template import run_template
+
+        run_template(gait, model, duration=duration, steps=steps, pushes=tuple(push or ()),
+                     method=method, rtol=rtol, atol=atol, max_step=max_step, force=force,
+                     fail_on_fall=fail_on_fall, given={
+                         "--controller": (controller, "phase"), "--gains": (gains, None),
+                         "--terrain": (terrain, "flat"), "--delta": (delta, 0.0),
+                         "--ground": (ground, "rigid"), "--stepdown": (stepdown, "auto"),
+                         "--interpolation": (interpolation, "linear"),
+                         "--weights": (weights, None), "--feedforward": (feedforward, False),
+                         "--torque-limit": (torque_limit, 200.0), "--seed": (seed, 0),
+                         "--step-edges": (step_edges, None),
+                         "--step-heights": (step_heights, None),
+                         "--slope-deg": (slope_deg, 0.0),
+                         "--terrain-file": (terrain_file, None), "--k": (k, 90e3),
+                         "--d": (d, 10.0)})
+        return
     req = RunRequest(
         gait=gait, controller=controller, gains=gains, interpolation=interpolation,
         stepdown=stepdown, terrain=terrain, delta=delta, seed=seed,
@@ -122,7 +163,7 @@ def simulate(
         step_heights=_floats(step_heights, "--step-heights"), slope_deg=slope_deg,
         terrain_file=terrain_file, duration=duration, steps=steps, pushes=tuple(push or ()),
         method=method, rtol=rtol, atol=atol, max_step=max_step, torque_limit=torque_limit,
-        ground=ground, k=k, d=d,
+        ground=ground, k=k, d=d, weights=weights, feedforward=feedforward,
     )
     lib = open_library(STATE.library)
     with SimProgress(f"simulate {gait}") as progress:

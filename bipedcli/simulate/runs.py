@@ -123,6 +123,10 @@ class RunRequest:
     k: float = 90e3
     d: float = 10.0
     limits: FallLimits = field(default_factory=FallLimits)
+    #: task-fl only (``bipedcli.simulate.tracking``): diagonal of W in eq. 2.41 and the
+    #: optional template-acceleration feed-forward.
+    weights: str | None = None
+    feedforward: bool = False
 
 
 @dataclass
@@ -232,7 +236,7 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     """
     if req.controller not in CONTROLLERS:
         raise InputError(f"--controller {req.controller!r} unknown; allowed: "
-                         f"{', '.join(CONTROLLERS)}")
+                         f"{', '.join(CONTROLLERS)}, task-fl")
     if not (isinstance(req.duration, (int, float)) and math.isfinite(req.duration)
             and req.duration > 0):
         raise InputError(f"--duration {req.duration!r} s must be a positive number")
@@ -435,6 +439,10 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
     tuple of (Entry, bool)
         The run entry and whether it came from the cache.
     """
+    if req.controller == "task-fl":  # SLIP-SL tracking, thesis section 2.3
+        from bipedcli.simulate.tracking import simulate_taskfl
+
+        return simulate_taskfl(req, library, force=force)
     prep = prepare(req, library)
     if req.terrain == "csv" and req.terrain_file:
         digest = hashlib.sha256(Path(req.terrain_file).read_bytes()).hexdigest()
