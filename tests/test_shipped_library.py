@@ -48,3 +48,10 @@ def test_shipped_ba_gaits_beat_nominal_on_their_chapter_4_criterion(shipped_libr
     nominal, ba = (lib.get(f"ch4-{criterion}-{m}") for m in ("nominal", "ba"))
     key = {"min-sr": "sr", "max-speed": "step_time", "min-torque": "torque_limit"}[criterion]
     assert ba.metrics[key] < nominal.metrics[key]
+
+
+def test_stepdown_from_a_non_chapter_6_gait_is_refused(shipped_library, run_cli, tmp_path):
+    lib = tmp_path / "user"
+    res = run_cli("--library", str(lib), "optimize", "stepdown", "--from", "ch4-min-sr-ba")
+    assert res.exit_code == 2 and "continues a chapter 6 walking gait" in res.stderr
+    assert not (lib / "entries").exists() or not any((lib / "entries").iterdir())

@@ -499,6 +499,10 @@ def optimize_stepdown(from_id: str, library: Library, drop: float = 0.10,
     if walk.status != "ok":
         raise InputError(f"walking gait {walk.id[:12]} has status {walk.status!r}, need 'ok'")
     wspec = walk.spec
+    if wspec["settings"].get("chapter") != 6:
+        raise InputError(f"gait {walk.id[:12]} is a chapter {wspec['settings'].get('chapter')} "
+                         "gait; the stepping-down gait (section 6.2.2) continues a chapter 6 "
+                         "walking gait")
     st = _settings_from_dict(wspec["settings"])
     st = replace(st, knee_st=(st.knee_st[0], max(st.knee_st[1], STEPDOWN_KNEE_ST_MAX)),
                  knee_sw=(min(st.knee_sw[0], STEPDOWN_KNEE_SW_MIN), st.knee_sw[1]))
