@@ -21,6 +21,12 @@ _SUMMARY_KEYS = ("outcome", "fall_reason", "fall_time", "t_end", "steps", "dista
 _TASKFL_KEYS = ("liftoffs", "cop_min", "cop_max", "cop_violation", "cop_violation_fraction",
                 "max_abs_u_raw", "com_rms", "swing_rms", "trunk_rms", "phase_order_ok",
                 "reference_cot", "reference_avg_speed")
+#: Extra rows of a --controller vslipsl run (section 3.3.2: ZMP range, encoder/decoder times).
+_VSLIPSL_KEYS = ("max_abs_u_raw", "zmp_ss_min", "zmp_ss_max", "min_stance_normal_force",
+                 "min_front_normal_force", "foot_pulled", "max_abs_u_template_ss",
+                 "max_abs_u_template_ds",
+                 "encode_calls", "encode_mean_s", "encode_max_s", "decode_calls",
+                 "decode_mean_s", "decode_max_s", "reference_cot", "reference_avg_speed")
 
 
 def _floats(text: str | None, what: str) -> tuple[float, ...]:
@@ -58,6 +64,10 @@ def _render(entry: Entry, cached: bool) -> None:
                           f"{s.get('t_total_s', 0.0):.3f} total"),
     ]
     keys = _SUMMARY_KEYS + (_TASKFL_KEYS if entry.subkind == "task-fl" else ())
+    if entry.subkind == "vslipsl-robot":
+        keys = _SUMMARY_KEYS + _VSLIPSL_KEYS
+        rows[2] = ("controller", f"vslipsl (gains {c.get('gains')}, template response "
+                                 f"{c.get('template_response')}, W diag {c.get('W_diag')})")
     if entry.subkind == "task-fl":
         rows[2] = ("controller", f"task-fl (gains {c.get('gains')}, W diag {c.get('W_diag')}, "
                                  f"feedforward {c.get('feedforward')})")
@@ -68,7 +78,8 @@ def _render(entry: Entry, cached: bool) -> None:
 def simulate(
     gait: Annotated[str, typer.Argument(help="Gait id (prefix) or reference name, e.g. ch6-ba.")],
     controller: Annotated[str, typer.Option(
-        help="ffpd (section 4.3) | phase (section 6.3) | task-fl (section 2.3, SLIP-SL gaits)."
+        help="ffpd (section 4.3) | phase (section 6.3) | task-fl (section 2.3, SLIP-SL gaits) "
+             "| vslipsl (section 3.2.2, the Table 3.2 robot on VSLIP-SL, SLIP-SL gaits)."
     )] = "phase",
     gains: Annotated[str | None, typer.Option(
         help="ffpd: 550-40 | table-4.3 | Kp,Kd; phase: Kp,Kd (default 9700,220); "
@@ -110,10 +121,28 @@ def simulate(
     feedforward: Annotated[bool, typer.Option(
         help="task-fl: add the template's acceleration to eqs. 2.32/2.40 (not in the thesis)."
     )] = False,
+    template_response: Annotated[bool, typer.Option(
+        "--template-response/--no-template-response",
+        help="vslipsl: --no-template-response sets qddot* = 0 (eq. 3.35).")] = True,
+    bilateral_feet: Annotated[bool, typer.Option(
+        help="vslipsl: hold the feet bilaterally (a diagnostic: the default unilateral "
+             "feet make a pulled foot a fall).")] = False,
     force: Annotated[bool, typer.Option(help="Re-run even if the run is stored.")] = False,
     model: Annotated[str, typer.Option(
         help="5link | slipsl | vslipsl: simulate a SLIP-SL gait's template itself (section "
              "3.3.1; vslipsl: stiffness control of section 3.2.1).")] = "5link",
+    push_grid: Annotated[str | None, typer.Option(
+        help="Disturbance map (Fig. 3.11): one run per push fx=A:B:S,fy=C:D:S [N] in "
+             "--push-window; stored as a sweep entry, printed as a table (o survived, x fell).")
+                         ] = None,
+    push_window: Annotated[str | None, typer.Option(
+        help="--push-grid window t0:t1 [s] (default 10.0:10.1 5-link, 2.0:2.1 template).")
+                           ] = None,
+    workers: Annotated[int, typer.Option(
+        help="--push-grid: local worker processes (results identical to 1).")] = 1,
+    keep_runs: Annotated[bool, typer.Option(
+        help="--push-grid: also store every point's run entry (resumable; ~1-5 MB each).")
+                         ] = False,
 ) -> None:
     """Simulate a stored gait in closed loop and store the run in the library.
 
@@ -133,11 +162,21 @@ def simulate(
       bipedcli simulate slipsl-A --controller task-fl --gains table-2.2 --duration 10
 
       bipedcli simulate slipsl-A --model vslipsl --push 2.0:2.1:50:50 --duration 10
+
+      bipedcli simulate slipsl-A --controller vslipsl --push 10.0:10.1:-100:0 --duration 12
+
+      bipedcli simulate slipsl-A --model vslipsl --push-grid fx=-150:150:50,fy=-150:150:50
+
+      bipedcli simulate ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
     """
     from bipedcli.simulate.runs import RunRequest, simulate_run
 
     if push is not None and len(push) == 0:
         push = None
+    from bipedcli.cli.pushmap_render import parse_options
+
+    push_map = parse_options(push_grid, push_window, workers,  # None without --push-grid
+                             fail_on_fall=fail_on_fall, keep_runs=keep_runs)
     if model != "5link":  # the SLIP-SL / VSLIP-SL template itself (bipedcli.simulate.template)
         from bipedcli.cli.simulate_template import run_template
 
@@ -149,12 +188,14 @@ def simulate(
                          "--ground": (ground, "rigid"), "--stepdown": (stepdown, "auto"),
                          "--interpolation": (interpolation, "linear"),
                          "--weights": (weights, None), "--feedforward": (feedforward, False),
+                         "--no-template-response": (template_response, True),
+                         "--bilateral-feet": (bilateral_feet, False),
                          "--torque-limit": (torque_limit, 200.0), "--seed": (seed, 0),
                          "--step-edges": (step_edges, None),
                          "--step-heights": (step_heights, None),
                          "--slope-deg": (slope_deg, 0.0),
                          "--terrain-file": (terrain_file, None), "--k": (k, 90e3),
-                         "--d": (d, 10.0)})
+                         "--d": (d, 10.0)}, push_map=push_map)
         return
     req = RunRequest(
         gait=gait, controller=controller, gains=gains, interpolation=interpolation,
@@ -164,7 +205,13 @@ def simulate(
         terrain_file=terrain_file, duration=duration, steps=steps, pushes=tuple(push or ()),
         method=method, rtol=rtol, atol=atol, max_step=max_step, torque_limit=torque_limit,
         ground=ground, k=k, d=d, weights=weights, feedforward=feedforward,
+        template_response=template_response, bilateral_feet=bilateral_feet,
     )
+    if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
+        from bipedcli.cli.pushmap_render import run_push_map
+
+        run_push_map(req, push_map, force)
+        return
     lib = open_library(STATE.library)
     with SimProgress(f"simulate {gait}") as progress:
         entry, cached = simulate_run(req, lib, force=force, progress=progress)

@@ -85,7 +85,7 @@ def render(entry: Entry, cached: bool) -> None:
 def run_template(gait: str, model: str, *, duration: float, steps: int | None,
                  pushes: tuple[str, ...], method: str | None, rtol: float | None,
                  atol: float | None, max_step: float | None, force: bool,
-                 fail_on_fall: bool, given: dict[str, Any]) -> None:
+                 fail_on_fall: bool, given: dict[str, Any], push_map: Any = None) -> None:
     """Validate, simulate (or read back) and print a template run.
 
     Parameters
@@ -108,6 +108,8 @@ def run_template(gait: str, model: str, *, duration: float, steps: int | None,
         Exit code 1 when the template falls.
     given : dict of str to (value, default)
         5-link-only options as given, refused when not at their defaults.
+    push_map : PushMapOptions, optional
+        ``--push-grid`` options: map pushes instead (:mod:`bipedcli.cli.pushmap_render`).
     """
     from bipedcli.simulate.template import TemplateRequest, simulate_template
 
@@ -115,6 +117,11 @@ def run_template(gait: str, model: str, *, duration: float, steps: int | None,
     _refuse_5link_options(given)
     req = TemplateRequest(gait=gait, model=model, pushes=pushes, duration=duration,
                           steps=steps, method=method, rtol=rtol, atol=atol, max_step=max_step)
+    if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
+        from bipedcli.cli.pushmap_render import run_push_map
+
+        run_push_map(req, push_map, force)
+        return
     lib = open_library(STATE.library)
     with SimProgress(f"simulate {gait} ({model})") as progress:
         entry, cached = simulate_template(req, lib, force=force, progress=progress)

@@ -365,6 +365,93 @@ class EncoderDecoder:
         self.dec_timer.samples.append(time.perf_counter() - t0)
         return out
 
+    def decode_split(self, qbar_ref: Any, qbar_dot_ref: Any, qbar: Any, qbar_dot: Any,
+                     u: Any = (0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Single stance decoding as eqs. 3.31-3.33 are written: ``q*``, ``qdot*`` from a
+        reference template state, ``qddot*`` from the template's accelerations at another.
+
+        Eqs. 3.31-3.32 match the robot's CoM and swing foot to the *reference* (natural)
+        template state; eq. 3.33 matches its accelerations to the template's
+        ``xddot(qbar, qbar_dot, u)`` at the *encoded* state under the VSLIP-SL inputs ``u``
+        (the "variable stiffness response"). :meth:`decode` is the case of equal states.
+
+        Parameters
+        ----------
+        qbar_ref, qbar_dot_ref : array_like, shape (4,)
+            Reference template state (m, rad; m/s, rad/s), stance foot at ``x = 0``.
+        qbar, qbar_dot : array_like, shape (4,)
+            Template state whose accelerations are decoded.
+        u : array_like, shape (3,)
+            Stiffness inputs ``u_ss`` (N/m, N*m/rad, N/m).
+
+        Returns
+        -------
+        q, qdot, qddot : numpy.ndarray, shape (5,)
+            rad, rad/s, rad/s^2.
+
+        Raises
+        ------
+        JobFailedError
+            Target out of reach.
+        """
+        t0 = time.perf_counter()
+        pos, vel, _, _ = self._tmpl(np.asarray(qbar_ref, dtype=float),
+                                    np.asarray(qbar_dot_ref, dtype=float), np.zeros(3))
+        acc = self._tmpl(np.asarray(qbar, dtype=float), np.asarray(qbar_dot, dtype=float),
+                         np.asarray(u, dtype=float))[3]
+        out = self._decode_targets(pos, vel, acc)
+        self.dec_timer.samples.append(time.perf_counter() - t0)
+        return out
+
+    def decode_ds_split(self, z_ref: Any, zdot_ref: Any, z: Any, zdot: Any, feet: Any,
+                        foot: Any, u: Any = (0.0, 0.0)
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Double stance decoding with the CoM targets from a reference state and the
+        accelerations of the double stance template (eq. 3.2) at ``(z, zdot)`` with ``u``.
+
+        Parameters
+        ----------
+        z_ref, zdot_ref : array_like, shape (2,)
+            Reference CoM (m) and velocity (m/s), trailing foot at ``x = 0``.
+        z, zdot : array_like, shape (2,)
+            Template CoM state whose accelerations are decoded.
+        feet : array_like, shape (2,)
+            Template feet ``[x_lead, x_trail]`` (m).
+        foot : array_like, shape (2,)
+            The robot's second foot on the ground (m), the swing foot targets (zero velocity
+            and acceleration).
+        u : array_like, shape (2,)
+            Template inputs ``u_ds`` (N/m).
+
+        Returns
+        -------
+        q, qdot, qddot : numpy.ndarray, shape (5,)
+        """
+        t0 = time.perf_counter()
+        a = np.asarray(self._ds_acc.fast(np.asarray(z, dtype=float),
+                                         np.asarray(zdot, dtype=float), np.asarray(u, float),
+                                         np.asarray(feet, dtype=float))).ravel().copy()
+        pos = np.concatenate([np.asarray(z_ref, dtype=float), np.asarray(foot, dtype=float)])
+        vel = np.concatenate([np.asarray(zdot_ref, dtype=float), [0.0, 0.0]])
+        acc = np.concatenate([a, [0.0, 0.0]])
+        out = self._decode_targets(pos, vel, acc)
+        self.dec_timer.samples.append(time.perf_counter() - t0)
+        return out
+
+    def restart(self, q_guess: Any = None) -> None:
+        """Drop the warm starts (keep the timings): after a relabelling the previous
+        solutions belong to the other leg.
+
+        Parameters
+        ----------
+        q_guess : array_like, shape (5,), optional
+            Where the next decoding starts (rad), e.g. the robot's own posture; default
+            :attr:`q_guess`.
+        """
+        self._qbar_prev = None
+        self._q_prev = (np.asarray(q_guess, dtype=float).copy() if q_guess is not None
+                        else None)
+
     def timing(self) -> dict[str, dict[str, float]]:
         """Calls, mean and max wall time per call (s) of :meth:`encode` and the decoders."""
         return {"encode": self.enc_timer.stats(), "decode": self.dec_timer.stats()}

@@ -257,7 +257,9 @@ class NaturalReference:
 
     def _eval(self, name: str, x: float) -> np.ndarray:
         path = self.ss_path if name == "ss" else self.ds_path
-        if x < path.lo or x > path.hi:
+        # a state within 1e-9 m of the stored range (rounding, e.g. an encoded robot state)
+        # is inside it: the continuation's zero curvature would make the inputs jump
+        if x < path.lo - 1e-9 or x > path.hi + 1e-9:
             edge = path.lo if x < path.lo else path.hi
             jet = self._edge[(name, edge)]
             m = jet.size // 3

@@ -127,6 +127,12 @@ class RunRequest:
     #: optional template-acceleration feed-forward.
     weights: str | None = None
     feedforward: bool = False
+    #: vslipsl only (``bipedcli.simulate.vslipsl_robot``): False disables the template's
+    #: responses (eq. 3.35, ``--no-template-response``).
+    template_response: bool = True
+    #: vslipsl only: hold the feet with bilateral constraints (a diagnostic; the default
+    #: unilateral feet make a pulled foot a fall).
+    bilateral_feet: bool = False
 
 
 @dataclass
@@ -236,7 +242,7 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     """
     if req.controller not in CONTROLLERS:
         raise InputError(f"--controller {req.controller!r} unknown; allowed: "
-                         f"{', '.join(CONTROLLERS)}, task-fl")
+                         f"{', '.join(CONTROLLERS)}, task-fl, vslipsl")
     if not (isinstance(req.duration, (int, float)) and math.isfinite(req.duration)
             and req.duration > 0):
         raise InputError(f"--duration {req.duration!r} s must be a positive number")
@@ -439,6 +445,14 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
     tuple of (Entry, bool)
         The run entry and whether it came from the cache.
     """
+    if not req.template_response and req.controller != "vslipsl":
+        raise InputError("--no-template-response: only with --controller vslipsl (eq. 3.35)")
+    if req.bilateral_feet and req.controller != "vslipsl":
+        raise InputError("--bilateral-feet: only with --controller vslipsl")
+    if req.controller == "vslipsl":  # the robot on VSLIP-SL's responses, sections 3.2.2-3.2.3
+        from bipedcli.simulate.vslipsl_robot import simulate_vslipsl_robot
+
+        return simulate_vslipsl_robot(req, library, force=force)
     if req.controller == "task-fl":  # SLIP-SL tracking, thesis section 2.3
         from bipedcli.simulate.tracking import simulate_taskfl
 

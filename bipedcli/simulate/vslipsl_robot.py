@@ -1,0 +1,692 @@
+"""The Table 3.2 robot walking on the VSLIP-SL template's responses (thesis 3.2.2-3.2.3).
+
+``bipedcli simulate slipsl-A --controller vslipsl [--no-template-response]`` closes the loop
+of Fig. 3.4: robot state -> encoder -> VSLIP-SL controller -> decoder -> joint-tracking
+feedback linearization -> robot.
+
+Control cycle (every ``dt_control`` = 1 ms, and right after every touch-down and lift-off)
+    *Single stance.* The encoder (eqs. 3.29-3.30) gives the VSLIP-SL state ``(qbar,
+    qbar_dot)`` equivalent to the robot's, the VSLIP-SL controller its stiffness response
+    ``u_ss`` (eq. 3.14). The decoder (eqs. 3.31-3.34) gives ``q*`` and ``qdot*`` from the
+    natural trajectory at the template's ``x_M`` (the "*" of eq. 3.31: CoM and swing foot of
+    the natural state with that ``x_M``) and ``qddot*`` from the template's accelerations at
+    the *encoded* state under its inputs (eq. 3.33: ``xddot(qbar, qbar_dot, u)``), the
+    minimum-norm solution (the effort row).
+    *Double stance.* The template state is the robot's CoM and its velocity (the text after
+    eq. 3.30); the VSLIP-SL double stance controller gives ``u_ds`` (eq. 3.19); the decoder's
+    CoM targets are the natural double stance trajectory at the robot's ``x_CoM``, the swing
+    foot targets the robot's front foot on the ground with zero velocity and acceleration
+    (remark after eq. 3.34), ``qddot*`` from the double stance template (eq. 3.2) with ``u_ds``.
+    ``--no-template-response`` sets ``qddot* = 0`` (eq. 3.35); positions and velocities are
+    still decoded from the natural trajectory.
+Tracking
+    :mod:`bipedcli.control.joint_fl` (eqs. 3.21-3.22 single stance, 3.23-3.28 double stance,
+    Table 3.3 gains, torques clipped to ±200 Nm). Between control instants the references are
+    held to first order: ``q*(t) = q*_k + qdot*_k (t - t_k)``, ``qdot*``, ``qddot*`` constant
+    (a sampled controller at 1 kHz; the thesis does not say how often its encoder and decoder
+    ran, only that its solver's step was at most 1 ms).
+Integration
+    Classical fourth-order Runge-Kutta with ``substeps`` steps per control period; touch-down
+    and lift-off are located by bisection on the step length (1e-9 s).
+Phases (the template's rules applied to the robot)
+    * touch-down: the swing foot reaches ``y = 0`` moving down, at least ``arm_fraction`` of
+      the gait's single stance time after lift-off and ahead of the stance foot; inelastic
+      impact (eq. 2.11, :meth:`FiveLinkModel.impact`), no relabelling: the rear leg keeps the
+      ankle actuator;
+    * lift-off: the robot's CoM reaches the template's double stance leg length ``L0_ds`` from
+      the rear foot (the encoded template lifts off there: the template's lift-off rule); the
+      front leg becomes the stance leg (relabelling, eq. 3.8). A touch-down with the rear leg
+      already beyond ``L0_ds`` lifts off at once.
+Falls
+    hip below ``hip_min``, ``|theta5| > torso_max``, with ``unilateral=True`` a foot's normal
+    force below zero (stance foot; front foot in double stance; by default the feet are held
+    bilaterally, as in the thesis's reduced double-stance model, and the forces are reported:
+    ``min_stance_normal_force``, ``min_front_normal_force``, ``foot_pulled``), swing foot
+    more than 2 cm below the ground, a phase lasting longer than ``max_phase_factor`` times
+    the gait's step time, or the decoder failing (template out of the robot's reach).
+Frames
+    The robot state is relative to its stance foot (rear foot in double stance); world
+    positions add the stance foot's ``x``. CoP (ZMP) of the ankle-actuated foot relative to its
+    ankle: ``-u_ankle / R_y``.
+
+Run entries: ``kind = "run"``, ``subkind = "vslipsl-robot"`` (docs/library-format.md).
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from bipedcli.control import joint_fl
+from bipedcli.control.encdec import EncoderDecoder
+from bipedcli.control.vslipsl import NaturalReference, VSLIPSLController
+from bipedcli.errors import InputError, JobFailedError
+from bipedcli.models.biped import FiveLinkModel
+from bipedcli.simulate.pushes import Push, parse_pushes, total_force
+from bipedcli.store import Entry
+
+SS, DS = 0, 1
+#: Subkind of the run entries.
+SUBKIND = "vslipsl-robot"
+
+
+@dataclass(frozen=True)
+class RobotSettings:
+    """Settings of a ``--controller vslipsl`` run (SI units, radians).
+
+    Attributes
+    ----------
+    template_response : bool
+        False: ``qddot* = 0`` (eq. 3.35).
+    kp, kd : tuple of float
+        Joint gains theta1..theta5 (Table 3.3), 1/s^2 and 1/s.
+    weights : tuple of float
+        Diagonal of W in eq. 3.28 (identity in the thesis).
+    torque_limit : float
+        Saturation of every joint, Nm.
+    dt_control : float
+        Control period, s.
+    substeps : int
+        Runge-Kutta steps per control period.
+    hip_min, torso_max : float
+        Fall thresholds, m and rad.
+    arm_fraction : float
+        Touch-down counts after this fraction of the gait's single stance time.
+    min_progress : float
+        Swing foot ahead of the stance foot before a touch-down counts, m.
+    max_phase_factor : float
+        A phase longer than this times the gait's step time is a fall.
+    unilateral : bool
+        True (default, physical): a foot whose normal force falls below zero ends the run (a
+        fall: the foot would lift). False (``--bilateral-feet``, a diagnostic): the feet are
+        held by bilateral constraints, as the thesis's reduced double-stance model implies
+        without checking; the negative forces are still recorded
+        (``min_front_normal_force``, ``min_stance_normal_force``, ``foot_pulled``).
+    """
+
+    template_response: bool = True
+    kp: tuple[float, ...] = joint_fl.TABLE_3_3_KP
+    kd: tuple[float, ...] = joint_fl.TABLE_3_3_KD
+    weights: tuple[float, ...] = (1.0,) * 5
+    torque_limit: float = 200.0
+    dt_control: float = 1e-3
+    substeps: int = 2
+    hip_min: float = 0.5
+    torso_max: float = 1.0
+    arm_fraction: float = 0.3
+    min_progress: float = 0.02
+    max_phase_factor: float = 3.0
+    unilateral: bool = True
+
+    def describe(self) -> dict[str, Any]:
+        """Canonical JSON-able form."""
+        out: dict[str, Any] = {}
+        for k, v in self.__dict__.items():
+            if isinstance(v, tuple):
+                out[k] = [float(a) for a in v]
+            elif isinstance(v, bool):
+                out[k] = v
+            elif isinstance(v, int):
+                out[k] = int(v)
+            else:
+                out[k] = float(v)
+        return out
+
+
+def natural_state(path: Any, x: float) -> NDArray[np.float64]:
+    """State of a natural trajectory phase at its first component ``x``.
+
+    Parameters
+    ----------
+    path : _PolyPath
+        ``NaturalReference.ss_path`` (state ``[q; qdot]`` (8,), located by ``x_M``) or
+        ``.ds_path`` (``[x, y, xdot, ydot]_CoM``, located by ``x_CoM``).
+    x : float
+        Position, m, in the phase's frame (stance / trailing foot at 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        The state; outside the stored range the end state advanced at its own velocity by
+        the time it needs to reach ``x`` (positions only).
+    """
+    edge = min(max(x, path.lo), path.hi)
+    k, s = path.locate(edge)
+    v = np.array(path.value(k, s), dtype=float)
+    if x != edge:
+        n = v.size // 2
+        dt = (x - edge) / v[n]
+        v[:n] += v[n:] * dt
+    return v
+
+
+@dataclass
+class RobotRun:
+    """Result of a closed-loop run.
+
+    Attributes
+    ----------
+    walked : bool
+        Reached the duration without a fall.
+    fall : str or None
+        Fall reason.
+    t_end : float
+        Last simulated time, s.
+    samples : dict of str to numpy.ndarray
+        Per control instant (see :meth:`RobotLoop.run`).
+    events : list of dict
+        Touch-downs, lift-offs, pushes, fall.
+    x0 : numpy.ndarray
+        Initial state.
+    timing : dict
+        Encoder/decoder calls, mean and max time per call, s.
+    wall_time, cpu_time : float
+        s.
+    """
+
+    walked: bool
+    fall: str | None
+    t_end: float
+    samples: dict[str, NDArray[np.float64]]
+    events: list[dict[str, Any]]
+    x0: NDArray[np.float64]
+    timing: dict[str, dict[str, float]]
+    wall_time: float
+    cpu_time: float
+
+
+_FNS: dict[tuple, list[Any]] = {}
+
+
+def _compiled(model: FiveLinkModel) -> list[Any]:
+    from bipedcli.codegen import compile_functions
+
+    key = (repr(model.variant), tuple(sorted(model.params.items())))
+    if key not in _FNS:
+        f = joint_fl.build_joint_fl(model)
+        x = ca.SX.sym("x", 10)
+        P = ca.SX.sym("P", joint_fl.N_P)
+        rhs_ss = ca.Function("jointfl_ss_rhs", [x, P], [f["ss"](x, P)[0]])
+        rhs_ds = ca.Function("jointfl_ds_rhs", [x, P], [f["ds"](x, P)[0]])
+        pts = ca.Function("jointfl_kin", [x], [model.fn.com(x[:5], model.p_default),
+                                               model.fn.swing_foot(x[:5], model.p_default)])
+        _FNS[key] = compile_functions([rhs_ss, rhs_ds, f["ss"], f["ds"], pts])
+    return _FNS[key]
+
+
+class RobotLoop:
+    """The Table 3.2 robot on the VSLIP-SL template (module docstring).
+
+    Parameters
+    ----------
+    reference : NaturalReference
+        The SLIP-SL gait's natural trajectory.
+    settings : RobotSettings, optional
+        Gains, limits, control period.
+    model : FiveLinkModel, optional
+        Default ``five_link(preset="table_3_2", actuation="full")``.
+    """
+
+    def __init__(self, reference: NaturalReference, settings: RobotSettings | None = None,
+                 model: FiveLinkModel | None = None) -> None:
+        from bipedcli.models import five_link, vslipsl
+
+        self.ref = reference
+        self.s = settings or RobotSettings()
+        self.model = model or five_link(preset="table_3_2", actuation="full")
+        joint_fl.check_model(self.model)
+        self.template = vslipsl()
+        self.ctrl = VSLIPSLController(self.template, reference)
+        self.ed = EncoderDecoder(self.model, self.template, p_template=reference.p)
+        (self._rhs_ss, self._rhs_ds, self._aux_ss, self._aux_ds,
+         self._kin) = _compiled(self.model)
+        names = list(self.template.p_names)
+        self.L0_ds = float(reference.p[names.index("L0_ds")])
+        self.P = joint_fl.pack_p(self.s.kp, self.s.kd, self.s.torque_limit, self.s.weights)
+        self._ref_k = np.zeros(15)  # q*, qdot*, qddot* at the last control instant
+        self._t_k = 0.0
+        self.u_template = np.full(5, np.nan)
+
+    # ------------------------------------------------------------------ control
+    def references(self, mode: int, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Encoder -> VSLIP-SL controller -> decoder: ``[q*, qdot*, qddot*]`` (15,).
+
+        Parameters
+        ----------
+        mode : int
+            0 single, 1 double stance.
+        x : numpy.ndarray, shape (10,)
+            Robot state relative to its stance (rear) foot.
+
+        Raises
+        ------
+        JobFailedError
+            The encoder or decoder did not converge.
+        """
+        ed = self.ed
+        q, qd = x[:5], x[5:]
+        self.u_template = np.full(5, np.nan)
+        if mode == SS:
+            qbar, qbd = ed.encode(q, qd)  # eqs. 3.29-3.30
+            u, _, _ = self.ctrl.u_ss(np.concatenate([qbar, qbd]), 0.0)  # eq. 3.14
+            self.u_template[:3] = u
+            nat = natural_state(self.ref.ss_path, float(qbar[0]))
+            q_s, qd_s, qdd_s = ed.decode_split(nat[:4], nat[4:], qbar, qbd, u)  # 3.31-3.34
+        else:
+            com, foot = (np.asarray(a, dtype=float).reshape(-1).copy()
+                         for a in self._kin.fast(x))
+            vcom = np.asarray(self.model.com_velocity(q, qd)).reshape(-1)
+            z = np.concatenate([com, vcom])  # the double stance template's state
+            feet = np.array([foot[0], 0.0])
+            u, _, _ = self.ctrl.u_ds(z, feet)  # eq. 3.19
+            self.u_template[3:] = u
+            nat = natural_state(self.ref.ds_path, float(com[0]))
+            q_s, qd_s, qdd_s = ed.decode_ds_split(nat[:2], nat[2:], com, vcom, feet, foot, u)
+        if not self.s.template_response:
+            qdd_s = np.zeros(5)  # eq. 3.35
+        return np.concatenate([q_s, qd_s, qdd_s])
+
+    def _set_P(self, t: float, push: NDArray[np.float64]) -> NDArray[np.float64]:
+        r = self._ref_k
+        P = self.P
+        P[0:5] = r[0:5] + r[5:10] * (t - self._t_k)
+        P[5:15] = r[5:15]
+        P[joint_fl.P_LAYOUT["push"]] = push
+        return P
+
+    # ------------------------------------------------------------------ integration
+    def _rk4(self, mode: int, t: float, x: NDArray[np.float64], h: float,
+             pushes: tuple[Push, ...]) -> NDArray[np.float64]:
+        f = self._rhs_ss if mode == SS else self._rhs_ds
+        w = total_force(pushes, t + 0.5 * h) if pushes else np.zeros(2)
+
+        def F(tt: float, xx: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.asarray(f.fast(xx, self._set_P(tt, w))).reshape(-1).copy()
+
+        k1 = F(t, x)
+        k2 = F(t + 0.5 * h, x + 0.5 * h * k1)
+        k3 = F(t + 0.5 * h, x + 0.5 * h * k2)
+        k4 = F(t + h, x + h * k3)
+        return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def _event_fn(self, mode: int, x: NDArray[np.float64]) -> float:
+        com, foot = (np.asarray(a, dtype=float).reshape(-1) for a in self._kin.fast(x))
+        if mode == SS:
+            return float(foot[1])  # touch-down when it falls through 0
+        return self.L0_ds - math.hypot(com[0], com[1])  # lift-off when it falls through 0
+
+    def _locate(self, mode: int, t: float, x: NDArray[np.float64], h: float,
+                pushes: tuple[Push, ...]) -> tuple[float, NDArray[np.float64]]:
+        lo, hi = 0.0, h
+        while hi - lo > 1e-9:
+            mid = 0.5 * (lo + hi)
+            if self._event_fn(mode, self._rk4(mode, t, x, mid, pushes)) > 0:
+                lo = mid
+            else:
+                hi = mid
+        return hi, self._rk4(mode, t, x, hi, pushes)
+
+    # ------------------------------------------------------------------ run
+    def initial_state(self) -> NDArray[np.float64]:
+        """Robot state decoded from the natural trajectory's start (lift-off) state."""
+        z0 = np.asarray(self.ref.x0_ss, dtype=float)
+        q, qd, _ = self.ed.decode(z0[:4], z0[4:], np.zeros(3))
+        self.ed.reset()
+        return np.concatenate([q, qd])
+
+    def run(self, duration: float, pushes: tuple[Push, ...] = ()) -> RobotRun:
+        """Simulate ``duration`` seconds from :meth:`initial_state`.
+
+        Returns
+        -------
+        RobotRun
+            ``samples``: ``t`` (s), ``x`` (N, 10; rad, rad/s, relative to the stance foot),
+            ``mode`` (0/1), ``u`` and ``u_raw`` (N, 5; Nm), ``zmp`` (m from the ankle),
+            ``R_st``/``lam`` (N, 2; N), ``com``/``swing_foot`` (N, 2; world m), ``stance``
+            (world x of the stance foot, m), ``q_ref``/``qd_ref``/``qdd_ref`` (N, 5),
+            ``u_template`` (N, 5: ``u1..u3`` single stance, ``u4, u5`` double stance; NaN in
+            the other phase; N/m, N*m/rad).
+        """
+        s = self.s
+        T_ss, T = self.ref.T_ss, self.ref.T_ss + self.ref.T_ds
+        dt, nsub = s.dt_control, int(s.substeps)
+        h = dt / nsub
+        x = self.initial_state()
+        x0 = x.copy()
+        mode, x_st, t_phase = SS, 0.0, 0.0
+        events: list[dict[str, Any]] = [
+            {"name": "push_start", "t": p.t0, "fx": p.fx, "fy": p.fy} for p in pushes]
+        rec: dict[str, list[Any]] = {k: [] for k in (
+            "t", "x", "mode", "u", "u_raw", "zmp", "R_st", "lam", "com", "swing_foot",
+            "stance", "q_ref", "qd_ref", "qdd_ref", "u_template")}
+        fall: str | None = None
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        n_ticks = math.floor(duration / dt + 1e-9)
+        t = 0.0
+
+        def control(tc: float) -> str | None:
+            try:
+                self._ref_k = self.references(mode, x)
+            except JobFailedError as exc:
+                return f"decoder/encoder failed: {exc}"
+            self._t_k = tc
+            return None
+
+        def record(tc: float) -> str | None:
+            w = total_force(pushes, tc) if pushes else np.zeros(2)
+            aux = self._aux_ss if mode == SS else self._aux_ds
+            vals = [np.asarray(v, dtype=float).reshape(-1).copy()
+                    for v in aux.fast(x, self._set_P(tc, w))]
+            _, u, u_raw, R, lam, zmp, guard = vals
+            com, foot = (np.asarray(a, dtype=float).reshape(-1).copy()
+                         for a in self._kin.fast(x))
+            off = np.array([x_st, 0.0])
+            for k, v in (("t", tc), ("x", x.copy()), ("mode", mode), ("u", u),
+                         ("u_raw", u_raw), ("zmp", float(zmp[0])), ("R_st", R), ("lam", lam),
+                         ("com", com + off), ("swing_foot", foot + off),
+                         ("stance", x_st), ("q_ref", self._ref_k[:5].copy()),
+                         ("qd_ref", self._ref_k[5:10].copy()),
+                         ("qdd_ref", self._ref_k[10:].copy()),
+                         ("u_template", self.u_template.copy())):
+                rec[k].append(v)
+            if guard[1] < s.hip_min:
+                return f"hip below {s.hip_min:g} m"
+            if abs(guard[2]) > s.torso_max:
+                return f"|theta5| above {s.torso_max:g} rad"
+            if s.unilateral and R[1] < 0:
+                return "stance-foot normal force below zero (the foot would lift)"
+            if s.unilateral and mode == DS and lam[1] < 0:
+                return "front-foot normal force below zero in double stance"
+            if mode == SS and guard[0] < -0.02:
+                return "swing foot 2 cm below the ground"
+            if tc - t_phase > s.max_phase_factor * T:
+                return "phase too long (no touch-down / lift-off)"
+            return None
+
+        for k in range(n_ticks):
+            t = k * dt
+            fall = control(t)
+            if fall is None:
+                fall = record(t)
+            if fall is not None:
+                break
+            t_end_tick = (k + 1) * dt
+            while t < t_end_tick - 1e-12 and fall is None:
+                step = min(h, t_end_tick - t)
+                x_new = self._rk4(mode, t, x, step, pushes)
+                g_old, g_new = self._event_fn(mode, x), self._event_fn(mode, x_new)
+                armed = mode == DS or (t - t_phase) >= s.arm_fraction * T_ss
+                if not (armed and g_old > 0 >= g_new):
+                    x, t = x_new, t + step
+                    continue
+                he, xe = self._locate(mode, t, x, step, pushes)
+                t += he
+                if mode == SS:
+                    foot = np.asarray(self._kin.fast(xe)[1]).reshape(-1)
+                    if foot[0] < s.min_progress:
+                        fall = "swing foot hit the ground behind the stance foot"
+                        x = xe
+                        break
+                    q, qdm = xe[:5], xe[5:]
+                    qdp = np.asarray(self.model.impact(q, qdm)).reshape(-1)  # eq. 2.11
+                    x = np.concatenate([q, qdp])
+                    mode, t_phase = DS, t
+                    events.append({"name": "touchdown", "t": t, "x": x_st + float(foot[0]),
+                                   "step_length": float(foot[0])})
+                    if self._event_fn(DS, x) <= 0:  # rear leg already at L0_ds: lift off
+                        x, x_st = self._liftoff(x, x_st)
+                        mode = SS
+                        events.append({"name": "liftoff", "t": t, "x_st": x_st,
+                                       "double_stance": False})
+                else:
+                    x, x_st = self._liftoff(xe, x_st)
+                    mode, t_phase = SS, t
+                    events.append({"name": "liftoff", "t": t, "x_st": x_st})
+                fall = control(t)  # new phase: new references at once
+        t_end = min(t, duration) if fall is None else t
+        walked = fall is None
+        if fall is not None:
+            events.append({"name": "fall", "t": t, "reason": fall})
+        smp = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
+        return RobotRun(walked, fall, float(t_end if fall is None else t), smp, events, x0,
+                        self.ed.timing(), time.perf_counter() - wall0,
+                        time.process_time() - cpu0)
+
+    def _liftoff(self, x: NDArray[np.float64], x_st: float
+                 ) -> tuple[NDArray[np.float64], float]:
+        foot = np.asarray(self._kin.fast(x)[1]).reshape(-1)
+        q2, qd2 = (np.asarray(v, dtype=float).reshape(-1)
+                   for v in self.model.relabel(x[:5], x[5:]))  # eq. 3.8
+        self.ed.restart(q2)  # the legs swapped labels: restart from the robot's own posture
+        return np.concatenate([q2, qd2]), x_st + float(foot[0])
+
+
+# ---------------------------------------------------------------------- metrics
+def robot_metrics(loop: RobotLoop, run: RobotRun) -> dict[str, Any]:
+    """Scalar metrics of a run (SI units; docs/vslipsl.md, 'The 5-link robot').
+
+    ``cot``: positive joint work / (m g distance) (as the task-fl runs); ``sr``: absolute
+    joint work / (m g distance); ``zmp_min``/``zmp_max``: CoP of the ankle-actuated foot
+    relative to its ankle over the whole run (m); ``encode_*``/``decode_*``: time per call (s).
+    """
+    smp = run.samples
+    model = loop.model
+    t = smp["t"]
+    n = t.size
+    qs = ca.SX.sym("q", 5)
+    Jphi = np.asarray(ca.Function("J", [qs], [ca.jacobian(model.fn.joint_angles(
+        qs, model.p_default), qs)])(np.zeros(5)))
+    weight = model.mass * model.params["g"]
+    if n > 1:
+        rates = smp["x"][:, 5:] @ Jphi.T
+        power = smp["u"] * rates
+        pos_work = float(np.trapezoid(np.clip(power, 0, None).sum(axis=1), t))
+        abs_work = float(np.trapezoid(np.abs(power).sum(axis=1), t))
+        dist = float(smp["com"][-1, 0] - smp["com"][0, 0])
+    else:
+        pos_work = abs_work = dist = 0.0
+    tds = [e for e in run.events if e["name"] == "touchdown"]
+    span = float(t[-1] - t[0]) if n > 1 else 0.0
+    tm = run.timing
+    ut = smp["u_template"] if n else np.zeros((0, 5))
+    m: dict[str, Any] = {
+        "outcome": "walked" if run.walked else "fell",
+        "fall_reason": run.fall,
+        "fall_time": None if run.walked else run.t_end,
+        "t_end": run.t_end,
+        "steps": len(tds),
+        "distance": dist,
+        "avg_speed": dist / span if span > 0 else float("nan"),
+        "cot": pos_work / (weight * dist) if dist > 0 else float("nan"),
+        "sr": abs_work / (weight * dist) if dist > 0 else float("nan"),
+        "max_abs_u": float(np.max(np.abs(smp["u"]))) if n else 0.0,
+        "max_abs_u_raw": float(np.max(np.abs(smp["u_raw"]))) if n else 0.0,
+        "saturated_fraction": (float(np.mean(np.any(np.abs(smp["u_raw"])
+                                                    > loop.s.torque_limit, axis=1)))
+                               if n else 0.0),
+        "zmp_min": float(smp["zmp"].min()) if n else float("nan"),
+        "zmp_max": float(smp["zmp"].max()) if n else float("nan"),
+        "zmp_ss_min": (float(smp["zmp"][smp["mode"] == SS].min())
+                       if np.any(smp["mode"] == SS) else None),
+        "zmp_ss_max": (float(smp["zmp"][smp["mode"] == SS].max())
+                       if np.any(smp["mode"] == SS) else None),
+        "min_stance_normal_force": float(smp["R_st"][:, 1].min()) if n else float("nan"),
+        "foot_pulled": bool(n and (smp["R_st"][:, 1].min() < 0
+                                   or (np.any(smp["mode"] == DS)
+                                       and smp["lam"][smp["mode"] == DS, 1].min() < 0))),
+        "min_front_normal_force": (float(smp["lam"][smp["mode"] == DS, 1].min())
+                                   if np.any(smp["mode"] == DS) else None),
+        "mean_step_length": (float(np.mean([e["step_length"] for e in tds])) if tds
+                             else float("nan")),
+        "double_stance_fraction": float(np.mean(smp["mode"] == DS)) if n else 0.0,
+        "tracking_rms": (float(np.sqrt(np.mean((smp["q_ref"] - smp["x"][:, :5]) ** 2)))
+                         if n else float("nan")),
+        "max_abs_u_template_ss": (float(np.nanmax(np.abs(ut[:, :3])))
+                                  if np.any(np.isfinite(ut[:, :3])) else None),
+        "max_abs_u_template_ds": (float(np.nanmax(np.abs(ut[:, 3:])))
+                                  if np.any(np.isfinite(ut[:, 3:])) else None),
+        "encode_calls": tm["encode"]["calls"],
+        "encode_mean_s": tm["encode"]["mean_s"],
+        "encode_max_s": tm["encode"]["max_s"],
+        "decode_calls": tm["decode"]["calls"],
+        "decode_mean_s": tm["decode"]["mean_s"],
+        "decode_max_s": tm["decode"]["max_s"],
+        "reference_cot": None,
+        "reference_avg_speed": None,
+        "real_time_factor": run.t_end / run.cpu_time if run.cpu_time > 0 else None,
+    }
+    return m
+
+
+# ---------------------------------------------------------------------- run entries
+@dataclass
+class RobotPrepared:
+    """A validated request."""
+
+    spec: dict[str, Any]
+    gait: Entry
+    settings: RobotSettings
+    pushes: tuple[Push, ...] = field(default_factory=tuple)
+
+
+def prepare_vslipsl_robot(req: Any, library: Any) -> RobotPrepared:
+    """Validate a :class:`~bipedcli.simulate.runs.RunRequest` for ``--controller vslipsl``.
+
+    Raises
+    ------
+    InputError
+        Options that do not apply, bad values, not a SLIP-SL gait.
+    NotFoundError
+        Unknown gait.
+    """
+    from bipedcli.simulate.runs import find_gait
+
+    if not (isinstance(req.duration, (int, float)) and math.isfinite(req.duration)
+            and req.duration > 0):
+        raise InputError(f"--duration {req.duration!r} s must be a positive number")
+    if not (math.isfinite(req.torque_limit) and req.torque_limit > 0):
+        raise InputError(f"--torque-limit {req.torque_limit!r} Nm must be > 0")
+    unsupported = [name for name, bad in (
+        ("--terrain", req.terrain != "flat"), ("--gains", req.gains is not None),
+        ("--ground", req.ground != "rigid"), ("--steps", req.steps is not None),
+        ("--interpolation", req.interpolation != "linear"),
+        ("--stepdown", req.stepdown != "auto"),
+        ("--feedforward", bool(getattr(req, "feedforward", False))),
+        ("--method/--rtol/--atol/--max-step",
+         any(getattr(req, n) is not None for n in ("method", "rtol", "atol", "max_step"))))
+        if bad]
+    if unsupported:
+        raise InputError(f"{', '.join(unsupported)}: not supported with --controller vslipsl "
+                         "(flat rigid ground, Table 3.3 gains, fixed-step RK4 at 1 kHz)")
+    from bipedcli.control.task_fl import parse_weights
+
+    weights = parse_weights(getattr(req, "weights", None))
+    pushes = parse_pushes(req.pushes)
+    gait = find_gait(library, req.gait)
+    if gait.subkind != "slipsl":
+        raise InputError(f"gait {gait.id[:12]} is a {gait.subkind} gait; --controller vslipsl "
+                         "walks on a SLIP-SL gait (e.g. slipsl-A)")
+    if gait.status != "ok":
+        raise InputError(f"gait {gait.id[:12]} has status {gait.status!r}; need 'ok'")
+    settings = RobotSettings(template_response=bool(getattr(req, "template_response", True)),
+                             weights=weights, torque_limit=float(req.torque_limit),
+                             unilateral=not bool(getattr(req, "bilateral_feet", False)))
+    spec = {
+        "gait": gait.id,
+        "robot": {"preset": "table_3_2", "actuation": "full"},
+        "feet": "unilateral" if settings.unilateral else "bilateral",
+        "controller": {"name": "vslipsl", "gains": "table-3.3",
+                       "template_response": settings.template_response,
+                       "W_diag": list(settings.weights)},
+        "template": {"model": "vslipsl", "kappa_p": 200.0, "kappa_d": 40.0,
+                     "kappa_v": 40.0, "eps_num": 1e-7},
+        "settings": settings.describe(),
+        "pushes": [p.describe() for p in pushes],
+        "terrain": {"kind": "flat"},
+        "ground": {"kind": "rigid"},
+        "integrator": {"method": "RK4", "rtol": 0.0, "atol": 0.0,
+                       "max_step": settings.dt_control / settings.substeps},
+        "duration": float(req.duration),
+        "torque_limit": float(req.torque_limit),
+    }
+    return RobotPrepared(spec, gait, settings, pushes)
+
+
+def vslipsl_robot_entry(prep: RobotPrepared) -> Entry:
+    """Simulate a prepared request and build its ``run/vslipsl-robot`` entry."""
+    from bipedcli.optimize.slipsl.trajectory import result_from_entry
+
+    t0 = time.perf_counter()
+    ref = NaturalReference(result_from_entry(prep.gait))
+    loop = RobotLoop(ref, prep.settings)
+    run = loop.run(float(prep.spec["duration"]), prep.pushes)
+    metrics = robot_metrics(loop, run)
+    metrics["reference_cot"] = prep.gait.metrics.get("cot")
+    metrics["reference_avg_speed"] = prep.gait.metrics.get("avg_speed")
+    smp = run.samples
+    rad5 = ",".join(["rad"] * 5)
+    arrays: dict[str, tuple[np.ndarray, str]] = {
+        "t": (smp["t"], "s"),
+        "x": (smp["x"].reshape(-1, 10), rad5 + "," + ",".join(["rad/s"] * 5)),
+        "mode": (smp["mode"], "1"),
+        "u": (smp["u"].reshape(-1, 5), "Nm"),
+        "u_raw": (smp["u_raw"].reshape(-1, 5), "Nm"),
+        "zmp": (smp["zmp"], "m"),
+        "grf_stance": (smp["R_st"].reshape(-1, 2), "N,N"),
+        "grf_front": (smp["lam"].reshape(-1, 2), "N,N"),
+        "com": (smp["com"].reshape(-1, 2), "m,m"),
+        "swing_foot": (smp["swing_foot"].reshape(-1, 2), "m,m"),
+        "stance": (smp["stance"], "m"),
+        "q_ref": (smp["q_ref"].reshape(-1, 5), "rad"),
+        "qd_ref": (smp["qd_ref"].reshape(-1, 5), "rad/s"),
+        "qdd_ref": (smp["qdd_ref"].reshape(-1, 5), "rad/s^2"),
+        "u_template": (smp["u_template"].reshape(-1, 5), "N/m,N*m/rad,N/m,N/m,N/m"),
+        "x0": (run.x0, rad5 + "," + ",".join(["rad/s"] * 5)),
+    }
+    status = "ok" if run.walked else "fell"
+    solver = {"outcome": "completed" if run.walked else "stopped", "reason": run.fall,
+              "sim_wall_time_s": run.wall_time, "sim_cpu_time_s": run.cpu_time,
+              "t_total_s": time.perf_counter() - t0, "timing": run.timing}
+    meta = {"events": run.events, "q_names": list(loop.model.q_names),
+            "u_names": list(loop.model.u_names), "model": repr(loop.model),
+            "gait_tags": prep.gait.tags,
+            "units": "x: rad, rad/s (relative to the stance foot; rear foot in double stance); "
+                     "u: Nm; com, swing_foot: world m; zmp: m from the ankle",
+            "run_on": socket.gethostname()}
+    return Entry(kind="run", subkind=SUBKIND, spec=prep.spec, status=status, metrics=metrics,
+                 solver=solver, meta=meta, arrays=arrays)
+
+
+def simulate_vslipsl_robot(req: Any, library: Any, force: bool = False
+                           ) -> tuple[Entry, bool]:
+    """Get a ``--controller vslipsl`` run from the library or simulate and store it.
+
+    Parameters
+    ----------
+    req : RunRequest
+        ``controller="vslipsl"``.
+    library : Library
+        Where the gait is read and the run stored.
+    force : bool
+        Re-run even when stored.
+
+    Returns
+    -------
+    tuple of (Entry, bool)
+        The run entry and whether it came from the cache.
+    """
+    prep = prepare_vslipsl_robot(req, library)
+    return library.get_or_compute("run", SUBKIND, prep.spec,
+                                  lambda: vslipsl_robot_entry(prep), force=force)
+
+
+__all__ = ["DS", "SS", "SUBKIND", "RobotLoop", "RobotPrepared", "RobotRun", "RobotSettings",
+           "natural_state", "prepare_vslipsl_robot", "robot_metrics",
+           "simulate_vslipsl_robot", "vslipsl_robot_entry"]
