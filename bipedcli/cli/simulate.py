@@ -158,15 +158,10 @@ def simulate(
       bipedcli simulate ch4-min-sr-ba --controller ffpd --push 5.0:5.1:-100:0
       bipedcli --json simulate 3fa2 --controller phase --duration 20 --fail-on-fall
       bipedcli simulate ch6-ba --ground soft --k 90e3 --d 10 --json
-
       bipedcli simulate slipsl-A --controller task-fl --gains table-2.2 --duration 10
-
       bipedcli simulate slipsl-A --model vslipsl --push 2.0:2.1:50:50 --duration 10
-
       bipedcli simulate slipsl-A --controller vslipsl --push 10.0:10.1:-100:0 --duration 12
-
       bipedcli simulate slipsl-A --model vslipsl --push-grid fx=-150:150:50,fy=-150:150:50
-
       bipedcli simulate ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
     """
     from bipedcli.simulate.runs import RunRequest, simulate_run
