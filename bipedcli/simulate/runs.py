@@ -40,6 +40,7 @@ from bipedcli.simulate import terrain as terrain_mod
 from bipedcli.simulate.hybrid import SimOptions
 from bipedcli.simulate.pushes import Push, parse_pushes
 from bipedcli.simulate.terrain import DELTA_MAX, Terrain
+from bipedcli.simulate.validate import check_run_length, check_torque_limit
 from bipedcli.simulate.walker import (
     DEFAULT_OPTIONS,
     TORQUE_LIMIT,
@@ -243,16 +244,11 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     if req.controller not in CONTROLLERS:
         raise InputError(f"--controller {req.controller!r} unknown; allowed: "
                          f"{', '.join(CONTROLLERS)}, task-fl, vslipsl")
-    if not (isinstance(req.duration, (int, float)) and math.isfinite(req.duration)
-            and req.duration > 0):
-        raise InputError(f"--duration {req.duration!r} s must be a positive number")
-    if req.steps is not None and req.steps < 1:
-        raise InputError(f"--steps {req.steps!r} must be an integer >= 1")
+    check_run_length(req.duration, req.steps)
     if req.interpolation not in INTERPOLATIONS:
         raise InputError(f"--interpolation {req.interpolation!r} unknown; allowed: "
                          f"{', '.join(INTERPOLATIONS)}")
-    if not (math.isfinite(req.torque_limit) and req.torque_limit > 0):
-        raise InputError(f"--torque-limit {req.torque_limit!r} Nm must be > 0")
+    check_torque_limit(req.torque_limit)
     if req.ground not in ("rigid", "soft"):
         raise InputError(f"--ground {req.ground!r} unknown; allowed: rigid, soft")
     if req.ground == "soft" and not (math.isfinite(req.k) and req.k > 0

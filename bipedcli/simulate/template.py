@@ -49,6 +49,7 @@ from bipedcli.simulate.events import Event, EventRecord
 from bipedcli.simulate.hybrid import HybridSystem, Mode, SimOptions, Simulator
 from bipedcli.simulate.pushes import Push, parse_pushes
 from bipedcli.simulate.result import SimResult
+from bipedcli.simulate.validate import check_run_length
 from bipedcli.store import Entry, Library
 
 #: Template models ``--model`` accepts for SLIP-SL gaits.
@@ -660,11 +661,7 @@ def prepare_template(req: TemplateRequest, library: Library) -> TemplatePrepared
     if req.model not in TEMPLATE_MODELS:
         raise InputError(f"--model {req.model!r} unknown for a SLIP-SL gait; allowed: "
                          f"{', '.join(TEMPLATE_MODELS)}")
-    if not (isinstance(req.duration, (int, float)) and math.isfinite(req.duration)
-            and req.duration > 0):
-        raise InputError(f"--duration {req.duration!r} s must be a positive number")
-    if req.steps is not None and req.steps < 1:
-        raise InputError(f"--steps {req.steps!r} must be an integer >= 1")
+    check_run_length(req.duration, req.steps)
     pushes = parse_pushes(req.pushes)
     changes = {n: getattr(req, n) for n in ("method", "rtol", "atol", "max_step")
                if getattr(req, n) is not None}

@@ -64,6 +64,7 @@ from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.events import Event, EventRecord
 from bipedcli.simulate.hybrid import HybridSystem, Mode, SimOptions, Simulator
 from bipedcli.simulate.result import SimResult
+from bipedcli.simulate.validate import check_run_length, check_torque_limit
 from bipedcli.store import Entry
 
 SS, DS = "single_stance", "double_stance"
@@ -674,11 +675,8 @@ def prepare_taskfl(req: Any, library: Any) -> tuple[dict[str, Any], Entry, Track
 
     from bipedcli.simulate.runs import find_gait
 
-    if not (isinstance(req.duration, (int, float)) and math.isfinite(req.duration)
-            and req.duration > 0):
-        raise InputError(f"--duration {req.duration!r} s must be a positive number")
-    if not (math.isfinite(req.torque_limit) and req.torque_limit > 0):
-        raise InputError(f"--torque-limit {req.torque_limit!r} Nm must be > 0")
+    check_run_length(req.duration)
+    check_torque_limit(req.torque_limit)
     unsupported = [name for name, bad in (
         ("--terrain", req.terrain != "flat"), ("--push", bool(req.pushes)),
         ("--ground", req.ground != "rigid"), ("--steps", req.steps is not None),

@@ -70,6 +70,7 @@ from bipedcli.control.vslipsl import NaturalReference, VSLIPSLController
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.pushes import Push, parse_pushes, total_force
+from bipedcli.simulate.validate import check_run_length, check_torque_limit
 from bipedcli.store import Entry
 
 SS, DS = 0, 1
@@ -568,11 +569,8 @@ def prepare_vslipsl_robot(req: Any, library: Any) -> RobotPrepared:
     """
     from bipedcli.simulate.runs import find_gait
 
-    if not (isinstance(req.duration, (int, float)) and math.isfinite(req.duration)
-            and req.duration > 0):
-        raise InputError(f"--duration {req.duration!r} s must be a positive number")
-    if not (math.isfinite(req.torque_limit) and req.torque_limit > 0):
-        raise InputError(f"--torque-limit {req.torque_limit!r} Nm must be > 0")
+    check_run_length(req.duration)
+    check_torque_limit(req.torque_limit)
     unsupported = [name for name, bad in (
         ("--terrain", req.terrain != "flat"), ("--gains", req.gains is not None),
         ("--ground", req.ground != "rigid"), ("--steps", req.steps is not None),
