@@ -8,10 +8,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from bipedcli.cli.output import emit, info, table
+from bipedcli.cli.output import emit, table
 from bipedcli.cli.progress import SimProgress
 from bipedcli.cli.state import STATE
-from bipedcli.errors import InputError, JobFailedError
+from bipedcli.errors import InputError
 from bipedcli.store import Entry, open_library
 
 #: ``--model`` values of ``bipedcli simulate``.
@@ -125,11 +125,6 @@ def run_template(gait: str, model: str, *, duration: float, steps: int | None,
     lib = open_library(STATE.library)
     with SimProgress(f"simulate {gait} ({model})") as progress:
         entry, cached = simulate_template(req, lib, force=force, progress=progress)
-    if cached:
-        info(f"run {entry.id[:12]} found in the library (not simulated again; --force re-runs)")
-    render(entry, cached)
-    if entry.status == "failed":
-        raise JobFailedError(f"run {entry.id[:12]} failed: {entry.solver.get('reason')}")
-    if fail_on_fall and entry.status != "ok":
-        raise JobFailedError(f"{model} fell at t={entry.metrics.get('fall_time'):.3f} s: "
-                             f"{entry.metrics.get('fall_reason')} (run {entry.id[:12]})")
+    from bipedcli.cli.simulate import finish_run
+
+    finish_run(entry, cached, render, fail_on_fall, model)
