@@ -1,4 +1,4 @@
-"""Progress displays on stderr for long work (IPOPT iterations, simulations)."""
+"""Progress displays on stderr for long work (IPOPT iterations, simulations, grids)."""
 
 from __future__ import annotations
 
@@ -6,13 +6,41 @@ import time
 from types import TracebackType
 from typing import Any
 
-from rich.status import Status
-
-from bipedcli.cli.output import err_console
+from bipedcli.cli.output import err_console, info
 from bipedcli.cli.state import STATE
 
 
-class IpoptProgress:
+class _LiveDisplay:
+    """Base of the displays: a wall clock started on entry and a rich live object
+    (``self._live``: a status line or a progress bar, created on first need) stopped on exit.
+    """
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+        self._t0 = time.perf_counter()
+        self._live: Any = None
+
+    def __enter__(self) -> Any:
+        self._t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if self._live is not None:
+            self._live.stop()
+            self._live = None
+
+    def _bar(self, total: float, *columns: Any) -> None:
+        """Start a transient progress bar with ``columns`` between the bar and the clock."""
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self._live = Progress(TextColumn("{task.description}"), BarColumn(), *columns,
+                              TimeElapsedColumn(), console=err_console, transient=True)
+        self._live.start()
+        self._task = self._live.add_task(self.label, total=total)
+
+
+class IpoptProgress(_LiveDisplay):
     """A one-line IPOPT progress display that appears once a solve has run for ``delay`` s.
 
     Use as a context manager; pass the instance as the solver's progress callback::
@@ -29,23 +57,11 @@ class IpoptProgress:
     """
 
     def __init__(self, label: str, delay: float = 1.0) -> None:
-        self.label = label
+        super().__init__(label)
         self.delay = delay
-        self._t0 = time.perf_counter()
-        self._status: Status | None = None
         self.enabled = not STATE.quiet and err_console.is_terminal
         self.solves = 0
         self._last_it = -1
-
-    def __enter__(self) -> IpoptProgress:
-        self._t0 = time.perf_counter()
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        if self._status is not None:
-            self._status.stop()
-            self._status = None
 
     def __call__(self, iteration: int, objective: float, inf_pr: float, inf_du: float) -> None:
         """IPOPT iteration callback (iteration, objective, primal and dual infeasibility)."""
@@ -55,19 +71,19 @@ class IpoptProgress:
         if not self.enabled:
             return
         elapsed = time.perf_counter() - self._t0
-        if self._status is None:
+        if self._live is None:
             if elapsed < self.delay:
                 return
-            self._status = err_console.status("", spinner="dots")
-            self._status.start()
+            self._live = err_console.status("", spinner="dots")
+            self._live.start()
         solve = f" solve {self.solves + 1}" if self.solves else ""
-        self._status.update(
+        self._live.update(
             f"{self.label}{solve}: iter {iteration:4d}  objective {objective:.6g}  "
             f"inf_pr {inf_pr:.2e}  inf_du {inf_du:.2e}  ({elapsed:.1f} s)"
         )
 
 
-class SimProgress:
+class SimProgress(_LiveDisplay):
     """A progress bar of simulated time on stderr, shown once a run has taken ``delay`` s.
 
     Pass the instance as the ``progress(t, duration)`` callback of a simulation.
@@ -81,35 +97,50 @@ class SimProgress:
     """
 
     def __init__(self, label: str, delay: float = 1.0) -> None:
-        self.label = label
+        super().__init__(label)
         self.delay = delay
         self.enabled = not STATE.quiet and err_console.is_terminal
-        self._t0 = time.perf_counter()
-        self._progress: Any = None
-        self._task: Any = None
-
-    def __enter__(self) -> SimProgress:
-        self._t0 = time.perf_counter()
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        if self._progress is not None:
-            self._progress.stop()
-            self._progress = None
 
     def __call__(self, t: float, duration: float) -> None:
         """Simulated time ``t`` of ``duration`` [s]."""
         if not self.enabled:
             return
-        if self._progress is None:
+        if self._live is None:
             if time.perf_counter() - self._t0 < self.delay:
                 return
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+            from rich.progress import TextColumn
 
-            self._progress = Progress(TextColumn("{task.description}"), BarColumn(),
-                                      TextColumn("{task.completed:.1f}/{task.total:.1f} s"),
-                                      TimeElapsedColumn(), console=err_console, transient=True)
-            self._progress.start()
-            self._task = self._progress.add_task(self.label, total=duration)
-        self._progress.update(self._task, completed=min(t, duration))
+            self._bar(duration, TextColumn("{task.completed:.1f}/{task.total:.1f} s"))
+        self._live.update(self._task, completed=min(t, duration))
+
+
+class GridProgress(_LiveDisplay):
+    """Progress of a grid of runs on stderr: a bar on a terminal, a line per ~10 % otherwise.
+
+    Parameters
+    ----------
+    label : str
+        What is being mapped.
+    """
+
+    def __init__(self, label: str) -> None:
+        super().__init__(label)
+        self.quiet = STATE.quiet
+        self.terminal = err_console.is_terminal
+        self._last_pct = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        """``done`` of ``total`` grid points finished."""
+        if self.quiet:
+            return
+        if self.terminal:
+            if self._live is None:
+                from rich.progress import MofNCompleteColumn
+
+                self._bar(total, MofNCompleteColumn())
+            self._live.update(self._task, completed=done)
+            return
+        pct = (100 * done) // total
+        if pct // 10 > self._last_pct // 10 or done == total:
+            self._last_pct = pct
+            info(f"{self.label}: {done}/{total} points ({time.perf_counter() - self._t0:.1f} s)")

@@ -7,9 +7,7 @@ computation is :func:`bipedcli.analysis.pushmap.push_map`.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, replace
-from types import TracebackType
 from typing import Any
 
 from bipedcli.analysis.pushmap import (
@@ -23,7 +21,8 @@ from bipedcli.analysis.pushmap import (
     parse_push_window,
     push_map,
 )
-from bipedcli.cli.output import emit, err_console, info, table
+from bipedcli.cli.output import emit, info, table
+from bipedcli.cli.progress import GridProgress
 from bipedcli.cli.state import STATE
 from bipedcli.errors import InputError, JobFailedError
 
@@ -117,61 +116,6 @@ def parse_options(push_grid: str | None, push_window: str | None, workers: int,
     if workers < 1:
         raise InputError(f"--workers {workers!r} must be an integer >= 1")
     return PushMapOptions(grid, window, workers, _duration_given(), keep_runs)
-
-
-class GridProgress:
-    """Progress of a push map on stderr: a bar on a terminal, a line per ~10 % otherwise.
-
-    Parameters
-    ----------
-    label : str
-        What is being mapped.
-    """
-
-    def __init__(self, label: str) -> None:
-        self.label = label
-        self.quiet = STATE.quiet
-        self.terminal = err_console.is_terminal
-        self._progress: Any = None
-        self._task: Any = None
-        self._last_pct = -1
-        self._t0 = time.perf_counter()
-
-    def __enter__(self) -> GridProgress:
-        self._t0 = time.perf_counter()
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        if self._progress is not None:
-            self._progress.stop()
-            self._progress = None
-
-    def __call__(self, done: int, total: int) -> None:
-        """``done`` of ``total`` grid points finished."""
-        if self.quiet:
-            return
-        if self.terminal:
-            if self._progress is None:
-                from rich.progress import (
-                    BarColumn,
-                    MofNCompleteColumn,
-                    Progress,
-                    TextColumn,
-                    TimeElapsedColumn,
-                )
-
-                self._progress = Progress(TextColumn("{task.description}"), BarColumn(),
-                                          MofNCompleteColumn(), TimeElapsedColumn(),
-                                          console=err_console, transient=True)
-                self._progress.start()
-                self._task = self._progress.add_task(self.label, total=total)
-            self._progress.update(self._task, completed=done)
-            return
-        pct = (100 * done) // total
-        if pct // 10 > self._last_pct // 10 or done == total:
-            self._last_pct = pct
-            info(f"{self.label}: {done}/{total} points ({time.perf_counter() - self._t0:.1f} s)")
 
 
 def summary(res: PushMapResult) -> dict[str, Any]:
