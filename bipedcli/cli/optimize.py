@@ -6,13 +6,13 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any
 
-import numpy as np
 import typer
 
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import IpoptProgress
 from bipedcli.cli.state import STATE
 from bipedcli.errors import InputError, JobFailedError
+from bipedcli.ranges import parse_values, split_key
 from bipedcli.store import Entry, open_library
 
 app = typer.Typer(
@@ -122,25 +122,8 @@ def _finish(entry: Entry, cached: bool) -> None:
 
 def _parse_family(text: str) -> tuple[str, list[str]]:
     """``KEY=START:STOP:STEP`` (inclusive of STOP within rounding) or ``KEY=v1,v2,...``."""
-    if "=" not in text:
-        raise InputError(f"--continuation {text!r} must look like KEY=START:STOP:STEP "
-                         "or KEY=v1,v2,...")
-    key, rhs = (part.strip() for part in text.split("=", 1))
-    try:
-        if ":" in rhs:
-            start, stop, step = (float(v) for v in rhs.split(":"))
-            if step == 0 or (stop - start) / step < 0:
-                raise ValueError
-            n = int(np.floor((stop - start) / step + 1e-9)) + 1
-            values = [f"{start + i * step:.10g}" for i in range(n)]
-        else:
-            values = [str(float(v)) for v in rhs.split(",") if v.strip()]
-    except ValueError:
-        raise InputError(f"--continuation {text!r}: values must be START:STOP:STEP with a "
-                         "step that reaches STOP, or a comma list of numbers") from None
-    if not values or len(values) > 200:
-        raise InputError(f"--continuation {text!r} gives {len(values)} values; allowed 1-200")
-    return key, values
+    key, rhs = split_key(text, "--continuation", "KEY=START:STOP:STEP or KEY=v1,v2,...")
+    return key, [f"{v:.10g}" for v in parse_values(rhs, "--continuation", text)]
 
 
 def resolve_request(request: Any, key: str, values: list[str]) -> None:

@@ -37,6 +37,7 @@ from bipedcli.optimize.slipsl.settings import (
     validate_settings,
 )
 from bipedcli.optimize.slipsl.trajectory import dense, natural_trajectory, result_from_entry
+from bipedcli.ranges import parse_values, split_key
 from bipedcli.store import Entry, Library
 
 ProgressFn = Callable[[int, float, float, float], Any]
@@ -299,40 +300,12 @@ def parse_family(text: str) -> tuple[str, list[float]]:
         START towards STOP, an empty range, more than 200 members, or a value outside the
         allowed range of the target.
     """
-    if "=" not in text:
-        raise InputError(f"--family {text!r} must look like speed=START:STOP:STEP or "
-                         "step=v1,v2,...")
-    key, rhs = (part.strip() for part in text.split("=", 1))
+    key, rhs = split_key(text, "--family", "speed=START:STOP:STEP or step=v1,v2,...")
     if key not in FAMILY_KEYS:
         raise InputError(f"--family key {key!r} unknown; allowed: speed, step "
                          "(or avg_speed, step_length)")
     target = FAMILY_KEYS[key]
-    try:
-        if ":" in rhs:
-            parts = [float(v) for v in rhs.split(":")]
-            if len(parts) != 3 or not all(np.isfinite(parts)):
-                raise ValueError
-        else:
-            parts = [float(v) for v in rhs.split(",") if v.strip()]
-            if not all(np.isfinite(parts)):
-                raise ValueError
-    except ValueError:
-        raise InputError(f"--family {text!r}: values must be START:STOP:STEP or a comma "
-                         "list of numbers") from None
-    if ":" in rhs:
-        start, stop, step = parts
-        if step <= 0:
-            raise InputError(f"--family {text!r}: STEP must be > 0")
-        if stop < start:
-            raise InputError(f"--family {text!r} is an empty range (START > STOP)")
-        n = int(np.floor((stop - start) / step + 1e-9)) + 1
-        values = [float(f"{start + i * step:.10g}") for i in range(n)]
-    else:
-        values = parts
-    if not values:
-        raise InputError(f"--family {text!r} gives no values")
-    if len(values) > 200:
-        raise InputError(f"--family {text!r} gives {len(values)} values; allowed 1-200")
+    values = parse_values(rhs, "--family", text)
     lo, hi = TARGET_RANGE[target]
     unit = "m" if target == "step_length" else "m/s"
     bad = [v for v in values if not lo <= v <= hi]

@@ -1,0 +1,73 @@
+"""One grammar for value lists on the command line: ``START:STOP:STEP`` or ``v1,v2,...``.
+
+Used by ``optimize walk --continuation KEY=...`` and ``optimize slipsl --family KEY=...``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from bipedcli.errors import InputError
+
+#: Largest number of values a family may have.
+MAX_VALUES = 200
+
+
+def split_key(text: str, option: str, form: str) -> tuple[str, str]:
+    """``KEY=VALUES`` -> (key, values text); ``form`` is shown when the ``=`` is missing."""
+    if "=" not in text:
+        raise InputError(f"{option} {text!r} must look like {form}")
+    key, rhs = (part.strip() for part in text.split("=", 1))
+    return key, rhs
+
+
+def parse_values(rhs: str, option: str, text: str) -> list[float]:
+    """Values of ``START:STOP:STEP`` (STOP included within rounding) or ``v1,v2,...``.
+
+    Parameters
+    ----------
+    rhs : str
+        The part after ``KEY=``.
+    option, text : str
+        The option name and its whole value, for the error messages.
+
+    Returns
+    -------
+    list of float
+        The values in order (1 to :data:`MAX_VALUES` of them), rounded to 10 significant
+        digits so that ``0.7 + 3 * 0.1`` is ``1.0``.
+
+    Raises
+    ------
+    InputError
+        Not numbers, not three parts, a step of 0 or below, STOP below START, no values or
+        more than :data:`MAX_VALUES`.
+    """
+    try:
+        if ":" in rhs:
+            parts = [float(v) for v in rhs.split(":")]
+            if len(parts) != 3:
+                raise ValueError
+        else:
+            parts = [float(v) for v in rhs.split(",") if v.strip()]
+        if not all(math.isfinite(v) for v in parts):
+            raise ValueError
+    except ValueError:
+        raise InputError(f"{option} {text!r}: values must be START:STOP:STEP or a comma "
+                         "list of numbers") from None
+    if ":" in rhs:
+        start, stop, step = parts
+        if step <= 0:
+            raise InputError(f"{option} {text!r}: STEP must be > 0")
+        if stop < start:
+            raise InputError(f"{option} {text!r} is an empty range (START > STOP)")
+        n = math.floor((stop - start) / step + 1e-9) + 1
+        values = [float(f"{start + i * step:.10g}") for i in range(n)]
+    else:
+        values = parts
+    if not values:
+        raise InputError(f"{option} {text!r} gives no values")
+    if len(values) > MAX_VALUES:
+        raise InputError(f"{option} {text!r} gives {len(values)} values; "
+                         f"allowed 1-{MAX_VALUES}")
+    return values
