@@ -248,6 +248,7 @@ BAD_WALK = [
     (("--set", "t_bounds=2:1"), ["t_bounds", "empty range"]),
     (("--set", "grf_y_min=inf"), ["grf_y_min", "inf"]),
     (("--set", "scheme=gauss"), ["'gauss'"]),
+    (("--set", "torque_bounds=soft"), ["torque_bounds", "'soft'", "constraint, variable"]),
     (("--nodes", "1"), ["N=1"]),
     (("--degree", "12"), ["12"]),
     (("--wobbling-mass", "heavy"), ["'heavy'"]),

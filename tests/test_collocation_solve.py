@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from bipedcli.errors import InputError
 from bipedcli.optimize import (
     BoundaryConstraint,
     Duration,
@@ -66,6 +67,52 @@ def test_minimum_time_with_bounded_input() -> None:
     assert res.success, res.status
     assert res.durations[0] == pytest.approx(2.0, abs=1e-6)  # T = 2 sqrt(d / u_max)
     assert np.abs(res.phases[0].u).max() <= 1.0 + 1e-8
+
+
+def _min_time_limited(limit: str) -> Problem:
+    """Minimum-time double integrator, ``|u| <= c["u_max"]`` as a path row or a bound."""
+    x, u, p, c = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 0), ca.SX.sym("c")
+    f = ca.Function("f", [x, u, p], [ca.vertcat(x[1], u)])
+    path = []
+    if limit == "path":
+        path = [PathConstraint(ca.Function("lim", [u, c], [ca.vertcat(c - u, c + u)]),
+                               lb=0.0, ub=np.inf, args=("u", "c"), name="limit")]
+    ph = Phase(nx=2, nu=1, n_intervals=20, dynamics=Dynamics.explicit(f),
+               duration=Duration(lb=0.1, ub=10.0, guess=1.0), x0_lb=[0, 0], x0_ub=[0, 0],
+               xT_lb=[1, 0], xT_ub=[1, 0], path=path,
+               u_limits={0: "u_max"} if limit == "bound" else {})
+    return Problem([ph], constants={"u_max": 1.0}, objective=lambda ep: ep.T[0])
+
+
+def test_input_limits_from_constants_are_bounds_and_change_without_rebuild() -> None:
+    bound, path = Solver(_min_time_limited("bound")), Solver(_min_time_limited("path"))
+    assert bound.nlp.n_g == path.nlp.n_g - 2 * 20 * 3  # no rows: bounds on the 20 inputs
+    for u_max in (1.0, 4.0):
+        rb = bound.solve(constants={"u_max": u_max})
+        rp = path.solve(constants={"u_max": u_max})
+        assert rb.success and rp.success, (rb.status, rp.status)
+        assert rb.durations[0] == pytest.approx(2.0 / np.sqrt(u_max), abs=1e-6)
+        assert rb.durations[0] == pytest.approx(rp.durations[0], abs=1e-6)
+        assert np.abs(rb.phases[0].u).max() <= u_max + 1e-8
+        assert rb.violations["bounds"] < 1e-8
+    # a warm start from the looser limit is clipped into the tighter one, and solves
+    loose = bound.solve(constants={"u_max": 4.0})
+    tight = bound.solve(constants={"u_max": 1.0}, warm_start=loose)
+    assert tight.success and tight.durations[0] == pytest.approx(2.0, abs=1e-6)
+    lbx, ubx = bound.nlp.bounds(np.array([0.5]))
+    iu = bound.nlp.phases[0].u[:, 0]
+    assert np.all(lbx[iu] == -0.5) and np.all(ubx[iu] == 0.5)
+
+
+def test_input_limits_name_known_constants_and_inputs() -> None:
+    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 0)
+    f = ca.Function("f", [x, u, p], [ca.vertcat(x[1], u)])
+    with pytest.raises(InputError, match=r"u_limits index 1 outside 0\.\.0"):
+        Phase(nx=2, nu=1, n_intervals=4, dynamics=Dynamics.explicit(f), u_limits={1: "a"})
+    ph = Phase(nx=2, nu=1, n_intervals=4, dynamics=Dynamics.explicit(f), u_limits={0: "a"},
+               name="one")
+    with pytest.raises(InputError, match="u_limits constant 'a' unknown; allowed: b"):
+        Problem([ph], constants={"b": 1.0})
 
 
 def test_parameter_optimized_with_the_trajectory_spring_stiffness() -> None:

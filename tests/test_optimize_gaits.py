@@ -263,6 +263,7 @@ def test_ch6_walk_solved_on_thesis_settings(walk6):
     st = e.spec["settings"]
     b = chapter_bounds(6)
     assert (st["nodes"], st["degree"], st["scheme"]) == (24, 3, "legendre")
+    assert st["torque_bounds"] == "variable"  # the torque limit as input bounds (no rows)
     assert st["knee_st"] == pytest.approx(list(b["knee_flexion_st"]))
     assert st["knee_sw"] == pytest.approx(list(b["knee_flexion_sw"]))
     g = Gait(e)
@@ -542,3 +543,26 @@ def test_ch4_min_torque_reports_the_bisected_bound(torque4):
     worst, gap = _defects(g)
     assert worst < 1e-6 and gap < 1e-7
     _check_common(g, g.st["knee_st"], g.st["knee_sw"])
+
+
+def test_torque_bounds_are_the_same_problem_and_legacy_specs_stay_valid():
+    """``torque_bounds``: rows or variable bounds give the same optimum; the chapter 4/5
+    default keeps the spec (and so the id) of gaits stored before the setting existed."""
+    from bipedcli.optimize.gaits.runner import WalkRequest, resolve, solve_walk
+
+    spec4, _ = resolve(WalkRequest(chapter=4, criterion="min-sr"))
+    assert "torque_bounds" not in spec4["settings"]
+    spec5, _ = resolve(WalkRequest(chapter=5))
+    assert "torque_bounds" not in spec5["settings"]
+    objective = {}
+    for mode in ("constraint", "variable"):
+        spec, _ = resolve(WalkRequest(chapter=6, biarticular=True, nodes=8,
+                                       overrides={"torque_bounds": mode}))
+        assert ("torque_bounds" in spec["settings"]) == (mode == "variable")
+        res, _, _ = solve_walk(spec)
+        assert res.success, res.status
+        groups = set(res.violations)
+        assert ("phase0/path/torque limit" in groups) == (mode == "constraint")
+        assert res.max_violation < 1e-7
+        objective[mode] = res.objective
+    assert objective["variable"] == pytest.approx(objective["constraint"], rel=1e-6)

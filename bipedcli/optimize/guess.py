@@ -196,9 +196,9 @@ def build_initial(problem: Problem, nlp: NLP, guess: Guess | None,
                 s = (e + tau[j + 1]) / N
                 w0[idx.x_col[e, j]] = _eval(pg.x, s, ph.nx, ph.x_lb, ph.x_ub, f"phase {k} x")
                 w0[idx.z[e, j]] = _eval(pg.z, s, ph.nz, ph.z_lb, ph.z_ub, f"phase {k} z")
-    w0 = np.clip(w0, nlp.lbx, nlp.ubx)
-    # integral variables: their quadrature sums at the guess
     cvec = problem.constant_vector() if constants is None else constants
+    w0 = np.clip(w0, *nlp.bounds(cvec))
+    # integral variables: their quadrature sums at the guess
     sums = np.asarray(nlp.integrals(w0, cvec)).reshape(-1)
     names = iter(sums.tolist())
     for idx in nlp.phases:

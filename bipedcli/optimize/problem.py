@@ -211,6 +211,11 @@ class Phase:
         Bounds applied at every point (caller's units); default unbounded.
     x0_lb, x0_ub, xT_lb, xT_ub : array_like, optional
         Extra bounds on the phase's first and last state (intersected with ``x_lb/x_ub``).
+    u_limits : mapping of int to str, optional
+        Symmetric input bounds given by NLP constants: ``{i: "name"}`` means
+        ``|u_i| <= c["name"]``. They are variable bounds (not constraint rows), set from the
+        constants at every solve, so changing the constant needs no rebuild; intersected with
+        ``u_lb/u_ub``.
     path : sequence of PathConstraint
         Constraints at every collocation point.
     integrals : mapping of str to Integrand
@@ -237,6 +242,7 @@ class Phase:
     x0_ub: Any = None
     xT_lb: Any = None  # noqa: N815 (maths name)
     xT_ub: Any = None  # noqa: N815
+    u_limits: Mapping[int, str] = field(default_factory=dict)
     path: Sequence[PathConstraint] = ()
     integrals: Mapping[str, Integrand] = field(default_factory=dict)
     name: str = ""
@@ -263,6 +269,11 @@ class Phase:
         self.x0_ub = np.minimum(_vec(self.x0_ub, self.nx, inf, "x0_ub"), self.x_ub)
         self.xT_lb = np.maximum(_vec(self.xT_lb, self.nx, -inf, "xT_lb"), self.x_lb)
         self.xT_ub = np.minimum(_vec(self.xT_ub, self.nx, inf, "xT_ub"), self.x_ub)
+        self.u_limits = {int(i): str(c) for i, c in dict(self.u_limits).items()}
+        bad = [i for i in self.u_limits if not 0 <= i < self.nu]
+        if bad:
+            raise InputError(f"phase {self.name!r}: u_limits index {bad[0]} outside "
+                             f"0..{self.nu - 1}")
         self.path = tuple(self.path)
         self.integrals = dict(self.integrals)
 
@@ -406,6 +417,12 @@ class Problem:
         self.constants = {str(k): float(v) for k, v in dict(self.constants).items()}
         self.links = tuple(self.links)
         self.boundary = tuple(self.boundary)
+        for ph in self.phases:
+            unknown = sorted(set(ph.u_limits.values()) - set(self.constants))
+            if unknown:
+                allowed = ", ".join(self.constants) or "none"
+                raise InputError(f"phase {ph.name!r}: u_limits constant {unknown[0]!r} "
+                                 f"unknown; allowed: {allowed}")
         n_ph = len(self.phases)
         for link in self.links:
             if not (0 <= link.src < n_ph and 0 <= link.dst < n_ph):

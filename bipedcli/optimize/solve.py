@@ -299,12 +299,13 @@ class Solver:
             Status, statistics, trajectories.
         """
         cvec = self.problem.constant_vector(constants)
-        args: dict[str, Any] = {"lbx": self.nlp.lbx, "ubx": self.nlp.ubx,
+        lbx, ubx = self.nlp.bounds(cvec)
+        args: dict[str, Any] = {"lbx": lbx, "ubx": ubx,
                                 "lbg": self.nlp.lbg, "ubg": self.nlp.ubg, "p": cvec}
         solver = self.nlpsol
         if warm_start is not None and warm_start.w.size == self.nlp.n_w \
                 and warm_start.lam_g.size == self.nlp.n_g:
-            args["x0"] = np.clip(warm_start.w, self.nlp.lbx, self.nlp.ubx)
+            args["x0"] = np.clip(warm_start.w, lbx, ubx)
             if multipliers:
                 args["lam_x0"] = warm_start.lam_x
                 args["lam_g0"] = warm_start.lam_g
@@ -392,7 +393,8 @@ class Solver:
         w = np.asarray(sol["x"]).reshape(-1)
         g = np.asarray(sol["g"]).reshape(-1)
         viol_g = np.maximum(np.maximum(nlp.lbg - g, g - nlp.ubg), 0.0) if g.size else g
-        viol_x = np.maximum(np.maximum(nlp.lbx - w, w - nlp.ubx), 0.0)
+        lbx, ubx = nlp.bounds(cvec)
+        viol_x = np.maximum(np.maximum(lbx - w, w - ubx), 0.0)
         violations = {grp: float(viol_g[idx].max()) if idx.size else 0.0
                       for grp, idx in nlp.g_groups.items()}
         violations["bounds"] = float(viol_x.max()) if viol_x.size else 0.0

@@ -93,6 +93,9 @@ class NLP:
         ``"phase{k}/{name}"`` labels.
     derivatives : dict of str to casadi.Function
         ``"blocks"`` mode: hand-assembled ``jac_g`` and ``hess_lag`` for ``nlpsol``.
+    constant_bounds : list of (numpy.ndarray, int)
+        Decision-vector indices bounded by ``|w_i| <= c_k`` (the phases' ``u_limits``) and
+        the constant's index ``k``; applied by :meth:`bounds`.
     """
 
     nlp: dict[str, Any]
@@ -107,6 +110,29 @@ class NLP:
     integrals: ca.Function
     integral_names: list[str] = field(default_factory=list)
     derivatives: dict[str, ca.Function] = field(default_factory=dict)
+    constant_bounds: list[tuple[np.ndarray, int]] = field(default_factory=list)
+
+    def bounds(self, constants: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds ``(lbx, ubx)`` for these constant values.
+
+        Parameters
+        ----------
+        constants : numpy.ndarray
+            NLP parameter vector (the problem's constant order).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            :attr:`lbx`, :attr:`ubx` intersected with the constant bounds ``|w_i| <= c_k``.
+        """
+        if not self.constant_bounds:
+            return self.lbx, self.ubx
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        for idx, k in self.constant_bounds:
+            lim = float(constants[k])
+            lbx[idx] = np.maximum(lbx[idx], -lim)
+            ubx[idx] = np.minimum(ubx[idx], lim)
+        return lbx, ubx
 
     @property
     def n_w(self) -> int:
@@ -191,6 +217,17 @@ def _layout(problem: Problem, d: int, lift: bool) -> tuple[int, np.ndarray, np.n
         ints = {nm: int(take(1, -np.inf, np.inf)[0]) for nm in ph.integrals} if lift else {}
         phases.append(PhaseIndex(xs, xc, iu, iz, iT, ph.duration.bounds()[0], ints))
     return count, ip, _cat(lb), _cat(ub), phases
+
+
+def _constant_bounds(problem: Problem, phase_idx: list[PhaseIndex]
+                     ) -> list[tuple[np.ndarray, int]]:
+    """Indices of the inputs bounded by constants (``Phase.u_limits``), per constant."""
+    names = problem.constant_names
+    out = []
+    for ph, idx in zip(problem.phases, phase_idx, strict=True):
+        for i, cname in sorted(ph.u_limits.items()):
+            out.append((np.asarray(idx.u[:, i], dtype=int), names.index(cname)))
+    return out
 
 
 def _element(ph: Phase, col: CollocationScheme, fns: dict[str, Any], Xall: list[Any],
@@ -422,6 +459,7 @@ def transcribe(problem: Problem, scheme: str = "legendre", degree: int = 3,
         nlp={"x": W, "f": f, "g": g, "p": c},
         lbx=lbx, ubx=ubx, lbg=cat(G.lbg), ubg=cat(G.ubg),
         ip=ip,
+        constant_bounds=_constant_bounds(problem, phase_idx),
         phases=phase_idx,
         g_groups={k: np.concatenate(v) for k, v in G.groups.items()},
         scheme=col,

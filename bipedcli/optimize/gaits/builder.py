@@ -130,11 +130,12 @@ def _common_path(s: GaitSymbols, st: GaitSettings, e: dict[str, ca.SX],
         PathConstraint(_fn("joint_rates", s, ("x", "p"), e["phidot"]), lb=-st.joint_speed,
                        ub=st.joint_speed, args=("x", "p"), name="joint speed"),
     ]
-    joint_tau = s.u[s.joint_u]
-    umax = s.c[0]  # constant "torque_limit"
-    path.append(PathConstraint(
-        _fn("torque", s, ("u", "c"), ca.vertcat(umax - joint_tau, umax + joint_tau)),
-        lb=0.0, ub=inf, args=("u", "c"), name="torque limit"))
+    if st.torque_bounds == "constraint":  # else Phase.u_limits (see _torque_limits)
+        joint_tau = s.u[s.joint_u]
+        umax = s.c[0]  # constant "torque_limit"
+        path.append(PathConstraint(
+            _fn("torque", s, ("u", "c"), ca.vertcat(umax - joint_tau, umax + joint_tau)),
+            lb=0.0, ub=inf, args=("u", "c"), name="torque limit"))
     d, w, h = st.obstacle
     ell = ((e["sw"][0] - d) / w) ** 2 + (e["sw"][1] / h) ** 2
     path.append(PathConstraint(_fn("obstacle", s, ("x", "p"), ell), lb=1.0, ub=inf,
@@ -194,6 +195,11 @@ def _power_slacks(s: GaitSymbols, e: dict[str, ca.SX], z: ca.SX) -> ca.SX:
     return power - (z[:n] - z[n:])
 
 
+def _torque_limits(s: GaitSymbols, st: GaitSettings) -> dict[int, str]:
+    """``|u_i| <= torque_limit`` as input-variable bounds (``torque_bounds = "variable"``)."""
+    return {i: "torque_limit" for i in s.joint_u} if st.torque_bounds == "variable" else {}
+
+
 def constant_names() -> tuple[str, ...]:
     """NLP parameters of every gait problem (values change without rebuilding)."""
     return ("torque_limit", "step_length")
@@ -244,7 +250,7 @@ def walking_problem(model: FiveLinkModel, st: GaitSettings, optimize_ba: bool) -
     phase = Phase(
         nx=2 * s.n_q, nu=s.n_u, n_intervals=st.nodes, dynamics=_dynamics(s),
         duration=duration, nz=nz, z_lb=0.0 if nz else None, x_lb=x_lb, x_ub=x_ub,
-        path=path, integrals=integrals, name="single stance",
+        u_limits=_torque_limits(s, st), path=path, integrals=integrals, name="single stance",
         state_names=[*model.q_names, *(f"d{n}" for n in model.q_names)],
         input_names=list(model.u_names),
         z_names=[*(f"p_pos_{i}" for i in range(n_j)), *(f"p_neg_{i}" for i in range(n_j))]
@@ -326,7 +332,7 @@ def stepdown_problem(model: FiveLinkModel, st: GaitSettings, x_start: np.ndarray
     phase = Phase(
         nx=2 * s.n_q, nu=s.n_u, n_intervals=st.nodes, dynamics=_dynamics(s),
         duration=Duration(lb=0.05, ub=st.t_bounds[1], guess=0.3), x0_lb=x0, x0_ub=x0,
-        path=path,
+        u_limits=_torque_limits(s, st), path=path,
         integrals={"effort": Integrand(_fn("uu", s, ("u",), ca.sumsqr(s.u[s.joint_u])),
                                        args=("u",))},
         name="stepping down",

@@ -78,6 +78,14 @@ class GaitSettings:
         Bounds of the optimized biarticular parameters (eq. 4.22), Nm and -.
     max_iter : int
         IPOPT iteration limit (a bound is infeasible when IPOPT fails within it).
+    torque_bounds : str
+        How ``|u_i| <= torque_limit`` enters the NLP (the same feasible set either way):
+        ``"constraint"``, two constraint rows per joint torque at every collocation point, or
+        ``"variable"``, bounds on the input variables (no rows: a smaller KKT system). The
+        choice changes IPOPT's path, not the problem; chapter 6 uses ``variable`` (37 instead
+        of 77 iterations to the same optimum), chapters 4 and 5 ``constraint`` (``variable``
+        made the chapter 4 BA max-speed solve fail and sent chapter 5 model 6 to a slower
+        local optimum; measured, see the CHANGELOG).
     """
 
     chapter: int
@@ -104,13 +112,28 @@ class GaitSettings:
     kappa_bar: tuple[float, float] = (0.0, 2000.0)
     r: tuple[float, float] = (0.01, 5.0)
     max_iter: int = 3000
+    torque_bounds: str = "constraint"
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict (tuples as lists) for canonical specs and storage."""
+        """Plain dict (tuples as lists) for canonical specs and storage.
+
+        Settings added after the first stored gaits are left out while they hold the value
+        that reproduces the earlier behaviour (:data:`LEGACY_DEFAULTS`), so the specs, and
+        with them the ids, of gaits solved before stay valid.
+        """
         d = asdict(self)
         d.pop("extra")
+        for name, legacy in LEGACY_DEFAULTS.items():
+            if d[name] == legacy:
+                d.pop(name)
         return d
+
+
+#: Settings introduced after schema v1 gaits were stored, with their behaviour-preserving value.
+LEGACY_DEFAULTS: dict[str, Any] = {"torque_bounds": "constraint"}
+#: Allowed values of :attr:`GaitSettings.torque_bounds`.
+TORQUE_BOUNDS = ("constraint", "variable")
 
 
 def settings_for(chapter: int, criterion: str | None = None) -> GaitSettings:
@@ -169,6 +192,8 @@ def settings_for(chapter: int, criterion: str | None = None) -> GaitSettings:
     )
     if chapter == 5:
         s = replace(s, torque_limit=b["torque_limit"])
+    else:
+        s = replace(s, torque_bounds="variable")  # see GaitSettings.torque_bounds
     return s
 
 
@@ -212,6 +237,9 @@ def validate_settings(st: GaitSettings) -> GaitSettings:
         v = getattr(st, name)
         if v is not None and not v > 0:
             raise InputError(f"setting {name} = {v!r} out of range; need > 0")
+    if st.torque_bounds not in TORQUE_BOUNDS:
+        raise InputError(f"setting torque_bounds = {st.torque_bounds!r} unknown; allowed: "
+                         f"{', '.join(TORQUE_BOUNDS)}")
     if st.max_iter < 1:
         raise InputError(f"setting max_iter = {st.max_iter!r} out of range; need >= 1")
     if not (st.obstacle[1] > 0 and st.obstacle[2] > 0):
