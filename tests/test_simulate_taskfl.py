@@ -187,17 +187,54 @@ def test_torques_within_the_limit(walk_run):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "Measured (shipped trajectory A, Table 2.2, W = I, eq. 2.32 without feed-forward): the "
-    "CoP of the ankle-actuated foot leaves a 0.30 m foot centred on the ankle: -2.59 to "
-    "+0.38 m in single stance (worst just before the robot's late touch-down, when the "
-    "template is already in double stance: stance normal force down to 77 N, ankle "
-    "saturated), -0.52 to -0.04 m on the rear foot in double stance; out of the foot in "
-    "52 % of the samples. Our trajectory A (0.157 s single stance, swing foot landing at "
-    "4.5 m/s, CoT 0.46) is not the thesis's (CoT 0.752): see docs/simulate-taskfl.md."))
+    "Measured (shipped trajectory A, Table 2.2, W = I, eq. 2.32 without feed-forward, "
+    "contact-respecting double-stance allocation): the CoP of the ankle-actuated 0.30 m foot "
+    "stays inside it in double stance (-0.14 to -0.04 m) but not in single stance: -2.55 to "
+    "+0.38 m, 39 % of the single-stance samples outside (26 % of all samples). Single stance "
+    "has no freedom (5 tasks, 5 torques). With perfect tracking the template itself needs "
+    "-0.31 to +1.07 m (78 % outside): its 0.157 s swing (foot acceleration up to 60 m/s^2) "
+    "needs more angular momentum than a 0.30 m foot allows, while its CoM alone would need "
+    "-0.02 to +0.09 m. The worst values (-2.55 m, stance normal force 78 N) come in the 70 ms "
+    "the robot's foot lands after the template's, when the CoM already tracks the template's "
+    "double stance. Our trajectory A is not the thesis's (CoT 0.46 vs 0.752): "
+    "see docs/simulate-taskfl.md."))
 def test_cop_inside_the_foot(walk_run):
     m = walk_run["out"]["metrics"]
     assert m["cop_violation"] is False
     assert m["cop_min"] >= -0.15 and m["cop_max"] <= 0.15
+
+
+def test_cop_inside_the_foot_in_double_stance(walk_run):
+    """The default allocation keeps the ankle-actuated foot's CoP inside the 0.30 m foot (with
+    its 1 cm margin) and both feet loaded in every double-stance sample, for 10 s."""
+    m = walk_run["out"]["metrics"]
+    entry = walk_run["entry"]
+    ds = entry.array("mode") == 1
+    cop = entry.array("cop")[ds]
+    assert ds.sum() > 2000
+    assert cop.min() >= -0.14 - 1e-6 and cop.max() <= 0.14 + 1e-6
+    assert m["cop_ds_violation_fraction"] == 0.0
+    assert m["ds_allocation_relaxed_fraction"] == 0.0
+    assert np.all(entry.array("allocation_status")[ds] == 0)
+    assert m["min_front_normal_force"] >= 10.0 - 1e-6
+    assert entry.array("grf_stance")[ds, 1].min() >= 10.0 - 1e-6
+    # the combined CoP of both feet lies between the rear heel and the front foot
+    assert -0.15 <= m["cop_support_ds_min"] <= m["cop_support_ds_max"] <= 0.25
+    spec = entry.spec["settings"]
+    assert spec["ds_allocation"] == "contact" and spec["ds_ankle"] == "rear"
+    assert spec["weighting"] == "generalized"
+
+
+def test_template_itself_needs_the_cop_outside_in_single_stance(walk_run):
+    """Perfect tracking of trajectory A's single stance (motion fixed by the five tasks) already
+    needs a CoP outside the 0.30 m foot, while the CoM motion alone would not: the single-stance
+    violation is the template's (its fast swing), not the controller's."""
+    m = walk_run["out"]["metrics"]
+    assert m["template_cop_ss_max"] > 0.5 and m["template_cop_ss_min"] < -0.2
+    assert m["template_cop_ss_violation_fraction"] > 0.5
+    assert -0.15 < m["template_cop_com_min"] <= m["template_cop_com_max"] < 0.15
+    assert m["template_max_swing_acceleration"] > 30.0
+    assert m["template_max_abs_u_ss"] > 200.0
 
 
 def test_cop_reported_consistently(walk_run):
@@ -208,6 +245,9 @@ def test_cop_reported_consistently(walk_run):
     outside = (cop < m["foot_heel"]) | (cop > m["foot_toe"])
     assert m["cop_violation"] == bool(outside.any())
     assert m["cop_violation_fraction"] == pytest.approx(float(outside.mean()))
+    mode = walk_run["entry"].array("mode")
+    for ph, key in ((0, "cop_ss_violation_fraction"), (1, "cop_ds_violation_fraction")):
+        assert m[key] == pytest.approx(float(outside[mode == ph].mean()))
 
 
 def test_poincare_section_at_vlo_converges(walk_run):
@@ -289,3 +329,192 @@ def test_reference_is_continuous_over_steps(shipped_library, tmp_library):
     assert ref.phase(0.5 * ref.T1) == 0 and ref.phase(ref.T1 + 1e-3) == 1
     assert ref.com(ref.T)[0] == pytest.approx(ref.com(0.0)[0] + ref.L, abs=1e-9)
     np.testing.assert_allclose(ref.swing_foot(ref.T1, 0)[:2], [ref.L, 0.0], atol=1e-9)
+
+
+# ---------------------------------------------------------------- double-stance allocation
+def _short_run(tmp_library: Path, duration: float = 1.2, **kw: object):
+    from bipedcli.simulate.tracking import (
+        SlipslReference,
+        TrackingLoop,
+        TrackingSettings,
+        tracking_metrics,
+    )
+
+    ref = SlipslReference(open_library(tmp_library).get("slipsl-A"))
+    model = five_link("table_2_3")
+    loop = TrackingLoop(model, ref, TrackingSettings(**kw))
+    tr = loop.run(duration)
+    smp = loop.samples(tr)
+    return model, loop, tr, smp, tracking_metrics(model, ref, loop.s, tr, smp)
+
+
+def _random_family(seed: int) -> dict[str, np.ndarray]:
+    """ds_family outputs at a random constraint-consistent double-stance state."""
+    model = five_link("table_2_3")
+    fns = task_fl.build_task_fl(model)
+    rng = np.random.default_rng(seed)
+    q, _ = _state()
+    q = q + 0.05 * rng.standard_normal(5)
+    qd = np.asarray(fns["gamma"](q)) @ rng.standard_normal(3)
+    ref = np.r_[0.05, 0.95, 0.7, 0.1, 0.0, 0.0, [0.0] * 6] + 0.05 * rng.standard_normal(12)
+    out = {}
+    for wt in task_fl.WEIGHTINGS:
+        P = task_fl.pack_p(ref, task_fl.parse_gains(None), 0.0, False, 1e9,
+                           (1.0, 2.0, 0.5, 1.0, 3.0), weighting=wt)
+        u_p, u_m, B, F, W = (np.asarray(v, dtype=float) for v in fns["ds_family"](np.r_[q, qd],
+                                                                                  P))
+        out[wt] = {"u_p": u_p.reshape(-1), "u_m": u_m.reshape(-1), "B": B.reshape(5, 2),
+                   "F": F.reshape(-1), "W": W.reshape(5, 5), "x": np.r_[q, qd], "P": P}
+    out["fns"] = fns
+    out["S"] = np.asarray(model.input_matrix(q))
+    out["G"] = np.asarray(fns["gamma"](q))
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ds_family_contains_eq_2_41_and_keeps_the_motion(seed):
+    """u_m - B lam has Gamma^T S u = u_a for every lam; eq. 2.41 is its W-least member, for
+    both weightings; the double-stance forward dynamics under u(lam) return that lam."""
+    fam = _random_family(seed)
+    A = fam["G"].T @ fam["S"]
+    for wt in task_fl.WEIGHTINGS:
+        f = fam[wt]
+        np.testing.assert_allclose(A @ f["B"], 0.0, atol=1e-9)
+        np.testing.assert_allclose(A @ f["u_p"], A @ f["u_m"], rtol=1e-9, atol=1e-8)
+        lam_p = np.linalg.lstsq(f["B"], f["u_m"] - f["u_p"], rcond=None)[0]
+        np.testing.assert_allclose(f["u_m"] - f["B"] @ lam_p, f["u_p"], atol=1e-7)
+        # eq. 2.41 is the unconstrained minimum of u^T W_u u on the family
+        np.testing.assert_allclose(f["B"].T @ f["W"] @ f["u_p"], 0.0, atol=1e-6)
+        lam = np.array([30.0, 250.0])
+        u = f["u_m"] - f["B"] @ lam
+        _, _, _, _, _, lam_sim, _, _ = (np.asarray(v).reshape(-1)
+                                        for v in fam["fns"]["ds_aux_u"](f["x"], f["P"], u))
+        np.testing.assert_allclose(lam_sim, lam, rtol=1e-7, atol=1e-6)
+    # joint weighting: W acts on u itself
+    np.testing.assert_allclose(fam["joint"]["W"], np.diag([1.0, 2.0, 0.5, 1.0, 3.0]))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_contact_allocation_is_the_constrained_optimum(seed):
+    """Against a general-purpose solver: feasible, and no feasible point is cheaper."""
+    from scipy.optimize import minimize
+
+    f = _random_family(seed)["generalized"]
+    heel, toe, u_max, f_min = -0.14, 0.14, 150.0, 10.0
+    u, lam, status = task_fl.contact_allocation(f["u_m"], f["B"], f["F"], f["W"], heel, toe,
+                                                u_max, f_min)
+    assert status in (0, 1, 2)
+    R_y = f["F"][1] - lam[1]
+    assert lam[1] >= f_min - 1e-6 and R_y >= f_min - 1e-6
+    np.testing.assert_allclose(u, f["u_m"] - f["B"] @ lam)
+    cons = [{"type": "ineq", "fun": lambda z: z[1] - f_min},
+            {"type": "ineq", "fun": lambda z: f["F"][1] - z[1] - f_min}]
+    if status <= 1:
+        assert heel - 1e-9 <= -u[0] / R_y <= toe + 1e-9
+        cons += [{"type": "ineq", "fun": lambda z: -(f["u_m"] - f["B"] @ z)[0]
+                  - heel * (f["F"][1] - z[1])},
+                 {"type": "ineq", "fun": lambda z: toe * (f["F"][1] - z[1])
+                  + (f["u_m"] - f["B"] @ z)[0]}]
+    if status == 0:
+        assert np.max(np.abs(u)) <= u_max + 1e-6
+        cons += [{"type": "ineq", "fun": lambda z: u_max - np.abs(f["u_m"] - f["B"] @ z)}]
+
+    def cost(z: np.ndarray) -> float:
+        v = f["u_m"] - f["B"] @ z
+        return float(v @ f["W"] @ v)
+
+    best = min((minimize(cost, z0, constraints=cons, method="SLSQP",
+                         options={"ftol": 1e-12, "maxiter": 500})
+                for z0 in (lam, np.array([0.0, 0.5 * f["F"][1]]))),
+               key=lambda r: r.fun if r.success else np.inf)
+    assert cost(lam) <= best.fun * (1 + 1e-6) + 1e-6
+
+
+def test_contact_allocation_is_eq_2_41_when_that_is_feasible():
+    f = _random_family(0)["generalized"]
+    u, _, status = task_fl.contact_allocation(f["u_m"], f["B"], f["F"], f["W"], -100.0, 100.0,
+                                              1e9, -1e9)
+    assert status == 0
+    np.testing.assert_allclose(u, f["u_p"], rtol=1e-9, atol=1e-7)
+
+
+def test_contact_allocation_relaxes_in_order():
+    """Impossible (empty) CoP limits: dropped after the torque limits; normal forces kept."""
+    f = _random_family(1)["generalized"]
+    _, lam, status = task_fl.contact_allocation(f["u_m"], f["B"], f["F"], f["W"], 0.05, -0.05,
+                                                1e9, 10.0)
+    assert status == 2
+    assert lam[1] >= 10.0 - 1e-6 and f["F"][1] - lam[1] >= 10.0 - 1e-6
+
+
+def test_contact_allocation_friction_cone():
+    """With a friction coefficient both feet's ground forces stay in the cone (levels 0-2)."""
+    f = _random_family(0)["generalized"]
+    for mu in (1.0, 0.3):
+        _, lam, status = task_fl.contact_allocation(f["u_m"], f["B"], f["F"], f["W"], -0.14,
+                                                    0.14, 1e9, 10.0, friction=mu)
+        assert status <= 2
+        R = f["F"] - lam
+        assert abs(lam[0]) <= mu * lam[1] + 1e-6 and abs(R[0]) <= mu * R[1] + 1e-6
+    _, lam_free, _ = task_fl.contact_allocation(f["u_m"], f["B"], f["F"], f["W"], -0.14, 0.14,
+                                                1e9, 10.0)
+    assert abs(lam_free[0]) > 0.3 * lam_free[1]  # the cone did change the answer
+
+
+def test_cop_matches_the_angular_momentum_balance(shipped_library, tmp_library):
+    """The stored CoP (x_cop = -u_ankle / R_y) agrees with the robot's angular momentum about
+    the ankle-actuated foot, dH/dt = x_cop R_y + x_other lam_y - m g x_G, in both phases and
+    for both choices of the ankle-actuated foot in double stance."""
+    for kw in ({}, {"ds_ankle": "front", "ds_allocation": "pinv"}):
+        model, _, _, smp, _ = _short_run(tmp_library, 1.2, **kw)
+        t, X, mode, st = smp["t"], smp["x"], smp["mode"], smp["stance"][:, 0]
+        H = np.asarray(model.angular_momentum(X[:, :5], X[:, 5:])).reshape(-1)
+        x_g = smp["com"][:, 0] - st
+        x_o = smp["foot"][:, 0] - st
+        err = {0: [], 1: []}
+        for i in range(2, t.size - 2):
+            if not (mode[i - 2] == mode[i + 2] and st[i - 2] == st[i + 2]):
+                continue
+            dH = (H[i + 1] - H[i - 1]) / (t[i + 1] - t[i - 1])
+            chk = ((dH + model.mass * model.params["g"] * x_g[i] - x_o[i] * smp["lam"][i, 1])
+                   / smp["R_st"][i, 1])
+            err[int(mode[i])].append(abs(chk - smp["cop"][i]))
+        for ph in (0, 1):
+            assert len(err[ph]) > 100
+            assert np.median(err[ph]) < 1e-4 and np.percentile(err[ph], 95) < 1e-3
+
+
+def test_thesis_allocation_puts_the_double_stance_cop_outside(shipped_library, tmp_library):
+    """Eq. 2.41 as printed (W = I on S u) is still available and is what moves the CoP out in
+    double stance: the stance knee's torque is balanced by an opposite ankle torque."""
+    *_, smp, m = _short_run(tmp_library, 1.2, ds_allocation="pinv")
+    ds = smp["mode"] == 1
+    assert m["outcome"] == "walked"
+    assert m["cop_ds_violation_fraction"] > 0.5 and m["cop_ds_min"] < -0.3
+    assert m["ds_allocation_relaxed_fraction"] is None
+    u = smp["u"][ds]
+    assert np.corrcoef(u[:, 0], u[:, 1])[0, 1] < -0.9  # u_ankle ~ -u_knee_st
+    # the same motion with the contact allocation: inside the foot
+    *_, m2 = _short_run(tmp_library, 1.2)
+    assert m2["cop_ds_violation_fraction"] == 0.0
+    assert m2["cop_ds_min"] >= -0.14 - 1e-6 and m2["cop_ds_max"] <= 0.14 + 1e-6
+
+
+def test_a_foot_pulling_at_mode_start_stops_the_run(shipped_library, tmp_library):
+    """Eq. 2.41 with W on the joint torques would make the front foot pull on the ground from
+    the impact on; the engine sees no zero crossing, the supervisor stops the run."""
+    *_, m = _short_run(tmp_library, 1.0, ds_allocation="pinv", weighting="joint")
+    assert m["outcome"] == "fell"
+    assert "front-foot normal force" in m["fall_reason"] and "start of double stance" in \
+        m["fall_reason"]
+    assert m["steps"] == 1
+
+
+@pytest.mark.parametrize("kw", [{"ds_allocation": "qp"}, {"ds_ankle": "left"},
+                                {"weighting": "ankle"}, {"cop_margin": 0.2}])
+def test_bad_settings_raise(kw):
+    from bipedcli.errors import InputError
+    from bipedcli.simulate.tracking import TrackingSettings
+
+    with pytest.raises(InputError):
+        TrackingSettings(**kw)

@@ -27,6 +27,23 @@ Double stance (eqs. 2.33-2.41)
     with eq. 2.40's PD, then ``u = S^-1 W^-1 Gamma (Gamma^T W^-1 Gamma)^-1 u_a`` (2.41), the
     ``W``-weighted pseudo-inverse of ``Gamma^T`` (``W = I`` in the thesis; any positive
     diagonal here). ``Jdot_t,ds qdot_a = J Gammadot qdot_a + Jdot qdot``.
+Double-stance allocation (what eq. 2.41 leaves open)
+    Eq. 2.41 is the minimum of ``(S u)^T W (S u)`` over all ``u`` with ``Gamma^T S u = u_a``.
+    That set is two-dimensional: ``u(lam) = u_m - B lam`` with ``lam`` the ground force on the
+    foot without an ankle actuator, ``u_m = S^-1 (M qddot + C qdot + G)`` and
+    ``B = S^-1 J_c^T`` (output ``ds_family``); all members give the same motion and differ
+    only in how the weight is shared between the feet and in the ankle torque, hence in the
+    CoP. Two choices are offered:
+
+    * ``weighting``: W weights the generalized forces ``S u`` (eq. 2.41 as printed,
+      ``generalized``) or the joint torques ``u`` (``joint``, i.e. ``W -> S^-T W S^-1``).
+      In the absolute angles used here ``(S u)_1 = u_ankle + u_knee_st``, so with
+      ``generalized`` a large stance-knee torque is balanced by an opposite ankle torque;
+      the thesis's remark that W "can be used to penalize ... the ankle torque" fits
+      ``joint``.
+    * :func:`contact_allocation`: the same cost minimized subject to both feet pressing on
+      the ground, the CoP inside the ankle-actuated foot and ``|u| <= u_max`` (a 2-variable
+      QP solved exactly); eq. 2.41 whenever it already satisfies them.
 
 Feed-forward
     Eq. 2.32/2.40 contain no reference acceleration. ``feedforward=True`` adds the template's
@@ -62,10 +79,15 @@ REF_NAMES = ("x_G", "y_G", "vx_G", "vy_G", "ax_G", "ay_G",
              "x_sw", "y_sw", "vx_sw", "vy_sw", "ax_sw", "ay_sw")
 N_REF = len(REF_NAMES)
 #: Flat parameter vector ``P``: reference (12), gains (6), theta5_des, feedforward flag,
-#: torque limit, diagonal of W (5).
+#: torque limit, diagonal of W (5), weighting flag (0 generalized forces, 1 joint torques).
 P_LAYOUT = {"ref": slice(0, 12), "gains": slice(12, 18), "theta5": slice(18, 19),
-            "ff": slice(19, 20), "u_max": slice(20, 21), "w": slice(21, 26)}
-N_P = 26
+            "ff": slice(19, 20), "u_max": slice(20, 21), "w": slice(21, 26),
+            "weighting": slice(26, 27)}
+N_P = 27
+#: What the diagonal W of eq. 2.41 weights: ``generalized`` -- the generalized forces
+#: ``S u`` (eq. 2.41 as printed); ``joint`` -- the joint torques ``u`` (eq. 2.41 with the
+#: full matrix ``S^-T diag(w) S^-1`` in place of ``W``).
+WEIGHTINGS = ("generalized", "joint")
 
 
 @dataclass(frozen=True)
@@ -153,6 +175,13 @@ def build_task_fl(model: FiveLinkModel) -> dict[str, ca.Function]:
     -------
     dict of str to casadi.Function
         ``ss_rhs(x, P) -> xdot`` and ``ds_rhs(x, P) -> xdot`` (x = [q; qdot], rad, rad/s);
+        ``ds_rhs_u``/``ds_aux_u``/``ds_guard_u(x, P, u_raw)``: the double-stance closed loop
+        for given unsaturated torques (the contact allocation);
+        ``ds_family(x, P) -> (u_pinv, u_m, B, F_tot, W_u)``: eq. 2.41's torques, the family
+        ``u_m - B lam`` of module docstring, the total ground force ``m (a_G + g)`` [N] of
+        the commanded motion and the cost matrix on ``u``;
+        ``ss_inverse(x, a_t) -> (u, cop, R)``: single-stance inverse dynamics of eq. 2.31
+        for a task acceleration ``a_t`` (no PD, no saturation);
         ``ss_aux``/``ds_aux(x, P) -> (u, u_raw, err, cop, R_st, lam, com, foot)``: applied and
         unsaturated torques [Nm], task errors (CoM x, y [m], swing foot x, y [m], trunk [rad];
         swing foot 0 in double stance), centre of pressure of the ankle-actuated foot
@@ -206,6 +235,14 @@ def build_task_fl(model: FiveLinkModel) -> dict[str, ca.Function]:
     R_ss = mass * (acom_ss + ca.vertcat(0, g))  # ground force on the stance foot
     cop_ss = -u_ss[0] / R_ss[1]  # flat-foot moment balance about the ankle (biped.zmp)
 
+    # perfect tracking: the torques, CoP and ground force a given task acceleration needs
+    a_t = ca.SX.sym("a_t", n)
+    qdd_id = ca.solve(J_ss, a_t - drift_ss)
+    u_id = ca.solve(S, ca.mtimes(M, qdd_id) + h)
+    R_id = mass * (model.fn.com_acceleration(q, qd, qdd_id, p) + ca.vertcat(0, g))
+    ss_inverse = ca.Function("taskfl_ss_inverse", [x, a_t], [u_id, -u_id[0] / R_id[1], R_id],
+                             ["x", "a_t"], ["u", "cop", "R"])
+
     # ---------------- double stance, eqs. 2.33-2.41
     J_hip_st = ca.jacobian(hip, q[0:2])
     J_hip_sw = -ca.jacobian(foot, q[2:4])  # hip = foot + l3 e(th3) + l4 e(th4)
@@ -227,41 +264,220 @@ def build_task_fl(model: FiveLinkModel) -> dict[str, ca.Function]:
                + _pd(ca.vertcat(kpg, kpg, kpt), ca.vertcat(kdg, kdg, kdt), e_ds, ed_ds))
     u_a = ca.mtimes(M_a, ca.solve(J_tds, xdd_dds - drift_ds)) + Ch_a  # eq. 2.39
     Winv = ca.diag(1.0 / w)
+    wj = P[P_LAYOUT["weighting"].start]  # 1: W weights the joint torques
     pinv = ca.mtimes([Winv, Gam, ca.inv(ca.mtimes([Gam.T, Winv, Gam]))])  # (Gamma^T)^+W
-    u_raw_ds = ca.solve(S, ca.mtimes(pinv, u_a))  # eq. 2.41
-    u_ds = ca.fmin(ca.fmax(u_raw_ds, -u_max), u_max)
-    qdd_ds, lam = model.fn.double_stance(q, qd, u_ds, p)  # eqs. 2.12-2.15
-    acom_ds = model.fn.com_acceleration(q, qd, qdd_ds, p)
-    R_ds = mass * (acom_ds + ca.vertcat(0, g)) - lam  # rear (ankle) foot's share
-    cop_ds = -u_ds[0] / R_ds[1]
+    u_gen = ca.solve(S, ca.mtimes(pinv, u_a))  # eq. 2.41, W on the generalized forces S u
+    # eq. 2.41 with W = S^-T diag(w) S^-1: minimizes u^T diag(w) u subject to
+    # Gamma^T S u = u_a, i.e. W weights the joint torques themselves
+    A = ca.mtimes(Gam.T, S)
+    u_joint = ca.mtimes([Winv, A.T, ca.solve(ca.mtimes([A, Winv, A.T]), u_a)])
+    u_raw_ds = wj * u_joint + (1 - wj) * u_gen  # eq. 2.41
+    # The same motion (eq. 2.39's qddot_a) with any ground force lam on the unpinned foot:
+    # u(lam) = u_m - B lam, u_m = S^-1 (M qddot + C qdot + G), B = S^-1 J_c^T (every u with
+    # Gamma^T S u = u_a, since J_c Gamma = 0); eq. 2.41 is the member minimizing u^T W_u u.
+    qdd_task = ca.mtimes(Gam, ca.solve(J_tds, xdd_dds - drift_ds)) + gdot_qa
+    J_c = ca.jacobian(foot, q)
+    u_m = ca.solve(S, ca.mtimes(M, qdd_task) + h)
+    B = ca.solve(S, J_c.T)
+    F_tot = mass * (model.fn.com_acceleration(q, qd, qdd_task, p) + ca.vertcat(0, g))
+    W_u = wj * ca.diag(w) + (1 - wj) * ca.mtimes([S.T, ca.diag(w), S])
+    # closed loop for given (unsaturated) double-stance torques
+    u_in = ca.SX.sym("u_in", n)
+    u_in_sat = ca.fmin(ca.fmax(u_in, -u_max), u_max)
+    qdd_u, lam_u = model.fn.double_stance(q, qd, u_in_sat, p)  # eqs. 2.12-2.15
+    R_u = mass * (model.fn.com_acceleration(q, qd, qdd_u, p) + ca.vertcat(0, g)) - lam_u
+    cop_u = -u_in_sat[0] / R_u[1]  # pinned (ankle-actuated) foot's share and its CoP
     err_ds = ca.vertcat(e_ds[0], e_ds[1], 0, 0, e_ds[2])
+    insu, namesu = [x, P, u_in], ["x", "P", "u_in"]
+    ds_rhs_u = ca.Function("taskfl_ds_rhs_u", insu, [ca.vertcat(qd, qdd_u)], namesu, ["xdot"])
+    ds_aux_u = ca.Function("taskfl_ds_aux_u", insu,
+                           [u_in_sat, u_in, err_ds, cop_u, R_u, lam_u, com, foot], namesu,
+                           ["u", "u_raw", "err", "cop", "R_st", "lam", "com", "foot"])
+    ds_guard_u = ca.Function("taskfl_ds_guard_u", insu,
+                             [ca.vertcat(foot[1], hip[1], q[4], R_u[1], lam_u[1])], namesu,
+                             ["g"])
 
     ins, names = [x, P], ["x", "P"]
     aux_out = ["u", "u_raw", "err", "cop", "R_st", "lam", "com", "foot"]
     fns = {
         "ss_rhs": ca.Function("taskfl_ss_rhs", ins, [ca.vertcat(qd, qdd_ss)], names, ["xdot"]),
-        "ds_rhs": ca.Function("taskfl_ds_rhs", ins, [ca.vertcat(qd, qdd_ds)], names, ["xdot"]),
+        "ds_rhs": ca.Function("taskfl_ds_rhs", ins, [ds_rhs_u(x, P, u_raw_ds)], names,
+                              ["xdot"]),
         "ss_aux": ca.Function("taskfl_ss_aux", ins,
                               [u_ss, u_raw_ss, e_ss, cop_ss, R_ss, ca.SX.zeros(2), com, foot],
                               names, aux_out),
-        "ds_aux": ca.Function("taskfl_ds_aux", ins,
-                              [u_ds, u_raw_ds, err_ds, cop_ds, R_ds, lam, com, foot],
-                              names, aux_out),
-        # guards: [swing foot y, hip y, theta5, stance-foot normal force, front-foot normal]
+        "ds_aux": ca.Function("taskfl_ds_aux", ins, list(ds_aux_u(x, P, u_raw_ds)), names,
+                              aux_out),
+        # guards: [swing foot y, hip y, theta5, ankle-actuated foot's normal force, the other
+        # foot's normal force (double stance; 1 in single stance)]
         "ss_guard": ca.Function("taskfl_ss_guard", ins,
                                 [ca.vertcat(foot[1], hip[1], q[4], R_ss[1], 1.0)], names, ["g"]),
-        "ds_guard": ca.Function("taskfl_ds_guard", ins,
-                                [ca.vertcat(foot[1], hip[1], q[4], R_ds[1], lam[1])], names,
+        "ds_guard": ca.Function("taskfl_ds_guard", ins, [ds_guard_u(x, P, u_raw_ds)], names,
                                 ["g"]),
+        "ds_rhs_u": ds_rhs_u,
+        "ds_aux_u": ds_aux_u,
+        "ds_guard_u": ds_guard_u,
+        "ds_family": ca.Function("taskfl_ds_family", ins, [u_raw_ds, u_m, B, F_tot, W_u],
+                                 names, ["u_pinv", "u_m", "B", "F_tot", "W_u"]),
+        "ss_inverse": ss_inverse,
         "gamma": ca.Function("taskfl_gamma", [q], [Gam], ["q"], ["Gamma"]),
         "task_ss": ca.Function("taskfl_task_ss", [q], [xt, J_ss], ["q"], ["x_t", "J_t"]),
     }
     return fns
 
 
+#: Outcome codes of :func:`contact_allocation`, most constrained first.
+ALLOCATION_STATUS = ("all constraints", "torque limits dropped", "CoP dropped",
+                     "friction dropped", "eq. 2.41 (infeasible)")
+
+
+def _qp2(H: np.ndarray, g: np.ndarray, G: np.ndarray, h: np.ndarray,
+         tol: float = 1e-9) -> np.ndarray | None:
+    """Minimize ``0.5 z^T H z + g^T z`` subject to ``G z <= h`` for z in R^2 (H SPD).
+
+    Exact for this size: the optimum of a strictly convex QP has at most two active
+    constraints, so the unconstrained minimum, the minimum on each constraint line and every
+    vertex are the candidates; the feasible one with the lowest cost wins. None if no
+    candidate is feasible (the constraints are inconsistent).
+    """
+    Hi = np.linalg.inv(H)
+    z0 = -Hi @ g
+    scale = 1.0 + np.abs(h)
+    if np.all(G @ z0 - h <= tol * scale):
+        return z0
+    cands = []
+    # one active constraint: z = z0 - Hi G_i^T (G_i z0 - h_i) / (G_i Hi G_i^T)
+    den = np.einsum("ij,jk,ik->i", G, Hi, G)
+    ok = den > 1e-14
+    if np.any(ok):
+        step = (G[ok] @ z0 - h[ok]) / den[ok]
+        cands.append(z0[None, :] - step[:, None] * (G[ok] @ Hi))
+    # two active constraints: vertices
+    i, j = np.triu_indices(G.shape[0], 1)
+    det = G[i, 0] * G[j, 1] - G[i, 1] * G[j, 0]
+    ok = np.abs(det) > 1e-12 * (np.abs(G[i]).sum(axis=1) * np.abs(G[j]).sum(axis=1) + 1e-300)
+    if np.any(ok):
+        i, j, det = i[ok], j[ok], det[ok]
+        zx = (h[i] * G[j, 1] - h[j] * G[i, 1]) / det
+        zy = (G[i, 0] * h[j] - G[j, 0] * h[i]) / det
+        cands.append(np.column_stack([zx, zy]))
+    if not cands:
+        return None
+    Z = np.vstack(cands)
+    feas = np.all(Z @ G.T - h[None, :] <= tol * scale[None, :], axis=1)
+    if not np.any(feas):
+        return None
+    Z = Z[feas]
+    cost = 0.5 * np.einsum("ij,jk,ik->i", Z, H, Z) + Z @ g
+    return Z[int(np.argmin(cost))]
+
+
+def contact_allocation(u_m: np.ndarray, B: np.ndarray, F_tot: np.ndarray, W_u: np.ndarray,
+                       heel: float, toe: float, u_max: float, f_min: float = 0.0,
+                       friction: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Double-stance torques of eq. 2.41's family that respect the feet's contact.
+
+    Every torque vector producing the motion of eq. 2.39 is ``u = u_m - B lam`` with ``lam``
+    [N] the ground force on the unpinned (point-contact) foot (see :func:`build_task_fl`,
+    output ``ds_family``); eq. 2.41 is the member minimizing ``u^T W_u u``. This picks the
+    member minimizing the same cost subject to
+
+    * both feet pressing on the ground: ``lam_y >= f_min`` and ``R_y >= f_min``, with
+      ``R = F_tot - lam`` the pinned (ankle-actuated) foot's ground force;
+    * the CoP of the ankle-actuated flat foot inside it: ``heel <= -u_ankle / R_y <= toe``
+      (the moment balance of :func:`build_task_fl`; m from the ankle);
+    * ``|u_i| <= u_max``;
+    * optionally, both ground forces inside the friction cone ``|F_x| <= friction F_y``.
+
+    If no member satisfies all of these, the torque limits are dropped first (the applied
+    torques are then saturated as usual), then the CoP limits, then the friction cone, then
+    everything (eq. 2.41).
+
+    Parameters
+    ----------
+    u_m : numpy.ndarray, shape (5,)
+        Torques with ``lam = 0`` [Nm].
+    B : numpy.ndarray, shape (5, 2)
+        ``S^-1 J_c^T`` [m].
+    F_tot : numpy.ndarray, shape (2,)
+        Total ground force the motion needs, ``m (a_CoM + g)`` [N].
+    W_u : numpy.ndarray, shape (5, 5)
+        Weight on the joint torques (``S^T W S`` for the thesis's W on ``S u``).
+    heel, toe : float
+        Allowed CoP interval from the ankle [m] (heel < 0 < toe).
+    u_max : float
+        Torque limit [Nm].
+    f_min : float
+        Least normal force on either foot [N].
+    friction : float, optional
+        Friction coefficient of both feet (None: no limit on the tangential forces).
+
+    Returns
+    -------
+    u : numpy.ndarray, shape (5,)
+        Torques [Nm] (not saturated).
+    lam : numpy.ndarray, shape (2,)
+        Ground force on the unpinned foot they imply [N].
+    status : int
+        Index into :data:`ALLOCATION_STATUS`.
+    """
+    u_m, B, F = np.asarray(u_m, float), np.asarray(B, float), np.asarray(F_tot, float)
+    H = B.T @ W_u @ B
+    H = 0.5 * (H + H.T)
+    g = -B.T @ W_u @ u_m
+    rows_n = ([[0.0, -1.0], [0.0, 1.0]], [-f_min, F[1] - f_min])
+    if friction is None:
+        rows_f: tuple[list, list] = ([], [])
+    else:  # |lam_x| <= mu lam_y and |F_x - lam_x| <= mu (F_y - lam_y)
+        mu = float(friction)
+        rows_f = ([[1.0, -mu], [-1.0, -mu], [-1.0, mu], [1.0, mu]],
+                  [0.0, 0.0, mu * F[1] - F[0], mu * F[1] + F[0]])
+    b0 = B[0]
+    rows_c = ([[-b0[0], -b0[1] - heel], [b0[0], b0[1] + toe]],
+              [-u_m[0] - heel * F[1], u_m[0] + toe * F[1]])
+    rows_u = (np.vstack([-B, B]), np.concatenate([u_max - u_m, u_max + u_m]))
+    levels = (
+        (rows_n, rows_f, rows_c, rows_u),
+        (rows_n, rows_f, rows_c),
+        (rows_n, rows_f),
+        (rows_n,),
+    )
+    for status, parts in enumerate(levels):
+        if status == 3 and friction is None:
+            continue  # the same problem as level 2
+        G = np.vstack([np.asarray(r[0], float).reshape(-1, 2) for r in parts])
+        hh = np.concatenate([np.asarray(r[1], float).reshape(-1) for r in parts])
+        z = _qp2(H, g, G, hh)
+        if z is not None:
+            return u_m - B @ z, z, status
+    z = np.linalg.solve(H, -g)
+    return u_m - B @ z, z, len(levels)
+
+
 def pack_p(ref: np.ndarray, gains: TaskFLGains, theta5_des: float, feedforward: bool,
-           u_max: float, weights: tuple[float, ...]) -> np.ndarray:
-    """The flat parameter vector ``P`` (:data:`P_LAYOUT`)."""
+           u_max: float, weights: tuple[float, ...],
+           weighting: str = "generalized") -> np.ndarray:
+    """The flat parameter vector ``P`` (:data:`P_LAYOUT`).
+
+    Parameters
+    ----------
+    ref : numpy.ndarray, shape (12,)
+        Reference, :data:`REF_NAMES` (m, m/s, m/s^2, relative to the stance foot).
+    gains : TaskFLGains
+        Eqs. 2.32/2.40.
+    theta5_des : float
+        Trunk reference [rad].
+    feedforward : bool
+        Add the template's accelerations.
+    u_max : float
+        Torque limit [Nm].
+    weights : tuple of float
+        Diagonal of W (eq. 2.41), five numbers > 0.
+    weighting : {"generalized", "joint"}
+        What W weights (:data:`WEIGHTINGS`).
+    """
+    if weighting not in WEIGHTINGS:
+        raise InputError(f"weighting {weighting!r}: use one of {', '.join(WEIGHTINGS)}")
     P = np.zeros(N_P)
     P[P_LAYOUT["ref"]] = ref
     P[P_LAYOUT["gains"]] = gains.values
@@ -269,6 +485,7 @@ def pack_p(ref: np.ndarray, gains: TaskFLGains, theta5_des: float, feedforward: 
     P[P_LAYOUT["ff"]] = 1.0 if feedforward else 0.0
     P[P_LAYOUT["u_max"]] = u_max
     P[P_LAYOUT["w"]] = weights
+    P[P_LAYOUT["weighting"]] = 1.0 if weighting == "joint" else 0.0
     return P
 
 
@@ -281,15 +498,18 @@ def describe(gains: TaskFLGains, theta5_des: float, feedforward: bool,
 
 
 __all__ = [
+    "ALLOCATION_STATUS",
     "GAIN_NAMES",
     "GAIN_SETS",
     "N_P",
     "P_LAYOUT",
     "REF_NAMES",
     "TABLE_2_2",
+    "WEIGHTINGS",
     "TaskFLGains",
     "build_task_fl",
     "check_model",
+    "contact_allocation",
     "describe",
     "pack_p",
     "parse_gains",

@@ -6,8 +6,12 @@ Two modes on the generic hybrid engine (:mod:`bipedcli.simulate.hybrid`), the co
 ``single_stance``
     Pinned stance foot, eq. 2.7, control eqs. 2.29-2.32 (CoM, swing foot, trunk).
 ``double_stance``
-    Rear foot pinned (ankle actuated), front foot held by the contact constraint
-    (eqs. 2.12-2.15), control eqs. 2.33-2.41 (CoM and trunk, weighted pseudo-inverse).
+    One foot pinned (ankle actuated; the rear foot by default, see ``ds_ankle``), the other a
+    point contact held by the constraint (eqs. 2.12-2.15), control eqs. 2.33-2.41 (CoM and
+    trunk). Torques: by default the contact-respecting member of eq. 2.41's family
+    (:func:`bipedcli.control.task_fl.contact_allocation`: both feet loaded, CoP inside the
+    actuated foot, torques within the limit, least W-cost); ``ds_allocation="pinv"`` is eq.
+    2.41 as printed.
 
 Reference (the template, time-indexed)
     The stored SLIP-SL gait (kind ``gait/slipsl``) evaluated from its collocation polynomials
@@ -21,12 +25,16 @@ Reference (the template, time-indexed)
 Phase switching (section 2.3)
     * single -> double stance: the robot's swing foot reaches the ground (``y = 0``, moving
       down, at least ``arm_fraction * T1`` into the step and ahead of the stance foot);
-      inelastic impact (eq. 2.11, :meth:`FiveLinkModel.impact`), no relabelling: the rear
-      leg stays the "stance" leg with the ankle actuator.
+      inelastic impact (eq. 2.11, :meth:`FiveLinkModel.impact`). ``ds_ankle="rear"``
+      (default): no relabelling, the rear leg stays the "stance" leg with the ankle
+      actuator; ``"front"``: relabelled at the impact as section 2.1.3 says, the front foot
+      carries the ankle actuator.
     * double -> single stance: when the *template* enters single stance (time ``(k+1) T``;
       if the robot touched down later than that, ``min_ds`` after its touch-down). The front
-      leg becomes the stance leg (relabelling, eq. 3.8, velocities continuous) and the
-      controller lifts the rear foot by tracking the template's swing foot.
+      leg becomes the stance leg (``rear``: relabelling, eq. 3.8, velocities continuous) and
+      the controller lifts the rear foot by tracking the template's swing foot.
+    * a foot whose normal force is already negative when a mode starts (e.g. the front foot
+      right after the impact) stops the run: the engine only detects zero crossings.
     * if the robot's swing foot has not landed when the template's swing ends, its
       reference continues from the template's touch-down point with the touch-down velocity
       (our choice; the thesis does not say).
@@ -41,9 +49,12 @@ Falls (stop events)
     double stance), swing foot more than 2 cm below the ground, no touch-down within
     ``max_swing_factor * T1`` past the template's touch-down.
 Centre of pressure
-    Of the ankle-actuated foot (stance foot; rear foot in double stance), relative to the
-    ankle: ``x_cop = -u_ankle / R_y`` (foot moment balance). The foot is ``foot_length`` long
-    with the ankle at ``ankle_position`` from the heel (default 0.30 m, ankle in the middle).
+    Of the ankle-actuated foot (stance foot; in double stance the ``ds_ankle`` foot),
+    relative to its ankle: ``x_cop = -u_ankle / R_y`` (moment balance of the massless foot;
+    ``R_y`` its own normal force, in double stance the total minus the other foot's). The
+    foot is ``foot_length`` long with the ankle at ``ankle_position`` from the heel (default
+    0.30 m, ankle in the middle). The other foot in double stance is a point contact at its
+    ankle (no torque, cannot tip). :func:`support_cop` adds the combined CoP of both feet.
 """
 
 from __future__ import annotations
@@ -69,6 +80,10 @@ from bipedcli.store import Entry
 
 SS, DS = "single_stance", "double_stance"
 MODES = (SS, DS)
+#: Which foot carries the ankle actuator in double stance (``TrackingSettings.ds_ankle``).
+DS_ANKLE = ("rear", "front")
+#: Double-stance allocation (``TrackingSettings.ds_allocation``).
+DS_ALLOCATIONS = ("contact", "pinv")
 #: Integrator defaults of task-fl runs (the thesis: ode45, atol 1e-8).
 DEFAULT_OPTIONS = SimOptions(method="RK45", rtol=1e-6, atol=1e-8, max_step=2e-3,
                              output_dt=1e-3, min_dwell=1e-6)
@@ -199,6 +214,31 @@ class TrackingSettings:
         Shortest double stance when the robot lands after the template lifted off [s].
     max_swing_factor : float
         A step with no touch-down ``max_swing_factor * T1`` after the template's is a fall.
+    ds_ankle : {"rear", "front"}
+        Which foot keeps the ankle actuator (the model's stance leg) in double stance:
+        ``rear`` (default) -- relabelled at lift-off, the rear foot keeps the ankle until it
+        leaves the ground; ``front`` -- the legs are relabelled at the impact as thesis
+        section 2.1.3 says (after eq. 2.11), so the new (front) foot carries ``u_ankle`` and
+        the rear foot is the point contact that lifts off. On trajectory A the combined CoP
+        of both feet is 0.01-0.06 m *behind* the rear ankle just after touch-down, which a
+        point-contact rear foot cannot produce with both feet loaded: ``front`` needs the
+        front foot's CoP up to 0.37 m behind its ankle (eq. 2.41) or falls
+        (``contact``).
+    weighting : {"generalized", "joint"}
+        What the diagonal W of eq. 2.41 weights: the generalized forces ``S u`` (as printed)
+        or the joint torques ``u`` (:data:`bipedcli.control.task_fl.WEIGHTINGS`).
+    ds_allocation : {"contact", "pinv"}
+        Double stance: ``contact`` -- among the torques giving eq. 2.39's motion the one of
+        least W-cost that keeps both feet loaded, the CoP in the ankle-actuated foot and the
+        torques within the limit (:func:`bipedcli.control.task_fl.contact_allocation`);
+        ``pinv`` -- eq. 2.41 as printed (the unconstrained minimum of the same cost).
+    cop_margin : float
+        With ``contact``, the CoP is kept this far inside the foot's edges [m].
+    min_normal_force : float
+        With ``contact``, the least normal force on either foot [N].
+    friction : float or None
+        With ``contact``, keep both feet's ground forces in this friction cone (None: no
+        limit; the thesis models no friction).
     """
 
     gains: TaskFLGains = field(default_factory=lambda: task_fl.parse_gains(None))
@@ -214,6 +254,28 @@ class TrackingSettings:
     min_progress: float = 0.02
     min_ds: float = 1e-3
     max_swing_factor: float = 1.0
+    ds_ankle: str = "rear"
+    weighting: str = "generalized"
+    ds_allocation: str = "contact"
+    cop_margin: float = 0.01
+    min_normal_force: float = 10.0
+    friction: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.ds_ankle not in DS_ANKLE:
+            raise InputError(f"ds_ankle {self.ds_ankle!r}: use one of {', '.join(DS_ANKLE)}")
+        if self.ds_allocation not in DS_ALLOCATIONS:
+            raise InputError(f"ds_allocation {self.ds_allocation!r}: use one of "
+                             f"{', '.join(DS_ALLOCATIONS)}")
+        if self.weighting not in task_fl.WEIGHTINGS:
+            raise InputError(f"weighting {self.weighting!r}: use one of "
+                             f"{', '.join(task_fl.WEIGHTINGS)}")
+        half = 0.5 * self.foot_length
+        if not (0.0 <= self.cop_margin < half and self.min_normal_force >= 0.0):
+            raise InputError(f"cop_margin must be in [0, {half}) m and min_normal_force >= 0 N")
+        if self.friction is not None and not (math.isfinite(self.friction)
+                                              and self.friction > 0):
+            raise InputError(f"friction {self.friction!r}: a coefficient > 0, or None")
 
     def describe(self) -> dict[str, Any]:
         """Canonical JSON-able form (without the gains: see ``task_fl.describe``)."""
@@ -230,10 +292,12 @@ def compiled(model: FiveLinkModel) -> dict[str, Any]:
     key = (repr(model.variant), tuple(sorted(model.params.items())))
     if key not in _FNS:
         fns = task_fl.build_task_fl(model)
-        names = ["ss_rhs", "ds_rhs", "ss_aux", "ds_aux", "ss_guard", "ds_guard"]
+        names = ["ss_rhs", "ds_rhs", "ss_aux", "ds_aux", "ss_guard", "ds_guard", "ds_rhs_u",
+                 "ds_aux_u", "ds_guard_u", "ds_family"]
         comp = compile_functions([fns[k] for k in names])
         out: dict[str, Any] = dict(zip(names, comp, strict=True))
         out["gamma"], out["task_ss"] = fns["gamma"], fns["task_ss"]
+        out["ss_inverse"] = fns["ss_inverse"]
         _FNS[key] = out
     return _FNS[key]
 
@@ -296,7 +360,8 @@ class TrackingLoop:
         self.options = options or DEFAULT_OPTIONS
         self.f = compiled(model)
         self.P = task_fl.pack_p(np.zeros(task_fl.N_REF), self.s.gains, self.s.theta5_des,
-                                self.s.feedforward, self.s.torque_limit, self.s.weights)
+                                self.s.feedforward, self.s.torque_limit, self.s.weights,
+                                self.s.weighting)
         self.seg = Segment(0.0, SS, 0, 0.0)
         self.segments: list[Segment] = []
         self._stop: str | None = None
@@ -348,8 +413,80 @@ class TrackingLoop:
         qd = np.linalg.solve(J, np.array([c[2], c[3], ft[2], ft[3], 0.0]))
         return np.concatenate([q, qd])
 
+    def template_demand(self, n: int = 201) -> dict[str, NDArray[np.float64]]:
+        """What perfect tracking of the template's single stance would need (eq. 2.31).
+
+        In single stance the five tasks fix the robot's motion: ``q(t)`` solves
+        ``x_t,ss(q) = [x_G*(t), xi*(t), theta5_des]``, ``qdot`` and ``qddot`` follow from the
+        template's velocities and accelerations, and eq. 2.31 without PD terms gives the
+        torques, hence the CoP; no gains or allocation can change them. Compare with the
+        CoP of the template's CoM motion alone, ``x_G - y_G a_x / (a_y + g)`` (no angular
+        momentum about the CoM).
+
+        Parameters
+        ----------
+        n : int
+            Samples over the template's single stance.
+
+        Returns
+        -------
+        dict
+            ``tau`` [s], ``cop`` [m from the ankle], ``u`` (n, 5) [Nm], ``R`` (n, 2) [N],
+            ``cop_com`` [m], ``a_swing`` (n,) swing-foot acceleration magnitude [m/s^2].
+        """
+        task, inv = self.f["task_ss"], self.f["ss_inverse"]
+        g = self.model.params["g"]
+        q = self.initial_state()[:5]
+        taus = np.linspace(0.0, self.ref.T1, n)
+        out = {"tau": taus, "cop": np.empty(n), "u": np.empty((n, 5)), "R": np.empty((n, 2)),
+               "cop_com": np.empty(n), "a_swing": np.empty(n)}
+        for i, tau in enumerate(taus):
+            c, ft = self.ref.com(float(tau)), self.ref.swing_foot(float(tau), 0)
+            target = np.array([c[0], c[1], ft[0], ft[1], self.s.theta5_des])
+            for _ in range(50):
+                xt, J = (np.asarray(v, dtype=float) for v in task(q))
+                res = xt.reshape(-1) - target
+                if np.max(np.abs(res)) < 1e-12:
+                    break
+                q = q - np.linalg.solve(J, res)
+            J = np.asarray(task(q)[1], dtype=float)
+            qd = np.linalg.solve(J, np.array([c[2], c[3], ft[2], ft[3], 0.0]))
+            a_t = np.array([c[4], c[5], ft[4], ft[5], 0.0])
+            u, cop, R = (np.asarray(v, dtype=float).reshape(-1) for v in inv(np.r_[q, qd], a_t))
+            out["u"][i], out["cop"][i], out["R"][i] = u, cop[0], R
+            out["cop_com"][i] = c[0] - c[1] * c[4] / (c[5] + g)
+            out["a_swing"][i] = float(np.hypot(ft[4], ft[5]))
+        return out
+
     # -------------------------------------------------------------- modes
+    def ds_torques(self, x: NDArray[np.float64], P: NDArray[np.float64]
+                   ) -> tuple[NDArray[np.float64], int]:
+        """Unsaturated double-stance torques [Nm] and the allocation status.
+
+        Eq. 2.41 (``ds_allocation="pinv"``, status -1) or the contact-respecting member of its
+        family (``"contact"``, :func:`bipedcli.control.task_fl.contact_allocation`, status 0-3
+        of :data:`bipedcli.control.task_fl.ALLOCATION_STATUS`).
+        """
+        u_p, u_m, B, F, W = (np.array(v, dtype=float) for v in self.f["ds_family"].fast(x, P))
+        if self.s.ds_allocation != "contact":
+            return u_p, -1
+        s = self.s
+        heel = -s.ankle_position + s.cop_margin
+        toe = s.foot_length - s.ankle_position - s.cop_margin
+        u, _, status = task_fl.contact_allocation(u_m, B.reshape(5, 2), F, W.reshape(5, 5),
+                                                  heel, toe, s.torque_limit,
+                                                  s.min_normal_force, s.friction)
+        return u, status
+
     def _rhs(self, name: str) -> Any:
+        if name == "ds" and self.s.ds_allocation == "contact":
+            fu = self.f["ds_rhs_u"]
+
+            def rhs_c(t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray:
+                P = self._P(t, self.seg)
+                return fu.fast(x, P, self.ds_torques(x, P)[0]).copy()
+
+            return rhs_c
         fn = self.f[f"{name}_rhs"]
 
         def rhs(t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray:
@@ -357,12 +494,18 @@ class TrackingLoop:
 
         return rhs
 
+    def _guard_values(self, name: str, t: float, x: NDArray[np.float64]) -> NDArray:
+        P = self._P(t, self.seg)
+        if name == "ds" and self.s.ds_allocation == "contact":
+            return np.array(self.f["ds_guard_u"].fast(x, P, self.ds_torques(x, P)[0]),
+                            dtype=float)
+        return np.array(self.f[f"{name}_guard"].fast(x, P), dtype=float)
+
     def _guards(self, name: str) -> Any:
-        fn = self.f[f"{name}_guard"]
         s = self.s
 
         def guards(t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray:
-            g = np.asarray(fn.fast(x, self._P(t, self.seg)), dtype=float)
+            g = self._guard_values(name, t, x)
             seg = self.seg
             t_td_ref = seg.k * self.ref.T + self.ref.T1
             return np.array([
@@ -386,23 +529,52 @@ class TrackingLoop:
             self._stop = "swing foot hit the ground behind the stance foot"
         qd_plus = np.asarray(self.model.impact(q, qd)).reshape(-1)  # eq. 2.11
         t_lift = max((seg.k + 1) * self.ref.T, t + self.s.min_ds)
-        new = Segment(t, DS, seg.k, seg.x_st, t_lift=t_lift)
-        self._switch(new)
         info = {"x": seg.x_st + float(foot[0]), "y": float(foot[1]),
                 "step_length": float(foot[0]), "template_phase": self.ref.phase(t),
                 "impact_speed": float(np.linalg.norm(
                     np.asarray(self.model.swing_foot_velocity(q, qd)).reshape(-1)))}
-        return DS, np.concatenate([q, qd_plus]), info
+        if self.s.ds_ankle == "front":  # relabel at the impact (section 2.1.3, eq. 3.8)
+            q, qd_plus = (np.asarray(v).reshape(-1) for v in self.model.relabel(q, qd_plus))
+            new = Segment(t, DS, seg.k, seg.x_st + float(foot[0]), t_lift=t_lift)
+        else:
+            new = Segment(t, DS, seg.k, seg.x_st, t_lift=t_lift)
+        self._switch(new)
+        x_new = np.concatenate([q, qd_plus])
+        self._check_loaded("ds", t, x_new)
+        return DS, x_new, info
 
     def _liftoff(self, t: float, x: NDArray[np.float64]) -> tuple[Any, ...]:
         seg = self.seg
         q, qd = x[:5], x[5:]
-        foot = np.asarray(self.model.swing_foot(q)).reshape(-1)
-        q2, qd2 = (np.asarray(v).reshape(-1) for v in self.model.relabel(q, qd))  # eq. 3.8
-        new = Segment(t, SS, seg.k + 1, seg.x_st + float(foot[0]))
+        if self.s.ds_ankle == "front":  # already relabelled at the touch-down
+            new = Segment(t, SS, seg.k + 1, seg.x_st)
+            q2, qd2 = q, qd
+        else:
+            foot = np.asarray(self.model.swing_foot(q)).reshape(-1)
+            q2, qd2 = (np.asarray(v).reshape(-1) for v in self.model.relabel(q, qd))  # eq. 3.8
+            new = Segment(t, SS, seg.k + 1, seg.x_st + float(foot[0]))
         self._switch(new)
-        return SS, np.concatenate([q2, qd2]), {"x_st": new.x_st, "step": new.k,
-                                                "template_phase": self.ref.phase(t)}
+        x_new = np.concatenate([q2, qd2])
+        self._check_loaded("ss", t, x_new)
+        return SS, x_new, {"x_st": new.x_st, "step": new.k,
+                           "template_phase": self.ref.phase(t)}
+
+    def _check_loaded(self, name: str, t: float, x: NDArray[np.float64]) -> None:
+        """Stop if a foot's normal force is already negative when a mode starts.
+
+        The engine's guards only catch zero crossings inside a mode, so a foot that would pull
+        on the ground from the first instant of the mode (e.g. the front foot right after an
+        impact) is checked here.
+        """
+        if self._stop is not None:
+            return
+        g = self._guard_values(name, t, x)
+        if g[3] < 0:
+            self._stop = (f"{'stance' if name == 'ss' else 'ankle-actuated'}-foot normal "
+                          f"force {g[3]:.1f} N < 0 at the start of {MODES[name == 'ds']}")
+        elif name == "ds" and g[4] < 0:
+            self._stop = (f"{'rear' if self.s.ds_ankle == 'front' else 'front'}-foot normal "
+                          f"force {g[4]:.1f} N < 0 at the start of double stance")
 
     def _switch(self, seg: Segment) -> None:
         self.seg = seg
@@ -415,7 +587,8 @@ class TrackingLoop:
             Event("hip_low", 1, "stop", -1, reason=f"hip below {self.s.hip_min} m"),
             Event("torso", 2, "stop", -1, reason=f"|theta5| above {self.s.torso_max} rad"),
             Event("stance_foot_unloaded", 3, "stop", -1,
-                  reason="stance-foot normal force below zero (the foot would lift)"),
+                  reason="stance-foot (ankle-actuated) normal force below zero (the foot "
+                         "would lift)"),
         ]
         ss_events = [
             Event("touchdown", 0, "transition", -1, reset=self._touchdown, arm_after=arm),
@@ -424,11 +597,12 @@ class TrackingLoop:
                   reason="swing foot 2 cm below the ground"),
             Event("no_touchdown", 6, "stop", -1, reason="no touch-down (swing too long)"),
         ]
+        other = "rear" if self.s.ds_ankle == "front" else "front"
         ds_events = [
             Event("liftoff", 7, "transition", 1, reset=self._liftoff),
             *falls,
-            Event("front_foot_unloaded", 4, "stop", -1,
-                  reason="front-foot normal force below zero in double stance"),
+            Event(f"{other}_foot_unloaded", 4, "stop", -1,
+                  reason=f"{other}-foot normal force below zero in double stance"),
         ]
         return HybridSystem([
             Mode(SS, self._rhs("ss"), ss_events, guards=self._guards("ss")),
@@ -464,13 +638,19 @@ class TrackingLoop:
             ("u", (n, 5)), ("u_raw", (n, 5)), ("error", (n, 5)), ("cop", (n,)),
             ("R_st", (n, 2)), ("lam", (n, 2)), ("com", (n, 2)), ("foot", (n, 2)),
             ("reference", (n, 4)), ("mode", (n,)), ("step", (n,)), ("stance", (n, 2)),
-            ("template_phase", (n,)))}
+            ("template_phase", (n,)), ("allocation_status", (n,)))}
         for i in range(n):
             j = max(int(np.searchsorted(st, t[i], side="left")) - 1, 0)
             seg = segs[j]
             name = "ss" if seg.mode == SS else "ds"
             P = self._P(float(t[i]), seg)
-            vals = self.f[f"{name}_aux"](X[i], P)
+            if name == "ds" and self.s.ds_allocation == "contact":
+                u_c, status = self.ds_torques(X[i], P)
+                vals = self.f["ds_aux_u"](X[i], P, u_c)
+                out["allocation_status"][i] = status
+            else:
+                vals = self.f[f"{name}_aux"](X[i], P)
+                out["allocation_status"][i] = -1
             u, u_raw, err, cop, R, lam, com, foot = (np.asarray(v).reshape(-1) for v in vals)
             out["u"][i], out["u_raw"][i], out["error"][i] = u, u_raw, err
             out["cop"][i], out["R_st"][i], out["lam"][i] = cop[0], R, lam
@@ -547,6 +727,15 @@ def tracking_metrics(model: FiveLinkModel, ref: SlipslReference, s: TrackingSett
     def hi(a: NDArray, mask: NDArray) -> float | None:
         return float(a[mask].max()) if np.any(mask) else None
 
+    def frac(a: NDArray, mask: NDArray) -> float | None:
+        return float(np.mean(a[mask])) if np.any(mask) else None
+
+    outside = (cop < heel) | (cop > toe)
+    late = ss_m & (smp["template_phase"] == 1)  # robot still swinging, template landed
+    sup = support_cop(s, smp)
+    sup_out = ds_m & ((sup[:, 0] < heel) | (sup[:, 0] > sup[:, 1] + toe))
+    status = smp.get("allocation_status", np.full(t.size, -1.0))
+
     seq_ok = _order_ok(tr.events)
     m: dict[str, Any] = {
         "outcome": "walked" if tr.walked else "fell",
@@ -574,7 +763,18 @@ def tracking_metrics(model: FiveLinkModel, ref: SlipslReference, s: TrackingSett
         "cop_violation": bool(t.size and (cop.min() < heel or cop.max() > toe)),
         "cop_violation_fraction": float(np.mean((cop < heel) | (cop > toe))) if t.size else 0.0,
         "cop_fits_foot_length": bool(t.size and cop.max() - cop.min() <= s.foot_length),
+        "cop_ss_violation_fraction": frac(outside, ss_m),
+        "cop_ds_violation_fraction": frac(outside, ds_m),
+        "cop_ss_late_fraction": frac(late, ss_m),
+        "cop_ss_late_violation_fraction": frac(outside, late),
+        "cop_ss_late_min": lo(cop, late),
+        "cop_support_ds_min": lo(sup[:, 0], ds_m),
+        "cop_support_ds_max": hi(sup[:, 0], ds_m),
+        "cop_support_ds_violation_fraction": frac(sup_out, ds_m),
+        "ds_allocation_relaxed_fraction": (frac(status > 0, ds_m)
+                                           if s.ds_allocation == "contact" else None),
         "min_stance_normal_force": float(smp["R_st"][:, 1].min()) if t.size else float("nan"),
+        "max_friction_ratio": _friction_ratio(smp),
         "min_front_normal_force": (float(smp["lam"][ds_m, 1].min()) if np.any(ds_m)
                                    else None),
         "com_rms": float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1)))),
@@ -597,6 +797,65 @@ def tracking_metrics(model: FiveLinkModel, ref: SlipslReference, s: TrackingSett
         "reference_t_ss": ref.T1,
     }
     return m
+
+
+def template_demand_metrics(s: TrackingSettings, dem: dict[str, NDArray[np.float64]]
+                            ) -> dict[str, Any]:
+    """Scalar summary of :meth:`TrackingLoop.template_demand` (m, Nm, m/s^2)."""
+    heel, toe = -s.ankle_position, s.foot_length - s.ankle_position
+    cop = dem["cop"]
+    return {
+        "template_cop_ss_min": float(cop.min()),
+        "template_cop_ss_max": float(cop.max()),
+        "template_cop_ss_violation_fraction": float(np.mean((cop < heel) | (cop > toe))),
+        "template_cop_com_min": float(dem["cop_com"].min()),
+        "template_cop_com_max": float(dem["cop_com"].max()),
+        "template_max_abs_u_ss": float(np.abs(dem["u"]).max()),
+        "template_max_swing_acceleration": float(dem["a_swing"].max()),
+    }
+
+
+def _friction_ratio(smp: dict[str, NDArray[np.float64]]) -> float | None:
+    """Largest ``|F_x| / F_y`` of any loaded foot in any sample (the friction it needs)."""
+    ratios = []
+    for F, mask in ((smp["R_st"], np.ones(smp["mode"].size, bool)),
+                    (smp["lam"], smp["mode"] == 1)):
+        ok = mask & (F[:, 1] > 0)
+        if np.any(ok):
+            ratios.append(float(np.max(np.abs(F[ok, 0]) / F[ok, 1])))
+    return max(ratios) if ratios else None
+
+
+def support_cop(s: TrackingSettings, smp: dict[str, NDArray[np.float64]]
+                ) -> NDArray[np.float64]:
+    """Centre of pressure of both feet together in double stance (informational).
+
+    The total ground moment over the total normal force, from the rear ankle [m]: the
+    ankle-actuated foot contributes its CoP (``-u_ankle / R_y`` from its ankle), the other foot
+    is a point contact at its ankle. It must lie between the rear heel and the front toe for
+    the feet as a whole (two flat ``foot_length`` feet) not to tip, but each actuated foot's
+    own CoP (``cop``) is the criterion that matters for that foot. NaN in single stance.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 2)
+        Combined CoP from the rear ankle and the front ankle's distance from the rear ankle
+        (step length) [m].
+    """
+    mode = smp["mode"]
+    n = mode.size
+    out = np.full((n, 2), np.nan)
+    ds = mode == 1
+    if not np.any(ds):
+        return out
+    R, lam, u = smp["R_st"][ds], smp["lam"][ds], smp["u"][ds]
+    x_other = smp["foot"][ds, 0] - smp["stance"][ds, 0]  # other foot from the actuated ankle
+    comb = (-u[:, 0] + x_other * lam[:, 1]) / (R[:, 1] + lam[:, 1])
+    if s.ds_ankle == "front":  # actuated foot in front: measure from the rear (other) foot
+        out[ds, 0], out[ds, 1] = comb - x_other, -x_other
+    else:
+        out[ds, 0], out[ds, 1] = comb, x_other
+    return out
 
 
 def vlo_section(model: FiveLinkModel, smp: dict[str, NDArray[np.float64]]
@@ -703,8 +962,17 @@ def prepare_taskfl(req: Any, library: Any) -> tuple[dict[str, Any], Entry, Track
                          "tracks a SLIP-SL gait (e.g. slipsl-A)")
     if gait.status != "ok":
         raise InputError(f"gait {gait.id[:12]} has status {gait.status!r}; need 'ok'")
+    # double-stance choices (section 2.3.2); RunRequest fields once the CLI exposes them
+    choices = {name: getattr(req, name, None) for name in ("ds_allocation", "weighting",
+                                                           "ds_ankle", "friction")}
+    if choices["friction"] is not None:
+        try:
+            choices["friction"] = float(choices["friction"])
+        except (TypeError, ValueError):
+            raise InputError(f"--friction {choices['friction']!r}: a number > 0") from None
     settings = TrackingSettings(gains=gains, weights=weights, feedforward=feedforward,
-                                torque_limit=float(req.torque_limit))
+                                torque_limit=float(req.torque_limit),
+                                **{k: v for k, v in choices.items() if v is not None})
     spec = {
         "gait": gait.id,
         "robot": {"preset": "table_2_3", "actuation": "full"},
@@ -735,6 +1003,7 @@ def taskfl_entry(spec: dict[str, Any], gait: Entry, settings: TrackingSettings,
     tr = loop.run(float(spec["duration"]))
     smp = loop.samples(tr)
     metrics = tracking_metrics(model, ref, settings, tr, smp)
+    metrics.update(template_demand_metrics(settings, loop.template_demand()))
     metrics["real_time_factor"] = (tr.sim.t_end / tr.cpu_time) if tr.cpu_time > 0 else None
     vlo = vlo_section(model, smp)
     metrics.update(vlo_metrics(vlo, model.mass * model.params["g"]))
@@ -752,6 +1021,7 @@ def taskfl_entry(spec: dict[str, Any], gait: Entry, settings: TrackingSettings,
         "cop": (smp["cop"], "m"),
         "grf_stance": (smp["R_st"], "N,N"),
         "grf_front": (smp["lam"], "N,N"),
+        "allocation_status": (smp["allocation_status"], "1"),
         "com": (smp["com"], "m,m"),
         "swing_foot": (smp["foot"], "m,m"),
         "reference": (smp["reference"], "m,m,m,m"),
@@ -776,8 +1046,10 @@ def taskfl_entry(spec: dict[str, Any], gait: Entry, settings: TrackingSettings,
                         "torso_top"],
         "q_names": list(model.q_names), "u_names": list(model.u_names),
         "model": repr(model), "gait_tags": gait.tags, "modes": list(MODES),
-        "units": "x: rad, rad/s (relative to the stance foot; rear foot in double stance); "
-                 "u: Nm; points, com, swing_foot, reference: world m; cop: m from the ankle",
+        "units": "x: rad, rad/s (relative to the ankle-actuated foot; in double stance the "
+                 f"{settings.ds_ankle} foot); u: Nm; points, com, swing_foot, reference: world "
+                 "m; cop: m from the ankle; grf_front: the foot without ankle torque in double "
+                 "stance",
         "run_on": socket.gethostname(),
     }
     return Entry(kind="run", subkind="task-fl", spec=spec, status=status, metrics=metrics,
@@ -809,6 +1081,8 @@ def simulate_taskfl(req: Any, library: Any, force: bool = False) -> tuple[Entry,
 __all__ = [
     "DEFAULT_OPTIONS",
     "DS",
+    "DS_ALLOCATIONS",
+    "DS_ANKLE",
     "MODES",
     "SS",
     "SlipslReference",
@@ -818,7 +1092,9 @@ __all__ = [
     "compiled",
     "prepare_taskfl",
     "simulate_taskfl",
+    "support_cop",
     "taskfl_entry",
+    "template_demand_metrics",
     "tracking_metrics",
     "vlo_metrics",
     "vlo_section",
