@@ -543,6 +543,16 @@ def test_ch4_min_torque_reports_the_bisected_bound(torque4):
     worst, gap = _defects(g)
     assert worst < 1e-6 and gap < 1e-7
     _check_common(g, g.st["knee_st"], g.st["knee_sw"])
+    # every bisection trial is recorded: the first at the starting bound, the bound halving
+    # towards the reported one, ending within the 0.1 Nm resolution of an infeasible bound
+    sol = torque4.entry.solver
+    trials = sol["trials"]
+    assert trials[0]["torque_limit"] == 50.0 and trials[0]["success"]
+    assert len(trials) >= 9  # log2(50 / 0.1) halvings
+    ok = [t["torque_limit"] for t in trials if t["success"]]
+    bad = [t["torque_limit"] for t in trials if not t["success"]]
+    assert min(ok) == bound and (not bad or bound - max(bad) <= 0.1 + 1e-12)
+    assert sol["iterations_total"] == sum(t["iterations"] for t in trials) > sol["iterations"]
 
 
 def test_torque_bounds_are_the_same_problem_and_legacy_specs_stay_valid():

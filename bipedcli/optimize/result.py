@@ -144,6 +144,10 @@ class Result:
         Primal solution and multipliers (for warm starts of the same structure).
     stats : dict
         Selected IPOPT statistics.
+    history : list of dict
+        The solves that led to this one, in order, when it is the outcome of a sequence (the
+        min-torque bisection's trials: ``torque_limit`` [Nm], ``success``, ``iterations``,
+        ``t_solve_s``); empty for a single solve.
     """
 
     status: str
@@ -164,6 +168,7 @@ class Result:
     lam_x: np.ndarray
     lam_g: np.ndarray
     stats: dict[str, Any] = field(default_factory=dict)
+    history: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def params(self) -> dict[str, float]:

@@ -225,20 +225,27 @@ def _bisect_torque(solver: Solver, st: GaitSettings, guess: Guess | None,
     (``constants["torque_limit"]``), or the failed solve at the starting bound.
     """
     hi = st.torque_limit
-    best = solver.solve(guess=guess, constants={"torque_limit": hi,
-                                                "step_length": st.step_length},
-                        warm_start=warm, progress=progress, close_start=close_start)
-    if not best.success:
-        return best
+    trials: list[dict[str, Any]] = []
+
+    def note(res: Result, bound: float) -> Result:
+        trials.append({"torque_limit": bound, "success": bool(res.success),
+                       "iterations": int(res.iterations), "t_solve_s": float(res.t_solve)})
+        return res
+
+    best = note(solver.solve(guess=guess, constants={"torque_limit": hi,
+                                                     "step_length": st.step_length},
+                             warm_start=warm, progress=progress, close_start=close_start), hi)
     lo = 0.0
-    while hi - lo > resolution:
+    while best.success and hi - lo > resolution:
         mid = 0.5 * (lo + hi)
-        trial = solver.solve(constants={"torque_limit": mid, "step_length": st.step_length},
-                             warm_start=best, progress=progress)
+        trial = note(solver.solve(constants={"torque_limit": mid,
+                                             "step_length": st.step_length},
+                                  warm_start=best, progress=progress), mid)
         if trial.success:
             best, hi = trial, mid
         else:
             lo = mid
+    best.history = trials
     return best
 
 
@@ -282,6 +289,10 @@ def make_entry(subkind: str, spec: dict[str, Any], result: Result, model: FiveLi
         "ipopt_stats": {k: v for k, v in result.stats.items()
                         if isinstance(v, (int, float, str, bool))},
     }
+    if result.history:  # a sequence of solves (bisection): totals and every trial
+        solver_info["trials"] = result.history
+        solver_info["iterations_total"] = sum(t["iterations"] for t in result.history)
+        solver_info["t_solve_total_s"] = sum(t["t_solve_s"] for t in result.history)
     meta = {
         "param_names": list(result.param_names), "constants": dict(result.constants),
         "degree": result.degree, "scheme": result.scheme,
