@@ -277,6 +277,8 @@ def test_ch6_walk_solved_on_thesis_settings(walk6):
     assert g.p[:2] == pytest.approx([kb, r], rel=1e-12)
     assert np.asarray(e.array("p")) == pytest.approx([kb, r], rel=1e-12)
     assert g.model.p_default == pytest.approx(g.p)
+    # the stored model description names the springs the gait uses, not the initial guess
+    assert f"'kappa_bar': {kb!r}, 'r': {r!r}" in e.meta["model"]
 
 
 def test_ch6_walk_dynamics_defects_at_collocation_points(walk6):

@@ -627,6 +627,15 @@ class FiveLinkModel:
         self._require("soft_ground_dynamics", "needs floating_base=True")
         return self._eval("soft_ground_dynamics", q, qdot, self._u(u, q), k, d, y_ground, p=p)
 
-    def __repr__(self) -> str:
-        v = {k: val for k, val in self.variant.items() if val not in (None, False)}
+    def describe(self, p: Any = None) -> str:
+        """The construction arguments as text; with ``p``, the springs of that parameter
+        vector (e.g. a gait's optimized ``p_model``) instead of :attr:`p_default`."""
+        v = dict(self.variant)
+        if p is not None and self.has_springs:
+            v["biarticular"] = {k: float(x) for k, x in zip(self.p_names, self._p(p),
+                                                             strict=True)}
+        v = {k: val for k, val in v.items() if val not in (None, False)}
         return f"FiveLinkModel({', '.join(f'{k}={val!r}' for k, val in v.items())})"
+
+    def __repr__(self) -> str:
+        return self.describe()

@@ -298,7 +298,7 @@ def make_entry(subkind: str, spec: dict[str, Any], result: Result, model: FiveLi
         "degree": result.degree, "scheme": result.scheme,
         "phase_names": [ph.name for ph in result.phases],
         "q_names": list(model.q_names), "u_names": list(model.u_names),
-        "p_model_names": list(model.p_names), "model": repr(model),
+        "p_model_names": list(model.p_names), "model": model.describe(p_model),
         "units": UNITS_NOTE, "solved_on": socket.gethostname(),
     }
     return Entry(kind="gait", subkind=subkind, spec=spec, status=status_of(result),
