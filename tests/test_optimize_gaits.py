@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 from pathlib import Path
 from types import SimpleNamespace
@@ -264,6 +265,7 @@ def test_ch6_walk_solved_on_thesis_settings(walk6):
     b = chapter_bounds(6)
     assert (st["nodes"], st["degree"], st["scheme"]) == (24, 3, "legendre")
     assert st["torque_bounds"] == "variable"  # the torque limit as input bounds (no rows)
+    assert re.fullmatch(r"3\.\d+\.\d+", e.versions["ipopt"])  # asked from libipopt itself
     assert st["knee_st"] == pytest.approx(list(b["knee_flexion_st"]))
     assert st["knee_sw"] == pytest.approx(list(b["knee_flexion_sw"]))
     g = Gait(e)

@@ -308,15 +308,29 @@ def make_entry(subkind: str, spec: dict[str, Any], result: Result, model: FiveLi
 
 @functools.lru_cache(maxsize=1)
 def ipopt_version() -> str | None:
-    """IPOPT version bundled with CasADi (``None`` when it cannot be determined cheaply)."""
-    try:
-        from importlib.metadata import version
+    """Version of the IPOPT library CasADi loads, e.g. ``"3.14.19"``.
 
-        casadi_version = version("casadi")
-    except Exception:  # pragma: no cover - metadata missing
-        return None
-    # CasADi wheels bundle a fixed IPOPT; record which CasADi provided it.
-    return f"bundled with casadi {casadi_version}"
+    Asked from the library itself (``GetIpoptVersion`` of IPOPT's C interface, IPOPT >= 3.14,
+    shipped next to CasADi in its wheels); ``None`` when that library cannot be found.
+    """
+    import ctypes
+    import ctypes.util
+    import os
+
+    import casadi
+
+    here = os.path.join(os.path.dirname(casadi.__file__), "libipopt.so")
+    for path in (here, ctypes.util.find_library("ipopt")):
+        if not path:
+            continue
+        try:
+            lib = ctypes.CDLL(path)
+            parts = [ctypes.c_int() for _ in range(3)]
+            lib.GetIpoptVersion(*(ctypes.byref(x) for x in parts))
+        except (OSError, AttributeError):
+            continue
+        return ".".join(str(x.value) for x in parts)
+    return None
 
 
 def optimize_walk(request: WalkRequest, library: Library, force: bool = False,
