@@ -27,6 +27,12 @@ _VSLIPSL_KEYS = ("max_abs_u_raw", "zmp_ss_min", "zmp_ss_max", "min_stance_normal
                  "max_abs_u_template_ds",
                  "encode_calls", "encode_mean_s", "encode_max_s", "decode_calls",
                  "decode_mean_s", "decode_max_s", "reference_cot", "reference_avg_speed")
+#: Extra rows of a --controller vs-ba run (chapter 7: stiffness inputs, energy ratios).
+_VSBA_KEYS = ("max_abs_u_raw", "u_ba_st_min", "u_ba_st_max", "u_ba_sw_min", "u_ba_sw_max",
+              "p_st_min", "p_st_max", "p_sw_min", "p_sw_max", "max_abs_spring_torque",
+              "min_stance_normal_force", "double_stances", "double_stance_fraction",
+              "ds_time_mean", "ds_support_min", "encode_mean_s", "encode_max_s",
+              "decode_mean_s", "decode_max_s", "reference_cot", "reference_avg_speed")
 
 
 def _floats(text: str | None, what: str) -> tuple[float, ...]:
@@ -68,6 +74,12 @@ def _render(entry: Entry, cached: bool) -> None:
         keys = _SUMMARY_KEYS + _VSLIPSL_KEYS
         rows[2] = ("controller", f"vslipsl (gains {c.get('gains')}, template response "
                                  f"{c.get('template_response')}, W diag {c.get('W_diag')})")
+    if entry.subkind == "vs-ba":
+        keys = _SUMMARY_KEYS + _VSBA_KEYS
+        rows[2] = ("controller", f"vs-ba (gains {c.get('gains')}, stiffness control "
+                                 f"{c.get('stiffness_control')}, law {c.get('stiffness_law')}, "
+                                 f"C {c.get('C')}, lift-off {c.get('liftoff')}, feet "
+                                 f"{sp.get('feet')})")
     if entry.subkind == "task-fl":
         rows[2] = ("controller", f"task-fl (gains {c.get('gains')}, W diag {c.get('W_diag')}, "
                                  f"feedforward {c.get('feedforward')})")
@@ -79,7 +91,9 @@ def simulate(
     gait: Annotated[str, typer.Argument(help="Gait id (prefix) or reference name, e.g. ch6-ba.")],
     controller: Annotated[str, typer.Option(
         help="ffpd (section 4.3) | phase (section 6.3) | task-fl (section 2.3, SLIP-SL gaits) "
-             "| vslipsl (section 3.2.2, the Table 3.2 robot on VSLIP-SL, SLIP-SL gaits)."
+             "| vslipsl (section 3.2.2, the Table 3.2 robot on VSLIP-SL, SLIP-SL gaits) "
+             "| vs-ba (chapter 7, the Table 7.1 point-foot robot with variable-stiffness "
+             "biarticular springs on VSLIP-SL, SLIP-SL gaits)."
     )] = "phase",
     gains: Annotated[str | None, typer.Option(
         help="ffpd: 550-40 | table-4.3 | Kp,Kd; phase: Kp,Kd (default 9700,220); "
@@ -125,8 +139,19 @@ def simulate(
         "--template-response/--no-template-response",
         help="vslipsl: --no-template-response sets qddot* = 0 (eq. 3.35).")] = True,
     bilateral_feet: Annotated[bool, typer.Option(
-        help="vslipsl: hold the feet bilaterally (a diagnostic: the default unilateral "
-             "feet make a pulled foot a fall).")] = False,
+        help="vslipsl, vs-ba: hold the feet bilaterally (a diagnostic: the default "
+             "unilateral feet make a pulled foot a fall).")] = False,
+    stiffness_control: Annotated[bool, typer.Option(
+        "--stiffness-control/--no-stiffness-control",
+        help="vs-ba: --no-stiffness-control sets the biarticular stiffness inputs to 0 "
+             "(springs at kappa; the comparison of section 7.3).")] = True,
+    stiffness_law: Annotated[str, typer.Option(
+        help="vs-ba: reading of eq. 7.36: deviation (u = C (p - 1) kappa) | literal "
+             "(u = C p kappa).")] = "deviation",
+    liftoff: Annotated[str, typer.Option(
+        help="vs-ba: template (controller to single stance when the encoded template lifts "
+             "off; the rear foot leaves when its force reaches 0) | force (double stance "
+             "control until the rear foot's force reaches 0).")] = "template",
     force: Annotated[bool, typer.Option(help="Re-run even if the run is stored.")] = False,
     model: Annotated[str, typer.Option(
         help="5link | slipsl | vslipsl: simulate a SLIP-SL gait's template itself (section "
@@ -162,6 +187,8 @@ def simulate(
       bipedcli simulate slipsl-A --model vslipsl --push 2.0:2.1:50:50 --duration 10
       bipedcli simulate slipsl-A --controller vslipsl --push 10.0:10.1:-100:0 --duration 12
       bipedcli simulate slipsl-A --model vslipsl --push-grid fx=-150:150:50,fy=-150:150:50
+      bipedcli simulate 4a31 --controller vs-ba --push 10.0:10.1:-100:0 --duration 12
+      bipedcli simulate 4a31 --controller vs-ba --no-stiffness-control --duration 12
       bipedcli simulate ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
     """
     from bipedcli.simulate.runs import RunRequest, simulate_run
@@ -185,6 +212,9 @@ def simulate(
                          "--weights": (weights, None), "--feedforward": (feedforward, False),
                          "--no-template-response": (template_response, True),
                          "--bilateral-feet": (bilateral_feet, False),
+                         "--no-stiffness-control": (stiffness_control, True),
+                         "--stiffness-law": (stiffness_law, "deviation"),
+                         "--liftoff": (liftoff, "template"),
                          "--torque-limit": (torque_limit, 200.0), "--seed": (seed, 0),
                          "--step-edges": (step_edges, None),
                          "--step-heights": (step_heights, None),
@@ -201,6 +231,7 @@ def simulate(
         method=method, rtol=rtol, atol=atol, max_step=max_step, torque_limit=torque_limit,
         ground=ground, k=k, d=d, weights=weights, feedforward=feedforward,
         template_response=template_response, bilateral_feet=bilateral_feet,
+        stiffness_control=stiffness_control, stiffness_law=stiffness_law, liftoff=liftoff,
     )
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map

@@ -134,6 +134,12 @@ class RunRequest:
     #: vslipsl only: hold the feet with bilateral constraints (a diagnostic; the default
     #: unilateral feet make a pulled foot a fall).
     bilateral_feet: bool = False
+    #: vs-ba only (``bipedcli.simulate.vsba_robot``, chapter 7): False sets the biarticular
+    #: stiffness inputs to zero (``--no-stiffness-control``); the reading of eq. 7.36
+    #: (``--stiffness-law``); the lift-off rule (``--liftoff``).
+    stiffness_control: bool = True
+    stiffness_law: str = "deviation"
+    liftoff: str = "template"
 
 
 @dataclass
@@ -243,7 +249,7 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     """
     if req.controller not in CONTROLLERS:
         raise InputError(f"--controller {req.controller!r} unknown; allowed: "
-                         f"{', '.join(CONTROLLERS)}, task-fl, vslipsl")
+                         f"{', '.join(CONTROLLERS)}, task-fl, vslipsl, vs-ba")
     check_run_length(req.duration, req.steps)
     if req.interpolation not in INTERPOLATIONS:
         raise InputError(f"--interpolation {req.interpolation!r} unknown; allowed: "
@@ -443,8 +449,18 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
     """
     if not req.template_response and req.controller != "vslipsl":
         raise InputError("--no-template-response: only with --controller vslipsl (eq. 3.35)")
-    if req.bilateral_feet and req.controller != "vslipsl":
-        raise InputError("--bilateral-feet: only with --controller vslipsl")
+    if req.bilateral_feet and req.controller not in ("vslipsl", "vs-ba"):
+        raise InputError("--bilateral-feet: only with --controller vslipsl or vs-ba")
+    if req.controller != "vs-ba":
+        for flag, bad in (("--no-stiffness-control", not req.stiffness_control),
+                          ("--stiffness-law", req.stiffness_law != "deviation"),
+                          ("--liftoff", req.liftoff != "template")):
+            if bad:
+                raise InputError(f"{flag}: only with --controller vs-ba (chapter 7)")
+    if req.controller == "vs-ba":  # chapter 7: variable-stiffness biarticular springs
+        from bipedcli.simulate.vsba_robot import simulate_vsba
+
+        return simulate_vsba(req, library, force=force)
     if req.controller == "vslipsl":  # the robot on VSLIP-SL's responses, sections 3.2.2-3.2.3
         from bipedcli.simulate.vslipsl_robot import simulate_vslipsl_robot
 

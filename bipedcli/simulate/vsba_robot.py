@@ -1,0 +1,754 @@
+"""The Table 7.1 robot with variable-stiffness biarticular springs on VSLIP-SL (chapter 7).
+
+``bipedcli simulate <slipsl-gait> --controller vs-ba [--no-stiffness-control]`` closes the
+loop of Fig. 7.4: robot state -> encoder -> VSLIP-SL controller -> decoder (joint references)
+and energy ratios (stiffness inputs) -> joint tracking -> robot.
+
+Robot
+    ``five_link(preset="table_2_3", actuation="under", biarticular={"kappa": 75e3, "r": 2},
+    variable_stiffness=True)`` (:func:`bipedcli.control.vs_ba.robot`): point feet, four joint
+    torques, two stiffness inputs ``u_ba_st, u_ba_sw`` [N/m] (eq. 7.6).
+Control cycle (every ``dt_control`` = 1 ms, and right after every touch-down and lift-off)
+    *Single stance.* Encoder (eqs. 7.22-7.23) -> VSLIP-SL state ``(qbar, qbar_dot)``;
+    VSLIP-SL controller ``u_ss`` (eq. 3.14); decoder (eqs. 7.24-7.25): ``q*, qdot*`` of the
+    natural trajectory's state at the encoded ``x_M`` (the "*" of eq. 7.24); energy ratios
+    (eqs. 7.27-7.28, 7.31-7.32, 7.35) of ``u_ss`` at the encoded state and stiffness inputs
+    (eq. 7.36).
+    *Double stance.* The template state is the robot's CoM and velocity; VSLIP-SL double
+    stance controller ``u_ds`` (eq. 3.19, leading leg = the robot's stance leg, trailing =
+    the robot's swing leg after the relabelling); decoder CoM targets from the natural double
+    stance state at the robot's ``x_CoM``, swing foot targets the robot's rear foot on the
+    ground with zero velocity (text after eq. 7.25); ratios of eqs. 7.29-7.30, 7.33-7.34.
+    ``--no-stiffness-control``: ``u_ba = 0`` (springs at ``kappa``), the references are
+    unchanged.
+Tracking
+    :mod:`bipedcli.control.vs_ba`: single stance feedback linearization of the four actuated
+    joints with the spring torques compensated (eq. 7.18), double stance PD ``u = v``
+    (eq. 7.21), ``Kp = 1000``, ``Kd = 75`` (eq. 7.37). References held to first order between
+    control instants (``q*(t) = q*_k + qdot*_k (t - t_k)``), ``u_ba`` held.
+Integration
+    Classical fourth-order Runge-Kutta, ``substeps`` steps per control period; events located
+    by bisection on the step (1e-9 s).
+Phases (section 7.1)
+    * touch-down: swing foot reaches ``y = 0`` moving down, at least ``arm_fraction`` of the
+      gait's single stance time after lift-off and ahead of the stance foot; inelastic impact
+      (eq. 7.12) then relabelling (eq. 7.13): the landed leg is the new stance leg, the rear
+      foot (new swing foot) is held on the ground (eq. 7.14);
+    * lift-off: the rear foot's vertical constraint force ``lam_y`` (eq. 7.17) reaches zero
+      (the ground cannot pull). If it is not positive right after the impact the rear foot
+      leaves at once (no double stance).
+Falls
+    hip below ``hip_min``; ``|theta5| > torso_max``; the stance foot's normal force below zero;
+    swing foot 2 cm below the ground; a swing foot landing behind the stance foot; a phase
+    longer than ``max_phase_factor`` times the gait's step time; the encoder or decoder failing.
+Frames
+    The robot state is relative to its stance foot (the front foot in double stance); world
+    positions add the stance foot's ``x``.
+
+Run entries: ``kind = "run"``, ``subkind = "vs-ba"`` (docs/vsba.md).
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from bipedcli.control import vs_ba
+from bipedcli.control.encdec import EncoderDecoder
+from bipedcli.control.vslipsl import NaturalReference, VSLIPSLController
+from bipedcli.errors import InputError, JobFailedError
+from bipedcli.models.biped import FiveLinkModel
+from bipedcli.simulate.pushes import Push, parse_pushes, total_force
+from bipedcli.simulate.validate import check_run_length, check_torque_limit
+from bipedcli.simulate.vslipsl_robot import natural_state
+from bipedcli.store import Entry
+
+SS, DS = 0, 1
+#: Subkind of the run entries.
+SUBKIND = "vs-ba"
+#: Lift-off rules (:class:`VSBASettings`).
+LIFTOFF_RULES = ("template", "force")
+
+
+@dataclass(frozen=True)
+class VSBASettings:
+    """Settings of a ``--controller vs-ba`` run (SI units, radians).
+
+    Attributes
+    ----------
+    stiffness_control : bool
+        False: ``u_ba = 0`` (``--no-stiffness-control``).
+    law : str
+        Reading of eq. 7.36 (:data:`bipedcli.control.vs_ba.STIFFNESS_LAWS`).
+    c : float
+        Reduction constant C (eq. 7.36).
+    kappa : float
+        Nominal spring stiffness, N/m (Table 7.1).
+    r : float
+        Lever ratio (Table 7.1).
+    pe_eps : float
+        Guard of the energy ratio, J: ``p = (PE_var + eps) / (PE_nom + eps)``.
+    kp, kd : float
+        Joint gains (eq. 7.37).
+    torque_limit : float
+        Saturation of every joint torque, Nm.
+    dt_control : float
+        Control period, s.
+    substeps : int
+        Runge-Kutta steps per control period.
+    hip_min, torso_max : float
+        Fall thresholds, m and rad.
+    arm_fraction : float
+        Touch-down counts after this fraction of the gait's single stance time.
+    min_progress : float
+        Swing foot ahead of the stance foot before a touch-down counts, m.
+    max_phase_factor : float
+        A phase longer than this times the gait's step time is a fall.
+    liftoff : str
+        ``template`` (default): the controller switches to single stance when the encoded
+        template lifts off (CoM at ``L0_ds`` from the rear foot) and the rear foot leaves
+        the ground when its normal force reaches zero under that control; ``force``: the
+        controller stays in double stance until the rear foot's force reaches zero
+        (docs/vsba.md, "Lift-off").
+    unilateral : bool
+        True (default, physical): the stance foot's normal force below zero is a fall (the
+        foot would lift). False (``--bilateral-feet``, a diagnostic, the thesis's pinned
+        stance foot): the force is only recorded (``min_stance_normal_force``).
+    """
+
+    stiffness_control: bool = True
+    law: str = "deviation"
+    c: float = vs_ba.C_REDUCTION
+    kappa: float = vs_ba.KAPPA
+    r: float = vs_ba.LEVER_RATIO
+    pe_eps: float = vs_ba.PE_EPS
+    kp: float = vs_ba.KP
+    kd: float = vs_ba.KD
+    torque_limit: float = 200.0
+    dt_control: float = 1e-3
+    substeps: int = 2
+    hip_min: float = 0.5
+    torso_max: float = 1.0
+    arm_fraction: float = 0.3
+    min_progress: float = 0.02
+    max_phase_factor: float = 3.0
+    unilateral: bool = True
+    liftoff: str = "template"
+
+    def describe(self) -> dict[str, Any]:
+        """Canonical JSON-able form."""
+        out: dict[str, Any] = {}
+        for k, v in self.__dict__.items():
+            if isinstance(v, (bool, str)):
+                out[k] = v
+            elif isinstance(v, int):
+                out[k] = int(v)
+            else:
+                out[k] = float(v)
+        return out
+
+
+@dataclass
+class VSBARun:
+    """Result of a closed-loop run.
+
+    Attributes
+    ----------
+    walked : bool
+        Reached the duration without a fall.
+    fall : str or None
+        Fall reason.
+    t_end : float
+        Last simulated time, s.
+    samples : dict of str to numpy.ndarray
+        Per control instant (see :meth:`VSBALoop.run`).
+    events : list of dict
+        Touch-downs, lift-offs, pushes, fall.
+    x0 : numpy.ndarray
+        Initial state.
+    timing : dict
+        Encoder/decoder calls, mean and max time per call, s.
+    wall_time, cpu_time : float
+        s.
+    """
+
+    walked: bool
+    fall: str | None
+    t_end: float
+    samples: dict[str, NDArray[np.float64]]
+    events: list[dict[str, Any]]
+    x0: NDArray[np.float64]
+    timing: dict[str, dict[str, float]]
+    wall_time: float
+    cpu_time: float
+
+
+_FNS: dict[tuple, dict[str, Any]] = {}
+#: Phases of the loop: plant contact and control law.
+PHASES = ("ss", "ds", "ds_fl")  # single stance; double stance; both feet down, SS control
+
+
+def _compiled(model: FiveLinkModel) -> dict[str, Any]:
+    from bipedcli.codegen import compile_functions
+
+    key = (repr(model.variant), tuple(sorted(model.params.items())))
+    if key not in _FNS:
+        f = vs_ba.build_vsba(model)
+        x = ca.SX.sym("x", 10)
+        P = ca.SX.sym("P", vs_ba.N_P)
+        fns = [ca.Function(f"vsba_{k}_rhs", [x, P], [f[k](x, P)[0]]) for k in PHASES]
+        fns += [f[k] for k in PHASES]
+        fns += [ca.Function(f"vsba_{k}_lam", [x, P], [f[k](x, P)[5][1]]) for k in PHASES[1:]]
+        fns.append(ca.Function("vsba_kin", [x], [
+            model.fn.com(x[:5], model.p_default), model.fn.swing_foot(x[:5], model.p_default),
+            model.fn.com_velocity(x[:5], x[5:], model.p_default)]))
+        c = compile_functions(fns)
+        _FNS[key] = {"rhs": dict(zip(PHASES, c[0:3], strict=True)),
+                     "aux": dict(zip(PHASES, c[3:6], strict=True)),
+                     "lam": dict(zip(PHASES[1:], c[6:8], strict=True)), "kin": c[8]}
+    return _FNS[key]
+
+
+class VSBALoop:
+    """The Table 7.1 robot on the VSLIP-SL template (module docstring).
+
+    Parameters
+    ----------
+    reference : NaturalReference
+        The SLIP-SL gait's natural trajectory.
+    settings : VSBASettings, optional
+        Gains, stiffness law, limits, control period.
+    """
+
+    def __init__(self, reference: NaturalReference, settings: VSBASettings | None = None
+                 ) -> None:
+        from bipedcli.models import vslipsl
+
+        self.ref = reference
+        self.s = settings or VSBASettings()
+        if self.s.law not in vs_ba.STIFFNESS_LAWS:
+            raise InputError(f"stiffness law {self.s.law!r} unknown; allowed: "
+                             f"{', '.join(vs_ba.STIFFNESS_LAWS)}")
+        if self.s.liftoff not in LIFTOFF_RULES:
+            raise InputError(f"lift-off rule {self.s.liftoff!r} unknown; allowed: "
+                             f"{', '.join(LIFTOFF_RULES)}")
+        self.model = vs_ba.robot(self.s.kappa, self.s.r)
+        vs_ba.check_model(self.model)
+        self.template = vslipsl()
+        self.p_t = np.asarray(reference.p, dtype=float)
+        self.L0_ds = float(self.p_t[list(self.template.p_names).index("L0_ds")])
+        self.ctrl = VSLIPSLController(self.template, reference)
+        self.ed = EncoderDecoder(self.model, self.template, p_template=reference.p)
+        fns = _compiled(self.model)
+        self._rhs, self._aux, self._lam, self._kin = (fns["rhs"], fns["aux"], fns["lam"],
+                                                      fns["kin"])
+        self.P = vs_ba.pack_p(self.s.kp, self.s.kd, self.s.torque_limit)
+        self._ref_k = np.zeros(10)  # q*, qdot* at the last control instant
+        self._u_ba = np.zeros(2)
+        self._t_k = 0.0
+        self.u_template = np.full(5, np.nan)
+        self.ratios = np.full(2, np.nan)
+
+    # ------------------------------------------------------------------ control
+    def _kinematics(self, x: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+        return tuple(np.asarray(a, dtype=float).reshape(-1).copy() for a in self._kin.fast(x))
+
+    def template_lifted(self, x: NDArray[np.float64]) -> bool:
+        """The template's lift-off rule (section 3.1.1): the CoM at ``L0_ds`` from the rear
+        foot (the trailing spring at its free length)."""
+        com, foot, _ = self._kinematics(x)
+        return math.hypot(com[0] - foot[0], com[1] - foot[1]) >= self.L0_ds
+
+    def control(self, cmode: int, x: NDArray[np.float64]) -> None:
+        """Encoder -> VSLIP-SL -> decoder and stiffness controller at one instant.
+
+        Parameters
+        ----------
+        cmode : int
+            Controller phase: 0 single stance, 1 double stance.
+        x : numpy.ndarray, shape (10,)
+            Robot state relative to its stance foot.
+
+        Sets the references ``q*, qdot*``, the stiffness inputs ``u_ba`` [N/m], the
+        template's response ``u_template`` and the energy ratios ``ratios``.
+
+        Raises
+        ------
+        JobFailedError
+            The encoder or decoder did not converge.
+        """
+        ed = self.ed
+        q, qd = x[:5], x[5:]
+        self.u_template = np.full(5, np.nan)
+        if cmode == SS:
+            qbar, qbd = ed.encode(q, qd)  # eqs. 7.22-7.23
+            u, _, _ = self.ctrl.u_ss(np.concatenate([qbar, qbd]), 0.0)  # eq. 3.14
+            self.u_template[:3] = u
+            nat = natural_state(self.ref.ss_path, float(qbar[0]))
+            q_s, qd_s, _ = ed.decode(nat[:4], nat[4:])  # eqs. 7.24-7.25
+            p_st, p_sw, _ = vs_ba.energy_ratios_ss(self.template, self.p_t, qbar, u,
+                                                   self.s.pe_eps)
+        else:
+            com, foot, vcom = self._kinematics(x)
+            x_rear = float(foot[0])
+            feet = np.array([0.0, x_rear])  # leading = stance foot, trailing = rear foot
+            z = np.concatenate([com, vcom])
+            u, _, _ = self.ctrl.u_ds(z, feet)  # eq. 3.19
+            self.u_template[3:] = u
+            nat = natural_state(self.ref.ds_path, float(com[0]) - x_rear)
+            z_ref = nat[:2] + np.array([x_rear, 0.0])
+            q_s, qd_s, _ = ed.decode_ds_split(z_ref, nat[2:], com, vcom, feet,
+                                              np.array([x_rear, 0.0]), u)
+            p_st, p_sw, _ = vs_ba.energy_ratios_ds(self.template, self.p_t, com, feet, u,
+                                                   self.s.pe_eps)
+        self.ratios = np.array([p_st, p_sw])
+        if self.s.stiffness_control:
+            self._u_ba = vs_ba.stiffness_inputs(p_st, p_sw, self.s.law, self.s.c,
+                                                self.s.kappa)  # eq. 7.36
+        else:
+            self._u_ba = np.zeros(2)
+        self._ref_k = np.concatenate([q_s, qd_s])
+
+    def _set_P(self, t: float, push: NDArray[np.float64]) -> NDArray[np.float64]:
+        r = self._ref_k
+        P = self.P
+        P[0:5] = r[0:5] + r[5:10] * (t - self._t_k)
+        P[5:10] = r[5:10]
+        P[vs_ba.P_LAYOUT["u_ba"]] = self._u_ba
+        P[vs_ba.P_LAYOUT["push"]] = push
+        return P
+
+    # ------------------------------------------------------------------ integration
+    def _rk4(self, phase: str, t: float, x: NDArray[np.float64], h: float,
+             pushes: tuple[Push, ...]) -> NDArray[np.float64]:
+        f = self._rhs[phase]
+        w = total_force(pushes, t + 0.5 * h) if pushes else np.zeros(2)
+
+        def F(tt: float, xx: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.asarray(f.fast(xx, self._set_P(tt, w))).reshape(-1).copy()
+
+        k1 = F(t, x)
+        k2 = F(t + 0.5 * h, x + 0.5 * h * k1)
+        k3 = F(t + 0.5 * h, x + 0.5 * h * k2)
+        k4 = F(t + h, x + h * k3)
+        return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def _event_fn(self, phase: str, t: float, x: NDArray[np.float64],
+                  pushes: tuple[Push, ...]) -> float:
+        if phase == "ss":
+            return float(np.asarray(self._kin.fast(x)[1]).reshape(-1)[1])  # swing foot y
+        w = total_force(pushes, t) if pushes else np.zeros(2)
+        return float(np.asarray(self._lam[phase].fast(x, self._set_P(t, w))).reshape(-1)[0])
+
+    def _locate(self, phase: str, t: float, x: NDArray[np.float64], h: float,
+                pushes: tuple[Push, ...]) -> tuple[float, NDArray[np.float64]]:
+        lo, hi = 0.0, h
+        while hi - lo > 1e-9:
+            mid = 0.5 * (lo + hi)
+            if self._event_fn(phase, t + mid, self._rk4(phase, t, x, mid, pushes),
+                              pushes) > 0:
+                lo = mid
+            else:
+                hi = mid
+        return hi, self._rk4(phase, t, x, hi, pushes)
+
+    # ------------------------------------------------------------------ run
+    def initial_state(self) -> NDArray[np.float64]:
+        """Robot state decoded from the natural trajectory's start (lift-off) state."""
+        z0 = np.asarray(self.ref.x0_ss, dtype=float)
+        q, qd, _ = self.ed.decode(z0[:4], z0[4:], np.zeros(3))
+        self.ed.reset()
+        return np.concatenate([q, qd])
+
+    def run(self, duration: float, pushes: tuple[Push, ...] = ()) -> VSBARun:
+        """Simulate ``duration`` seconds from :meth:`initial_state`.
+
+        Raises
+        ------
+        InputError
+            The gait's start state is out of the robot's reach.
+
+        Returns
+        -------
+        VSBARun
+            ``samples`` per control instant: ``t`` (s), ``x`` (N, 10; rad, rad/s, relative to
+            the stance foot), ``mode`` (contact: 0 single, 1 double stance), ``cmode``
+            (controller phase), ``u`` and ``u_raw`` (N, 4; Nm), ``u_ba`` (N, 2; N/m), ``p``
+            (N, 2; energy ratios), ``tau`` (N, 5; spring generalized forces, Nm),
+            ``R_st``/``lam`` (N, 2; N, stance and rear foot), ``com``/``swing_foot`` (N, 2;
+            world m), ``stance`` (world x of the stance foot, m), ``q_ref``/``qd_ref`` (N, 5),
+            ``y`` (N, 4; rad), ``u_template`` (N, 5: ``u1..u3`` single stance, ``u4, u5``
+            double stance; NaN in the other phase; N/m, N*m/rad).
+        """
+        s = self.s
+        T_ss, T = self.ref.T_ss, self.ref.T_ss + self.ref.T_ds
+        dt, nsub = s.dt_control, int(s.substeps)
+        h = dt / nsub
+        try:
+            x = self.initial_state()
+        except JobFailedError as exc:
+            raise InputError(f"this gait's start state is out of the Table 7.1 robot's reach "
+                             f"({exc}); use a slower SLIP-SL gait with shorter steps, e.g. "
+                             "optimize slipsl --avg-speed 0.33 --set step_length_max=0.3"
+                             ) from None
+        x0 = x.copy()
+        mode, cmode, x_st, t_phase = SS, SS, 0.0, 0.0
+        events: list[dict[str, Any]] = [
+            {"name": "push_start", "t": p.t0, "fx": p.fx, "fy": p.fy} for p in pushes]
+        rec: dict[str, list[Any]] = {k: [] for k in (
+            "t", "x", "mode", "cmode", "u", "u_raw", "u_ba", "p", "tau", "R_st", "lam", "com",
+            "swing_foot", "stance", "q_ref", "qd_ref", "y", "u_template")}
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        n_ticks = math.floor(duration / dt + 1e-9)
+        t = 0.0
+
+        def phase() -> str:
+            return "ss" if mode == SS else ("ds" if cmode == DS else "ds_fl")
+
+        def control(tc: float) -> str | None:
+            nonlocal cmode
+            if (mode == DS and cmode == DS and s.liftoff == "template"
+                    and self.template_lifted(x)):
+                cmode = SS  # the encoded template has lifted off: single stance control
+                self.ed.restart(x[:5].copy())
+                events.append({"name": "control_liftoff", "t": tc})
+            try:
+                self.control(cmode, x)
+            except JobFailedError as exc:
+                return f"decoder/encoder failed: {exc}"
+            self._t_k = tc
+            return None
+
+        def record(tc: float) -> str | None:
+            w = total_force(pushes, tc) if pushes else np.zeros(2)
+            vals = [np.asarray(v, dtype=float).reshape(-1).copy()
+                    for v in self._aux[phase()].fast(x, self._set_P(tc, w))]
+            _, u, u_raw, tau, R, lam, guard, y = vals
+            com, foot, _ = self._kinematics(x)
+            off = np.array([x_st, 0.0])
+            for k, v in (("t", tc), ("x", x.copy()), ("mode", mode), ("cmode", cmode),
+                         ("u", u), ("u_raw", u_raw), ("u_ba", self._u_ba.copy()),
+                         ("p", self.ratios.copy()), ("tau", tau), ("R_st", R), ("lam", lam),
+                         ("com", com + off), ("swing_foot", foot + off), ("stance", x_st),
+                         ("q_ref", self._ref_k[:5].copy()), ("qd_ref", self._ref_k[5:].copy()),
+                         ("y", y), ("u_template", self.u_template.copy())):
+                rec[k].append(v)
+            if guard[1] < s.hip_min:
+                return f"hip below {s.hip_min:g} m"
+            if abs(guard[2]) > s.torso_max:
+                return f"|theta5| above {s.torso_max:g} rad"
+            if s.unilateral and R[1] < 0:
+                return "stance-foot normal force below zero (the foot would lift)"
+            if mode == SS and guard[0] < -0.02:
+                return "swing foot 2 cm below the ground"
+            if tc - t_phase > s.max_phase_factor * T:
+                return "phase too long (no touch-down / lift-off)"
+            return None
+
+        def lift_off(tc: float, immediate: bool) -> None:
+            nonlocal mode, cmode, t_phase
+            if cmode == DS:
+                self.ed.restart(x[:5].copy())  # the encoder's warm start was the other frame
+            mode, cmode, t_phase = SS, SS, tc
+            events.append({"name": "liftoff", "t": tc, "x_st": x_st,
+                           "double_stance": not immediate})
+
+        fall: str | None = None
+        for k in range(n_ticks):
+            t = k * dt
+            fall = control(t)
+            if fall is None and mode == DS and self._event_fn(phase(), t, x, pushes) <= 0:
+                lift_off(t, immediate=False)  # new inputs unload the rear foot: it leaves
+                fall = control(t)
+            if fall is None:
+                fall = record(t)
+            if fall is not None:
+                break
+            t_end_tick = (k + 1) * dt
+            while t < t_end_tick - 1e-12 and fall is None:
+                step = min(h, t_end_tick - t)
+                ph = phase()
+                x_new = self._rk4(ph, t, x, step, pushes)
+                g_old = self._event_fn(ph, t, x, pushes)
+                g_new = self._event_fn(ph, t + step, x_new, pushes)
+                armed = mode == DS or (t - t_phase) >= s.arm_fraction * T_ss
+                if not (armed and g_old > 0 >= g_new):
+                    x, t = x_new, t + step
+                    continue
+                he, xe = self._locate(ph, t, x, step, pushes)
+                t += he
+                x = xe
+                if mode == SS:
+                    foot = self._kinematics(xe)[1]
+                    if foot[0] < s.min_progress:
+                        fall = "swing foot hit the ground behind the stance foot"
+                        break
+                    qdp = np.asarray(self.model.impact(xe[:5], xe[5:])).reshape(-1)  # 7.12
+                    q2, qd2 = (np.asarray(v, dtype=float).reshape(-1)
+                               for v in self.model.relabel(xe[:5], qdp))  # eq. 7.13
+                    x = np.concatenate([q2, qd2])
+                    x_st += float(foot[0])
+                    mode, cmode, t_phase = DS, DS, t
+                    self.ed.restart(q2)
+                    events.append({"name": "touchdown", "t": t, "x": x_st,
+                                   "step_length": float(foot[0])})
+                    fall = control(t)
+                    if fall is None and self._event_fn(phase(), t, x, pushes) <= 0:
+                        lift_off(t, immediate=True)  # the rear foot is not pressed: no DS
+                else:
+                    lift_off(t, immediate=False)
+                if fall is None:
+                    fall = control(t)  # new phase: new references at once
+        walked = fall is None
+        if fall is not None:
+            events.append({"name": "fall", "t": t, "reason": fall})
+        smp = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
+        return VSBARun(walked, fall, float(min(t, duration) if walked else t), smp, events, x0,
+                       self.ed.timing(), time.perf_counter() - wall0,
+                       time.process_time() - cpu0)
+
+
+# ---------------------------------------------------------------------- metrics
+def _range(a: NDArray[np.float64]) -> tuple[float | None, float | None]:
+    a = a[np.isfinite(a)]
+    return (float(a.min()), float(a.max())) if a.size else (None, None)
+
+
+def vsba_metrics(loop: VSBALoop, run: VSBARun) -> dict[str, Any]:
+    """Scalar metrics of a run (SI units; docs/vsba.md).
+
+    ``cot``: positive joint (motor) work / (m g distance); ``sr``: absolute joint work /
+    (m g distance); distance is the CoM's travel in x; stiffness and ratio ranges over the
+    run; ``ds_support_min``: smallest total vertical ground force in double stance over the
+    body weight (1 holds the body statically); ``ds_time_mean``: mean touch-down to lift-off
+    time (s); ``encode_*``/``decode_*``: time per call (s).
+    """
+    smp = run.samples
+    model = loop.model
+    t = smp["t"]
+    n = t.size
+    qs = ca.SX.sym("q", 5)
+    Jphi = np.asarray(ca.Function("J", [qs], [ca.jacobian(model.fn.joint_angles(
+        qs, model.p_default)[1:5], qs)])(np.zeros(5)))
+    weight = model.mass * model.params["g"]
+    if n > 1:
+        power = smp["u"] * (smp["x"][:, 5:] @ Jphi.T)
+        pos_work = float(np.trapezoid(np.clip(power, 0, None).sum(axis=1), t))
+        abs_work = float(np.trapezoid(np.abs(power).sum(axis=1), t))
+        dist = float(smp["com"][-1, 0] - smp["com"][0, 0])
+    else:
+        pos_work = abs_work = dist = 0.0
+    tds = [e for e in run.events if e["name"] == "touchdown"]
+    los = [e for e in run.events if e["name"] == "liftoff"]
+    td_t = [e["t"] for e in tds]
+    span = float(t[-1] - t[0]) if n > 1 else 0.0
+    tm = run.timing
+    ust_lo, ust_hi = _range(smp["u_ba"][:, 0]) if n else (None, None)
+    usw_lo, usw_hi = _range(smp["u_ba"][:, 1]) if n else (None, None)
+    pst_lo, pst_hi = _range(smp["p"][:, 0]) if n else (None, None)
+    psw_lo, psw_hi = _range(smp["p"][:, 1]) if n else (None, None)
+    ds = smp["mode"] == DS if n else np.zeros(0, bool)
+    ds_times = [lo["t"] - td["t"] for td, lo in zip(tds, [e for e in los if e["t"] >= tds[0]["t"]],
+                                                    strict=False)] if tds else []
+    m: dict[str, Any] = {
+        "outcome": "walked" if run.walked else "fell",
+        "fall_reason": run.fall,
+        "fall_time": None if run.walked else run.t_end,
+        "t_end": run.t_end,
+        "steps": len(tds),
+        "distance": dist,
+        "avg_speed": dist / span if span > 0 else float("nan"),
+        "cot": pos_work / (weight * dist) if dist > 0 else float("nan"),
+        "sr": abs_work / (weight * dist) if dist > 0 else float("nan"),
+        "max_abs_u": float(np.max(np.abs(smp["u"]))) if n else 0.0,
+        "max_abs_u_raw": float(np.max(np.abs(smp["u_raw"]))) if n else 0.0,
+        "saturated_fraction": (float(np.mean(np.any(np.abs(smp["u_raw"])
+                                                    > loop.s.torque_limit, axis=1)))
+                               if n else 0.0),
+        "tracking_rms": float(np.sqrt(np.mean(smp["y"] ** 2))) if n else float("nan"),
+        "u_ba_st_min": ust_lo, "u_ba_st_max": ust_hi,
+        "u_ba_sw_min": usw_lo, "u_ba_sw_max": usw_hi,
+        "p_st_min": pst_lo, "p_st_max": pst_hi, "p_sw_min": psw_lo, "p_sw_max": psw_hi,
+        "max_abs_spring_torque": float(np.max(np.abs(smp["tau"]))) if n else 0.0,
+        "min_stance_normal_force": float(smp["R_st"][:, 1].min()) if n else float("nan"),
+        "double_stance_fraction": float(np.mean(ds)) if n else 0.0,
+        "double_stances": sum(1 for e in los if e.get("double_stance")),
+        "ds_support_min": (float(((smp["R_st"][ds, 1] + smp["lam"][ds, 1]) / weight).min())
+                           if np.any(ds) else None),
+        "ds_time_mean": (float(np.mean(ds_times)) if ds_times else None),
+        "mean_step_length": (float(np.mean([e["step_length"] for e in tds])) if tds
+                             else float("nan")),
+        "mean_step_time": float(np.mean(np.diff(td_t))) if len(td_t) > 1 else float("nan"),
+        "encode_calls": tm["encode"]["calls"],
+        "encode_mean_s": tm["encode"]["mean_s"],
+        "encode_max_s": tm["encode"]["max_s"],
+        "decode_calls": tm["decode"]["calls"],
+        "decode_mean_s": tm["decode"]["mean_s"],
+        "decode_max_s": tm["decode"]["max_s"],
+        "reference_cot": None,
+        "reference_avg_speed": None,
+        "real_time_factor": run.t_end / run.cpu_time if run.cpu_time > 0 else None,
+    }
+    return m
+
+
+# ---------------------------------------------------------------------- run entries
+@dataclass
+class VSBAPrepared:
+    """A validated request."""
+
+    spec: dict[str, Any]
+    gait: Entry
+    settings: VSBASettings
+    pushes: tuple[Push, ...] = field(default_factory=tuple)
+
+
+def prepare_vsba(req: Any, library: Any) -> VSBAPrepared:
+    """Validate a :class:`~bipedcli.simulate.runs.RunRequest` for ``--controller vs-ba``.
+
+    Raises
+    ------
+    InputError
+        Options that do not apply, bad values, not a SLIP-SL gait.
+    NotFoundError
+        Unknown gait.
+    """
+    from bipedcli.simulate.runs import find_gait
+
+    check_run_length(req.duration)
+    check_torque_limit(req.torque_limit)
+    law = getattr(req, "stiffness_law", "deviation")
+    if law not in vs_ba.STIFFNESS_LAWS:
+        raise InputError(f"--stiffness-law {law!r} unknown; allowed: "
+                         f"{', '.join(vs_ba.STIFFNESS_LAWS)}")
+    liftoff = getattr(req, "liftoff", "template")
+    if liftoff not in LIFTOFF_RULES:
+        raise InputError(f"--liftoff {liftoff!r} unknown; allowed: {', '.join(LIFTOFF_RULES)}")
+    unsupported = [name for name, bad in (
+        ("--terrain", req.terrain != "flat"), ("--gains", req.gains is not None),
+        ("--ground", req.ground != "rigid"), ("--steps", req.steps is not None),
+        ("--interpolation", req.interpolation != "linear"),
+        ("--stepdown", req.stepdown != "auto"),
+        ("--weights", getattr(req, "weights", None) is not None),
+        ("--feedforward", bool(getattr(req, "feedforward", False))),
+        ("--no-template-response", not getattr(req, "template_response", True)),
+        ("--method/--rtol/--atol/--max-step",
+         any(getattr(req, n) is not None for n in ("method", "rtol", "atol", "max_step"))))
+        if bad]
+    if unsupported:
+        raise InputError(f"{', '.join(unsupported)}: not supported with --controller vs-ba "
+                         "(flat rigid ground, eq. 7.37 gains, fixed-step RK4 at 1 kHz)")
+    pushes = parse_pushes(req.pushes)
+    gait = find_gait(library, req.gait)
+    if gait.subkind != "slipsl":
+        raise InputError(f"gait {gait.id[:12]} is a {gait.subkind} gait; --controller vs-ba "
+                         "walks on a SLIP-SL gait (e.g. slipsl-A)")
+    if gait.status != "ok":
+        raise InputError(f"gait {gait.id[:12]} has status {gait.status!r}; need 'ok'")
+    settings = VSBASettings(stiffness_control=bool(getattr(req, "stiffness_control", True)),
+                            law=law, torque_limit=float(req.torque_limit), liftoff=liftoff,
+                            unilateral=not bool(getattr(req, "bilateral_feet", False)))
+    spec = {
+        "gait": gait.id,
+        "robot": {"preset": "table_2_3", "actuation": "under",
+                  "biarticular": {"kappa": settings.kappa, "r": settings.r},
+                  "variable_stiffness": True},
+        "feet": "unilateral" if settings.unilateral else "bilateral",
+        "controller": {"name": "vs-ba", "gains": "eq-7.37",
+                       "stiffness_control": settings.stiffness_control,
+                       "stiffness_law": settings.law, "C": settings.c,
+                       "liftoff": settings.liftoff},
+        "template": {"model": "vslipsl", "kappa_p": 200.0, "kappa_d": 40.0,
+                     "kappa_v": 40.0, "eps_num": 1e-7},
+        "settings": settings.describe(),
+        "pushes": [p.describe() for p in pushes],
+        "terrain": {"kind": "flat"},
+        "ground": {"kind": "rigid"},
+        "integrator": {"method": "RK4", "rtol": 0.0, "atol": 0.0,
+                       "max_step": settings.dt_control / settings.substeps},
+        "duration": float(req.duration),
+        "torque_limit": float(req.torque_limit),
+    }
+    return VSBAPrepared(spec, gait, settings, pushes)
+
+
+def vsba_entry(prep: VSBAPrepared) -> Entry:
+    """Simulate a prepared request and build its ``run/vs-ba`` entry."""
+    from bipedcli.optimize.slipsl.trajectory import result_from_entry
+
+    t0 = time.perf_counter()
+    ref = NaturalReference(result_from_entry(prep.gait))
+    loop = VSBALoop(ref, prep.settings)
+    run = loop.run(float(prep.spec["duration"]), prep.pushes)
+    metrics = vsba_metrics(loop, run)
+    metrics["reference_cot"] = prep.gait.metrics.get("cot")
+    metrics["reference_avg_speed"] = prep.gait.metrics.get("avg_speed")
+    smp = run.samples
+    rad5 = ",".join(["rad"] * 5)
+    xu = rad5 + "," + ",".join(["rad/s"] * 5)
+    arrays: dict[str, tuple[np.ndarray, str]] = {
+        "t": (smp["t"], "s"),
+        "x": (smp["x"].reshape(-1, 10), xu),
+        "mode": (smp["mode"], "1"),
+        "cmode": (smp["cmode"], "1"),
+        "u": (smp["u"].reshape(-1, 4), "Nm"),
+        "u_raw": (smp["u_raw"].reshape(-1, 4), "Nm"),
+        "u_ba": (smp["u_ba"].reshape(-1, 2), "N/m,N/m"),
+        "p_ratio": (smp["p"].reshape(-1, 2), "1,1"),
+        "tau_spring": (smp["tau"].reshape(-1, 5), "Nm"),
+        "grf_stance": (smp["R_st"].reshape(-1, 2), "N,N"),
+        "grf_rear": (smp["lam"].reshape(-1, 2), "N,N"),
+        "com": (smp["com"].reshape(-1, 2), "m,m"),
+        "swing_foot": (smp["swing_foot"].reshape(-1, 2), "m,m"),
+        "stance": (smp["stance"], "m"),
+        "q_ref": (smp["q_ref"].reshape(-1, 5), "rad"),
+        "qd_ref": (smp["qd_ref"].reshape(-1, 5), "rad/s"),
+        "error": (smp["y"].reshape(-1, 4), "rad"),
+        "u_template": (smp["u_template"].reshape(-1, 5), "N/m,N*m/rad,N/m,N/m,N/m"),
+        "x0": (run.x0, xu),
+    }
+    status = "ok" if run.walked else "fell"
+    solver = {"outcome": "completed" if run.walked else "stopped", "reason": run.fall,
+              "sim_wall_time_s": run.wall_time, "sim_cpu_time_s": run.cpu_time,
+              "t_total_s": time.perf_counter() - t0, "timing": run.timing}
+    meta = {"events": run.events, "q_names": list(loop.model.q_names),
+            "u_names": list(loop.model.u_names[:4]), "model": repr(loop.model),
+            "gait_tags": prep.gait.tags,
+            "units": "x: rad, rad/s (relative to the stance foot; front foot in double "
+                     "stance); u: Nm; u_ba: N/m; com, swing_foot: world m",
+            "run_on": socket.gethostname()}
+    return Entry(kind="run", subkind=SUBKIND, spec=prep.spec, status=status, metrics=metrics,
+                 solver=solver, meta=meta, arrays=arrays)
+
+
+def simulate_vsba(req: Any, library: Any, force: bool = False) -> tuple[Entry, bool]:
+    """Get a ``--controller vs-ba`` run from the library or simulate and store it.
+
+    Parameters
+    ----------
+    req : RunRequest
+        ``controller="vs-ba"``.
+    library : Library
+        Where the gait is read and the run stored.
+    force : bool
+        Re-run even when stored.
+
+    Returns
+    -------
+    tuple of (Entry, bool)
+        The run entry and whether it came from the cache.
+    """
+    prep = prepare_vsba(req, library)
+    return library.get_or_compute("run", SUBKIND, prep.spec, lambda: vsba_entry(prep),
+                                  force=force)
+
+
+__all__ = ["DS", "SS", "SUBKIND", "VSBALoop", "VSBAPrepared", "VSBARun", "VSBASettings",
+           "prepare_vsba", "simulate_vsba", "vsba_entry", "vsba_metrics"]

@@ -1,0 +1,329 @@
+"""Chapter 7: the Table 7.1 point-foot robot with variable-stiffness biarticular springs on
+VSLIP-SL (``bipedcli simulate <slipsl gait> --controller vs-ba``).
+
+The closed loop runs on a slow SLIP-SL gait (0.33 m/s, step length <= 0.3 m, so that the
+Table 7.1 robot can reach the template's CoM and swing foot), optimized once per module
+(``optimize slipsl --avg-speed 0.33 --set step_length_max=0.3``, a few seconds). Of the ten
+gaits measured (docs/vsba.md) it is the one the robot walks longest on.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from bipedcli.store import open_library
+
+
+@pytest.fixture(scope="module")
+def slow(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    """A 0.33 m/s SLIP-SL gait with step length <= 0.3 m in a fresh library."""
+    from bipedcli.cli.app import app
+
+    root = tmp_path_factory.mktemp("vsba")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOME", str(root / "home"))
+        mp.setenv("BIPEDCLI_CACHE", os.environ.get("BIPEDCLI_TEST_CACHE", str(root / "cache")))
+        mp.setenv("BIPEDCLI_SHIPPED_LIBRARY", "")
+        mp.delenv("BIPEDCLI_LIBRARY", raising=False)
+        res = CliRunner().invoke(app, ["--library", str(root / "lib"), "--json", "optimize",
+                                       "slipsl", "--avg-speed", "0.33", "--set",
+                                       "step_length_max=0.3"], catch_exceptions=False)
+        assert res.exit_code == 0, res.output
+        gid = json.loads(res.stdout)["id"]
+    return {"lib": root / "lib", "id": gid}
+
+
+def _loop(lib: Path, gait: str, **settings: object):
+    from bipedcli.control.vslipsl import NaturalReference
+    from bipedcli.optimize.slipsl.trajectory import result_from_entry
+    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.vsba_robot import VSBALoop, VSBASettings
+
+    ref = NaturalReference(result_from_entry(find_gait(open_library(lib), gait)))
+    return VSBALoop(ref, VSBASettings(**settings))
+
+
+def _state(model, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    q = np.array([0.15, -0.2, -0.3, 0.1, 0.05]) + rng.normal(0, 0.05, 5)
+    return q, rng.normal(0, 0.5, 5)
+
+
+# ------------------------------------------------------------------ model and control law
+def test_spring_torques_are_joint_torques() -> None:
+    """Eq. 7.6: the biarticular springs act between links, so their generalized forces lie
+    in the range of S and give the unactuated ankle nothing (the thesis's zero first row);
+    and tau = -dU/dq with the stiffness kappa + u_ba."""
+    from bipedcli.control import vs_ba
+
+    m = vs_ba.robot()
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        q, _ = _state(m, rng)
+        u = np.concatenate([np.zeros(4), rng.uniform(-5e4, 2e5, 2)])
+        tau = np.asarray(m.spring_torque(q, u)).ravel()
+        S = np.asarray(m.input_matrix(q))[:, :4]
+        a, *_ = np.linalg.lstsq(S, tau, rcond=None)
+        np.testing.assert_allclose(S @ a, tau, atol=1e-9)
+        # energy of eq. 4.7 with kappa + u: tau = -dU/dq by finite differences
+        r_k = m.params["r_h"] / m.params["r"]
+
+        def U(qq: np.ndarray, u: np.ndarray = u, r_k: float = r_k) -> float:
+            ph = np.asarray(m.joint_angles(qq)).ravel()
+            dl_st = m.params["r"] * ph[4] - ph[1]
+            dl_sw = m.params["r"] * ph[2] - ph[3]
+            return 0.5 * r_k**2 * ((75e3 + u[4]) * dl_st**2 + (75e3 + u[5]) * dl_sw**2)
+
+        g = np.array([(U(q + 1e-6 * e) - U(q - 1e-6 * e)) / 2e-6 for e in np.eye(5)])
+        np.testing.assert_allclose(tau, -g, atol=1e-5 * max(1.0, np.abs(g).max()))
+        assert abs(tau[0] - (-g[0])) < 1e-6 and np.abs(tau).max() > 1.0
+
+
+def test_single_stance_law_linearizes_whatever_the_springs() -> None:
+    """Eq. 7.18: T qddot = v exactly, for any stiffness input (the spring torques are
+    compensated): the accelerations do not depend on u_ba, the torques do."""
+    from bipedcli.control import vs_ba
+
+    m = vs_ba.robot()
+    f = vs_ba.build_vsba(m)
+    rng = np.random.default_rng(2)
+    q, qd = _state(m, rng)
+    P = vs_ba.pack_p(u_max=1e9)
+    P[0:5] = q + rng.normal(0, 0.02, 5)
+    P[5:10] = qd + rng.normal(0, 0.1, 5)
+    x = np.concatenate([q, qd])
+    T = np.asarray(m.input_matrix(q))[:, :4].T  # actuated joint angles: T = S^T
+    v = vs_ba.KP * T @ (P[0:5] - q) + vs_ba.KD * T @ (P[5:10] - qd)
+    outs = []
+    for u_ba in ([0.0, 0.0], [2e5, -3e4]):
+        P[13:15] = u_ba
+        o = [np.asarray(a).ravel() for a in f["ss"](x, P)]
+        np.testing.assert_allclose(T @ o[0][5:], v, atol=1e-8)
+        outs.append(o)
+    np.testing.assert_allclose(outs[0][0], outs[1][0], atol=1e-8)  # same accelerations
+    assert np.max(np.abs(outs[0][1] - outs[1][1])) > 1.0  # different torques, Nm
+
+
+def test_double_stance_law_is_pd_and_holds_the_rear_foot() -> None:
+    """Eq. 7.21 u = v; eqs. 7.15-7.17 keep the rear foot's acceleration zero and agree with
+    the model's own double-stance function (push zero)."""
+    from bipedcli.control import vs_ba
+
+    m = vs_ba.robot()
+    f = vs_ba.build_vsba(m)
+    rng = np.random.default_rng(3)
+    q, qd = _state(m, rng)
+    J = np.asarray(m.swing_foot_jacobian(q))
+    N = np.linalg.svd(J)[2][2:].T  # velocities that keep the rear foot at rest
+    qd = N @ rng.normal(0, 0.5, 3)
+    P = vs_ba.pack_p(u_max=1e9)
+    P[0:5] = q + rng.normal(0, 0.02, 5)
+    P[5:10] = qd + rng.normal(0, 0.1, 5)
+    P[13:15] = [5e4, -2e4]
+    x = np.concatenate([q, qd])
+    xdot, u, *_rest = [np.asarray(a).ravel() for a in f["ds"](x, P)]
+    lam = np.asarray(f["ds"](x, P)[5]).ravel()
+    T = np.asarray(m.input_matrix(q))[:, :4].T
+    np.testing.assert_allclose(u, vs_ba.KP * T @ (P[0:5] - q) + vs_ba.KD * T @ (P[5:10] - qd),
+                               atol=1e-9)
+    jd = np.asarray(m.swing_foot_jdotqdot(q, qd)).ravel()
+    np.testing.assert_allclose(J @ xdot[5:] + jd, 0.0, atol=1e-8)
+    qdd_m, lam_m = m.double_stance(q, qd, np.concatenate([u, P[13:15]]))
+    np.testing.assert_allclose(xdot[5:], np.asarray(qdd_m).ravel(), atol=1e-7)
+    np.testing.assert_allclose(lam, np.asarray(lam_m).ravel(), atol=1e-6)
+
+
+def test_energy_ratios_and_stiffness_law() -> None:
+    """Eqs. 7.27-7.36: p = 1 without template response; the stance ratio is 1 + u1/k0 (the
+    deflection cancels); the guard sends p to 1 as the springs relax; the two readings of
+    eq. 7.36; a stiffness never below zero."""
+    from bipedcli.control import vs_ba
+    from bipedcli.errors import InputError
+    from bipedcli.models import vslipsl
+
+    tm = vslipsl()
+    p_t = np.asarray(tm.p_default, dtype=float)
+    names = list(tm.p_names)
+    k0, L0 = p_t[names.index("k0_ss")], p_t[names.index("L0_ss")]
+    qbar = np.array([0.05, L0 - 0.04, p_t[names.index("theta0")] + 0.1,
+                     p_t[names.index("r0")] + 0.02])
+    p_st, p_sw, _ = vs_ba.energy_ratios_ss(tm, p_t, qbar, np.zeros(3))
+    assert p_st == pytest.approx(1.0) and p_sw == pytest.approx(1.0)
+    p_st, p_sw, pe = vs_ba.energy_ratios_ss(tm, p_t, qbar, np.array([0.2 * k0, 0.0, 0.0]),
+                                            eps=0.0)
+    assert pe["pe_st_var"] == pytest.approx(1.2 * pe["pe_st_nom"]) and pe["pe_st_nom"] > 1.0
+    assert p_st == pytest.approx(1.2) and p_sw == pytest.approx(1.0)
+    # springs at their free lengths: no energy, the guard gives p = 1
+    relaxed = np.array([0.0, L0, p_t[names.index("theta0")], p_t[names.index("r0")]])
+    p_st, p_sw, _ = vs_ba.energy_ratios_ss(tm, p_t, relaxed, np.array([1e4, 1e3, 1e3]))
+    assert (p_st, p_sw) == (pytest.approx(1.0), pytest.approx(1.0))
+    kd = p_t[names.index("k0_ds")]
+    com = np.array([0.15, 0.95])
+    p_st, p_sw, _ = vs_ba.energy_ratios_ds(tm, p_t, com, np.array([0.3, 0.0]),
+                                           np.array([0.5 * kd, -0.25 * kd]), eps=0.0)
+    assert p_st == pytest.approx(1.5) and p_sw == pytest.approx(0.75)
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(1.0, 1.0), [0.0, 0.0])
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(1.0, 1.0, "literal"),
+                               [0.5 * 75e3, 0.5 * 75e3])
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(3.0, -5.0), [75e3, -75e3])
+    with pytest.raises(InputError, match="stiffness law"):
+        vs_ba.stiffness_inputs(1.0, 1.0, "bogus")
+
+
+# ------------------------------------------------------------------ closed loop
+def test_first_single_stance_does_not_depend_on_stiffness(slow: dict[str, object]) -> None:
+    """Consequence of eq. 7.18: before the first touch-down (0.52 s on this gait) the motion
+    is identical with and without the stiffness controller; only the torques differ."""
+    from bipedcli.simulate.pushes import parse_pushes
+
+    on = _loop(slow["lib"], slow["id"]).run(0.5, parse_pushes(()))
+    off = _loop(slow["lib"], slow["id"], stiffness_control=False).run(0.5, parse_pushes(()))
+    assert on.walked and off.walked
+    assert not any(e["name"] == "touchdown" for e in on.events)
+    np.testing.assert_allclose(on.samples["x"], off.samples["x"], atol=1e-7)
+    assert np.abs(on.samples["u_ba"]).max() > 1e3 and np.abs(off.samples["u_ba"]).max() == 0
+    assert np.abs(on.samples["u"] - off.samples["u"]).max() > 1.0
+
+
+def test_walks_three_steps_with_physical_contacts(slow: dict[str, object]) -> None:
+    """Measured (3 s): 3 steps at 0.35 m/s, torques below 132 Nm, the rear foot held on the
+    ground in double stance with a positive force until it leaves, the stance foot pressed,
+    impact then relabelling at every touch-down."""
+    from bipedcli.simulate.vsba_robot import vsba_metrics
+
+    loop = _loop(slow["lib"], slow["id"])
+    run = loop.run(3.0)
+    m = vsba_metrics(loop, run)
+    assert m["outcome"] == "walked", m["fall_reason"]
+    assert m["steps"] >= 3 and m["double_stances"] >= 3
+    assert abs(m["avg_speed"] - 0.33) < 0.03
+    assert m["max_abs_u"] <= 200.0 and m["saturated_fraction"] == 0.0
+    assert m["min_stance_normal_force"] > 0
+    smp = run.samples
+    ds = smp["mode"] == 1
+    assert np.all(np.abs(smp["swing_foot"][ds, 1]) < 1e-6)  # rear foot on the ground
+    assert np.all(smp["lam"][ds, 1] >= 0)  # and pressed
+    names = [e["name"] for e in run.events]
+    assert names[:3] == ["touchdown", "control_liftoff", "liftoff"]
+    for e in run.events:
+        if e["name"] == "touchdown":  # relabelled: the landed foot is the new stance foot
+            i = int(np.searchsorted(smp["t"], e["t"]))
+            assert smp["stance"][i] == pytest.approx(e["x"])
+            assert smp["swing_foot"][i, 0] < smp["stance"][i]
+    assert m["u_ba_sw_max"] > m["u_ba_sw_min"]  # the stiffness inputs move
+
+
+def test_stiffness_control_extends_walking(slow: dict[str, object]) -> None:
+    """Section 7.3's comparison without a push: measured, the robot walks 10 s (12 steps,
+    0.35 m/s) with the stiffness controller and falls at 5.59 s without it (7th touch-down:
+    the landed foot is pulled)."""
+    from bipedcli.simulate.vsba_robot import vsba_metrics
+
+    loop = _loop(slow["lib"], slow["id"])
+    m_on = vsba_metrics(loop, loop.run(10.0))
+    assert m_on["outcome"] == "walked", m_on["fall_reason"]
+    assert m_on["steps"] >= 11 and abs(m_on["avg_speed"] - 0.33) < 0.04
+    loop = _loop(slow["lib"], slow["id"], stiffness_control=False)
+    m_off = vsba_metrics(loop, loop.run(10.0))
+    assert m_off["outcome"] == "fell" and m_off["fall_time"] < 7.0
+    assert "stance-foot normal force" in m_off["fall_reason"]
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "thesis section 7.3 (survives a [-100, 0] N push at the hip over 10.0-10.1 s) not "
+    "reproduced: measured a fall at 10.684 s, the first touch-down after the push (the landed "
+    "foot's normal force below zero: at each touch-down eq. 7.21's u = v replaces the single "
+    "stance feedback linearization by small PD torques and the body is hardly held, total "
+    "vertical ground force down to 6 % of the weight); without a push the run walks 14 steps "
+    "and falls at 12.50 s; without the stiffness controller it falls at 5.59 s without a push"))
+def test_thesis_push_claim(slow: dict[str, object]) -> None:
+    from bipedcli.simulate.pushes import parse_pushes
+
+    run = _loop(slow["lib"], slow["id"]).run(11.5, parse_pushes(("10.0:10.1:-100:0",)))
+    assert run.walked, run.fall
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "thesis section 7.3 (the stiffness controller lets the robot survive a [-100, 0] N push in "
+    "single stance) not reproduced: pushes at 2.0-2.1 s and 3.0-3.1 s (single stance) make "
+    "the robot fall at the next touch-down with or without the stiffness controller (measured "
+    "2.880 / 2.844 s and 3.692 / 3.631 s)"))
+def test_early_push_survived_with_stiffness_control(slow: dict[str, object]) -> None:
+    from bipedcli.simulate.pushes import parse_pushes
+
+    run = _loop(slow["lib"], slow["id"]).run(3.5, parse_pushes(("2.0:2.1:-100:0",)))
+    assert run.walked, run.fall
+
+
+# ------------------------------------------------------------------ CLI
+def test_cli_stores_a_vsba_run(slow: dict[str, object], run_cli) -> None:
+    lib = str(slow["lib"])
+    args = ("--library", lib, "--json", "simulate", slow["id"][:12], "--controller", "vs-ba",
+            "--duration", "1.2", "--push", "0.2:0.25:-20:0")
+    res = run_cli(*args)
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["subkind"] == "vs-ba" and not out["cached"]
+    m = out["metrics"]
+    for k in ("outcome", "steps", "avg_speed", "cot", "fall_reason", "u_ba_st_min",
+              "u_ba_st_max", "u_ba_sw_min", "u_ba_sw_max", "p_st_max", "encode_mean_s"):
+        assert k in m
+    e = open_library(lib).get(out["id"])
+    assert e.spec["controller"]["stiffness_control"] is True
+    assert e.spec["robot"] == {"preset": "table_2_3", "actuation": "under",
+                               "biarticular": {"kappa": 75e3, "r": 2.0},
+                               "variable_stiffness": True}
+    n = e.array("t").size
+    assert e.array("u").shape == (n, 4) and e.unit("u") == "Nm"
+    assert e.array("u_ba").shape == (n, 2) and e.unit("u_ba") == "N/m,N/m"
+    again = json.loads(run_cli(*args).stdout)
+    assert again["cached"] and again["id"] == out["id"]
+    off = json.loads(run_cli(*args, "--no-stiffness-control").stdout)
+    assert off["id"] != out["id"] and off["spec"]["controller"]["stiffness_control"] is False
+    assert off["metrics"]["u_ba_st_max"] == 0.0
+    lit = json.loads(run_cli(*args, "--stiffness-law", "literal").stdout)
+    assert lit["spec"]["controller"]["stiffness_law"] == "literal"
+    table = run_cli("--library", lib, "simulate", slow["id"][:12], "--controller", "vs-ba",
+                    "--duration", "1.2", "--push", "0.2:0.25:-20:0")
+    assert table.exit_code == 0
+    assert "u_ba_sw_max" in table.stdout and "stiffness control True" in table.stdout
+
+
+@pytest.mark.parametrize("extra", [
+    ("--controller", "vs-ba", "--stiffness-law", "bogus"),
+    ("--controller", "vs-ba", "--liftoff", "bogus"),
+    ("--controller", "vs-ba", "--terrain", "rough", "--delta", "0.02"),
+    ("--controller", "vs-ba", "--gains", "1,2"),
+    ("--controller", "vs-ba", "--no-template-response"),
+    ("--controller", "vs-ba", "--duration", "0"),
+    ("--controller", "phase", "--no-stiffness-control"),
+    ("--controller", "vslipsl", "--stiffness-law", "literal"),
+    ("--model", "vslipsl", "--no-stiffness-control"),
+])
+def test_cli_rejects_bad_options(shipped_library: Path, tmp_library: Path, run_cli,
+                                 extra: tuple[str, ...]) -> None:
+    res = run_cli("--library", str(tmp_library), "simulate", "slipsl-A", *extra)
+    assert res.exit_code == 2, res.output
+    assert len(res.output.strip().splitlines()) == 1
+    assert not (tmp_library / "entries").exists() or not any((tmp_library / "entries").iterdir())
+
+
+def test_cli_refuses_a_walking_gait(shipped_library: Path, tmp_library: Path, run_cli) -> None:
+    res = run_cli("--library", str(tmp_library), "simulate", "ch6-ba", "--controller", "vs-ba")
+    assert res.exit_code == 2
+    assert "SLIP-SL gait" in res.output
+
+
+def test_cli_refuses_an_unreachable_gait(shipped_library: Path, tmp_library: Path,
+                                         run_cli) -> None:
+    """slipsl-D (1.5 m/s, 0.93 m steps): its start state is out of the robot's reach."""
+    res = run_cli("--library", str(tmp_library), "simulate", "slipsl-D", "--controller", "vs-ba",
+                  "--duration", "1")
+    assert res.exit_code == 2, res.output
+    assert "out of the Table 7.1 robot's reach" in res.output
+    assert not (tmp_library / "entries").exists() or not any((tmp_library / "entries").iterdir())
