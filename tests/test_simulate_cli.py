@@ -78,6 +78,8 @@ def test_simulate_human_summary_and_fail_on_fall(run_cli, lib_path, sim_gaits):
         (("--push", "1:0.5:10:0"), "push"),
         (("--gains", "fast"), "--gains"),
         (("--method", "Euler"), "Euler"),
+        (("--ds-allocation", "pinv"), "--ds-allocation: only with --controller task-fl"),
+        (("--friction", "0.6"), "--friction: only with --controller task-fl"),
     ],
 )
 def test_bad_options_exit_2_and_write_nothing(run_cli, lib_path, sim_gaits, extra, needle):
@@ -103,3 +105,35 @@ def test_simulate_help_has_examples(run_cli):
     res = run_cli("simulate", "--help")
     assert res.exit_code == 0
     assert "Examples" in res.stdout and "--controller" in res.stdout
+
+
+@pytest.mark.parametrize(("extra", "needle"), [
+    (("--ds-allocation", "bogus"), "ds_allocation 'bogus'"),
+    (("--ds-ankle", "left"), "ds_ankle 'left'"),
+    (("--weighting", "both"), "weighting 'both'"),
+])
+def test_task_fl_double_stance_options_are_checked(run_cli, shipped_library, tmp_path, extra,
+                                                   needle):
+    res = run_cli("--library", str(tmp_path / "lib"), "simulate", "slipsl-A",
+                  "--controller", "task-fl", *extra)
+    assert res.exit_code == 2, res.output
+    assert needle in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "lib" / "entries").exists() or not any(
+        (tmp_path / "lib" / "entries").iterdir())
+
+
+def test_task_fl_double_stance_options_reach_the_run(run_cli, shipped_library, tmp_path):
+    args = ("--library", str(tmp_path / "lib"), "--json", "simulate", "slipsl-A",
+            "--controller", "task-fl", "--duration", "0.5")
+    runs = {}
+    for extra in ((), ("--ds-allocation", "pinv", "--ds-ankle", "front",
+                       "--weighting", "joint", "--friction", "0.6")):
+        res = run_cli(*args, *extra)
+        assert res.exit_code == 0, res.output
+        out = json.loads(res.stdout)
+        runs[extra] = open_library(tmp_path / "lib").get(out["id"]).spec["settings"]
+    default, chosen = runs.values()
+    assert (default["ds_allocation"], default["ds_ankle"], default["weighting"],
+            default["friction"]) == ("contact", "rear", "generalized", None)
+    assert (chosen["ds_allocation"], chosen["ds_ankle"], chosen["weighting"],
+            chosen["friction"]) == ("pinv", "front", "joint", 0.6)

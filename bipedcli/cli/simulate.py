@@ -19,6 +19,8 @@ _SUMMARY_KEYS = ("outcome", "fall_reason", "fall_time", "t_end", "steps", "dista
                  "real_time_factor")
 #: Extra rows of a task-fl run (section 2.4: CoP of the 0.30 m foot, template's CoT/speed).
 _TASKFL_KEYS = ("liftoffs", "cop_min", "cop_max", "cop_violation", "cop_violation_fraction",
+                "cop_ss_violation_fraction", "cop_ds_violation_fraction",
+                "template_cop_ss_min", "template_cop_ss_max", "ds_allocation_relaxed_fraction",
                 "max_abs_u_raw", "com_rms", "swing_rms", "trunk_rms", "phase_order_ok",
                 "reference_cot", "reference_avg_speed")
 #: Extra rows of a --controller vslipsl run (section 3.3.2: ZMP range, encoder/decoder times).
@@ -81,8 +83,11 @@ def _render(entry: Entry, cached: bool) -> None:
                                  f"C {c.get('C')}, lift-off {c.get('liftoff')}, feet "
                                  f"{sp.get('feet')})")
     if entry.subkind == "task-fl":
+        ts = sp.get("settings", {})
         rows[2] = ("controller", f"task-fl (gains {c.get('gains')}, W diag {c.get('W_diag')}, "
-                                 f"feedforward {c.get('feedforward')})")
+                                 f"feedforward {c.get('feedforward')}, double stance "
+                                 f"{ts.get('ds_allocation')}/{ts.get('weighting')}, ankle "
+                                 f"{ts.get('ds_ankle')}, friction {ts.get('friction')})")
     rows += [(k, entry.metrics.get(k)) for k in keys if k in entry.metrics]
     emit(_summary(entry, cached), table(None, ["quantity", "value"], rows))
 
@@ -135,6 +140,19 @@ def simulate(
     feedforward: Annotated[bool, typer.Option(
         help="task-fl: add the template's acceleration to eqs. 2.32/2.40 (not in the thesis)."
     )] = False,
+    ds_allocation: Annotated[str | None, typer.Option(
+        help="task-fl double stance: contact (default: eq. 2.41's W-cost with both feet "
+             "loaded, the CoP in the foot, |u| within the limit) | pinv (eq. 2.41 as printed)."
+    )] = None,
+    weighting: Annotated[str | None, typer.Option(
+        help="task-fl: what W weights, generalized (S u, eq. 2.41 as printed; default) | "
+             "joint (the joint torques).")] = None,
+    ds_ankle: Annotated[str | None, typer.Option(
+        help="task-fl: the foot that keeps the ankle motor in double stance, rear (default) "
+             "| front (legs relabelled at impact, section 2.1.3).")] = None,
+    friction: Annotated[float | None, typer.Option(
+        help="task-fl with --ds-allocation contact: keep both ground forces in this "
+             "friction cone (default none).")] = None,
     template_response: Annotated[bool, typer.Option(
         "--template-response/--no-template-response",
         help="vslipsl: --no-template-response sets qddot* = 0 (eq. 3.35).")] = True,
@@ -184,6 +202,7 @@ def simulate(
       bipedcli --json simulate 3fa2 --controller phase --duration 20 --fail-on-fall
       bipedcli simulate ch6-ba --ground soft --k 90e3 --d 10 --json
       bipedcli simulate slipsl-A --controller task-fl --gains table-2.2 --duration 10
+      bipedcli simulate slipsl-A --controller task-fl --ds-allocation pinv --duration 10
       bipedcli simulate slipsl-A --model vslipsl --push 2.0:2.1:50:50 --duration 10
       bipedcli simulate slipsl-A --controller vslipsl --push 10.0:10.1:-100:0 --duration 12
       bipedcli simulate slipsl-A --model vslipsl --push-grid fx=-150:150:50,fy=-150:150:50
@@ -210,6 +229,9 @@ def simulate(
                          "--ground": (ground, "rigid"), "--stepdown": (stepdown, "auto"),
                          "--interpolation": (interpolation, "linear"),
                          "--weights": (weights, None), "--feedforward": (feedforward, False),
+                         "--ds-allocation": (ds_allocation, None),
+                         "--weighting": (weighting, None), "--ds-ankle": (ds_ankle, None),
+                         "--friction": (friction, None),
                          "--no-template-response": (template_response, True),
                          "--bilateral-feet": (bilateral_feet, False),
                          "--no-stiffness-control": (stiffness_control, True),
@@ -232,6 +254,7 @@ def simulate(
         ground=ground, k=k, d=d, weights=weights, feedforward=feedforward,
         template_response=template_response, bilateral_feet=bilateral_feet,
         stiffness_control=stiffness_control, stiffness_law=stiffness_law, liftoff=liftoff,
+        ds_allocation=ds_allocation, weighting=weighting, ds_ankle=ds_ankle, friction=friction,
     )
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map

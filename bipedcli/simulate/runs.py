@@ -140,6 +140,13 @@ class RunRequest:
     stiffness_control: bool = True
     stiffness_law: str = "deviation"
     liftoff: str = "template"
+    #: task-fl only (``bipedcli.simulate.tracking``, section 2.3.2): double-stance allocation
+    #: (``contact`` | ``pinv``), what W weights (``generalized`` | ``joint``), which foot keeps
+    #: the ankle motor (``rear`` | ``front``), friction coefficient; None: the defaults.
+    ds_allocation: str | None = None
+    weighting: str | None = None
+    ds_ankle: str | None = None
+    friction: float | None = None
 
 
 @dataclass
@@ -451,6 +458,12 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
         raise InputError("--no-template-response: only with --controller vslipsl (eq. 3.35)")
     if req.bilateral_feet and req.controller not in ("vslipsl", "vs-ba"):
         raise InputError("--bilateral-feet: only with --controller vslipsl or vs-ba")
+    if req.controller != "task-fl":
+        for flag, value in (("--ds-allocation", req.ds_allocation),
+                            ("--weighting", req.weighting), ("--ds-ankle", req.ds_ankle),
+                            ("--friction", req.friction)):
+            if value is not None:
+                raise InputError(f"{flag}: only with --controller task-fl (section 2.3.2)")
     if req.controller != "vs-ba":
         for flag, bad in (("--no-stiffness-control", not req.stiffness_control),
                           ("--stiffness-law", req.stiffness_law != "deviation"),
