@@ -14,7 +14,9 @@ For each problem (default grids of the thesis unless ``--nodes`` is given) and e
 * **warm +1cm**: IPOPT warm-started from the cold solution with the step length changed by
   +0.01 m (an NLP constant: no rebuild; a continuation step);
 * **end-to-end**: ``optimize_walk`` / ``optimize_stepdown`` with ``force=True`` into a
-  temporary library with a cleared solver cache (build + solve + metrics + HDF5 write).
+  temporary library with a cleared solver cache (build + solve + metrics + HDF5 write), wall
+  time and CPU time of this process (``time.process_time``: what "on one core" means, and
+  less disturbed than the wall time when other work shares the machine).
 
 Medians over ``--repeat`` runs are printed as a markdown table; iterations are those of the
 last repeat. Run::
@@ -72,6 +74,7 @@ class Sample:
     warm_same: list[float] = field(default_factory=list)
     warm_step: list[float] = field(default_factory=list)
     end_to_end: list[float] = field(default_factory=list)
+    end_to_end_cpu: list[float] = field(default_factory=list)
     iters: tuple[int, int, int] = (0, 0, 0)
     status: str = ""
 
@@ -94,9 +97,10 @@ def _bench_walk(name: str, lib, nodes: int | None, out: Sample) -> None:
         guess = Guess(phases=guess.phases, p=[BA_GUESS["kappa_bar"], BA_GUESS["r"]])
     _solve_three(solver, guess, consts, out)
     runner._walking_solver.cache_clear()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     optimize_walk(req, lib, force=True)
     out.end_to_end.append(time.perf_counter() - t0)
+    out.end_to_end_cpu.append(time.process_time() - c0)
 
 
 def _solve_three(solver: Solver, guess: Guess, consts: dict[str, float], out: Sample) -> None:
@@ -137,9 +141,10 @@ def _bench_stepdown(lib, nodes: int | None, out: Sample, drop: float = 0.10) -> 
     guess = default_stepdown_guess(model, x_start, st.step_length, -drop - 0.005)
     _solve_three(solver, guess, {"torque_limit": st.torque_limit,
                                  "step_length": st.step_length}, out)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     optimize_stepdown(walk.id, lib, drop=drop, force=True)
     out.end_to_end.append(time.perf_counter() - t0)
+    out.end_to_end_cpu.append(time.process_time() - c0)
 
 
 def _med(v: list[float]) -> str:
@@ -178,12 +183,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nmedian of {args.repeat} run(s); {os.cpu_count()} CPUs; "
           f"grid N = {args.nodes or 'thesis default'}, d = 3\n")
     print("| problem | build [s] | IPOPT cold [s] | it cold | warm build [s] "
-          "| IPOPT warm same [s] | it | IPOPT warm +1 cm [s] | it | end-to-end [s] | status |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+          "| IPOPT warm same [s] | it | IPOPT warm +1 cm [s] | it | end-to-end [s] "
+          "| end-to-end CPU [s] | status |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for name, s in results.items():
         print(f"| {name} | {_med(s.build)} | {_med(s.cold)} | {s.iters[0]} "
               f"| {_med(s.warm_build)} | {_med(s.warm_same)} | {s.iters[1]} "
-              f"| {_med(s.warm_step)} | {s.iters[2]} | {_med(s.end_to_end)} | {s.status} |")
+              f"| {_med(s.warm_step)} | {s.iters[2]} | {_med(s.end_to_end)} "
+              f"| {_med(s.end_to_end_cpu)} | {s.status} |")
     return 0
 
 

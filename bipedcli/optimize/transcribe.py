@@ -332,8 +332,10 @@ def transcribe(problem: Problem, scheme: str = "legendre", degree: int = 3,
     mode : str
         ``"blocks"`` (default): one SX graph for ``f`` and ``g``; the constraint Jacobian and
         the Hessian of the Lagrangian are assembled from per-element derivative blocks that
-        are differentiated once (AD on one element instead of the whole NLP): the same
-        derivatives as ``"sx"`` (tested), several times faster to build.
+        are differentiated once (AD on one element instead of the whole NLP), evaluated by
+        ``Function.map`` over the elements and summed into place by a constant sparse matrix
+        in a small MX graph (nothing inlined N times): the same derivatives as ``"sx"``
+        (tested), several times faster to build.
         ``"sx"``: everything inlined in one SX graph and CasADi's AD on the whole NLP.
         ``"map"``: one SX function per element, mapped over the N elements in an MX graph:
         fast to build, but the MX derivatives make each IPOPT iteration 2-3x slower.
@@ -518,8 +520,8 @@ def _blocks_phase(ph: Phase, col: CollocationScheme, fns: dict[str, Any], idx: P
     """``"blocks"`` mode: one SX element function, its Jacobian and Hessian blocks.
 
     The element's decision vector is ``a = [X_e0..X_ed, X_{e+1,0}, U_e, Z_e, p, T?]``; the
-    element function is inlined N times for ``g`` and its derivative blocks N times for the
-    Jacobian / Hessian triplets assembled later by :func:`_assemble_derivatives`.
+    element function is inlined N times for ``g``; its derivative blocks are mapped over the
+    elements by :func:`_assemble_derivatives`.
     """
     d, N, nx, nu, nz = col.degree, ph.n_intervals, ph.nx, ph.nu, ph.nz
     n_p = ip.size
@@ -566,20 +568,17 @@ def _blocks_phase(ph: Phase, col: CollocationScheme, fns: dict[str, Any], idx: P
         a_idx[e] = np.concatenate([np.asarray(q, dtype=int).reshape(-1) for q in parts])
     acc: dict[str, Any] = {nm: 0 for nm in names}
     rows0 = np.zeros(N, dtype=int)
-    calls = []
     for e in range(N):
-        ae = W[a_idx[e].tolist()]
-        g_e, i_e = elem(ae, c, e)
+        g_e, i_e = elem(W[a_idx[e].tolist()], c, e)
         rows0[e] = G.n
         for grp, expr, lb, ub in cons:
             G.reserve(grp, int(expr.numel()), lb, ub)
         G.g.append(g_e)
         for q, nm in enumerate(names):
             acc[nm] = acc[nm] + i_e[q]
-        calls.append(ae)
     info = {"tag": tag, "names": names, "a_idx": a_idx, "rows0": rows0, "n_ge": n_ge,
             "jfun": jfun, "hfun": hfun, "Jsp": Jel.sparsity(), "Hsp": Hel.sparsity(),
-            "calls": calls, "int_var": {}}
+            "int_var": {}}
     return acc, info
 
 
@@ -590,31 +589,42 @@ def _nonzeros(M: Any) -> Any:
 
 def _sum_triplets(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray, vals: Any
                   ) -> Any:
-    """Sparse SX matrix from triplets, duplicates summed (through a constant 0/1 matrix)."""
+    """Sparse matrix from triplets (MX values), duplicates summed.
+
+    The nonzeros are ``S @ vals`` with ``S`` a constant 0/1 sparse matrix mapping each triplet
+    to its (row, col) entry: one sparse product per evaluation.
+    """
     keys = cols.astype(np.int64) * nrow + rows.astype(np.int64)
     uniq, inv = np.unique(keys, return_inverse=True)
     sp = ca.Sparsity.triplet(nrow, ncol, (uniq % nrow).tolist(), (uniq // nrow).tolist())
-    if uniq.size == keys.size:
-        order = np.argsort(inv)
-        nz = vals[order.tolist()]
-    else:
-        S = ca.DM(ca.Sparsity.triplet(uniq.size, keys.size, inv.tolist(),
-                                      list(range(keys.size))), 1.0)
-        nz = ca.mtimes(S, vals)
-    return ca.SX(sp, nz)
+    S = ca.DM(ca.Sparsity.triplet(uniq.size, keys.size, inv.tolist(), list(range(keys.size))),
+              1.0)
+    return ca.MX(sp, ca.mtimes(S, vals))
+
+
+def _gather(v: Any, idx: np.ndarray) -> Any:
+    """``v[idx]`` as a matrix of ``idx``'s shape (MX; ``idx`` an integer array, 2-D)."""
+    rows, cols = idx.shape
+    return ca.reshape(v[idx.reshape(-1, order="F").tolist()], rows, cols)
 
 
 def _assemble_derivatives(W: Any, c: Any, f_rest: Any, g: Any, G: _Constraints,
                           blocks: list[dict[str, Any]], lift: bool) -> dict[str, ca.Function]:
     """Jacobian of ``g`` and ``triu`` Hessian of the Lagrangian from element blocks.
 
-    ``f_rest`` is the objective without element contributions: the lifted objective, or 0
-    when the objective is the plain sum of the integrals (then their Hessian comes from the
-    element blocks with weight ``lam_f``).
+    Each phase's element blocks (``jfun``, ``hfun`` of :func:`_blocks_phase`) are evaluated
+    by ``Function.map`` over its N elements inside an MX function; the triplets (rows and
+    columns known here, values from the maps) are summed into the sparse Jacobian and
+    Hessian. The remaining rows (links, boundary, integral definitions) are differentiated
+    by AD on their small SX graphs. ``f_rest`` is the objective without element
+    contributions: the lifted objective, or 0 when the objective is the plain sum of the
+    integrals (then their Hessian comes from the element blocks with weight ``lam_f``).
     """
     n_w, n_g = int(W.numel()), int(g.numel())
-    lam_g = ca.SX.sym("lam_g", n_g)
-    lam_f = ca.SX.sym("lam_f")
+    w_mx = ca.MX.sym("w", n_w)
+    c_mx = ca.MX.sym("c", int(c.numel()))
+    lam_g_mx = ca.MX.sym("lam_g", n_g)
+    lam_f_mx = ca.MX.sym("lam_f")
     elem_rows = np.zeros(n_g, dtype=bool)
     j_rows, j_cols, j_vals = [], [], []
     h_rows, h_cols, h_vals = [], [], []
@@ -624,36 +634,38 @@ def _assemble_derivatives(W: Any, c: Any, f_rest: Any, g: Any, G: _Constraints,
         jc = np.array(Jsp.get_col(), dtype=int)
         hr = np.array(Hsp.row(), dtype=int)
         hc = np.array(Hsp.get_col(), dtype=int)
-        n_ge = info["n_ge"]
+        n_ge, a_idx, rows0 = info["n_ge"], info["a_idx"], info["rows0"]
+        N = a_idx.shape[0]
         int_rows = np.array([G.groups[f"{info['tag']}/integral/{nm}"][0][0]
                              for nm in info["names"]] if lift else [], dtype=int)
-        for e, ae in enumerate(info["calls"]):
-            r0 = info["rows0"][e]
+        for r0 in rows0:
             elem_rows[r0:r0 + n_ge] = True
-            a_idx = info["a_idx"][e]
-            jv = info["jfun"](ae, c, e)
-            is_g = jr < n_ge
-            if lift:  # integral rows are I - sum(contrib)
-                irow = int_rows[np.clip(jr - n_ge, 0, None)] if int_rows.size else jr
-                rows = np.where(is_g, r0 + jr, irow)
-                j_rows.append(rows)
-                j_cols.append(a_idx[jc])
-                j_vals.append(jv * ca.DM(np.where(is_g, 1.0, -1.0)))
-            else:  # contributions go to the objective, not to constraint rows
-                keep = np.flatnonzero(is_g)
-                j_rows.append(r0 + jr[keep])
-                j_cols.append(a_idx[jc[keep]])
-                j_vals.append(jv[keep.tolist()])
-            lam_e = lam_g[list(range(r0, r0 + n_ge))]
-            if lift:
-                mu = lam_g[int_rows.tolist()] if int_rows.size else ca.SX(0, 1)
-            else:  # objective = sum of integrals: weight lam_f, enters with a minus below
-                mu = -lam_f * ca.SX.ones(len(info["names"]))
-            hv = info["hfun"](ae, c, e, lam_e, mu)
-            gi, gj = a_idx[hr], a_idx[hc]
+        A = _gather(w_mx, a_idx.T)  # n_a x N: element e's variables in column e
+        E = ca.DM(np.arange(N, dtype=float)).T
+        JM = info["jfun"].map(N)(A, c_mx, E)  # nnz x N
+        is_g = jr < n_ge
+        if lift:  # integral rows are I - sum(contrib)
+            irow = int_rows[np.clip(jr - n_ge, 0, None)] if int_rows.size else jr
+            j_rows += [np.where(is_g, r0 + jr, irow) for r0 in rows0]
+            j_cols += [a_idx[e][jc] for e in range(N)]
+            j_vals.append(ca.vec(JM * ca.repmat(ca.DM(np.where(is_g, 1.0, -1.0)), 1, N)))
+        else:  # contributions go to the objective, not to constraint rows
+            keep = np.flatnonzero(is_g)
+            j_rows += [r0 + jr[keep] for r0 in rows0]
+            j_cols += [a_idx[e][jc[keep]] for e in range(N)]
+            j_vals.append(ca.vec(JM[keep.tolist(), :]))
+        lam = _gather(lam_g_mx, rows0[None, :] + np.arange(n_ge)[:, None])  # n_ge x N
+        if lift:
+            mu = (ca.repmat(lam_g_mx[int_rows.tolist()], 1, N) if int_rows.size
+                  else ca.MX(0, N))
+        else:  # objective = sum of integrals: weight lam_f, enters with a minus below
+            mu = ca.repmat(-lam_f_mx * ca.MX.ones(len(info["names"])), 1, N)
+        HM = info["hfun"].map(N)(A, c_mx, E, lam, mu)
+        for e in range(N):
+            gi, gj = a_idx[e][hr], a_idx[e][hc]
             h_rows.append(np.minimum(gi, gj))
             h_cols.append(np.maximum(gi, gj))
-            h_vals.append(hv)
+        h_vals.append(ca.vec(HM))
     # remaining rows (links, boundary, integral definitions): AD on their small graphs.
     # An integral row is I - sum(contrib): the contributions are in the element triplets,
     # so only its variable I is differentiated here.
@@ -663,25 +675,25 @@ def _assemble_derivatives(W: Any, c: Any, f_rest: Any, g: Any, G: _Constraints,
         int_var.update(info["int_var"])
     g_rest = ca.vertcat(*[W[int_var[r]] if r in int_var else g[int(r)] for r in rest]) \
         if rest.size else ca.SX(0, 1)
+    lam_g = ca.SX.sym("lam_g", n_g)
+    lam_f = ca.SX.sym("lam_f")
     J_rest = ca.jacobian(g_rest, W)
-    jr_r = np.array(J_rest.sparsity().row(), dtype=int)
-    jc_r = np.array(J_rest.sparsity().get_col(), dtype=int)
-    j_rows.append(rest[jr_r])
-    j_cols.append(jc_r)
-    j_vals.append(_nonzeros(J_rest))
     lag_rest = lam_f * f_rest + (ca.dot(lam_g[rest.tolist()], g_rest) if rest.size else 0)
     H_rest = ca.triu(ca.hessian(lag_rest, W)[0])
-    j_all = ca.vertcat(*j_vals)
-    J = _sum_triplets(n_g, n_w, np.concatenate(j_rows), np.concatenate(j_cols), j_all)
-    hr_r = np.array(H_rest.sparsity().row(), dtype=int)
-    hc_r = np.array(H_rest.sparsity().get_col(), dtype=int)
-    h_rows.append(hr_r)
-    h_cols.append(hc_r)
-    h_vals.append(_nonzeros(H_rest))
+    j_rows.append(rest[np.array(J_rest.sparsity().row(), dtype=int)])
+    j_cols.append(np.array(J_rest.sparsity().get_col(), dtype=int))
+    j_vals.append(ca.Function("rest_jac", [W, c], [_nonzeros(J_rest)])(w_mx, c_mx))
+    h_rows.append(np.array(H_rest.sparsity().row(), dtype=int))
+    h_cols.append(np.array(H_rest.sparsity().get_col(), dtype=int))
+    h_vals.append(ca.Function("rest_hess", [W, c, lam_f, lam_g], [_nonzeros(H_rest)])(
+        w_mx, c_mx, lam_f_mx, lam_g_mx))
+    J = _sum_triplets(n_g, n_w, np.concatenate(j_rows), np.concatenate(j_cols),
+                      ca.vertcat(*j_vals))
     H = _sum_triplets(n_w, n_w, np.concatenate(h_rows), np.concatenate(h_cols),
                       ca.vertcat(*h_vals))
+    g_mx = ca.Function("constraints", [W, c], [g])(w_mx, c_mx)
     return {
-        "jac_g": ca.Function("jac_g", [W, c], [g, J], ["x", "p"], ["g", "jac_g_x"]),
-        "hess_lag": ca.Function("hess_lag", [W, c, lam_f, lam_g], [H],
+        "jac_g": ca.Function("jac_g", [w_mx, c_mx], [g_mx, J], ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("hess_lag", [w_mx, c_mx, lam_f_mx, lam_g_mx], [H],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
     }
