@@ -174,7 +174,10 @@ def test_energy_balance_between_events(walk_run):
             continue
         dE = E[b - 1] - E[a]
         work = np.trapezoid(power[a:b], t[a:b])
-        assert abs(dE - work) < 0.05, (t[a], dE, work)
+        # trapezoid on the 1 kHz samples: the torques saturate (about a quarter of the
+        # samples) and switch between samples, so the quadrature is only O(dt): up to
+        # 0.20 J per single stance at 1 ms, 0.027 J when the same run is sampled at 0.1 ms
+        assert abs(dE - work) < 0.25, (t[a], dE, work)
         checked += 1
     assert checked >= 50
 
@@ -189,15 +192,13 @@ def test_torques_within_the_limit(walk_run):
 @pytest.mark.xfail(strict=True, reason=(
     "Measured (shipped trajectory A, Table 2.2, W = I, eq. 2.32 without feed-forward, "
     "contact-respecting double-stance allocation): the CoP of the ankle-actuated 0.30 m foot "
-    "stays inside it in double stance (-0.14 to -0.04 m) but not in single stance: -2.55 to "
-    "+0.38 m, 39 % of the single-stance samples outside (26 % of all samples). Single stance "
-    "has no freedom (5 tasks, 5 torques). With perfect tracking the template itself needs "
-    "-0.31 to +1.07 m (78 % outside): its 0.157 s swing (foot acceleration up to 60 m/s^2) "
-    "needs more angular momentum than a 0.30 m foot allows, while its CoM alone would need "
-    "-0.02 to +0.09 m. The worst values (-2.55 m, stance normal force 78 N) come in the 70 ms "
-    "the robot's foot lands after the template's, when the CoM already tracks the template's "
-    "double stance. Our trajectory A is not the thesis's (CoT 0.46 vs 0.752): "
-    "see docs/simulate-taskfl.md."))
+    "stays inside it in double stance (-0.14 to +0.12 m) but not in single stance: -0.17 to "
+    "+0.38 m, 55 % of the single-stance samples outside (36 % of all samples), on the toe "
+    "side while the template's fast swing is tracked. Single stance has no freedom (5 tasks, "
+    "5 torques). With perfect tracking the template itself needs -0.31 to +1.07 m (78 % "
+    "outside): its 0.157 s swing (foot acceleration up to 61 m/s^2) needs more angular "
+    "momentum than a 0.30 m foot allows, while its CoM alone would need -0.02 to +0.09 m. "
+    "Our trajectory A is not the thesis's (CoT 0.46 vs 0.752): see docs/simulate-taskfl.md."))
 def test_cop_inside_the_foot(walk_run):
     m = walk_run["out"]["metrics"]
     assert m["cop_violation"] is False
@@ -484,30 +485,117 @@ def test_cop_matches_the_angular_momentum_balance(shipped_library, tmp_library):
             assert np.median(err[ph]) < 1e-4 and np.percentile(err[ph], 95) < 1e-3
 
 
-def test_thesis_allocation_puts_the_double_stance_cop_outside(shipped_library, tmp_library):
-    """Eq. 2.41 as printed (W = I on S u) is still available and is what moves the CoP out in
-    double stance: the stance knee's torque is balanced by an opposite ankle torque."""
-    *_, smp, m = _short_run(tmp_library, 1.2, ds_allocation="pinv")
-    ds = smp["mode"] == 1
+def test_a_foot_pulling_at_mode_start_stops_the_run(shipped_library, tmp_library):
+    """A foot whose normal force is already negative when a mode starts (no zero crossing for
+    the engine) stops the run, with the reason saying so."""
+    from bipedcli.simulate.tracking import DS, Segment, SlipslReference, TrackingLoop
+
+    ref = SlipslReference(open_library(tmp_library).get("slipsl-A"))
+    loop = TrackingLoop(five_link("table_2_3"), ref)
+    x0 = loop.initial_state()
+    loop.seg = Segment(0.2, DS, 0, 0.0, t_lift=ref.T)
+    loop._guard_values = lambda name, t, x: np.array([0.0, 0.9, 0.0, 300.0, -40.0])
+    loop._check_loaded("ds", 0.2, x0)
+    assert "front-foot normal force -40.0 N < 0 at the start of double stance" in loop._stop
+    loop._stop = None
+    loop._guard_values = lambda name, t, x: np.array([0.0, 0.9, 0.0, -5.0, 1.0])
+    loop._check_loaded("ss", 0.2, x0)
+    assert "stance-foot normal force -5.0 N < 0 at the start of single_stance" in loop._stop
+
+
+# ------------------------------------------------------------ the slower trajectory-A optimum
+@pytest.fixture(scope="module")
+def slow_a(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    """The other, lower-CoT local optimum of trajectory A's problem (CoT 0.338, 0.365 m/s,
+    single stance 0.383 s), found from the default guess with the (inactive) bound
+    t_ss >= 0.25 s, tracked for 10 s with the defaults (about 10 s in all)."""
+    from bipedcli.optimize.slipsl.runner import optimize_slipsl, trajectory_request
+    from bipedcli.simulate.tracking import (
+        SlipslReference,
+        TrackingLoop,
+        TrackingSettings,
+        template_demand_metrics,
+        tracking_metrics,
+    )
+
+    lib = open_library(tmp_path_factory.mktemp("slow_a") / "lib")
+    gait, _ = optimize_slipsl(trajectory_request("A", overrides={"t_ss": "0.25:1.5"}), lib)
+    ref = SlipslReference(gait)
+    model = five_link("table_2_3")
+    out: dict[str, object] = {"gait": gait, "ref": ref, "model": model}
+    for name, kw in (("contact", {}), ("pinv", {"ds_allocation": "pinv"})):
+        loop = TrackingLoop(model, ref, TrackingSettings(**kw))
+        tr = loop.run(10.0)
+        smp = loop.samples(tr)
+        m = tracking_metrics(model, ref, loop.s, tr, smp)
+        if name == "contact":
+            m.update(template_demand_metrics(loop.s, loop.template_demand()))
+        out[name] = (tr, smp, m)
+    return out
+
+
+def test_slow_optimum_is_another_local_optimum_of_trajectory_a(slow_a):
+    """Same problem (step length 0.25 m), lower CoT than the shipped trajectory A (0.460), with
+    the extra t_ss bound inactive."""
+    m = slow_a["gait"].metrics
+    assert slow_a["gait"].status == "ok"
+    assert m["step_length"] == pytest.approx(0.25, abs=1e-6)
+    assert m["cot"] == pytest.approx(0.338, abs=2e-3) and m["cot"] < 0.45
+    assert m["avg_speed"] == pytest.approx(0.365, abs=2e-3)
+    assert 0.26 < m["t_ss"] == pytest.approx(0.383, abs=2e-3)
+    assert m["t_ds"] == pytest.approx(0.303, abs=2e-3)
+    # its template is close to feasible for the foot: perfect tracking needs -0.06 .. +0.50 m
+    dm = slow_a["contact"][2]
+    assert dm["template_cop_ss_violation_fraction"] < 0.02
+    assert dm["template_cop_ss_min"] > -0.15 and dm["template_cop_ss_max"] < 0.55
+
+
+def test_slow_optimum_walks_10_s_with_the_double_stance_cop_inside(slow_a):
+    """With the swing reference held at the foothold after the template's touch-down, the robot
+    walks the slow trajectory A for 10 s (it fell at the first double stance when the reference
+    kept moving forward): CoP inside the foot in every double-stance sample, both feet loaded,
+    no relaxation; average speed the template's."""
+    tr, _smp, m = slow_a["contact"]
+    assert m["outcome"] == "walked" and m["t_end"] == pytest.approx(10.0)
+    assert m["steps"] >= 14 and m["phase_order_ok"]
+    assert m["mean_step_length"] == pytest.approx(0.25, abs=0.02)
+    assert m["avg_speed"] == pytest.approx(slow_a["gait"].metrics["avg_speed"], abs=0.01)
+    assert m["cop_ds_violation_fraction"] == 0.0
+    assert m["cop_ds_min"] >= -0.14 - 1e-6 and m["cop_ds_max"] <= 0.14 + 1e-6
+    assert m["ds_allocation_relaxed_fraction"] == 0.0
+    assert m["min_front_normal_force"] >= 10.0 - 1e-6
+    assert m["saturated_fraction"] < 0.01
+    # every touch-down lands near the template's foothold (world x = (k + 1) L)
+    tds = [e for e in tr.events if e["name"] == "touchdown"]
+    L = slow_a["ref"].L
+    assert max(abs(e["x"] - (k + 1) * L) for k, e in enumerate(tds)) < 0.13
+
+
+def test_slow_optimum_single_stance_cop_still_leaves_the_foot(slow_a):
+    """Measured, not hidden: in single stance the CoP leaves the heel (-0.24 m), right after
+    lift-off and while the robot's foot lands after the template's (Table 2.2's swing gains:
+    about 90 ms late, about 0.11 m beyond the foothold); the first step, from the matched
+    initial state, stays inside."""
+    _tr, smp, m = slow_a["contact"]
+    assert -0.3 < m["cop_ss_min"] < -0.15 and m["cop_ss_max"] < 0.15
+    assert 0.0 < m["cop_ss_violation_fraction"] < 0.2
+    first = (smp["step"] == 0) & (smp["mode"] == 0)
+    assert np.all(np.abs(smp["cop"][first]) <= 0.15)
+    assert 0.05 < m["mean_touchdown_lag"] < 0.15
+
+
+def test_thesis_allocation_puts_the_double_stance_cop_outside(slow_a):
+    """Eq. 2.41 as printed (W = I on S u), the motion of the default allocation: on the slow
+    trajectory A the rear foot's CoP is up to 0.49 m behind its ankle in double stance; the
+    contact allocation keeps it inside."""
+    _, _smp, m = slow_a["pinv"]
     assert m["outcome"] == "walked"
     assert m["cop_ds_violation_fraction"] > 0.5 and m["cop_ds_min"] < -0.3
     assert m["ds_allocation_relaxed_fraction"] is None
-    u = smp["u"][ds]
-    assert np.corrcoef(u[:, 0], u[:, 1])[0, 1] < -0.9  # u_ankle ~ -u_knee_st
-    # the same motion with the contact allocation: inside the foot
-    *_, m2 = _short_run(tmp_library, 1.2)
+    m2 = slow_a["contact"][2]
     assert m2["cop_ds_violation_fraction"] == 0.0
-    assert m2["cop_ds_min"] >= -0.14 - 1e-6 and m2["cop_ds_max"] <= 0.14 + 1e-6
-
-
-def test_a_foot_pulling_at_mode_start_stops_the_run(shipped_library, tmp_library):
-    """Eq. 2.41 with W on the joint torques would make the front foot pull on the ground from
-    the impact on; the engine sees no zero crossing, the supervisor stops the run."""
-    *_, m = _short_run(tmp_library, 1.0, ds_allocation="pinv", weighting="joint")
-    assert m["outcome"] == "fell"
-    assert "front-foot normal force" in m["fall_reason"] and "start of double stance" in \
-        m["fall_reason"]
-    assert m["steps"] == 1
+    # the same commanded motion (only a few more samples saturate with eq. 2.41)
+    np.testing.assert_allclose(m["com_rms"], m2["com_rms"], rtol=1e-2)
 
 
 @pytest.mark.parametrize("kw", [{"ds_allocation": "qp"}, {"ds_ankle": "left"},

@@ -36,8 +36,14 @@ Phase switching (section 2.3)
     * a foot whose normal force is already negative when a mode starts (e.g. the front foot
       right after the impact) stops the run: the engine only detects zero crossings.
     * if the robot's swing foot has not landed when the template's swing ends, its
-      reference continues from the template's touch-down point with the touch-down velocity
-      (our choice; the thesis does not say).
+      reference stays at the template's foothold horizontally (``x = L``, ``xdot = 0``: the
+      template's front foot rests there in double stance) and keeps descending at the
+      template's touch-down vertical velocity, so the robot's foot still reaches the ground
+      (our choice; the thesis does not say). Continuing the foot forward at the touch-down
+      velocity, as earlier versions did, drove the swing leg past the foothold: on the slow
+      trajectory-A optimum (0.383 s single stance) the foot landed 0.375 m ahead instead of
+      0.25 m with the swing leg still rotating at 5 rad/s, and no admissible double-stance
+      torques existed after that impact (the robot fell at the first double stance).
 Initial state (matched to the template at lift-off, t = 0)
     ``q0`` solves the five task equations ``x_t,ss(q) = [x_G*(0), xi*(0), theta5_des]``
     (CoM and swing foot of the template, trunk upright) by Newton's method from a bent-knee
@@ -84,6 +90,9 @@ MODES = (SS, DS)
 DS_ANKLE = ("rear", "front")
 #: Double-stance allocation (``TrackingSettings.ds_allocation``).
 DS_ALLOCATIONS = ("contact", "pinv")
+#: The robot's swing-foot reference once the template's foot has landed and the robot's has
+#: not (:meth:`SlipslReference.swing_foot`): held at the foothold, descending vertically.
+SWING_AFTER_TOUCHDOWN = "foothold-descend"
 #: Integrator defaults of task-fl runs (the thesis: ode45, atol 1e-8).
 DEFAULT_OPTIONS = SimOptions(method="RK45", rtol=1e-6, atol=1e-8, max_step=2e-3,
                              output_dt=1e-3, min_dwell=1e-6)
@@ -172,15 +181,18 @@ class SlipslReference:
         return out
 
     def swing_foot(self, t: float, k: int) -> NDArray[np.float64]:
-        """Swing foot ``[x, y, vx, vy, ax, ay]`` (world) of template step k at time t [s];
-        after the template's touch-down continued at the touch-down velocity."""
+        """Swing foot ``[x, y, vx, vy, ax, ay]`` (world) of template step k at time t [s].
+
+        After the template's touch-down (``tau > T1``): held at the foothold horizontally
+        (``x = L``, ``vx = 0``) and descending at the template's touch-down vertical velocity
+        (module docstring)."""
         tau = t - k * self.T
         if tau <= self.T1:
             out = self._interp(max(tau, 0.0), self.t_ss, self.foot).copy()
         else:
             td = self.foot[-1]
             dt = tau - self.T1
-            out = np.array([td[0] + td[2] * dt, td[1] + td[3] * dt, td[2], td[3], 0.0, 0.0])
+            out = np.array([td[0], td[1] + td[3] * dt, 0.0, td[3], 0.0, 0.0])
         out[0] += k * self.L
         return out
 
@@ -219,11 +231,11 @@ class TrackingSettings:
         ``rear`` (default) -- relabelled at lift-off, the rear foot keeps the ankle until it
         leaves the ground; ``front`` -- the legs are relabelled at the impact as thesis
         section 2.1.3 says (after eq. 2.11), so the new (front) foot carries ``u_ankle`` and
-        the rear foot is the point contact that lifts off. On trajectory A the combined CoP
-        of both feet is 0.01-0.06 m *behind* the rear ankle just after touch-down, which a
-        point-contact rear foot cannot produce with both feet loaded: ``front`` needs the
-        front foot's CoP up to 0.37 m behind its ankle (eq. 2.41) or falls
-        (``contact``).
+        the rear foot is the point contact that lifts off. A point-contact rear foot cannot
+        take a combined CoP of both feet behind the rear ankle: on the slow trajectory-A
+        optimum (0.383 s single stance) it reaches 0.067 m behind it and ``front`` falls at
+        the second double stance (rear foot unloaded); on the shipped trajectory A (combined
+        CoP 0.035-0.18 m ahead of the rear ankle) both choices walk.
     weighting : {"generalized", "joint"}
         What the diagonal W of eq. 2.41 weights: the generalized forces ``S u`` (as printed)
         or the joint torques ``u`` (:data:`bipedcli.control.task_fl.WEIGHTINGS`).
@@ -977,7 +989,10 @@ def prepare_taskfl(req: Any, library: Any) -> tuple[dict[str, Any], Entry, Track
         "gait": gait.id,
         "robot": {"preset": "table_2_3", "actuation": "full"},
         "controller": task_fl.describe(gains, settings.theta5_des, feedforward, weights),
-        "reference": {"kind": "slipsl", "timing": "time", "samples": 4001},
+        # swing foot after the template's touch-down (SlipslReference.swing_foot); part of
+        # the cache key so runs made with the earlier forward continuation are not reused
+        "reference": {"kind": "slipsl", "timing": "time", "samples": 4001,
+                      "swing_after_touchdown": SWING_AFTER_TOUCHDOWN},
         "settings": settings.describe(),
         "terrain": {"kind": "flat"},
         "pushes": [],
@@ -1085,6 +1100,7 @@ __all__ = [
     "DS_ANKLE",
     "MODES",
     "SS",
+    "SWING_AFTER_TOUCHDOWN",
     "SlipslReference",
     "TrackingLoop",
     "TrackingResult",
