@@ -6,7 +6,13 @@ import json
 
 import pytest
 
-from bipedcli.report.reference import reference_gaits, select
+from bipedcli.report.reference import (
+    SLIPSL_EXTRA,
+    SLIPSL_REFERENCES,
+    reference_gaits,
+    select,
+    slipsl_request,
+)
 from bipedcli.store import open_library
 
 
@@ -22,10 +28,15 @@ def test_every_reference_gait_is_shipped_ok_and_named(shipped_library, tmp_path)
             assert -0.11 - 1e-6 <= sd.metrics["landing_height"] <= -0.10 + 1e-6
 
 
-@pytest.mark.parametrize("name", ["A", "B", "C", "D"])
+@pytest.mark.parametrize("name", [*SLIPSL_REFERENCES, *SLIPSL_EXTRA])
 def test_slipsl_trajectories_are_shipped(shipped_library, tmp_path, name):
-    entry = open_library(tmp_path / "user").get(f"slipsl-{name}")
+    from bipedcli.optimize.slipsl.runner import resolve
+
+    lib = open_library(tmp_path / "user")
+    entry = lib.get(f"slipsl-{name}")
     assert entry.subkind == "slipsl" and entry.status == "ok" and entry.layer == "shipped"
+    found = lib.find("gait", "slipsl", resolve(slipsl_request(name))[0])
+    assert found is not None and found.id == entry.id  # the name is on what `make gaits` solves
 
 
 def test_shipped_library_passes_verify_physics_and_stays_small(shipped_library, run_cli,

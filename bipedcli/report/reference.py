@@ -259,6 +259,27 @@ def fmt_value(v: Any) -> str:
 #: The SLIP-SL trajectories of Figure 2.7 (thesis section 2.2), tagged ``reference:slipsl-X``.
 SLIPSL_REFERENCES = ("A", "B", "C", "D")
 
+#: Further SLIP-SL gaits shipped for the robots that walk on templates (the thesis names no
+#: gait for them): name -> (target, value, ``--set`` overrides, what it is for). Tagged
+#: ``reference:slipsl-<name>``.
+SLIPSL_EXTRA: dict[str, tuple[str, float, dict[str, str], str]] = {
+    "A-slow": ("step_length", 0.25, {"t_ss": "0.25:1.5"},
+               "trajectory A's better optimum (CoT 0.338; the t_ss bound is inactive), "
+               "task-fl"),
+    "vsba": ("avg_speed", 0.33, {"step_length_max": "0.3"},
+             "slow gait the chapter 7 robot walks on (--controller vs-ba)"),
+}
+
+
+def slipsl_request(name: str) -> Any:
+    """The optimization request of a shipped SLIP-SL reference (``A``-``D`` or an extra)."""
+    from bipedcli.optimize.slipsl.runner import SlipslRequest, trajectory_request
+
+    if name in SLIPSL_EXTRA:
+        target, value, overrides, _ = SLIPSL_EXTRA[name]
+        return SlipslRequest(target=target, value=value, overrides=dict(overrides))
+    return trajectory_request(name)
+
 
 def slipsl_thesis(name: str) -> dict[str, Any]:
     """Figure 2.7's numbers of trajectory ``name`` (``thesis_results.toml [ch2.slipsl]``)."""
@@ -270,16 +291,16 @@ def slipsl_thesis(name: str) -> dict[str, Any]:
 
 def build_slipsl(library: Path, names: list[str] | None = None, force: bool = False) -> int:
     """Solve (or find) the SLIP-SL trajectories A-D in ``library``; returns the failures."""
-    from bipedcli.optimize.slipsl.runner import optimize_slipsl, trajectory_request
+    from bipedcli.optimize.slipsl.runner import optimize_slipsl
 
     lib = open_library(library)
     failures = 0
-    for name in SLIPSL_REFERENCES:
+    for name in (*SLIPSL_REFERENCES, *SLIPSL_EXTRA):
         if names and name not in names:
             continue
         tag = f"reference:slipsl-{name}"
-        entry, hit = optimize_slipsl(trajectory_request(name), lib, force=force,
-                                     tags=[tag, f"trajectory:{name}"])
+        tags = [tag, f"trajectory:{name}"] if name in SLIPSL_REFERENCES else [tag]
+        entry, hit = optimize_slipsl(slipsl_request(name), lib, force=force, tags=tags)
         if tag not in entry.tags:
             entry.tags = [*entry.tags, tag]
             lib.put(entry, overwrite=True)
@@ -295,16 +316,15 @@ _SLIPSL_COLUMNS = ("cot", "avg_speed", "step_length", "k0_ss", "k0_ds", "k_swLeg
 
 
 def slipsl_table(library: Path) -> str:
-    """Markdown table of the SLIP-SL trajectories A-D beside Figure 2.7."""
+    """Markdown table of the SLIP-SL trajectories A-D beside Figure 2.7, then the extras."""
     from bipedcli.optimize.slipsl.runner import resolve as resolve_slipsl
-    from bipedcli.optimize.slipsl.runner import trajectory_request
 
     lib = open_library(library)
     lines = ["| trajectory | status | " + " | ".join(f"{c} ours / thesis"
                                                    for c in _SLIPSL_COLUMNS) + " |",
              "|---|---|" + "---|" * len(_SLIPSL_COLUMNS)]
-    for name in SLIPSL_REFERENCES:
-        entry = lib.find("gait", "slipsl", resolve_slipsl(trajectory_request(name))[0])
+    for name in (*SLIPSL_REFERENCES, *SLIPSL_EXTRA):
+        entry = lib.find("gait", "slipsl", resolve_slipsl(slipsl_request(name))[0])
         th = slipsl_thesis(name)
         theirs = {**th, **th.get("params", {})}
         if entry is None:
@@ -329,6 +349,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.action == "list":
         for ref in reference_gaits():
             print(ref.name)
+        for name in (*SLIPSL_REFERENCES, *SLIPSL_EXTRA):
+            print(f"slipsl-{name}")
         return 0
     if args.action == "build":
         return 1 if build(args.library, args.only, args.force) else 0
