@@ -80,6 +80,9 @@ def test_simulate_human_summary_and_fail_on_fall(run_cli, lib_path, sim_gaits):
         (("--method", "Euler"), "Euler"),
         (("--ds-allocation", "pinv"), "--ds-allocation: only with --controller task-fl"),
         (("--friction", "0.6"), "--friction: only with --controller task-fl"),
+        (("--switch-blend", "0"), "--switch-blend: only with --controller vslipsl"),
+        (("--landing-speed", "0"), "--landing-speed: only with --controller vslipsl"),
+        (("--liftoff", "first"), "--liftoff: only with --controller vslipsl or vs-ba"),
     ],
 )
 def test_bad_options_exit_2_and_write_nothing(run_cli, lib_path, sim_gaits, extra, needle):
@@ -137,3 +140,37 @@ def test_task_fl_double_stance_options_reach_the_run(run_cli, shipped_library, t
             default["friction"]) == ("contact", "rear", "generalized", None)
     assert (chosen["ds_allocation"], chosen["ds_ankle"], chosen["weighting"],
             chosen["friction"]) == ("pinv", "front", "joint", 0.6)
+
+
+@pytest.mark.parametrize(("controller", "extra", "needle"), [
+    ("vslipsl", ("--liftoff", "bogus"), "liftoff 'bogus' unknown; allowed: first, template"),
+    ("vslipsl", ("--torso-acc", "free"), "torso_acc 'free' unknown"),
+    ("vslipsl", ("--switch-blend", "-1"), "switch_blend -1.0"),
+    ("vs-ba", ("--liftoff", "first"), "--liftoff 'first' unknown; allowed: template, force"),
+])
+def test_robot_on_template_options_are_checked(run_cli, shipped_library, tmp_path, controller,
+                                               extra, needle):
+    res = run_cli("--library", str(tmp_path / "lib"), "simulate", "slipsl-ch3",
+                  "--controller", controller, *extra)
+    assert res.exit_code == 2, res.output
+    assert needle in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_vslipsl_robot_options_reach_the_run(run_cli, shipped_library, tmp_path):
+    base = ("--library", str(tmp_path / "lib"), "--json", "simulate", "slipsl-ch3",
+            "--controller", "vslipsl", "--duration", "0.3")
+    res = run_cli(*base)
+    assert res.exit_code == 0, res.output
+    default_id = json.loads(res.stdout)["id"]
+    default = open_library(tmp_path / "lib").get(default_id).spec
+    assert (default["settings"]["switch_blend"], default["settings"]["torso_acc"],
+            default["settings"]["liftoff"], default["settings"]["landing_speed"]) == (
+                0.1, "consistent", "first", 0.05)
+    res = run_cli(*base, "--switch-blend", "0", "--torso-acc", "min-norm", "--liftoff",
+                  "template", "--landing-speed", "0")
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    written = open_library(tmp_path / "lib").get(out["id"]).spec["settings"]
+    assert (written["switch_blend"], written["torso_acc"], written["liftoff"],
+            written["landing_speed"]) == (0.0, "min-norm", "template", 0.0)
+    assert out["id"] != default_id  # a different run (the settings are in the cache key)

@@ -2,7 +2,8 @@
 
 Gait A (shipped) is too fast for the robot within ±200 Nm (measured below); the closed loop is
 exercised on a slow SLIP-SL gait at the thesis's 0.31 m/s, optimized once per module
-(``optimize slipsl --avg-speed 0.31 --set y_com_max=0.99``, about 3 s).
+(``optimize slipsl --avg-speed 0.31 --set y_com_max=0.99``, about 3 s). The feet are
+unilateral (the product default) unless a test says otherwise.
 """
 
 from __future__ import annotations
@@ -44,17 +45,26 @@ def _loop(lib: Path, gait: str, **settings: object):
     from bipedcli.simulate.vslipsl_robot import RobotLoop, RobotSettings
 
     ref = NaturalReference(result_from_entry(find_gait(open_library(lib), gait)))
-    # the machinery tests hold the feet bilaterally (the product default is unilateral)
-    settings.setdefault("unilateral", False)
     return RobotLoop(ref, RobotSettings(**settings))
 
 
-def _run(loop, duration: float, pushes: tuple[str, ...] = ()) -> dict[str, object]:
+#: The thesis as written where it is open: references jump at phase switches, the decoder's
+#: minimum-norm qddot* (torso included), the template's lift-off rule, the natural swing foot
+#: continued past the template's touch-down.
+AS_WRITTEN = {"switch_blend": 0.0, "torso_acc": "min-norm", "liftoff": "template",
+              "landing_speed": 0.0}
+
+
+def _run(loop, duration: float, pushes: tuple[str, ...] = (), events: bool = False
+         ) -> dict[str, object]:
     from bipedcli.simulate.pushes import parse_pushes
     from bipedcli.simulate.vslipsl_robot import robot_metrics
 
     run = loop.run(duration, parse_pushes(pushes))
-    return robot_metrics(loop, run)
+    m = robot_metrics(loop, run)
+    if events:
+        m["events"] = run.events
+    return m
 
 
 # ------------------------------------------------------------------ control law
@@ -113,52 +123,152 @@ def test_gait_a_nominal_torques_exceed_the_limit(shipped_library: Path, tmp_libr
 
 
 @pytest.mark.xfail(strict=True, reason="gait A is too fast for the Table 3.2 robot within "
-                   "±200 Nm: measured a fall at 0.43 s (decoder out of reach after a touch-down "
-                   "at 0.12 s with 0.08 m step; 67 % of the samples saturated, raw torques "
-                   "up to 4.8e3 Nm)")
+                   "±200 Nm: measured a fall at 0.20 s (front foot pulled after a touch-down at "
+                   "0.12 s with a 0.08 m step; every sample saturated, raw torques up to "
+                   "4.8e3 Nm; with --bilateral-feet the swing foot goes 2 cm into the ground "
+                   "at 0.28 s)")
 def test_walks_on_gait_a(shipped_library: Path, tmp_library: Path) -> None:
     m = _run(_loop(tmp_library, "slipsl-A"), 2.0)
     assert m["outcome"] == "walked"
 
 
 # ------------------------------------------------------------------ slow gait
-def test_walks_on_slow_gait_within_limits(slow: dict[str, object]) -> None:
-    """Measured (4 s): walks 3 steps at 0.31 m/s, single stance ZMP within [-0.14, 0.11] m,
-    torques saturated on < 1 % of the control instants (right after touch-downs)."""
-    m = _run(_loop(slow["lib"], slow["id"]), 4.0)
+def test_walks_with_unilateral_feet(slow: dict[str, object]) -> None:
+    """Measured (4 s): 3 steps at 0.310 m/s, no torque above 200 Nm even before clipping
+    (peak 153 Nm), single stance ZMP in [-0.022, 0.026] m, normal forces at least 62 N
+    (rear/stance foot) and 150 N (front foot in double stance) after every integration
+    step, joint tracking RMS 2e-4 rad."""
+    loop = _loop(slow["lib"], slow["id"])
+    assert loop.s.unilateral
+    m = _run(loop, 4.0)
     assert m["outcome"] == "walked", m["fall_reason"]
     assert m["steps"] >= 3
-    assert abs(m["avg_speed"] - 0.31) < 0.03
-    assert m["max_abs_u"] <= 200.0 + 1e-9
-    assert m["saturated_fraction"] < 0.01
-    assert -0.2 < m["zmp_ss_min"] < m["zmp_ss_max"] < 0.2
-    assert m["min_stance_normal_force"] > 0
+    assert abs(m["avg_speed"] - 0.31) < 0.02
+    assert m["max_abs_u_raw"] < 200.0
+    assert m["saturated_fraction"] == 0.0
+    assert -0.05 < m["zmp_ss_min"] < m["zmp_ss_max"] < 0.05
+    assert not m["foot_pulled"]
+    assert m["min_stance_normal_force"] > 30 and m["min_front_normal_force"] > 75
+    assert m["tracking_rms"] < 1e-3
     assert m["max_abs_u_template_ss"] < 1e3  # responses small without a push (N/m)
     assert m["encode_calls"] > 1000 and m["decode_calls"] >= 4000
 
 
-def test_unilateral_feet_fall_at_a_touch_down(slow: dict[str, object]) -> None:
-    """With unilateral feet the front foot is pulled right after the second touch-down
-    (measured: 2.185 s): the velocity PD of eq. 3.27 after the impact (Kd4 = 310) asks for
-    ~1000 Nm of which the min-norm distribution (W = I, eq. 3.28) pulls on the front foot."""
-    m = _run(_loop(slow["lib"], slow["id"], unilateral=True), 4.0)
+def test_as_written_falls_at_the_first_touch_down(slow: dict[str, object]) -> None:
+    """Root cause of the touch-down falls. As written (AS_WRITTEN) the robot lands 4.6 mm
+    before the template would, where the double stance reference is 0.015 m/s faster than
+    its CoM: the joint-velocity error after the switch (up to 0.065 rad/s) times the
+    double-stance PD asks for 620 Nm and pulls the front foot within 0.6 ms of the impact
+    (measured: fall at 0.9413 s, min front-foot normal force -192 N). Held feet walk on but
+    are pulled by up to -404 N at every touch-down."""
+    m = _run(_loop(slow["lib"], slow["id"], **AS_WRITTEN), 1.5)
     assert m["outcome"] == "fell"
     assert "front-foot normal force" in m["fall_reason"]
+    assert m["t_end"] < 0.95  # the first touch-down (0.9413 s), not the second (2.18 s)
+    held = _run(_loop(slow["lib"], slow["id"], unilateral=False, **AS_WRITTEN), 2.3)
+    assert held["outcome"] == "walked" and held["steps"] == 2
+    assert held["min_front_normal_force"] < -300 and held["max_abs_u_raw"] > 500
+    # each choice alone: continuity of the references suffices on this gait
+    blend = _run(_loop(slow["lib"], slow["id"], **{**AS_WRITTEN, "switch_blend": 0.1}), 2.3)
+    assert blend["outcome"] == "walked" and blend["max_abs_u_raw"] < 200
+
+
+def test_consistent_torso_acceleration(slow: dict[str, object]) -> None:
+    """torso_acc="consistent": thetaddot5* = 0 and the four kinematic rows of eq. 3.33 are
+    unchanged; the decoder's minimum-norm qddot* has a torso component of ~4 rad/s^2."""
+    from bipedcli.simulate.vslipsl_robot import SS
+
+    out = {}
+    for mode in ("consistent", "min-norm"):
+        loop = _loop(slow["lib"], slow["id"], torso_acc=mode)
+        x = loop.initial_state()
+        out[mode] = loop.references(SS, x)
+        J = np.asarray(loop._jac.fast(out[mode][:5])).reshape(4, 5)
+        out[mode + "_rows"] = J @ out[mode][10:]
+    np.testing.assert_allclose(out["consistent"][:10], out["min-norm"][:10], atol=1e-9)
+    assert abs(out["consistent"][14]) < 1e-9 and abs(out["min-norm"][14]) > 1.0
+    np.testing.assert_allclose(out["consistent_rows"], out["min-norm_rows"], atol=1e-8)
+
+
+def test_switch_blend_is_continuous(slow: dict[str, object]) -> None:
+    """At a switch the blended references equal the robot's state; after switch_blend they
+    are the raw references; in between the blend's qdot* and qddot* are the derivatives of
+    its q* and qdot* (raw references held constant)."""
+    loop = _loop(slow["lib"], slow["id"])
+    T = loop.s.switch_blend
+    rng = np.random.default_rng(1)
+    loop._ref_k = rng.normal(0, 0.3, 15)
+    loop._ref_k[5:] = 0.0  # hold q* constant: the blend alone moves it
+    loop._t_k = 1.0
+    x = rng.normal(0, 0.3, 10)
+    loop._blend = (1.0, x[:5] - loop._ref_k[:5], x[5:] - loop._ref_k[5:10])
+    w = np.zeros(2)
+    P0 = loop._set_P(1.0, w).copy()
+    np.testing.assert_allclose(P0[:10], x, atol=1e-12)
+    np.testing.assert_allclose(loop._set_P(1.0 + T, w)[:15], loop._ref_k, atol=1e-12)
+    tm, dt = 1.0 + 0.37 * T, 1e-6
+    Pm, Pp = loop._set_P(tm - dt, w).copy(), loop._set_P(tm + dt, w).copy()
+    Pc = loop._set_P(tm, w).copy()
+    np.testing.assert_allclose((Pp[:5] - Pm[:5]) / (2 * dt), Pc[5:10], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose((Pp[5:10] - Pm[5:10]) / (2 * dt), Pc[10:15], rtol=1e-5,
+                               atol=1e-5)
+
+
+def test_unloaded_rear_foot_lifts_off(slow: dict[str, object]) -> None:
+    """Without the template responses (eq. 3.35) the rear foot unloads 4 ms before the CoM
+    reaches L0_ds: with liftoff="template" that is a fall (1.251 s), with the default
+    ("first") it is the lift-off."""
+    m = _run(_loop(slow["lib"], slow["id"], template_response=False, liftoff="template"), 1.5)
+    assert m["outcome"] == "fell" and "stance-foot normal force" in m["fall_reason"]
+    m = _run(_loop(slow["lib"], slow["id"], template_response=False), 1.5, events=True)
+    assert m["outcome"] == "walked", m["fall_reason"]
+    causes = [e["cause"] for e in m["events"] if e["name"] == "liftoff"]
+    assert causes == ["rear foot unloaded"]
+
+
+def test_late_swing_foot_is_lowered(slow: dict[str, object]) -> None:
+    """The natural swing foot meets the ground tangentially (vertical speed +3 mm/s at the
+    template's touch-down), so after a +50 N push the robot's foot hovers 0.1-1 mm above
+    the ground past the template's touch-down and never lands: with landing_speed=0 a fall
+    (measured 3.79 s, stance foot unloaded); by default the foot target descends at
+    0.05 m/s once the template has passed its touch-down and the robot walks on."""
+    push = ("2.55:2.65:50:0",)
+    m = _run(_loop(slow["lib"], slow["id"], landing_speed=0.0), 5.0, push)
+    assert m["outcome"] == "fell" and m["steps"] == 2
+    m = _run(_loop(slow["lib"], slow["id"]), 5.0, push)
+    assert m["outcome"] == "walked", m["fall_reason"]
+    assert m["steps"] == 4 and not m["foot_pulled"]
 
 
 def test_push_survived_with_responses_compared_without(slow: dict[str, object]) -> None:
     """[-100, 0] N at the hip for 0.1 s early in a single stance (as 10.0 s is in the
-    thesis's run, here at 2.55 s): survived with the template responses; without them
-    (eq. 3.35) also survived but with more saturation and the rear foot pulled (measured
-    saturated 0.5 % vs 2.4 %, raw torque peak 1.2e3 vs 2.1e3 Nm, min stance-foot normal
-    force +58 N vs -113 N)."""
+    thesis's run, here at 2.55 s): survived with and without the template responses; without
+    them (eq. 3.35) the torques saturate more and the feet come closer to lifting (measured:
+    saturated 0.4 % vs 2.1 % of the control instants, raw torque peak 275 vs 416 Nm, min
+    stance-foot normal force 62 vs 15 N)."""
     push = ("2.55:2.65:-100:0",)
     on = _run(_loop(slow["lib"], slow["id"]), 5.0, push)
     off = _run(_loop(slow["lib"], slow["id"], template_response=False), 5.0, push)
     assert on["outcome"] == "walked", on["fall_reason"]
-    assert on["min_stance_normal_force"] > 0
+    assert off["outcome"] == "walked", off["fall_reason"]
+    assert not on["foot_pulled"] and not off["foot_pulled"]
     assert off["min_stance_normal_force"] < on["min_stance_normal_force"]
     assert off["saturated_fraction"] > on["saturated_fraction"]
+    assert off["max_abs_u_raw"] > on["max_abs_u_raw"]
+
+
+def test_settings_are_validated() -> None:
+    from bipedcli.errors import InputError
+    from bipedcli.simulate.vslipsl_robot import RobotSettings
+
+    for bad in ({"torso_acc": "zero"}, {"liftoff": "early"}, {"switch_blend": -0.1},
+                {"landing_speed": float("nan")}):
+        with pytest.raises(InputError):
+            RobotSettings(**bad)
+    d = RobotSettings().describe()
+    assert d["switch_blend"] == 0.1 and d["torso_acc"] == "consistent"
+    assert d["liftoff"] == "first" and d["unilateral"] is True
+    assert d["landing_speed"] == 0.05
 
 
 # ------------------------------------------------------------------ CLI

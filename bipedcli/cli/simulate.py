@@ -74,8 +74,12 @@ def _render(entry: Entry, cached: bool) -> None:
     keys = _SUMMARY_KEYS + (_TASKFL_KEYS if entry.subkind == "task-fl" else ())
     if entry.subkind == "vslipsl-robot":
         keys = _SUMMARY_KEYS + _VSLIPSL_KEYS
+        rs = sp.get("settings", {})
         rows[2] = ("controller", f"vslipsl (gains {c.get('gains')}, template response "
-                                 f"{c.get('template_response')}, W diag {c.get('W_diag')})")
+                                 f"{c.get('template_response')}, W diag {c.get('W_diag')}, "
+                                 f"blend {rs.get('switch_blend')} s, torso {rs.get('torso_acc')}, "
+                                 f"lift-off {rs.get('liftoff')}, landing "
+                                 f"{rs.get('landing_speed')} m/s, feet {sp.get('feet')})")
     if entry.subkind == "vs-ba":
         keys = _SUMMARY_KEYS + _VSBA_KEYS
         rows[2] = ("controller", f"vs-ba (gains {c.get('gains')}, stiffness control "
@@ -166,10 +170,22 @@ def simulate(
     stiffness_law: Annotated[str, typer.Option(
         help="vs-ba: reading of eq. 7.36: deviation (u = C (p - 1) kappa) | literal "
              "(u = C p kappa).")] = "deviation",
-    liftoff: Annotated[str, typer.Option(
-        help="vs-ba: template (controller to single stance when the encoded template lifts "
-             "off; the rear foot leaves when its force reaches 0) | force (double stance "
-             "control until the rear foot's force reaches 0).")] = "template",
+    liftoff: Annotated[str | None, typer.Option(
+        help="Lift-off rule. vslipsl: first (default: the CoM reaches L0_ds from the rear "
+             "foot or the rear foot unloads, whichever comes first) | template (L0_ds only, "
+             "as written) | force (unloading only). vs-ba: template (default: controller to "
+             "single stance when the encoded template lifts off) | force (double stance "
+             "control until the rear foot's force reaches 0).")] = None,
+    switch_blend: Annotated[float | None, typer.Option(
+        help="vslipsl: blend the references into the robot's state over this time after "
+             "every touch-down and lift-off [s] (default 0.1; 0: they jump, as written).")
+                            ] = None,
+    torso_acc: Annotated[str | None, typer.Option(
+        help="vslipsl: consistent (default: qddot* with thetaddot5* = 0, as eqs. 3.31-3.32 "
+             "fix the torso) | min-norm (eq. 3.33's minimum-norm qddot*).")] = None,
+    landing_speed: Annotated[float | None, typer.Option(
+        help="vslipsl: descent speed of a swing foot still in the air after the template's "
+             "touch-down [m/s] (default 0.05; 0: the natural trajectory only).")] = None,
     force: Annotated[bool, typer.Option(help="Re-run even if the run is stored.")] = False,
     model: Annotated[str, typer.Option(
         help="5link | slipsl | vslipsl: simulate a SLIP-SL gait's template itself (section "
@@ -204,10 +220,11 @@ def simulate(
       bipedcli simulate slipsl-A --controller task-fl --gains table-2.2 --duration 10
       bipedcli simulate slipsl-A --controller task-fl --ds-allocation pinv --duration 10
       bipedcli simulate slipsl-A --model vslipsl --push 2.0:2.1:50:50 --duration 10
-      bipedcli simulate slipsl-A --controller vslipsl --push 10.0:10.1:-100:0 --duration 12
+      bipedcli simulate slipsl-ch3 --controller vslipsl --push 10.0:10.1:-100:0 --duration 12
+      bipedcli simulate slipsl-ch3 --controller vslipsl --switch-blend 0 --liftoff template
       bipedcli simulate slipsl-A --model vslipsl --push-grid fx=-150:150:50,fy=-150:150:50
-      bipedcli simulate 4a31 --controller vs-ba --push 10.0:10.1:-100:0 --duration 12
-      bipedcli simulate 4a31 --controller vs-ba --no-stiffness-control --duration 12
+      bipedcli simulate slipsl-vsba --controller vs-ba --push 10.0:10.1:-100:0 --duration 12
+      bipedcli simulate slipsl-vsba --controller vs-ba --no-stiffness-control --duration 12
       bipedcli simulate ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
     """
     from bipedcli.simulate.runs import RunRequest, simulate_run
@@ -236,7 +253,10 @@ def simulate(
                          "--bilateral-feet": (bilateral_feet, False),
                          "--no-stiffness-control": (stiffness_control, True),
                          "--stiffness-law": (stiffness_law, "deviation"),
-                         "--liftoff": (liftoff, "template"),
+                         "--liftoff": (liftoff, None),
+                         "--switch-blend": (switch_blend, None),
+                         "--torso-acc": (torso_acc, None),
+                         "--landing-speed": (landing_speed, None),
                          "--torque-limit": (torque_limit, 200.0), "--seed": (seed, 0),
                          "--step-edges": (step_edges, None),
                          "--step-heights": (step_heights, None),
@@ -255,6 +275,7 @@ def simulate(
         template_response=template_response, bilateral_feet=bilateral_feet,
         stiffness_control=stiffness_control, stiffness_law=stiffness_law, liftoff=liftoff,
         ds_allocation=ds_allocation, weighting=weighting, ds_ankle=ds_ankle, friction=friction,
+        switch_blend=switch_blend, torso_acc=torso_acc, landing_speed=landing_speed,
     )
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map

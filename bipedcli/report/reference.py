@@ -266,6 +266,8 @@ SLIPSL_EXTRA: dict[str, tuple[str, float, dict[str, str], str]] = {
     "A-slow": ("step_length", 0.25, {"t_ss": "0.25:1.5"},
                "trajectory A's better optimum (CoT 0.338; the t_ss bound is inactive), "
                "task-fl"),
+    "ch3": ("avg_speed", 0.31, {"y_com_max": "0.99"},
+            "slow gait the Table 3.2 robot walks on (--controller vslipsl)"),
     "vsba": ("avg_speed", 0.33, {"step_length_max": "0.3"},
              "slow gait the chapter 7 robot walks on (--controller vs-ba)"),
 }

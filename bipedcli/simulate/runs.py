@@ -136,10 +136,18 @@ class RunRequest:
     bilateral_feet: bool = False
     #: vs-ba only (``bipedcli.simulate.vsba_robot``, chapter 7): False sets the biarticular
     #: stiffness inputs to zero (``--no-stiffness-control``); the reading of eq. 7.36
-    #: (``--stiffness-law``); the lift-off rule (``--liftoff``).
+    #: (``--stiffness-law``).
     stiffness_control: bool = True
     stiffness_law: str = "deviation"
-    liftoff: str = "template"
+    #: vslipsl and vs-ba: the lift-off rule (``--liftoff``; None: the controller's default,
+    #: ``first`` for vslipsl, ``template`` for vs-ba).
+    liftoff: str | None = None
+    #: vslipsl only (``RobotSettings``): reference blend after a phase switch [s], torso
+    #: acceleration of the decoder (``consistent`` | ``min-norm``), descent speed of a late
+    #: swing foot [m/s]; None: the defaults.
+    switch_blend: float | None = None
+    torso_acc: str | None = None
+    landing_speed: float | None = None
     #: task-fl only (``bipedcli.simulate.tracking``, section 2.3.2): double-stance allocation
     #: (``contact`` | ``pinv``), what W weights (``generalized`` | ``joint``), which foot keeps
     #: the ankle motor (``rear`` | ``front``), friction coefficient; None: the defaults.
@@ -466,10 +474,17 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
                 raise InputError(f"{flag}: only with --controller task-fl (section 2.3.2)")
     if req.controller != "vs-ba":
         for flag, bad in (("--no-stiffness-control", not req.stiffness_control),
-                          ("--stiffness-law", req.stiffness_law != "deviation"),
-                          ("--liftoff", req.liftoff != "template")):
+                          ("--stiffness-law", req.stiffness_law != "deviation")):
             if bad:
                 raise InputError(f"{flag}: only with --controller vs-ba (chapter 7)")
+    if req.controller != "vslipsl":
+        for flag, value in (("--switch-blend", req.switch_blend),
+                            ("--torso-acc", req.torso_acc),
+                            ("--landing-speed", req.landing_speed)):
+            if value is not None:
+                raise InputError(f"{flag}: only with --controller vslipsl (section 3.2.3)")
+    if req.liftoff is not None and req.controller not in ("vslipsl", "vs-ba"):
+        raise InputError("--liftoff: only with --controller vslipsl or vs-ba")
     if req.controller == "vs-ba":  # chapter 7: variable-stiffness biarticular springs
         from bipedcli.simulate.vsba_robot import simulate_vsba
 

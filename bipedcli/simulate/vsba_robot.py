@@ -628,7 +628,7 @@ def prepare_vsba(req: Any, library: Any) -> VSBAPrepared:
     if law not in vs_ba.STIFFNESS_LAWS:
         raise InputError(f"--stiffness-law {law!r} unknown; allowed: "
                          f"{', '.join(vs_ba.STIFFNESS_LAWS)}")
-    liftoff = getattr(req, "liftoff", "template")
+    liftoff = getattr(req, "liftoff", None) or "template"
     if liftoff not in LIFTOFF_RULES:
         raise InputError(f"--liftoff {liftoff!r} unknown; allowed: {', '.join(LIFTOFF_RULES)}")
     unsupported = [name for name, bad in (

@@ -10,8 +10,7 @@ Control cycle (every ``dt_control`` = 1 ms, and right after every touch-down and
     ``u_ss`` (eq. 3.14). The decoder (eqs. 3.31-3.34) gives ``q*`` and ``qdot*`` from the
     natural trajectory at the template's ``x_M`` (the "*" of eq. 3.31: CoM and swing foot of
     the natural state with that ``x_M``) and ``qddot*`` from the template's accelerations at
-    the *encoded* state under its inputs (eq. 3.33: ``xddot(qbar, qbar_dot, u)``), the
-    minimum-norm solution (the effort row).
+    the *encoded* state under its inputs (eq. 3.33: ``xddot(qbar, qbar_dot, u)``).
     *Double stance.* The template state is the robot's CoM and its velocity (the text after
     eq. 3.30); the VSLIP-SL double stance controller gives ``u_ds`` (eq. 3.19); the decoder's
     CoM targets are the natural double stance trajectory at the robot's ``x_CoM``, the swing
@@ -19,35 +18,75 @@ Control cycle (every ``dt_control`` = 1 ms, and right after every touch-down and
     (remark after eq. 3.34), ``qddot*`` from the double stance template (eq. 3.2) with ``u_ds``.
     ``--no-template-response`` sets ``qddot* = 0`` (eq. 3.35); positions and velocities are
     still decoded from the natural trajectory.
+Choices where the thesis is open (``RobotSettings``; thesis-as-written values in brackets)
+    ``torso_acc = "consistent"`` [``"min-norm"``]
+        Eq. 3.33's four kinematic rows leave one degree of freedom; the decoder takes the
+        minimum-norm ``qddot*``, whose torso component is not zero (about 4 rad/s^2 along the
+        slow gait's single stance) although eqs. 3.31-3.32 fix ``theta5* = 0`` and
+        ``thetadot5* = 0``. The PD then fights a feedforward that contradicts its own
+        references (a steady ``theta5`` error of 4e-3 rad); "consistent" moves ``qddot*``
+        along the null space of the four rows to ``thetaddot5* = 0`` (the derivative of
+        eq. 3.32's torso row), the four rows still hold exactly.
+    ``switch_blend = 0.1`` s [0]
+        At a touch-down the references jump to the natural double stance at the robot's
+        ``x_CoM`` (and at a lift-off to the relabelled single stance): the robot lands a few
+        mm before the template would (a near-tangential swing foot turns sub-millimetre
+        height errors into mm of x), where the double stance reference is 0.01-0.02 m/s
+        faster than the robot's CoM. The double-stance PD (``Kd4 = 310`` on the shank that
+        carries the body) turns the resulting 0.03-0.08 rad/s error into 400-800 Nm and pulls
+        the front foot. With ``switch_blend = T > 0`` the references are made continuous with
+        the robot at every phase switch: the error ``(q - q*, qdot - qdot*)`` at the switch is
+        added to the references and faded out by a quintic over ``T`` (zero value, slope and
+        curvature at ``T``; its derivatives enter ``qdot*`` and ``qddot*``). Measured: the
+        nominal gait and the thesis's push walk for ``T`` in 0.03-0.2 s, not at 0.3 s.
+    ``liftoff = "first"`` [``"template"``]
+        The rear foot lifts off when the CoM reaches the template's double stance leg length
+        ``L0_ds`` from it (the template's rule) or, with unilateral feet, when its normal
+        force reaches zero (the robot's rule, text after eq. 3.11: the double stance ends
+        when the constraint force on the trailing foot changes sign), whichever comes first.
+        ``"template"``: only the leg length, an unloaded rear foot is a fall; ``"force"``:
+        only the normal force. Held (bilateral) feet use ``"template"``.
+    ``landing_speed = 0.05`` m/s [0]
+        The natural swing foot of the slow gaits meets the ground tangentially (vertical
+        speed +3 mm/s at the template's touch-down; beyond it the continued reference rises
+        again), so a robot whose foot is 0.1 mm high after a push never lands and walks on in
+        single stance until it falls. Once the encoded template has passed its touch-down
+        (``x_M`` beyond the stored single stance) the swing foot target is lowered by
+        ``landing_speed`` times the time since then (``(x_M - x_M,td) / xdot_M,td``), the
+        CoM and torso targets kept (a linear correction through the 4x5 Jacobian of eq. 3.31
+        plus the torso row).
 Tracking
     :mod:`bipedcli.control.joint_fl` (eqs. 3.21-3.22 single stance, 3.23-3.28 double stance,
     Table 3.3 gains, torques clipped to ±200 Nm). Between control instants the references are
     held to first order: ``q*(t) = q*_k + qdot*_k (t - t_k)``, ``qdot*``, ``qddot*`` constant
     (a sampled controller at 1 kHz; the thesis does not say how often its encoder and decoder
-    ran, only that its solver's step was at most 1 ms).
+    ran, only that its solver's step was at most 1 ms); the switch blend is added
+    continuously.
 Integration
     Classical fourth-order Runge-Kutta with ``substeps`` steps per control period; touch-down
     and lift-off are located by bisection on the step length (1e-9 s).
-Phases (the template's rules applied to the robot)
+Phases
     * touch-down: the swing foot reaches ``y = 0`` moving down, at least ``arm_fraction`` of
       the gait's single stance time after lift-off and ahead of the stance foot; inelastic
       impact (eq. 2.11, :meth:`FiveLinkModel.impact`), no relabelling: the rear leg keeps the
       ankle actuator;
-    * lift-off: the robot's CoM reaches the template's double stance leg length ``L0_ds`` from
-      the rear foot (the encoded template lifts off there: the template's lift-off rule); the
-      front leg becomes the stance leg (relabelling, eq. 3.8). A touch-down with the rear leg
-      already beyond ``L0_ds`` lifts off at once.
+    * lift-off: ``liftoff`` above; the front leg becomes the stance leg (relabelling,
+      eq. 3.8). A touch-down with the rear leg already beyond ``L0_ds`` lifts off at once.
 Falls
-    hip below ``hip_min``, ``|theta5| > torso_max``, with ``unilateral=True`` a foot's normal
-    force below zero (stance foot; front foot in double stance; by default the feet are held
-    bilaterally, as in the thesis's reduced double-stance model, and the forces are reported:
-    ``min_stance_normal_force``, ``min_front_normal_force``, ``foot_pulled``), swing foot
-    more than 2 cm below the ground, a phase lasting longer than ``max_phase_factor`` times
-    the gait's step time, or the decoder failing (template out of the robot's reach).
+    hip below ``hip_min``, ``|theta5| > torso_max``, with ``unilateral=True`` (default) a
+    foot's normal force below zero (stance foot in single stance, front foot in double
+    stance; the rear foot's unloading in double stance is a lift-off unless
+    ``liftoff="template"``), checked after every integration step and right after every
+    event, not only at the control instants (a post-impact pull lasts less than 1 ms);
+    swing foot more than 2 cm below the ground, a phase lasting longer than
+    ``max_phase_factor`` times the gait's step time, or the decoder failing (template out
+    of the robot's reach). ``unilateral=False`` (``--bilateral-feet``, a diagnostic) holds
+    the feet and reports the forces (``min_stance_normal_force``, ``min_front_normal_force``,
+    ``foot_pulled``).
 Frames
     The robot state is relative to its stance foot (rear foot in double stance); world
     positions add the stance foot's ``x``. CoP (ZMP) of the ankle-actuated foot relative to its
-    ankle: ``-u_ankle / R_y``.
+    ankle: ``-u_ankle / R_y`` (in double stance the rear foot's, unbounded as it unloads).
 
 Run entries: ``kind = "run"``, ``subkind = "vslipsl-robot"`` (docs/library-format.md).
 """
@@ -76,6 +115,10 @@ from bipedcli.store import Entry
 SS, DS = 0, 1
 #: Subkind of the run entries.
 SUBKIND = "vslipsl-robot"
+#: ``RobotSettings.torso_acc`` values (first: default).
+TORSO_ACC = ("consistent", "min-norm")
+#: ``RobotSettings.liftoff`` values (first: default).
+LIFTOFF_RULES = ("first", "template", "force")
 
 
 @dataclass(frozen=True)
@@ -106,10 +149,23 @@ class RobotSettings:
         A phase longer than this times the gait's step time is a fall.
     unilateral : bool
         True (default, physical): a foot whose normal force falls below zero ends the run (a
-        fall: the foot would lift). False (``--bilateral-feet``, a diagnostic): the feet are
-        held by bilateral constraints, as the thesis's reduced double-stance model implies
-        without checking; the negative forces are still recorded
-        (``min_front_normal_force``, ``min_stance_normal_force``, ``foot_pulled``).
+        fall: the foot would lift), except the rear foot in double stance under
+        ``liftoff="first"``/``"force"`` (it lifts off). False (``--bilateral-feet``, a
+        diagnostic): the feet are held by bilateral constraints, as the thesis's reduced
+        double-stance model implies without checking; the negative forces are still
+        recorded (``min_front_normal_force``, ``min_stance_normal_force``, ``foot_pulled``).
+    switch_blend : float
+        Duration of the reference blend after a phase switch, s; 0: references jump as the
+        thesis writes them (module docstring).
+    torso_acc : {"consistent", "min-norm"}
+        ``qddot*`` with ``thetaddot5* = 0`` or the decoder's minimum-norm (eq. 3.33 as the
+        encoder-decoder solves it).
+    liftoff : {"first", "template", "force"}
+        Lift-off rule (module docstring).
+    landing_speed : float
+        Once the encoded template has passed its natural touch-down with the robot's swing
+        foot still in the air, the swing foot target descends at this speed, m/s; 0: the
+        natural trajectory's continuation only (module docstring).
     """
 
     template_response: bool = True
@@ -125,6 +181,23 @@ class RobotSettings:
     min_progress: float = 0.02
     max_phase_factor: float = 3.0
     unilateral: bool = True
+    switch_blend: float = 0.1
+    torso_acc: str = "consistent"
+    liftoff: str = "first"
+    landing_speed: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.torso_acc not in TORSO_ACC:
+            raise InputError(f"torso_acc {self.torso_acc!r} unknown; allowed: "
+                             f"{', '.join(TORSO_ACC)}")
+        if self.liftoff not in LIFTOFF_RULES:
+            raise InputError(f"liftoff {self.liftoff!r} unknown; allowed: "
+                             f"{', '.join(LIFTOFF_RULES)}")
+        if not (math.isfinite(self.landing_speed) and self.landing_speed >= 0):
+            raise InputError(f"landing_speed {self.landing_speed!r} must be a number >= 0 "
+                             "(m/s)")
+        if not (math.isfinite(self.switch_blend) and self.switch_blend >= 0):
+            raise InputError(f"switch_blend {self.switch_blend!r} must be a number >= 0 (s)")
 
     def describe(self) -> dict[str, Any]:
         """Canonical JSON-able form."""
@@ -132,7 +205,7 @@ class RobotSettings:
         for k, v in self.__dict__.items():
             if isinstance(v, tuple):
                 out[k] = [float(a) for a in v]
-            elif isinstance(v, bool):
+            elif isinstance(v, (bool, str)):
                 out[k] = v
             elif isinstance(v, int):
                 out[k] = int(v)
@@ -190,6 +263,9 @@ class RobotRun:
         Encoder/decoder calls, mean and max time per call, s.
     wall_time, cpu_time : float
         s.
+    min_normal_forces : tuple of float
+        Smallest normal force on the stance (rear) foot and on the front foot (double stance)
+        after any integration step or event, N (``inf`` when none).
     """
 
     walked: bool
@@ -201,6 +277,7 @@ class RobotRun:
     timing: dict[str, dict[str, float]]
     wall_time: float
     cpu_time: float
+    min_normal_forces: tuple[float, float] = (math.inf, math.inf)
 
 
 _FNS: dict[tuple, list[Any]] = {}
@@ -218,7 +295,10 @@ def _compiled(model: FiveLinkModel) -> list[Any]:
         rhs_ds = ca.Function("jointfl_ds_rhs", [x, P], [f["ds"](x, P)[0]])
         pts = ca.Function("jointfl_kin", [x], [model.fn.com(x[:5], model.p_default),
                                                model.fn.swing_foot(x[:5], model.p_default)])
-        _FNS[key] = compile_functions([rhs_ss, rhs_ds, f["ss"], f["ds"], pts])
+        qs = x[:5]
+        jac = ca.Function("jointfl_jac", [qs], [ca.jacobian(ca.vertcat(
+            model.fn.com(qs, model.p_default), model.fn.swing_foot(qs, model.p_default)), qs)])
+        _FNS[key] = compile_functions([rhs_ss, rhs_ds, f["ss"], f["ds"], pts, jac])
     return _FNS[key]
 
 
@@ -247,12 +327,18 @@ class RobotLoop:
         self.ctrl = VSLIPSLController(self.template, reference)
         self.ed = EncoderDecoder(self.model, self.template, p_template=reference.p)
         (self._rhs_ss, self._rhs_ds, self._aux_ss, self._aux_ds,
-         self._kin) = _compiled(self.model)
+         self._kin, self._jac) = _compiled(self.model)
         names = list(self.template.p_names)
         self.L0_ds = float(reference.p[names.index("L0_ds")])
         self.P = joint_fl.pack_p(self.s.kp, self.s.kd, self.s.torque_limit, self.s.weights)
+        #: lift-off rule in effect: held (bilateral) feet never unload, so they use the
+        #: template's rule only
+        self.liftoff_rule = self.s.liftoff if self.s.unilateral else "template"
+        #: main mass speed at the natural touch-down (m/s), for ``landing_speed``
+        self._vx_td = float(natural_state(reference.ss_path, reference.ss_path.hi)[4])
         self._ref_k = np.zeros(15)  # q*, qdot*, qddot* at the last control instant
         self._t_k = 0.0
+        self._blend: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
         self.u_template = np.full(5, np.nan)
 
     # ------------------------------------------------------------------ control
@@ -280,6 +366,15 @@ class RobotLoop:
             self.u_template[:3] = u
             nat = natural_state(self.ref.ss_path, float(qbar[0]))
             q_s, qd_s, qdd_s = ed.decode_split(nat[:4], nat[4:], qbar, qbd, u)  # 3.31-3.34
+            late = float(qbar[0]) - self.ref.ss_path.hi  # m past the template's touch-down
+            if late > 0 and self.s.landing_speed > 0:
+                # the template would be in double stance: lower the swing foot target (CoM
+                # and torso targets kept) by landing_speed times the time since then
+                tau = late / self._vx_td
+                A = np.vstack([np.asarray(self._jac.fast(q_s)).reshape(4, 5), np.eye(5)[4]])
+                v = self.s.landing_speed
+                q_s = q_s + np.linalg.solve(A, [0.0, 0.0, 0.0, -v * tau, 0.0])
+                qd_s = qd_s + np.linalg.solve(A, [0.0, 0.0, 0.0, -v, 0.0])
         else:
             com, foot = (np.asarray(a, dtype=float).reshape(-1).copy()
                          for a in self._kin.fast(x))
@@ -290,6 +385,10 @@ class RobotLoop:
             self.u_template[3:] = u
             nat = natural_state(self.ref.ds_path, float(com[0]))
             q_s, qd_s, qdd_s = ed.decode_ds_split(nat[:2], nat[2:], com, vcom, feet, foot, u)
+        if self.s.torso_acc == "consistent":
+            J = np.asarray(self._jac.fast(q_s)).reshape(4, 5)
+            n = np.append(np.linalg.solve(J[:, :4], -J[:, 4]), 1.0)  # J n = 0, n[4] = 1
+            qdd_s = qdd_s - qdd_s[4] * n
         if not self.s.template_response:
             qdd_s = np.zeros(5)  # eq. 3.35
         return np.concatenate([q_s, qd_s, qdd_s])
@@ -299,6 +398,21 @@ class RobotLoop:
         P = self.P
         P[0:5] = r[0:5] + r[5:10] * (t - self._t_k)
         P[5:15] = r[5:15]
+        if self._blend is not None:
+            t_s, e_q, e_v = self._blend
+            T = self.s.switch_blend
+            sg = (t - t_s) / T
+            if 0.0 <= sg < 1.0:
+                s2, s3 = sg * sg, sg * sg * sg
+                h = 1 - 10 * s3 + 15 * s3 * sg - 6 * s3 * s2
+                h1 = (-30 * s2 + 60 * s3 - 30 * s2 * s2) / T
+                h2 = (-60 * sg + 180 * s2 - 120 * s3) / T**2
+                g = T * (sg - 6 * s3 + 8 * s3 * sg - 3 * s3 * s2)
+                g1 = 1 - 18 * s2 + 32 * s3 - 15 * s2 * s2
+                g2 = (-36 * sg + 96 * s2 - 60 * s3) / T
+                P[0:5] += e_q * h + e_v * g
+                P[5:10] += e_q * h1 + e_v * g1
+                P[10:15] += e_q * h2 + e_v * g2
         P[joint_fl.P_LAYOUT["push"]] = push
         return P
 
@@ -317,18 +431,25 @@ class RobotLoop:
         k4 = F(t + h, x + h * k3)
         return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
-    def _event_fn(self, mode: int, x: NDArray[np.float64]) -> float:
+    def _event_fn(self, mode: int, x: NDArray[np.float64], t: float = 0.0,
+                  pushes: tuple[Push, ...] = ()) -> float:
         com, foot = (np.asarray(a, dtype=float).reshape(-1) for a in self._kin.fast(x))
         if mode == SS:
             return float(foot[1])  # touch-down when it falls through 0
-        return self.L0_ds - math.hypot(com[0], com[1])  # lift-off when it falls through 0
+        g_leg = self.L0_ds - math.hypot(com[0], com[1])  # the template's rule (m)
+        if self.liftoff_rule == "template":
+            return g_leg
+        w = total_force(pushes, t) if pushes else np.zeros(2)
+        R_y = float(np.asarray(self._aux_ds.fast(x, self._set_P(t, w))[3]).reshape(-1)[1])
+        g_force = R_y / (self.model.mass * self.model.params["g"])  # rear foot unloads
+        return g_force if self.liftoff_rule == "force" else min(g_leg, g_force)
 
     def _locate(self, mode: int, t: float, x: NDArray[np.float64], h: float,
                 pushes: tuple[Push, ...]) -> tuple[float, NDArray[np.float64]]:
         lo, hi = 0.0, h
         while hi - lo > 1e-9:
             mid = 0.5 * (lo + hi)
-            if self._event_fn(mode, self._rk4(mode, t, x, mid, pushes)) > 0:
+            if self._event_fn(mode, self._rk4(mode, t, x, mid, pushes), t + mid, pushes) > 0:
                 lo = mid
             else:
                 hi = mid
@@ -361,6 +482,7 @@ class RobotLoop:
         h = dt / nsub
         x = self.initial_state()
         x0 = x.copy()
+        self._blend = None
         mode, x_st, t_phase = SS, 0.0, 0.0
         events: list[dict[str, Any]] = [
             {"name": "push_start", "t": p.t0, "fx": p.fx, "fy": p.fy} for p in pushes]
@@ -372,19 +494,23 @@ class RobotLoop:
         n_ticks = math.floor(duration / dt + 1e-9)
         t = 0.0
 
-        def control(tc: float) -> str | None:
+        def control(tc: float, switch: bool = False) -> str | None:
             try:
                 self._ref_k = self.references(mode, x)
             except JobFailedError as exc:
                 return f"decoder/encoder failed: {exc}"
             self._t_k = tc
+            if switch and s.switch_blend > 0:
+                self._blend = (tc, x[:5] - self._ref_k[:5], x[5:] - self._ref_k[5:10])
             return None
 
         def record(tc: float) -> str | None:
             w = total_force(pushes, tc) if pushes else np.zeros(2)
             aux = self._aux_ss if mode == SS else self._aux_ds
+            Pc = self._set_P(tc, w)
+            refs = Pc[0:15].copy()
             vals = [np.asarray(v, dtype=float).reshape(-1).copy()
-                    for v in aux.fast(x, self._set_P(tc, w))]
+                    for v in aux.fast(x, Pc)]
             _, u, u_raw, R, lam, zmp, guard = vals
             com, foot = (np.asarray(a, dtype=float).reshape(-1).copy()
                          for a in self._kin.fast(x))
@@ -392,16 +518,15 @@ class RobotLoop:
             for k, v in (("t", tc), ("x", x.copy()), ("mode", mode), ("u", u),
                          ("u_raw", u_raw), ("zmp", float(zmp[0])), ("R_st", R), ("lam", lam),
                          ("com", com + off), ("swing_foot", foot + off),
-                         ("stance", x_st), ("q_ref", self._ref_k[:5].copy()),
-                         ("qd_ref", self._ref_k[5:10].copy()),
-                         ("qdd_ref", self._ref_k[10:].copy()),
+                         ("stance", x_st), ("q_ref", refs[:5]),
+                         ("qd_ref", refs[5:10]), ("qdd_ref", refs[10:]),
                          ("u_template", self.u_template.copy())):
                 rec[k].append(v)
             if guard[1] < s.hip_min:
                 return f"hip below {s.hip_min:g} m"
             if abs(guard[2]) > s.torso_max:
                 return f"|theta5| above {s.torso_max:g} rad"
-            if s.unilateral and R[1] < 0:
+            if s.unilateral and R[1] < 0 and not (mode == DS and self.liftoff_rule != "template"):
                 return "stance-foot normal force below zero (the foot would lift)"
             if s.unilateral and mode == DS and lam[1] < 0:
                 return "front-foot normal force below zero in double stance"
@@ -411,9 +536,45 @@ class RobotLoop:
                 return "phase too long (no touch-down / lift-off)"
             return None
 
+        def feet_hold(tc: float) -> str | None:
+            """Normal forces between control instants (every step and right after events)."""
+            w = total_force(pushes, tc) if pushes else np.zeros(2)
+            aux = self._aux_ss if mode == SS else self._aux_ds
+            vals = aux.fast(x, self._set_P(tc, w))
+            R1 = float(np.asarray(vals[3]).reshape(-1)[1])
+            lam1 = float(np.asarray(vals[4]).reshape(-1)[1])
+            rear_lifts = mode == DS and self.liftoff_rule != "template"  # a lift-off, not a fall
+            self.min_forces[0] = min(self.min_forces[0], R1)
+            if mode == DS:
+                self.min_forces[1] = min(self.min_forces[1], lam1)
+            if s.unilateral and R1 < 0 and not rear_lifts:
+                return f"stance-foot normal force below zero at {tc:.4f} s (the foot would lift)"
+            if s.unilateral and mode == DS and lam1 < 0:
+                return f"front-foot normal force below zero in double stance at {tc:.4f} s"
+            return None
+
+        def lift_off(tc: float, xe: NDArray[np.float64]) -> str | None:
+            """Double -> single stance at ``tc``: relabel (eq. 3.8), new references."""
+            nonlocal x, x_st, mode, t_phase
+            com_lo = np.asarray(self._kin.fast(xe)[0]).ravel()
+            cause = ("rear leg at L0_ds" if math.hypot(*com_lo) >= self.L0_ds - 1e-6
+                     else "rear foot unloaded")
+            x, x_st = self._liftoff(xe, x_st)
+            mode, t_phase = SS, tc
+            events.append({"name": "liftoff", "t": tc, "x_st": x_st, "cause": cause})
+            return control(tc, switch=True) or feet_hold(tc)
+
+        def unloaded(tc: float) -> bool:
+            """The rear foot carries no load under the current references (lifts now)."""
+            return (mode == DS and self.liftoff_rule != "template"
+                    and self._event_fn(DS, x, tc, pushes) <= 0)
+
+        self.min_forces = [math.inf, math.inf]
         for k in range(n_ticks):
             t = k * dt
             fall = control(t)
+            if fall is None and unloaded(t):  # the new references unload the rear foot
+                fall = lift_off(t, x)
             if fall is None:
                 fall = record(t)
             if fall is not None:
@@ -422,35 +583,41 @@ class RobotLoop:
             while t < t_end_tick - 1e-12 and fall is None:
                 step = min(h, t_end_tick - t)
                 x_new = self._rk4(mode, t, x, step, pushes)
-                g_old, g_new = self._event_fn(mode, x), self._event_fn(mode, x_new)
+                g_old = self._event_fn(mode, x, t, pushes)
+                g_new = self._event_fn(mode, x_new, t + step, pushes)
                 armed = mode == DS or (t - t_phase) >= s.arm_fraction * T_ss
                 if not (armed and g_old > 0 >= g_new):
                     x, t = x_new, t + step
+                    fall = feet_hold(t)
                     continue
                 he, xe = self._locate(mode, t, x, step, pushes)
                 t += he
-                if mode == SS:
-                    foot = np.asarray(self._kin.fast(xe)[1]).reshape(-1)
-                    if foot[0] < s.min_progress:
-                        fall = "swing foot hit the ground behind the stance foot"
-                        x = xe
-                        break
-                    q, qdm = xe[:5], xe[5:]
-                    qdp = np.asarray(self.model.impact(q, qdm)).reshape(-1)  # eq. 2.11
-                    x = np.concatenate([q, qdp])
-                    mode, t_phase = DS, t
-                    events.append({"name": "touchdown", "t": t, "x": x_st + float(foot[0]),
-                                   "step_length": float(foot[0])})
-                    if self._event_fn(DS, x) <= 0:  # rear leg already at L0_ds: lift off
-                        x, x_st = self._liftoff(x, x_st)
-                        mode = SS
-                        events.append({"name": "liftoff", "t": t, "x_st": x_st,
-                                       "double_stance": False})
-                else:
-                    x, x_st = self._liftoff(xe, x_st)
-                    mode, t_phase = SS, t
-                    events.append({"name": "liftoff", "t": t, "x_st": x_st})
-                fall = control(t)  # new phase: new references at once
+                if mode == DS:
+                    fall = lift_off(t, xe)
+                    continue
+                foot = np.asarray(self._kin.fast(xe)[1]).reshape(-1)
+                if foot[0] < s.min_progress:
+                    fall = "swing foot hit the ground behind the stance foot"
+                    x = xe
+                    break
+                q, qdm = xe[:5], xe[5:]
+                qdp = np.asarray(self.model.impact(q, qdm)).reshape(-1)  # eq. 2.11
+                x = np.concatenate([q, qdp])
+                mode, t_phase = DS, t
+                events.append({"name": "touchdown", "t": t, "x": x_st + float(foot[0]),
+                               "step_length": float(foot[0])})
+                com_td = np.asarray(self._kin.fast(x)[0]).ravel()
+                if self.liftoff_rule != "force" and self.L0_ds <= math.hypot(*com_td):
+                    # the rear leg is already at L0_ds: lift off at once
+                    x, x_st = self._liftoff(x, x_st)
+                    mode = SS
+                    events.append({"name": "liftoff", "t": t, "x_st": x_st,
+                                   "double_stance": False, "cause": "rear leg at L0_ds"})
+                fall = control(t, switch=True)  # new phase: new references at once
+                if fall is None and unloaded(t):
+                    fall = lift_off(t, x)
+                if fall is None:
+                    fall = feet_hold(t)
         t_end = min(t, duration) if fall is None else t
         walked = fall is None
         if fall is not None:
@@ -458,7 +625,8 @@ class RobotLoop:
         smp = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
         return RobotRun(walked, fall, float(t_end if fall is None else t), smp, events, x0,
                         self.ed.timing(), time.perf_counter() - wall0,
-                        time.process_time() - cpu0)
+                        time.process_time() - cpu0,
+                        (float(self.min_forces[0]), float(self.min_forces[1])))
 
     def _liftoff(self, x: NDArray[np.float64], x_st: float
                  ) -> tuple[NDArray[np.float64], float]:
@@ -475,7 +643,10 @@ def robot_metrics(loop: RobotLoop, run: RobotRun) -> dict[str, Any]:
 
     ``cot``: positive joint work / (m g distance) (as the task-fl runs); ``sr``: absolute
     joint work / (m g distance); ``zmp_min``/``zmp_max``: CoP of the ankle-actuated foot
-    relative to its ankle over the whole run (m); ``encode_*``/``decode_*``: time per call (s).
+    relative to its ankle over the whole run (m; in double stance the rear foot's);
+    ``min_stance_normal_force``/``min_front_normal_force``: smallest normal forces at the
+    control instants and after every integration step (N); ``encode_*``/``decode_*``: time
+    per call (s).
     """
     smp = run.samples
     model = loop.model
@@ -497,6 +668,12 @@ def robot_metrics(loop: RobotLoop, run: RobotRun) -> dict[str, Any]:
     span = float(t[-1] - t[0]) if n > 1 else 0.0
     tm = run.timing
     ut = smp["u_template"] if n else np.zeros((0, 5))
+    # normal forces at the control instants and after every integration step / event
+    min_st = min(float(smp["R_st"][:, 1].min()) if n else math.inf, run.min_normal_forces[0])
+    ds = smp["mode"] == DS if n else np.zeros(0, dtype=bool)
+    min_fr_all = min(float(smp["lam"][ds, 1].min()) if np.any(ds) else math.inf,
+                     run.min_normal_forces[1])
+    min_fr = min_fr_all if math.isfinite(min_fr_all) else None
     m: dict[str, Any] = {
         "outcome": "walked" if run.walked else "fell",
         "fall_reason": run.fall,
@@ -518,12 +695,9 @@ def robot_metrics(loop: RobotLoop, run: RobotRun) -> dict[str, Any]:
                        if np.any(smp["mode"] == SS) else None),
         "zmp_ss_max": (float(smp["zmp"][smp["mode"] == SS].max())
                        if np.any(smp["mode"] == SS) else None),
-        "min_stance_normal_force": float(smp["R_st"][:, 1].min()) if n else float("nan"),
-        "foot_pulled": bool(n and (smp["R_st"][:, 1].min() < 0
-                                   or (np.any(smp["mode"] == DS)
-                                       and smp["lam"][smp["mode"] == DS, 1].min() < 0))),
-        "min_front_normal_force": (float(smp["lam"][smp["mode"] == DS, 1].min())
-                                   if np.any(smp["mode"] == DS) else None),
+        "min_stance_normal_force": min_st,
+        "foot_pulled": bool(min_st < 0 or (min_fr is not None and min_fr < 0)),
+        "min_front_normal_force": min_fr,
         "mean_step_length": (float(np.mean([e["step_length"] for e in tds])) if tds
                              else float("nan")),
         "double_stance_fraction": float(np.mean(smp["mode"] == DS)) if n else 0.0,
@@ -593,9 +767,17 @@ def prepare_vslipsl_robot(req: Any, library: Any) -> RobotPrepared:
                          "walks on a SLIP-SL gait (e.g. slipsl-A)")
     if gait.status != "ok":
         raise InputError(f"gait {gait.id[:12]} has status {gait.status!r}; need 'ok'")
+    # the open choices (RobotSettings), read when the request carries them (None: default)
+    extra: dict[str, Any] = {}
+    for name, conv in (("switch_blend", float), ("torso_acc", str), ("liftoff", str),
+                       ("landing_speed", float)):
+        value = getattr(req, name, None)
+        if value is not None:
+            extra[name] = conv(value)
     settings = RobotSettings(template_response=bool(getattr(req, "template_response", True)),
                              weights=weights, torque_limit=float(req.torque_limit),
-                             unilateral=not bool(getattr(req, "bilateral_feet", False)))
+                             unilateral=not bool(getattr(req, "bilateral_feet", False)),
+                             **extra)
     spec = {
         "gait": gait.id,
         "robot": {"preset": "table_3_2", "actuation": "full"},
@@ -685,6 +867,6 @@ def simulate_vslipsl_robot(req: Any, library: Any, force: bool = False
                                   lambda: vslipsl_robot_entry(prep), force=force)
 
 
-__all__ = ["DS", "SS", "SUBKIND", "RobotLoop", "RobotPrepared", "RobotRun", "RobotSettings",
-           "natural_state", "prepare_vslipsl_robot", "robot_metrics",
-           "simulate_vslipsl_robot", "vslipsl_robot_entry"]
+__all__ = ["DS", "LIFTOFF_RULES", "SS", "SUBKIND", "TORSO_ACC", "RobotLoop", "RobotPrepared",
+           "RobotRun", "RobotSettings", "natural_state", "prepare_vslipsl_robot",
+           "robot_metrics", "simulate_vslipsl_robot", "vslipsl_robot_entry"]
