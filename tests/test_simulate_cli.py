@@ -80,7 +80,7 @@ def test_simulate_human_summary_and_fail_on_fall(run_cli, lib_path, sim_gaits):
         (("--method", "Euler"), "Euler"),
         (("--ds-allocation", "pinv"), "--ds-allocation: only with --controller task-fl"),
         (("--friction", "0.6"), "--friction: only with --controller task-fl"),
-        (("--switch-blend", "0"), "--switch-blend: only with --controller vslipsl"),
+        (("--switch-blend", "0"), "--switch-blend: only with --controller vslipsl or vs-ba"),
         (("--landing-speed", "0"), "--landing-speed: only with --controller vslipsl"),
         (("--liftoff", "first"), "--liftoff: only with --controller vslipsl or vs-ba"),
     ],
@@ -147,6 +147,8 @@ def test_task_fl_double_stance_options_reach_the_run(run_cli, shipped_library, t
     ("vslipsl", ("--torso-acc", "free"), "torso_acc 'free' unknown"),
     ("vslipsl", ("--switch-blend", "-1"), "switch_blend -1.0"),
     ("vs-ba", ("--liftoff", "first"), "--liftoff 'first' unknown; allowed: template, force"),
+    ("vs-ba", ("--switch-blend", "-0.1"), "switch_blend"),
+    ("vs-ba", ("--torso-acc", "consistent"), "--torso-acc: only with --controller vslipsl"),
 ])
 def test_robot_on_template_options_are_checked(run_cli, shipped_library, tmp_path, controller,
                                                extra, needle):

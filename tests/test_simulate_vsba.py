@@ -191,9 +191,10 @@ def test_first_single_stance_does_not_depend_on_stiffness(slow: dict[str, object
 
 
 def test_walks_three_steps_with_physical_contacts(slow: dict[str, object]) -> None:
-    """Measured (3 s): 3 steps at 0.35 m/s, torques below 132 Nm, the rear foot held on the
-    ground in double stance with a positive force until it leaves, the stance foot pressed,
-    impact then relabelling at every touch-down."""
+    """Measured (3 s, default settings): 3 steps at 0.35 m/s, torques below 135 Nm, the rear
+    foot held on the ground in double stance with a positive force until it leaves, the
+    stance foot pressed after every integration step (smallest 52 N), impact then
+    relabelling at every touch-down."""
     from bipedcli.simulate.vsba_robot import vsba_metrics
 
     loop = _loop(slow["lib"], slow["id"])
@@ -203,7 +204,7 @@ def test_walks_three_steps_with_physical_contacts(slow: dict[str, object]) -> No
     assert m["steps"] >= 3 and m["double_stances"] >= 3
     assert abs(m["avg_speed"] - 0.33) < 0.03
     assert m["max_abs_u"] <= 200.0 and m["saturated_fraction"] == 0.0
-    assert m["min_stance_normal_force"] > 0
+    assert m["min_stance_normal_force"] > 0 and loop.min_normal_force > 0
     smp = run.samples
     ds = smp["mode"] == 1
     assert np.all(np.abs(smp["swing_foot"][ds, 1]) < 1e-6)  # rear foot on the ground
@@ -218,29 +219,66 @@ def test_walks_three_steps_with_physical_contacts(slow: dict[str, object]) -> No
     assert m["u_ba_sw_max"] > m["u_ba_sw_min"]  # the stiffness inputs move
 
 
+def test_foot_forces_checked_between_control_instants(slow: dict[str, object]) -> None:
+    """As written (references jump at the switches, ``switch_blend = 0``) the landed foot is
+    pulled right after the first impact (-0.25 N at 0.5191 s): a fall, found by the check
+    after every integration step and event. At the 1 ms control instants the force is
+    positive again (31.8 N at 0.520 s): with held feet the run goes on and the pull is only
+    in ``min_stance_normal_force``."""
+    from bipedcli.simulate.vsba_robot import vsba_metrics
+
+    loop = _loop(slow["lib"], slow["id"], switch_blend=0.0)
+    run = loop.run(0.6)
+    m = vsba_metrics(loop, run)
+    td = [e for e in run.events if e["name"] == "touchdown"]
+    assert m["outcome"] == "fell" and len(td) == 1
+    assert "stance-foot normal force below zero at 0.519" in m["fall_reason"]
+    assert m["fall_time"] == pytest.approx(td[0]["t"])
+    held = _loop(slow["lib"], slow["id"], switch_blend=0.0, unilateral=False)
+    run = held.run(0.6)
+    m = vsba_metrics(held, run)
+    assert m["outcome"] == "walked"
+    assert run.samples["R_st"][:, 1].min() > 0 > m["min_stance_normal_force"] > -1.0
+
+
+def test_switch_blend_makes_references_continuous(slow: dict[str, object]) -> None:
+    """At the first touch-down the double stance references are 0.30 rad/s off the robot's
+    joint velocities (a 22 Nm PD kick); with the default 0.1 s blend the error just after
+    the switch is zero and the landed foot carries 178 N at the next control instant
+    (31.8 N with jumping references)."""
+    loop = _loop(slow["lib"], slow["id"])
+    run = loop.run(0.6)
+    td = next(e for e in run.events if e["name"] == "touchdown")
+    assert 0.1 < td["ref_jump"][1] < 1.0 and td["ref_jump"][0] < 0.01
+    smp = run.samples
+    i = int(np.searchsorted(smp["t"], td["t"]))
+    assert smp["mode"][i] == 1 and np.abs(smp["y"][i]).max() < 1e-4
+    assert smp["R_st"][i, 1] > 150.0
+
+
 def test_stiffness_control_extends_walking(slow: dict[str, object]) -> None:
-    """Section 7.3's comparison without a push: measured, the robot walks 10 s (12 steps,
-    0.35 m/s) with the stiffness controller and falls at 5.59 s without it (7th touch-down:
-    the landed foot is pulled)."""
+    """Section 7.3's comparison without a push, measured: with the stiffness controller the
+    robot walks 8 steps and falls at 7.15 s, without it at 6.26 s (both: the stance foot's
+    normal force below zero). A small difference, not walking."""
     from bipedcli.simulate.vsba_robot import vsba_metrics
 
     loop = _loop(slow["lib"], slow["id"])
-    m_on = vsba_metrics(loop, loop.run(10.0))
-    assert m_on["outcome"] == "walked", m_on["fall_reason"]
-    assert m_on["steps"] >= 11 and abs(m_on["avg_speed"] - 0.33) < 0.04
+    m_on = vsba_metrics(loop, loop.run(8.0))
     loop = _loop(slow["lib"], slow["id"], stiffness_control=False)
-    m_off = vsba_metrics(loop, loop.run(10.0))
-    assert m_off["outcome"] == "fell" and m_off["fall_time"] < 7.0
+    m_off = vsba_metrics(loop, loop.run(8.0))
+    assert m_on["outcome"] == m_off["outcome"] == "fell"
+    assert "stance-foot normal force" in m_on["fall_reason"]
     assert "stance-foot normal force" in m_off["fall_reason"]
+    assert 5.5 < m_off["fall_time"] < m_on["fall_time"] < 8.0
+    assert m_on["steps"] >= 7
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "thesis section 7.3 (survives a [-100, 0] N push at the hip over 10.0-10.1 s) not "
-    "reproduced: measured a fall at 10.684 s, the first touch-down after the push (the landed "
-    "foot's normal force below zero: at each touch-down eq. 7.21's u = v replaces the single "
-    "stance feedback linearization by small PD torques and the body is hardly held, total "
-    "vertical ground force down to 6 % of the weight); without a push the run walks 14 steps "
-    "and falls at 12.50 s; without the stiffness controller it falls at 5.59 s without a push"))
+    "thesis section 7.3 (walks; survives a [-100, 0] N push at the hip over 10.0-10.1 s) not "
+    "reproduced: with the foot forces checked after every integration step the robot falls "
+    "at 7.147 s, before the push (8 steps; the rear foot unloads 6 ms after the 8th "
+    "touch-down and the robot falls back in the following single stance); as written "
+    "(switch_blend = 0) it falls at the first touch-down (0.519 s, landed foot pulled)"))
 def test_thesis_push_claim(slow: dict[str, object]) -> None:
     from bipedcli.simulate.pushes import parse_pushes
 
@@ -249,10 +287,10 @@ def test_thesis_push_claim(slow: dict[str, object]) -> None:
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "thesis section 7.3 (the stiffness controller lets the robot survive a [-100, 0] N push in "
-    "single stance) not reproduced: pushes at 2.0-2.1 s and 3.0-3.1 s (single stance) make "
-    "the robot fall at the next touch-down with or without the stiffness controller (measured "
-    "2.880 / 2.844 s and 3.692 / 3.631 s)"))
+    "thesis section 7.3 (the stiffness controller lets the robot survive a [-100, 0] N push) "
+    "not reproduced, the opposite is measured: pushes at 2.0-2.1 s and 3.0-3.1 s (single "
+    "stance) make the robot fall with the stiffness controller (at 2.873 s and 3.673 s) and "
+    "not without it (5.5 s walked, 4 and 5 steps)"))
 def test_early_push_survived_with_stiffness_control(slow: dict[str, object]) -> None:
     from bipedcli.simulate.pushes import parse_pushes
 

@@ -177,8 +177,9 @@ def simulate(
              "single stance when the encoded template lifts off) | force (double stance "
              "control until the rear foot's force reaches 0).")] = None,
     switch_blend: Annotated[float | None, typer.Option(
-        help="vslipsl: blend the references into the robot's state over this time after "
-             "every touch-down and lift-off [s] (default 0.1; 0: they jump, as written).")
+        help="vslipsl, vs-ba: blend the references into the robot's state over this time "
+             "after every touch-down and lift-off [s] (default 0.1; 0: they jump, as "
+             "written).")
                             ] = None,
     torso_acc: Annotated[str | None, typer.Option(
         help="vslipsl: consistent (default: qddot* with thetaddot5* = 0, as eqs. 3.31-3.32 "

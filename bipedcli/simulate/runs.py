@@ -142,9 +142,9 @@ class RunRequest:
     #: vslipsl and vs-ba: the lift-off rule (``--liftoff``; None: the controller's default,
     #: ``first`` for vslipsl, ``template`` for vs-ba).
     liftoff: str | None = None
-    #: vslipsl only (``RobotSettings``): reference blend after a phase switch [s], torso
-    #: acceleration of the decoder (``consistent`` | ``min-norm``), descent speed of a late
-    #: swing foot [m/s]; None: the defaults.
+    #: vslipsl (``RobotSettings``) and vs-ba (``VSBASettings``): reference blend after a
+    #: phase switch [s]; vslipsl only: torso acceleration of the decoder (``consistent`` |
+    #: ``min-norm``), descent speed of a late swing foot [m/s]; None: the defaults.
     switch_blend: float | None = None
     torso_acc: str | None = None
     landing_speed: float | None = None
@@ -478,11 +478,12 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
             if bad:
                 raise InputError(f"{flag}: only with --controller vs-ba (chapter 7)")
     if req.controller != "vslipsl":
-        for flag, value in (("--switch-blend", req.switch_blend),
-                            ("--torso-acc", req.torso_acc),
+        for flag, value in (("--torso-acc", req.torso_acc),
                             ("--landing-speed", req.landing_speed)):
             if value is not None:
                 raise InputError(f"{flag}: only with --controller vslipsl (section 3.2.3)")
+    if req.switch_blend is not None and req.controller not in ("vslipsl", "vs-ba"):
+        raise InputError("--switch-blend: only with --controller vslipsl or vs-ba")
     if req.liftoff is not None and req.controller not in ("vslipsl", "vs-ba"):
         raise InputError("--liftoff: only with --controller vslipsl or vs-ba")
     if req.controller == "vs-ba":  # chapter 7: variable-stiffness biarticular springs

@@ -26,6 +26,19 @@ Tracking
     joints with the spring torques compensated (eq. 7.18), double stance PD ``u = v``
     (eq. 7.21), ``Kp = 1000``, ``Kd = 75`` (eq. 7.37). References held to first order between
     control instants (``q*(t) = q*_k + qdot*_k (t - t_k)``), ``u_ba`` held.
+Choices where the thesis is open (``VSBASettings``; thesis-as-written values in brackets)
+    ``switch_blend = 0.1`` s [0]
+        At every phase switch (touch-down, the controller's lift-off, the rear foot's
+        lift-off) the references jump to the new phase's (at the first touch-down of the slow
+        gait 0.30 rad/s in the joint velocities, a 22 Nm kick of the double stance PD): right
+        after the impact the landed foot is pulled (-0.25 N; a fall). With ``T > 0`` the
+        robot-minus-reference error at the switch is added to ``q*, qdot*`` and faded out by
+        a quintic over ``T`` (as ``RobotSettings.switch_blend`` of the chapter 3 loop).
+    ``liftoff = "template"``
+        See :class:`VSBASettings`; the rear foot always leaves when its force reaches zero,
+        so "template" is already "whichever comes first" of the chapter 3 loop.
+    Not applicable here: eq. 7.19 has no ``qddot*`` feed-forward (so the chapter 3 loop's
+    ``torso_acc`` has nothing to act on), and no late landing was measured (``landing_speed``).
 Integration
     Classical fourth-order Runge-Kutta, ``substeps`` steps per control period; events located
     by bisection on the step (1e-9 s).
@@ -38,7 +51,9 @@ Phases (section 7.1)
       (the ground cannot pull). If it is not positive right after the impact the rear foot
       leaves at once (no double stance).
 Falls
-    hip below ``hip_min``; ``|theta5| > torso_max``; the stance foot's normal force below zero;
+    hip below ``hip_min``; ``|theta5| > torso_max``; the stance foot's normal force below zero
+    (checked at the control instants, after every integration step and right after every
+    event: a pull right after an impact lasts less than 1 ms);
     swing foot 2 cm below the ground; a swing foot landing behind the stance foot; a phase
     longer than ``max_phase_factor`` times the gait's step time; the encoder or decoder failing.
 Frames
@@ -121,6 +136,11 @@ class VSBASettings:
         True (default, physical): the stance foot's normal force below zero is a fall (the
         foot would lift). False (``--bilateral-feet``, a diagnostic, the thesis's pinned
         stance foot): the force is only recorded (``min_stance_normal_force``).
+    switch_blend : float
+        Reference blend after every phase switch (touch-down, controller lift-off, lift-off),
+        s: the robot-minus-reference error at the switch is added to ``q*, qdot*`` and faded
+        out by a quintic over this time (as ``RobotSettings.switch_blend`` of the chapter 3
+        loop). 0 (default, as written): the references jump.
     """
 
     stiffness_control: bool = True
@@ -141,6 +161,11 @@ class VSBASettings:
     max_phase_factor: float = 3.0
     unilateral: bool = True
     liftoff: str = "template"
+    switch_blend: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.switch_blend) and self.switch_blend >= 0):
+            raise InputError(f"switch_blend {self.switch_blend!r} must be a number >= 0 (s)")
 
     def describe(self) -> dict[str, Any]:
         """Canonical JSON-able form."""
@@ -188,6 +213,20 @@ class VSBARun:
     timing: dict[str, dict[str, float]]
     wall_time: float
     cpu_time: float
+
+
+def _quintic(t: float, T: float) -> tuple[float, float, float, float]:
+    """Fade-outs on ``[0, T]``: ``h`` (1 -> 0) and ``g`` (0 -> 0, slope 1 -> 0) with their
+    derivatives, zero value, slope and curvature at ``T``; all zero outside ``[0, T)``."""
+    if T <= 0 or not 0.0 <= t < T:
+        return 0.0, 0.0, 0.0, 0.0
+    sg = t / T
+    s2, s3 = sg * sg, sg * sg * sg
+    h = 1 - 10 * s3 + 15 * s3 * sg - 6 * s3 * s2
+    h1 = (-30 * s2 + 60 * s3 - 30 * s2 * s2) / T
+    g = T * (sg - 6 * s3 + 8 * s3 * sg - 3 * s3 * s2)
+    g1 = 1 - 18 * s2 + 32 * s3 - 15 * s2 * s2
+    return h, h1, g, g1
 
 
 _FNS: dict[tuple, dict[str, Any]] = {}
@@ -253,6 +292,14 @@ class VSBALoop:
         self._ref_k = np.zeros(10)  # q*, qdot* at the last control instant
         self._u_ba = np.zeros(2)
         self._t_k = 0.0
+        #: actuated joint angles phi_a = T q (joint angles are linear in q)
+        qs = ca.SX.sym("q", 5)
+        self._Tact = np.asarray(ca.Function("T", [qs], [ca.jacobian(
+            self.model.fn.joint_angles(qs, self.model.p_default)[1:5], qs)])(np.zeros(5)))
+        #: max |T (q - q*)| (rad) and |T (qdot - qdot*)| (rad/s) at the last phase switch
+        self.switch_error = (0.0, 0.0)
+        #: reference blend after a phase switch: (t_switch, e_q, e_qdot)
+        self._blend: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
         self.u_template = np.full(5, np.nan)
         self.ratios = np.full(2, np.nan)
 
@@ -321,6 +368,11 @@ class VSBALoop:
         P = self.P
         P[0:5] = r[0:5] + r[5:10] * (t - self._t_k)
         P[5:10] = r[5:10]
+        if self._blend is not None:
+            t_s, e_q, e_v = self._blend
+            h, h1, g, g1 = _quintic(t - t_s, self.s.switch_blend)
+            P[0:5] += e_q * h + e_v * g
+            P[5:10] += e_q * h1 + e_v * g1
         P[vs_ba.P_LAYOUT["u_ba"]] = self._u_ba
         P[vs_ba.P_LAYOUT["push"]] = push
         return P
@@ -412,18 +464,38 @@ class VSBALoop:
         def phase() -> str:
             return "ss" if mode == SS else ("ds" if cmode == DS else "ds_fl")
 
-        def control(tc: float) -> str | None:
+        def control(tc: float, switch: bool = False) -> str | None:
             nonlocal cmode
             if (mode == DS and cmode == DS and s.liftoff == "template"
                     and self.template_lifted(x)):
                 cmode = SS  # the encoded template has lifted off: single stance control
                 self.ed.restart(x[:5].copy())
                 events.append({"name": "control_liftoff", "t": tc})
+                switch = True
             try:
                 self.control(cmode, x)
             except JobFailedError as exc:
                 return f"decoder/encoder failed: {exc}"
             self._t_k = tc
+            if switch:
+                r = self._ref_k
+                e_q, e_v = x[:5] - r[:5], x[5:] - r[5:]
+                self.switch_error = (float(np.abs(self._Tact @ e_q).max()),
+                                     float(np.abs(self._Tact @ e_v).max()))
+                if s.switch_blend > 0:
+                    self._blend = (tc, e_q, e_v)
+            return None
+
+        def feet_hold(tc: float) -> str | None:
+            """The stance foot's normal force between control instants (after every
+            integration step and right after every event)."""
+            w = total_force(pushes, tc) if pushes else np.zeros(2)
+            R_y = float(np.asarray(self._aux[phase()].fast(x, self._set_P(tc, w))[4]
+                                   ).reshape(-1)[1])
+            self.min_normal_force = min(self.min_normal_force, R_y)
+            if s.unilateral and R_y < 0:
+                return (f"stance-foot normal force below zero at {tc:.4f} s (the foot would "
+                        "lift)")
             return None
 
         def record(tc: float) -> str | None:
@@ -452,21 +524,25 @@ class VSBALoop:
                 return "phase too long (no touch-down / lift-off)"
             return None
 
-        def lift_off(tc: float, immediate: bool) -> None:
+        def lift_off(tc: float, immediate: bool) -> bool:
             nonlocal mode, cmode, t_phase
             if cmode == DS:
                 self.ed.restart(x[:5].copy())  # the encoder's warm start was the other frame
+            switch = cmode == DS  # the controller changes phase here (not if it already did)
             mode, cmode, t_phase = SS, SS, tc
             events.append({"name": "liftoff", "t": tc, "x_st": x_st,
                            "double_stance": not immediate})
+            return switch
 
         fall: str | None = None
+        self._blend = None
+        self.min_normal_force = math.inf
         for k in range(n_ticks):
             t = k * dt
             fall = control(t)
             if fall is None and mode == DS and self._event_fn(phase(), t, x, pushes) <= 0:
-                lift_off(t, immediate=False)  # new inputs unload the rear foot: it leaves
-                fall = control(t)
+                sw = lift_off(t, immediate=False)  # new inputs unload the rear foot: it leaves
+                fall = control(t, switch=sw)
             if fall is None:
                 fall = record(t)
             if fall is not None:
@@ -481,10 +557,12 @@ class VSBALoop:
                 armed = mode == DS or (t - t_phase) >= s.arm_fraction * T_ss
                 if not (armed and g_old > 0 >= g_new):
                     x, t = x_new, t + step
+                    fall = feet_hold(t)
                     continue
                 he, xe = self._locate(ph, t, x, step, pushes)
                 t += he
                 x = xe
+                switch = True
                 if mode == SS:
                     foot = self._kinematics(xe)[1]
                     if foot[0] < s.min_progress:
@@ -499,13 +577,19 @@ class VSBALoop:
                     self.ed.restart(q2)
                     events.append({"name": "touchdown", "t": t, "x": x_st,
                                    "step_length": float(foot[0])})
-                    fall = control(t)
+                    fall = control(t, switch=True)
+                    # robot minus (unblended) reference at the switch, actuated joints
+                    events[-1]["ref_jump"] = list(self.switch_error)
                     if fall is None and self._event_fn(phase(), t, x, pushes) <= 0:
                         lift_off(t, immediate=True)  # the rear foot is not pressed: no DS
                 else:
-                    lift_off(t, immediate=False)
+                    switch = lift_off(t, immediate=False)
                 if fall is None:
-                    fall = control(t)  # new phase: new references at once
+                    fall = control(t, switch=switch)  # new phase: new references at once
+                if fall is None:
+                    fall = feet_hold(t)
+            if fall is not None:
+                break  # a fall between control instants ends the run there
         walked = fall is None
         if fall is not None:
             events.append({"name": "fall", "t": t, "reason": fall})
@@ -577,7 +661,9 @@ def vsba_metrics(loop: VSBALoop, run: VSBARun) -> dict[str, Any]:
         "u_ba_sw_min": usw_lo, "u_ba_sw_max": usw_hi,
         "p_st_min": pst_lo, "p_st_max": pst_hi, "p_sw_min": psw_lo, "p_sw_max": psw_hi,
         "max_abs_spring_torque": float(np.max(np.abs(smp["tau"]))) if n else 0.0,
-        "min_stance_normal_force": float(smp["R_st"][:, 1].min()) if n else float("nan"),
+        "min_stance_normal_force": (min(float(smp["R_st"][:, 1].min()),
+                                        getattr(loop, "min_normal_force", math.inf))
+                                    if n else float("nan")),
         "double_stance_fraction": float(np.mean(ds)) if n else 0.0,
         "double_stances": sum(1 for e in los if e.get("double_stance")),
         "ds_support_min": (float(((smp["R_st"][ds, 1] + smp["lam"][ds, 1]) / weight).min())
@@ -652,9 +738,14 @@ def prepare_vsba(req: Any, library: Any) -> VSBAPrepared:
                          "walks on a SLIP-SL gait (e.g. slipsl-A)")
     if gait.status != "ok":
         raise InputError(f"gait {gait.id[:12]} has status {gait.status!r}; need 'ok'")
+    extra: dict[str, Any] = {}
+    blend = getattr(req, "switch_blend", None)  # an open choice (VSBASettings); None: default
+    if blend is not None:
+        extra["switch_blend"] = float(blend)
     settings = VSBASettings(stiffness_control=bool(getattr(req, "stiffness_control", True)),
                             law=law, torque_limit=float(req.torque_limit), liftoff=liftoff,
-                            unilateral=not bool(getattr(req, "bilateral_feet", False)))
+                            unilateral=not bool(getattr(req, "bilateral_feet", False)),
+                            **extra)
     spec = {
         "gait": gait.id,
         "robot": {"preset": "table_2_3", "actuation": "under",
