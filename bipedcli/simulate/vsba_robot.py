@@ -81,6 +81,7 @@ from bipedcli.control.vslipsl import NaturalReference, VSLIPSLController
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.pushes import Push, parse_pushes, total_force
+from bipedcli.simulate.sampled import SampledLoop, quintic_fade
 from bipedcli.simulate.validate import check_run_length, check_torque_limit
 from bipedcli.simulate.vslipsl_robot import natural_state
 from bipedcli.store import Entry
@@ -215,20 +216,6 @@ class VSBARun:
     cpu_time: float
 
 
-def _quintic(t: float, T: float) -> tuple[float, float, float, float]:
-    """Fade-outs on ``[0, T]``: ``h`` (1 -> 0) and ``g`` (0 -> 0, slope 1 -> 0) with their
-    derivatives, zero value, slope and curvature at ``T``; all zero outside ``[0, T)``."""
-    if T <= 0 or not 0.0 <= t < T:
-        return 0.0, 0.0, 0.0, 0.0
-    sg = t / T
-    s2, s3 = sg * sg, sg * sg * sg
-    h = 1 - 10 * s3 + 15 * s3 * sg - 6 * s3 * s2
-    h1 = (-30 * s2 + 60 * s3 - 30 * s2 * s2) / T
-    g = T * (sg - 6 * s3 + 8 * s3 * sg - 3 * s3 * s2)
-    g1 = 1 - 18 * s2 + 32 * s3 - 15 * s2 * s2
-    return h, h1, g, g1
-
-
 _FNS: dict[tuple, dict[str, Any]] = {}
 #: Phases of the loop: plant contact and control law.
 PHASES = ("ss", "ds", "ds_fl")  # single stance; double stance; both feet down, SS control
@@ -255,7 +242,7 @@ def _compiled(model: FiveLinkModel) -> dict[str, Any]:
     return _FNS[key]
 
 
-class VSBALoop:
+class VSBALoop(SampledLoop):
     """The Table 7.1 robot on the VSLIP-SL template (module docstring).
 
     Parameters
@@ -370,27 +357,18 @@ class VSBALoop:
         P[5:10] = r[5:10]
         if self._blend is not None:
             t_s, e_q, e_v = self._blend
-            h, h1, g, g1 = _quintic(t - t_s, self.s.switch_blend)
-            P[0:5] += e_q * h + e_v * g
-            P[5:10] += e_q * h1 + e_v * g1
+            fade = quintic_fade(t - t_s, self.s.switch_blend)
+            if fade is not None:
+                h, h1, _, g, g1, _ = fade
+                P[0:5] += e_q * h + e_v * g
+                P[5:10] += e_q * h1 + e_v * g1
         P[vs_ba.P_LAYOUT["u_ba"]] = self._u_ba
         P[vs_ba.P_LAYOUT["push"]] = push
         return P
 
     # ------------------------------------------------------------------ integration
-    def _rk4(self, phase: str, t: float, x: NDArray[np.float64], h: float,
-             pushes: tuple[Push, ...]) -> NDArray[np.float64]:
-        f = self._rhs[phase]
-        w = total_force(pushes, t + 0.5 * h) if pushes else np.zeros(2)
-
-        def F(tt: float, xx: NDArray[np.float64]) -> NDArray[np.float64]:
-            return np.asarray(f.fast(xx, self._set_P(tt, w))).reshape(-1).copy()
-
-        k1 = F(t, x)
-        k2 = F(t + 0.5 * h, x + 0.5 * h * k1)
-        k3 = F(t + 0.5 * h, x + 0.5 * h * k2)
-        k4 = F(t + h, x + h * k3)
-        return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    def _rhs_of(self, phase: str) -> Any:
+        return self._rhs[phase]
 
     def _event_fn(self, phase: str, t: float, x: NDArray[np.float64],
                   pushes: tuple[Push, ...]) -> float:
@@ -398,18 +376,6 @@ class VSBALoop:
             return float(np.asarray(self._kin.fast(x)[1]).reshape(-1)[1])  # swing foot y
         w = total_force(pushes, t) if pushes else np.zeros(2)
         return float(np.asarray(self._lam[phase].fast(x, self._set_P(t, w))).reshape(-1)[0])
-
-    def _locate(self, phase: str, t: float, x: NDArray[np.float64], h: float,
-                pushes: tuple[Push, ...]) -> tuple[float, NDArray[np.float64]]:
-        lo, hi = 0.0, h
-        while hi - lo > 1e-9:
-            mid = 0.5 * (lo + hi)
-            if self._event_fn(phase, t + mid, self._rk4(phase, t, x, mid, pushes),
-                              pushes) > 0:
-                lo = mid
-            else:
-                hi = mid
-        return hi, self._rk4(phase, t, x, hi, pushes)
 
     # ------------------------------------------------------------------ run
     def initial_state(self) -> NDArray[np.float64]:

@@ -109,6 +109,7 @@ from bipedcli.control.vslipsl import NaturalReference, VSLIPSLController
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.pushes import Push, parse_pushes, total_force
+from bipedcli.simulate.sampled import SampledLoop, quintic_fade
 from bipedcli.simulate.validate import check_run_length, check_torque_limit
 from bipedcli.store import Entry
 
@@ -302,7 +303,7 @@ def _compiled(model: FiveLinkModel) -> list[Any]:
     return _FNS[key]
 
 
-class RobotLoop:
+class RobotLoop(SampledLoop):
     """The Table 3.2 robot on the VSLIP-SL template (module docstring).
 
     Parameters
@@ -400,16 +401,9 @@ class RobotLoop:
         P[5:15] = r[5:15]
         if self._blend is not None:
             t_s, e_q, e_v = self._blend
-            T = self.s.switch_blend
-            sg = (t - t_s) / T
-            if 0.0 <= sg < 1.0:
-                s2, s3 = sg * sg, sg * sg * sg
-                h = 1 - 10 * s3 + 15 * s3 * sg - 6 * s3 * s2
-                h1 = (-30 * s2 + 60 * s3 - 30 * s2 * s2) / T
-                h2 = (-60 * sg + 180 * s2 - 120 * s3) / T**2
-                g = T * (sg - 6 * s3 + 8 * s3 * sg - 3 * s3 * s2)
-                g1 = 1 - 18 * s2 + 32 * s3 - 15 * s2 * s2
-                g2 = (-36 * sg + 96 * s2 - 60 * s3) / T
+            fade = quintic_fade(t - t_s, self.s.switch_blend)
+            if fade is not None:
+                h, h1, h2, g, g1, g2 = fade
                 P[0:5] += e_q * h + e_v * g
                 P[5:10] += e_q * h1 + e_v * g1
                 P[10:15] += e_q * h2 + e_v * g2
@@ -417,21 +411,10 @@ class RobotLoop:
         return P
 
     # ------------------------------------------------------------------ integration
-    def _rk4(self, mode: int, t: float, x: NDArray[np.float64], h: float,
-             pushes: tuple[Push, ...]) -> NDArray[np.float64]:
-        f = self._rhs_ss if mode == SS else self._rhs_ds
-        w = total_force(pushes, t + 0.5 * h) if pushes else np.zeros(2)
+    def _rhs_of(self, mode: int) -> Any:
+        return self._rhs_ss if mode == SS else self._rhs_ds
 
-        def F(tt: float, xx: NDArray[np.float64]) -> NDArray[np.float64]:
-            return np.asarray(f.fast(xx, self._set_P(tt, w))).reshape(-1).copy()
-
-        k1 = F(t, x)
-        k2 = F(t + 0.5 * h, x + 0.5 * h * k1)
-        k3 = F(t + 0.5 * h, x + 0.5 * h * k2)
-        k4 = F(t + h, x + h * k3)
-        return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-    def _event_fn(self, mode: int, x: NDArray[np.float64], t: float = 0.0,
+    def _event_fn(self, mode: int, t: float, x: NDArray[np.float64],
                   pushes: tuple[Push, ...] = ()) -> float:
         com, foot = (np.asarray(a, dtype=float).reshape(-1) for a in self._kin.fast(x))
         if mode == SS:
@@ -443,17 +426,6 @@ class RobotLoop:
         R_y = float(np.asarray(self._aux_ds.fast(x, self._set_P(t, w))[3]).reshape(-1)[1])
         g_force = R_y / (self.model.mass * self.model.params["g"])  # rear foot unloads
         return g_force if self.liftoff_rule == "force" else min(g_leg, g_force)
-
-    def _locate(self, mode: int, t: float, x: NDArray[np.float64], h: float,
-                pushes: tuple[Push, ...]) -> tuple[float, NDArray[np.float64]]:
-        lo, hi = 0.0, h
-        while hi - lo > 1e-9:
-            mid = 0.5 * (lo + hi)
-            if self._event_fn(mode, self._rk4(mode, t, x, mid, pushes), t + mid, pushes) > 0:
-                lo = mid
-            else:
-                hi = mid
-        return hi, self._rk4(mode, t, x, hi, pushes)
 
     # ------------------------------------------------------------------ run
     def initial_state(self) -> NDArray[np.float64]:
@@ -567,7 +539,7 @@ class RobotLoop:
         def unloaded(tc: float) -> bool:
             """The rear foot carries no load under the current references (lifts now)."""
             return (mode == DS and self.liftoff_rule != "template"
-                    and self._event_fn(DS, x, tc, pushes) <= 0)
+                    and self._event_fn(DS, tc, x, pushes) <= 0)
 
         self.min_forces = [math.inf, math.inf]
         for k in range(n_ticks):
@@ -583,8 +555,8 @@ class RobotLoop:
             while t < t_end_tick - 1e-12 and fall is None:
                 step = min(h, t_end_tick - t)
                 x_new = self._rk4(mode, t, x, step, pushes)
-                g_old = self._event_fn(mode, x, t, pushes)
-                g_new = self._event_fn(mode, x_new, t + step, pushes)
+                g_old = self._event_fn(mode, t, x, pushes)
+                g_new = self._event_fn(mode, t + step, x_new, pushes)
                 armed = mode == DS or (t - t_phase) >= s.arm_fraction * T_ss
                 if not (armed and g_old > 0 >= g_new):
                     x, t = x_new, t + step

@@ -1,0 +1,108 @@
+"""Fixed-step integration shared by the sampled robot-on-template loops (thesis chapters 3, 7).
+
+The Table 3.2 robot on VSLIP-SL (:mod:`bipedcli.simulate.vslipsl_robot`) and the chapter 7
+robot (:mod:`bipedcli.simulate.vsba_robot`) hold their references between 1 kHz control
+instants, integrate with the classical fourth-order Runge-Kutta method and locate touch-down
+and lift-off by bisection on the step. :class:`SampledLoop` holds that machinery;
+:func:`quintic_fade` the fade-outs of the reference blend after a phase switch.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bipedcli.simulate.pushes import Push, total_force
+
+#: Bisection tolerance of an event time, s.
+EVENT_TOL = 1e-9
+
+
+def quintic_fade(t: float, T: float) -> tuple[float, float, float, float, float, float] | None:
+    """Fade-outs on ``[0, T]`` and their first two time derivatives.
+
+    ``h`` goes from 1 to 0 with zero slope and curvature at both ends; ``g`` from 0 to 0 with
+    slope 1 at the start, 0 at the end. Adding ``e_q h + e_v g`` to a position reference (and
+    the derivatives to its velocity and acceleration) makes it start at the robot's position
+    ``e_q`` and velocity ``e_v`` away and return to the reference by ``T``.
+
+    Parameters
+    ----------
+    t : float
+        Time since the switch, s.
+    T : float
+        Blend duration, s.
+
+    Returns
+    -------
+    tuple of float or None
+        ``(h, h', h'', g, g', g'')`` [1, 1/s, 1/s^2, s, 1, 1/s]; None outside ``[0, T)`` or for
+        ``T <= 0`` (no blend).
+    """
+    if T <= 0:
+        return None
+    sg = t / T
+    if not 0.0 <= sg < 1.0:
+        return None
+    s2, s3 = sg * sg, sg * sg * sg
+    h = 1 - 10 * s3 + 15 * s3 * sg - 6 * s3 * s2
+    h1 = (-30 * s2 + 60 * s3 - 30 * s2 * s2) / T
+    h2 = (-60 * sg + 180 * s2 - 120 * s3) / T**2
+    g = T * (sg - 6 * s3 + 8 * s3 * sg - 3 * s3 * s2)
+    g1 = 1 - 18 * s2 + 32 * s3 - 15 * s2 * s2
+    g2 = (-36 * sg + 96 * s2 - 60 * s3) / T
+    return h, h1, h2, g, g1, g2
+
+
+class SampledLoop:
+    """RK4 steps and event location for a loop whose subclass provides
+
+    * ``_rhs_of(key)``: the compiled right-hand side ``(x, P) -> xdot`` of a mode ``key``;
+    * ``_set_P(t, push)``: the parameter vector ``P`` at time ``t`` [s] with the push force
+      ``push`` [N] (references held between control instants, blends);
+    * ``_event_fn(key, t, x, pushes)``: the guard of mode ``key``; the event is where it falls
+      through zero.
+    """
+
+    def _rhs_of(self, key: Any) -> Any:  # pragma: no cover - provided by the loops
+        raise NotImplementedError
+
+    def _set_P(self, t: float, push: NDArray[np.float64]) -> NDArray[np.float64]:
+        raise NotImplementedError  # pragma: no cover - provided by the loops
+
+    def _event_fn(self, key: Any, t: float, x: NDArray[np.float64],
+                  pushes: tuple[Push, ...]) -> float:  # pragma: no cover - provided
+        raise NotImplementedError
+
+    def _rk4(self, key: Any, t: float, x: NDArray[np.float64], h: float,
+             pushes: tuple[Push, ...]) -> NDArray[np.float64]:
+        """One classical Runge-Kutta step of ``h`` [s] in mode ``key`` (push at mid-step)."""
+        f = self._rhs_of(key)
+        w = total_force(pushes, t + 0.5 * h) if pushes else np.zeros(2)
+
+        def F(tt: float, xx: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.asarray(f.fast(xx, self._set_P(tt, w))).reshape(-1).copy()
+
+        k1 = F(t, x)
+        k2 = F(t + 0.5 * h, x + 0.5 * h * k1)
+        k3 = F(t + 0.5 * h, x + 0.5 * h * k2)
+        k4 = F(t + h, x + h * k3)
+        return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def _locate(self, key: Any, t: float, x: NDArray[np.float64], h: float,
+                pushes: tuple[Push, ...]) -> tuple[float, NDArray[np.float64]]:
+        """Time into the step [s] and state where mode ``key``'s guard crosses zero.
+
+        The guard is positive at ``t`` and not positive at ``t + h``; bisection to
+        :data:`EVENT_TOL`, re-integrating from ``x`` for every trial.
+        """
+        lo, hi = 0.0, h
+        while hi - lo > EVENT_TOL:
+            mid = 0.5 * (lo + hi)
+            if self._event_fn(key, t + mid, self._rk4(key, t, x, mid, pushes), pushes) > 0:
+                lo = mid
+            else:
+                hi = mid
+        return hi, self._rk4(key, t, x, hi, pushes)
