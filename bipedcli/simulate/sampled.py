@@ -1,23 +1,84 @@
-"""Fixed-step integration shared by the sampled robot-on-template loops (thesis chapters 3, 7).
+"""What the sampled robot-on-template loops share (thesis chapters 3 and 7).
 
 The Table 3.2 robot on VSLIP-SL (:mod:`bipedcli.simulate.vslipsl_robot`) and the chapter 7
 robot (:mod:`bipedcli.simulate.vsba_robot`) hold their references between 1 kHz control
 instants, integrate with the classical fourth-order Runge-Kutta method and locate touch-down
 and lift-off by bisection on the step. :class:`SampledLoop` holds that machinery;
-:func:`quintic_fade` the fade-outs of the reference blend after a phase switch.
+:func:`quintic_fade` the fade-outs of the reference blend after a phase switch;
+:func:`check_request` the validation both apply to a run request.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from bipedcli.simulate.pushes import Push, total_force
+from bipedcli.errors import InputError
+from bipedcli.simulate.pushes import Push, parse_pushes, total_force
+from bipedcli.simulate.validate import check_run_length, check_torque_limit
 
 #: Bisection tolerance of an event time, s.
 EVENT_TOL = 1e-9
+
+
+def check_request(req: Any, library: Any, controller: str, what: str,
+                  unsupported: Sequence[tuple[str, bool]] = ()) -> tuple[Any, tuple[Push, ...]]:
+    """Validate a run request for a robot-on-template controller; return its gait and pushes.
+
+    Parameters
+    ----------
+    req : RunRequest
+        The request.
+    library : Library
+        Where the gait is looked up.
+    controller : str
+        ``vslipsl`` or ``vs-ba`` (for the messages).
+    what : str
+        What the loop does instead of the refused options (for the message).
+    unsupported : sequence of (str, bool)
+        Controller-specific options and whether the request sets them, on top of those no such
+        loop takes (terrain, ground, gains, steps, interpolation, stepdown, feed-forward,
+        integrator settings).
+
+    Returns
+    -------
+    tuple
+        The ``gait/slipsl`` entry and the parsed pushes.
+
+    Raises
+    ------
+    InputError
+        Options that do not apply, bad values, not a SLIP-SL gait, a failed gait.
+    NotFoundError
+        Unknown gait.
+    """
+    from bipedcli.simulate.runs import find_gait
+
+    check_run_length(req.duration)
+    check_torque_limit(req.torque_limit)
+    refused = [name for name, bad in (
+        ("--terrain", req.terrain != "flat"), ("--gains", req.gains is not None),
+        ("--ground", req.ground != "rigid"), ("--steps", req.steps is not None),
+        ("--interpolation", req.interpolation != "linear"),
+        ("--stepdown", req.stepdown != "auto"), *unsupported,
+        ("--feedforward", bool(getattr(req, "feedforward", False))),
+        ("--method/--rtol/--atol/--max-step",
+         any(getattr(req, n) is not None for n in ("method", "rtol", "atol", "max_step"))))
+        if bad]
+    if refused:
+        raise InputError(f"{', '.join(refused)}: not supported with --controller {controller} "
+                         f"({what})")
+    pushes = parse_pushes(req.pushes)
+    gait = find_gait(library, req.gait)
+    if gait.subkind != "slipsl":
+        raise InputError(f"gait {gait.id[:12]} is a {gait.subkind} gait; --controller "
+                         f"{controller} walks on a SLIP-SL gait (e.g. slipsl-A)")
+    if gait.status != "ok":
+        raise InputError(f"gait {gait.id[:12]} has status {gait.status!r}; need 'ok'")
+    return gait, pushes
 
 
 def quintic_fade(t: float, T: float) -> tuple[float, float, float, float, float, float] | None:

@@ -80,9 +80,8 @@ from bipedcli.control.encdec import EncoderDecoder
 from bipedcli.control.vslipsl import NaturalReference, VSLIPSLController
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
-from bipedcli.simulate.pushes import Push, parse_pushes, total_force
-from bipedcli.simulate.sampled import SampledLoop, quintic_fade
-from bipedcli.simulate.validate import check_run_length, check_torque_limit
+from bipedcli.simulate.pushes import Push, total_force
+from bipedcli.simulate.sampled import SampledLoop, check_request, quintic_fade
 from bipedcli.simulate.vslipsl_robot import natural_state
 from bipedcli.store import Entry
 
@@ -672,10 +671,6 @@ def prepare_vsba(req: Any, library: Any) -> VSBAPrepared:
     NotFoundError
         Unknown gait.
     """
-    from bipedcli.simulate.runs import find_gait
-
-    check_run_length(req.duration)
-    check_torque_limit(req.torque_limit)
     law = getattr(req, "stiffness_law", "deviation")
     if law not in vs_ba.STIFFNESS_LAWS:
         raise InputError(f"--stiffness-law {law!r} unknown; allowed: "
@@ -683,27 +678,10 @@ def prepare_vsba(req: Any, library: Any) -> VSBAPrepared:
     liftoff = getattr(req, "liftoff", None) or "template"
     if liftoff not in LIFTOFF_RULES:
         raise InputError(f"--liftoff {liftoff!r} unknown; allowed: {', '.join(LIFTOFF_RULES)}")
-    unsupported = [name for name, bad in (
-        ("--terrain", req.terrain != "flat"), ("--gains", req.gains is not None),
-        ("--ground", req.ground != "rigid"), ("--steps", req.steps is not None),
-        ("--interpolation", req.interpolation != "linear"),
-        ("--stepdown", req.stepdown != "auto"),
-        ("--weights", getattr(req, "weights", None) is not None),
-        ("--feedforward", bool(getattr(req, "feedforward", False))),
-        ("--no-template-response", not getattr(req, "template_response", True)),
-        ("--method/--rtol/--atol/--max-step",
-         any(getattr(req, n) is not None for n in ("method", "rtol", "atol", "max_step"))))
-        if bad]
-    if unsupported:
-        raise InputError(f"{', '.join(unsupported)}: not supported with --controller vs-ba "
-                         "(flat rigid ground, eq. 7.37 gains, fixed-step RK4 at 1 kHz)")
-    pushes = parse_pushes(req.pushes)
-    gait = find_gait(library, req.gait)
-    if gait.subkind != "slipsl":
-        raise InputError(f"gait {gait.id[:12]} is a {gait.subkind} gait; --controller vs-ba "
-                         "walks on a SLIP-SL gait (e.g. slipsl-A)")
-    if gait.status != "ok":
-        raise InputError(f"gait {gait.id[:12]} has status {gait.status!r}; need 'ok'")
+    gait, pushes = check_request(
+        req, library, "vs-ba", "flat rigid ground, eq. 7.37 gains, fixed-step RK4 at 1 kHz",
+        (("--weights", getattr(req, "weights", None) is not None),
+         ("--no-template-response", not getattr(req, "template_response", True))))
     extra: dict[str, Any] = {}
     blend = getattr(req, "switch_blend", None)  # an open choice (VSBASettings); None: default
     if blend is not None:

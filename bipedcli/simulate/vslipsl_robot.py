@@ -108,9 +108,8 @@ from bipedcli.control.encdec import EncoderDecoder
 from bipedcli.control.vslipsl import NaturalReference, VSLIPSLController
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
-from bipedcli.simulate.pushes import Push, parse_pushes, total_force
-from bipedcli.simulate.sampled import SampledLoop, quintic_fade
-from bipedcli.simulate.validate import check_run_length, check_torque_limit
+from bipedcli.simulate.pushes import Push, total_force
+from bipedcli.simulate.sampled import SampledLoop, check_request, quintic_fade
 from bipedcli.store import Entry
 
 SS, DS = 0, 1
@@ -713,32 +712,11 @@ def prepare_vslipsl_robot(req: Any, library: Any) -> RobotPrepared:
     NotFoundError
         Unknown gait.
     """
-    from bipedcli.simulate.runs import find_gait
-
-    check_run_length(req.duration)
-    check_torque_limit(req.torque_limit)
-    unsupported = [name for name, bad in (
-        ("--terrain", req.terrain != "flat"), ("--gains", req.gains is not None),
-        ("--ground", req.ground != "rigid"), ("--steps", req.steps is not None),
-        ("--interpolation", req.interpolation != "linear"),
-        ("--stepdown", req.stepdown != "auto"),
-        ("--feedforward", bool(getattr(req, "feedforward", False))),
-        ("--method/--rtol/--atol/--max-step",
-         any(getattr(req, n) is not None for n in ("method", "rtol", "atol", "max_step"))))
-        if bad]
-    if unsupported:
-        raise InputError(f"{', '.join(unsupported)}: not supported with --controller vslipsl "
-                         "(flat rigid ground, Table 3.3 gains, fixed-step RK4 at 1 kHz)")
     from bipedcli.control.task_fl import parse_weights
 
+    gait, pushes = check_request(req, library, "vslipsl", "flat rigid ground, Table 3.3 gains, "
+                                 "fixed-step RK4 at 1 kHz")
     weights = parse_weights(getattr(req, "weights", None))
-    pushes = parse_pushes(req.pushes)
-    gait = find_gait(library, req.gait)
-    if gait.subkind != "slipsl":
-        raise InputError(f"gait {gait.id[:12]} is a {gait.subkind} gait; --controller vslipsl "
-                         "walks on a SLIP-SL gait (e.g. slipsl-A)")
-    if gait.status != "ok":
-        raise InputError(f"gait {gait.id[:12]} has status {gait.status!r}; need 'ok'")
     # the open choices (RobotSettings), read when the request carries them (None: default)
     extra: dict[str, Any] = {}
     for name, conv in (("switch_blend", float), ("torso_acc", str), ("liftoff", str),
