@@ -81,6 +81,13 @@ def check_request(req: Any, library: Any, controller: str, what: str,
     return gait, pushes
 
 
+def encdec_timing_metrics(timing: dict[str, dict[str, float]]) -> dict[str, float]:
+    """Run metrics of the encoder-decoder's timing (``EncoderDecoder.timing()``): calls, mean
+    and max seconds per encode and per decode (section 3.3.2 reports them)."""
+    return {f"{op}_{k}": timing[op][k] for op in ("encode", "decode")
+            for k in ("calls", "mean_s", "max_s")}
+
+
 def quintic_fade(t: float, T: float) -> tuple[float, float, float, float, float, float] | None:
     """Fade-outs on ``[0, T]`` and their first two time derivatives.
 

@@ -81,7 +81,12 @@ from bipedcli.control.vslipsl import NaturalReference, VSLIPSLController
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.pushes import Push, total_force
-from bipedcli.simulate.sampled import SampledLoop, check_request, quintic_fade
+from bipedcli.simulate.sampled import (
+    SampledLoop,
+    check_request,
+    encdec_timing_metrics,
+    quintic_fade,
+)
 from bipedcli.simulate.vslipsl_robot import natural_state
 from bipedcli.store import Entry
 
@@ -598,7 +603,6 @@ def vsba_metrics(loop: VSBALoop, run: VSBARun) -> dict[str, Any]:
     los = [e for e in run.events if e["name"] == "liftoff"]
     td_t = [e["t"] for e in tds]
     span = float(t[-1] - t[0]) if n > 1 else 0.0
-    tm = run.timing
     ust_lo, ust_hi = _range(smp["u_ba"][:, 0]) if n else (None, None)
     usw_lo, usw_hi = _range(smp["u_ba"][:, 1]) if n else (None, None)
     pst_lo, pst_hi = _range(smp["p"][:, 0]) if n else (None, None)
@@ -637,12 +641,7 @@ def vsba_metrics(loop: VSBALoop, run: VSBARun) -> dict[str, Any]:
         "mean_step_length": (float(np.mean([e["step_length"] for e in tds])) if tds
                              else float("nan")),
         "mean_step_time": float(np.mean(np.diff(td_t))) if len(td_t) > 1 else float("nan"),
-        "encode_calls": tm["encode"]["calls"],
-        "encode_mean_s": tm["encode"]["mean_s"],
-        "encode_max_s": tm["encode"]["max_s"],
-        "decode_calls": tm["decode"]["calls"],
-        "decode_mean_s": tm["decode"]["mean_s"],
-        "decode_max_s": tm["decode"]["max_s"],
+        **encdec_timing_metrics(run.timing),
         "reference_cot": None,
         "reference_avg_speed": None,
         "real_time_factor": run.t_end / run.cpu_time if run.cpu_time > 0 else None,

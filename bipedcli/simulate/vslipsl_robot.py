@@ -109,7 +109,12 @@ from bipedcli.control.vslipsl import NaturalReference, VSLIPSLController
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.pushes import Push, total_force
-from bipedcli.simulate.sampled import SampledLoop, check_request, quintic_fade
+from bipedcli.simulate.sampled import (
+    SampledLoop,
+    check_request,
+    encdec_timing_metrics,
+    quintic_fade,
+)
 from bipedcli.store import Entry
 
 SS, DS = 0, 1
@@ -637,7 +642,6 @@ def robot_metrics(loop: RobotLoop, run: RobotRun) -> dict[str, Any]:
         pos_work = abs_work = dist = 0.0
     tds = [e for e in run.events if e["name"] == "touchdown"]
     span = float(t[-1] - t[0]) if n > 1 else 0.0
-    tm = run.timing
     ut = smp["u_template"] if n else np.zeros((0, 5))
     # normal forces at the control instants and after every integration step / event
     min_st = min(float(smp["R_st"][:, 1].min()) if n else math.inf, run.min_normal_forces[0])
@@ -678,12 +682,7 @@ def robot_metrics(loop: RobotLoop, run: RobotRun) -> dict[str, Any]:
                                   if np.any(np.isfinite(ut[:, :3])) else None),
         "max_abs_u_template_ds": (float(np.nanmax(np.abs(ut[:, 3:])))
                                   if np.any(np.isfinite(ut[:, 3:])) else None),
-        "encode_calls": tm["encode"]["calls"],
-        "encode_mean_s": tm["encode"]["mean_s"],
-        "encode_max_s": tm["encode"]["max_s"],
-        "decode_calls": tm["decode"]["calls"],
-        "decode_mean_s": tm["decode"]["mean_s"],
-        "decode_max_s": tm["decode"]["max_s"],
+        **encdec_timing_metrics(run.timing),
         "reference_cot": None,
         "reference_avg_speed": None,
         "real_time_factor": run.t_end / run.cpu_time if run.cpu_time > 0 else None,
