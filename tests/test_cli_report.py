@@ -27,6 +27,20 @@ def test_table_chapter_filter_and_markdown(shipped_library, run_cli):
     assert all(line.count("|") == lines[0].count("|") for line in lines)
 
 
+def test_table_chapter_2_lists_the_slipsl_gaits_beside_figure_2_7(shipped_library, run_cli):
+    res = run_cli("--json", "report", "table", "--chapter", "2")
+    assert res.exit_code == 0, res.output
+    rows = {r["name"]: r for r in json.loads(res.stdout)}
+    assert list(rows)[:4] == ["slipsl-A", "slipsl-B", "slipsl-C", "slipsl-D"]
+    assert {"slipsl-A-slow", "slipsl-ch3", "slipsl-vsba"} <= set(rows)
+    a = rows["slipsl-A"]
+    assert a["status"] == "ok" and a["thesis"]["cot"] == 0.75 and a["thesis"]["k0_ss"] == 15000
+    assert a["ours"]["step_length"] == pytest.approx(0.25, abs=1e-6)
+    assert rows["slipsl-A-slow"]["thesis"]["cot"] is None  # not a Figure 2.7 trajectory
+    md = run_cli("report", "table", "--chapter", "2", "--markdown").stdout.strip().splitlines()
+    assert md[0].startswith("| gait | status | cot ours / thesis") and len(md) == 2 + len(rows)
+
+
 def test_table_without_gaits_says_not_built(run_cli, tmp_library):
     res = run_cli("--json", "--library", str(tmp_library), "report", "table", "--chapter", "6")
     assert res.exit_code == 0
@@ -46,7 +60,7 @@ def test_plot_writes_a_figure(shipped_library, run_cli, tmp_path):
     (["report", "plot", "ch6-ba", "-o", "/no/such/folder/x.png"], "does not exist"),
     (["report", "plot", "ch6-ba", "-o", "x.png", "--snapshots", "1"], "allowed 2-30"),
     (["report", "plot", "no-such-gait", "-o", "x.png"], "neither an id"),
-    (["report", "table", "--chapter", "3"], "allowed: 4, 5, 6"),
+    (["report", "table", "--chapter", "3"], "allowed: 2, 4, 5, 6"),
 ])
 def test_bad_report_input_is_one_line_exit_2(shipped_library, run_cli, tmp_path, monkeypatch,
                                              args, message):

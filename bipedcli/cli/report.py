@@ -19,11 +19,13 @@ app = typer.Typer(help="Tables of our results beside the thesis's, and figures o
 @app.command("table")
 def table_command(
     chapter: Annotated[int | None, typer.Option(
-        help="Only the reference gaits of this chapter (4, 5 or 6).")] = None,
+        help="Only the reference gaits of this chapter (4, 5 or 6); 2: the SLIP-SL gaits "
+             "beside Figure 2.7.")] = None,
     markdown: Annotated[bool, typer.Option(
         help="Print the Markdown table used in the README instead of a rich table.")] = False,
 ) -> None:
-    """Reference gaits in the library beside the thesis's numbers (Tables 4.1, 5.3, ch. 6).
+    """Reference gaits in the library beside the thesis's numbers (Tables 4.1, 5.3, ch. 6;
+    --chapter 2: the SLIP-SL gaits beside Figure 2.7).
 
     Each row is the best stored solve of a reference problem (see `make gaits`); a problem
     with no stored solve is listed as "not built".
@@ -33,23 +35,34 @@ def table_command(
     \b
       bipedcli report table
       bipedcli report table --chapter 4 --markdown
+      bipedcli report table --chapter 2
       bipedcli --json report table | jq '.[] | {name, ours}'
     """
-    from bipedcli.report.reference import COLUMNS, comparison_rows, fmt_value, markdown_table
+    from bipedcli.report.reference import (
+        COLUMNS,
+        SLIPSL_COLUMNS,
+        comparison_rows,
+        fmt_value,
+        markdown_table,
+        slipsl_rows,
+    )
 
-    if chapter is not None and chapter not in (4, 5, 6):
-        raise InputError(f"--chapter {chapter!r} unknown; allowed: 4, 5, 6")
+    if chapter is not None and chapter not in (2, 4, 5, 6):
+        raise InputError(f"--chapter {chapter!r} unknown; allowed: 2, 4, 5, 6")
     lib = open_library(STATE.library)
-    rows = comparison_rows(lib, chapter)
+    if chapter == 2:
+        rows, columns = slipsl_rows(lib), SLIPSL_COLUMNS
+    else:
+        rows, columns = comparison_rows(lib, chapter), COLUMNS
     if markdown and not STATE.json:
-        typer.echo(markdown_table(rows))
+        typer.echo(markdown_table(rows, columns))
         return
     cells: list[list[Any]] = []
     for row in rows:
         pairs = [f"{fmt_value(row['ours'].get(k))} / {fmt_value(row['thesis'].get(k))}"
-                 for k, _ in COLUMNS]
+                 for k, _ in columns]
         cells.append([row["name"], row["status"], *pairs])
-    emit(rows, table("ours / thesis", ["gait", "status"] + [h for _, h in COLUMNS], cells))
+    emit(rows, table("ours / thesis", ["gait", "status"] + [h for _, h in columns], cells))
 
 
 @app.command("plot")

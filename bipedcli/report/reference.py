@@ -231,12 +231,15 @@ def comparison_rows(lib: Library, chapter: int | None = None) -> list[dict[str, 
     return rows
 
 
-def markdown_table(rows: list[dict[str, Any]]) -> str:
-    """The rows of :func:`comparison_rows` as a Markdown table (ours / thesis per cell)."""
-    lines = ["| gait | status | " + " | ".join(f"{h} ours / thesis" for _, h in COLUMNS)
-             + " |", "|---|---|" + "---|" * len(COLUMNS)]
+def markdown_table(rows: list[dict[str, Any]],
+                   columns: tuple[tuple[str, str], ...] = COLUMNS, first: str = "gait") -> str:
+    """Rows of :func:`comparison_rows` (or :func:`slipsl_rows`) as a Markdown table (ours /
+    thesis per cell)."""
+    lines = [f"| {first} | status | " + " | ".join(f"{h} ours / thesis" for _, h in columns)
+             + " |", "|---|---|" + "---|" * len(columns)]
     for row in rows:
-        cells = [f"{fmt_value(row['ours'][k])} / {fmt_value(row['thesis'][k])}" for k, _ in COLUMNS]
+        cells = [f"{fmt_value(row['ours'][k])} / {fmt_value(row['thesis'][k])}"
+                 for k, _ in columns]
         lines.append(f"| {row['name']} | {row['status']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -313,30 +316,44 @@ def build_slipsl(library: Path, names: list[str] | None = None, force: bool = Fa
     return failures
 
 
-_SLIPSL_COLUMNS = ("cot", "avg_speed", "step_length", "k0_ss", "k0_ds", "k_swLeg",
-                   "k_swFoot", "L0_ss", "L0_ds", "r0", "theta0")
+#: Columns of the SLIP-SL table (Figure 2.7's quantities): metric key and header.
+SLIPSL_COLUMNS = tuple((k, k) for k in ("cot", "avg_speed", "step_length", "k0_ss", "k0_ds",
+                                        "k_swLeg", "k_swFoot", "L0_ss", "L0_ds", "r0",
+                                        "theta0"))
 
 
-def slipsl_table(library: Path) -> str:
-    """Markdown table of the SLIP-SL trajectories A-D beside Figure 2.7, then the extras."""
+def slipsl_rows(lib: Library) -> list[dict[str, Any]]:
+    """One row per shipped SLIP-SL reference (A-D beside Figure 2.7, then the extras).
+
+    Returns
+    -------
+    list of dict
+        The shape of :func:`comparison_rows` (``chapter`` 2) with the keys of
+        :data:`SLIPSL_COLUMNS`.
+    """
     from bipedcli.optimize.slipsl.runner import resolve as resolve_slipsl
 
-    lib = open_library(library)
-    lines = ["| trajectory | status | " + " | ".join(f"{c} ours / thesis"
-                                                   for c in _SLIPSL_COLUMNS) + " |",
-             "|---|---|" + "---|" * len(_SLIPSL_COLUMNS)]
+    rows = []
     for name in (*SLIPSL_REFERENCES, *SLIPSL_EXTRA):
         entry = lib.find("gait", "slipsl", resolve_slipsl(slipsl_request(name))[0])
         th = slipsl_thesis(name)
         theirs = {**th, **th.get("params", {})}
-        if entry is None:
-            lines.append(f"| {name} | not built | " + " | ".join("-" for _ in _SLIPSL_COLUMNS)
-                         + " |")
-            continue
-        cells = [f"{fmt_value(entry.metrics.get(c))} / {fmt_value(theirs.get(c))}"
-                 for c in _SLIPSL_COLUMNS]
-        lines.append(f"| {name} | {entry.status} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        rows.append({
+            "name": f"slipsl-{name}", "chapter": 2,
+            "status": "not built" if entry is None else entry.status,
+            "id": None if entry is None else entry.id,
+            "ours": {k: None if entry is None else entry.metrics.get(k)
+                     for k, _ in SLIPSL_COLUMNS},
+            "thesis": {k: theirs.get(k) for k, _ in SLIPSL_COLUMNS}})
+    return rows
+
+
+def slipsl_table(library: Path) -> str:
+    """Markdown table of the SLIP-SL trajectories A-D beside Figure 2.7, then the extras."""
+    rows = slipsl_rows(open_library(library))
+    for row in rows:
+        row["name"] = row["name"].removeprefix("slipsl-")
+    return markdown_table(rows, SLIPSL_COLUMNS, first="trajectory")
 
 
 def main(argv: list[str] | None = None) -> int:
