@@ -83,6 +83,8 @@ def test_simulate_human_summary_and_fail_on_fall(run_cli, lib_path, sim_gaits):
         (("--switch-blend", "0"), "--switch-blend: only with --controller vslipsl or vs-ba"),
         (("--landing-speed", "0"), "--landing-speed: only with --controller vslipsl"),
         (("--liftoff", "first"), "--liftoff: only with --controller vslipsl or vs-ba"),
+        (("--ds-control", "fl"), "--ds-control: only with --controller vs-ba"),
+        (("--gravity-fade",), "--gravity-fade: only with --controller vs-ba"),
     ],
 )
 def test_bad_options_exit_2_and_write_nothing(run_cli, lib_path, sim_gaits, extra, needle):
@@ -148,6 +150,7 @@ def test_task_fl_double_stance_options_reach_the_run(run_cli, shipped_library, t
     ("vslipsl", ("--switch-blend", "-1"), "switch_blend -1.0"),
     ("vs-ba", ("--liftoff", "first"), "--liftoff 'first' unknown; allowed: template, force"),
     ("vs-ba", ("--switch-blend", "-0.1"), "switch_blend"),
+    ("vs-ba", ("--ds-control", "pid"), "'pid'"),
     ("vs-ba", ("--torso-acc", "consistent"), "--torso-acc: only with --controller vslipsl"),
 ])
 def test_robot_on_template_options_are_checked(run_cli, shipped_library, tmp_path, controller,
@@ -176,3 +179,13 @@ def test_vslipsl_robot_options_reach_the_run(run_cli, shipped_library, tmp_path)
     assert (written["switch_blend"], written["torso_acc"], written["liftoff"],
             written["landing_speed"]) == (0.0, "min-norm", "template", 0.0)
     assert out["id"] != default_id  # a different run (the settings are in the cache key)
+
+
+def test_vsba_double_stance_options_reach_the_run(run_cli, shipped_library, tmp_path):
+    res = run_cli("--library", str(tmp_path / "lib"), "--json", "simulate", "slipsl-vsba",
+                  "--controller", "vs-ba", "--duration", "0.3", "--ds-control", "pd-gravity",
+                  "--gravity-fade")
+    assert res.exit_code == 0, res.output
+    spec = open_library(tmp_path / "lib").get(json.loads(res.stdout)["id"]).spec
+    assert spec["controller"]["ds_control"] == "pd-gravity"
+    assert spec["controller"]["gravity_fade"] is True

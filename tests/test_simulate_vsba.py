@@ -278,7 +278,10 @@ def test_stiffness_control_extends_walking(slow: dict[str, object]) -> None:
     "reproduced: with the foot forces checked after every integration step the robot falls "
     "at 7.147 s, before the push (8 steps; the rear foot unloads 6 ms after the 8th "
     "touch-down and the robot falls back in the following single stance); as written "
-    "(switch_blend = 0) it falls at the first touch-down (0.519 s, landed foot pulled)"))
+    "(switch_blend = 0) it falls at the first touch-down (0.519 s, landed foot pulled); "
+    "neither does a double stance law that holds the weight (ds_control pd-gravity, fl; not "
+    "in the thesis): they fall at the first touch-down (0.526 s, 0.519 s), pd-gravity faded "
+    "in at 3.10 s; with pinned feet pd-gravity walks the push but pulls the foot by ~200 N"))
 def test_thesis_push_claim(slow: dict[str, object]) -> None:
     from bipedcli.simulate.pushes import parse_pushes
 
@@ -365,3 +368,101 @@ def test_cli_refuses_an_unreachable_gait(shipped_library: Path, tmp_library: Pat
     assert res.exit_code == 2, res.output
     assert "out of the Table 7.1 robot's reach" in res.output
     assert not (tmp_library / "entries").exists() or not any((tmp_library / "entries").iterdir())
+
+
+# ------------------------------------------------------------------ double stance variants
+def test_double_stance_gravity_compensation_holds_statically() -> None:
+    """``ds_control = "pd-gravity"`` (not in the thesis): at rest, on the references and with
+    spring-free joints (``u_ba = -kappa``) the torques hold the closed chain: no acceleration,
+    the ground carries the weight and both ground forces lie on the lines foot -> CoM (a
+    random configuration: a foot may have to pull)."""
+    from bipedcli.control import vs_ba
+
+    m = vs_ba.robot()
+    f = vs_ba.build_vsba(m, "pd-gravity")
+    rng = np.random.default_rng(4)
+    q, _ = _state(m, rng)
+    P = vs_ba.pack_p(u_max=1e9)
+    P[0:5] = q
+    P[13:15] = -vs_ba.KAPPA
+    x = np.concatenate([q, np.zeros(5)])
+    o = [np.asarray(a).ravel() for a in f["ds"](x, P)]
+    xdot, R, lam = o[0], o[4], o[5]
+    np.testing.assert_allclose(xdot[5:], 0.0, atol=1e-8)
+    np.testing.assert_allclose(R + lam, [0.0, m.mass * m.params["g"]], rtol=1e-9, atol=1e-7)
+    com = np.asarray(m.com(q)).ravel()
+    foot = np.asarray(m.swing_foot(q)).ravel()
+    for force, at in ((R, np.zeros(2)), (lam, foot)):
+        d = com - at
+        assert abs(force[0] * d[1] - force[1] * d[0]) < 1e-6 * (1 + np.abs(force).max())
+    P[10:12] = 0.0  # g_scale only weighs the compensation: zero gains, half of it
+    P[17] = 0.5
+    u_half = np.asarray(f["ds"](x, P)[1]).ravel()
+    np.testing.assert_allclose(u_half, 0.5 * o[1], atol=1e-9)
+
+
+def test_double_stance_feedback_linearization() -> None:
+    """``ds_control = "fl"`` (not in the thesis): eq. 7.18 with the constrained dynamics; the
+    springs are compensated (motion independent of ``u_ba``), the rear foot stays at rest and
+    its force points at the CoM; ``T qddot`` is the least-squares fit of ``v`` (4 outputs,
+    3 degrees of freedom): a ``v`` that the closed chain can follow is followed exactly."""
+    from bipedcli.control import vs_ba
+
+    m = vs_ba.robot()
+    f = vs_ba.build_vsba(m, "fl")
+    rng = np.random.default_rng(5)
+    q, _ = _state(m, rng)
+    J = np.asarray(m.swing_foot_jacobian(q))
+    N = np.linalg.svd(J)[2][2:].T
+    qd = N @ rng.normal(0, 0.5, 3)
+    T = np.asarray(m.input_matrix(q))[:, :4].T
+    jd = np.asarray(m.swing_foot_jdotqdot(q, qd)).ravel()
+    # a feasible joint acceleration: J qdd + Jdot qd = 0
+    qdd0 = -np.linalg.pinv(J) @ jd + N @ rng.normal(0, 1.0, 3)
+    v = T @ qdd0
+    P = vs_ba.pack_p(kp=0.0, kd=1.0, u_max=1e9)  # v = T (qd_ref - qd): choose qd_ref
+    P[0:5] = q
+    P[5:10] = qd + np.linalg.lstsq(T, v, rcond=None)[0]
+    x = np.concatenate([q, qd])
+    outs = []
+    for u_ba in ([0.0, 0.0], [2e5, -3e4]):
+        P[13:15] = u_ba
+        o = [np.asarray(a).ravel() for a in f["ds"](x, P)]
+        np.testing.assert_allclose(T @ o[0][5:], v, atol=1e-7)
+        np.testing.assert_allclose(J @ o[0][5:] + jd, 0.0, atol=1e-8)
+        d = np.asarray(m.com(q)).ravel() - np.asarray(m.swing_foot(q)).ravel()
+        assert abs(o[5][0] * d[1] - o[5][1] * d[0]) < 1e-6
+        outs.append(o)
+    np.testing.assert_allclose(outs[0][0], outs[1][0], atol=1e-8)
+
+
+def test_double_stance_variants_fall_at_the_first_touchdown(slow: dict[str, object]) -> None:
+    """Measured (docs/vsba.md): with physical (unilateral) feet both variants lose the landed
+    foot at the first touch-down (0.519 s): the swing foot lands early, with the CoM near the
+    rear foot, and a law that holds the body moves the load onto the rear foot; as written
+    (``pd``, the default) the robot gets through it (and falls at 7.15 s). Fading the
+    ``pd-gravity`` compensation in with the reference blend gets through it too, but slows
+    the robot down (fall at 3.10 s, 3 steps)."""
+    from bipedcli.simulate.vsba_robot import vsba_metrics
+
+    for ds, t_max in (("pd-gravity", 0.53), ("fl", 0.53)):
+        loop = _loop(slow["lib"], slow["id"], ds_control=ds)
+        m = vsba_metrics(loop, loop.run(1.0))
+        assert m["outcome"] == "fell" and m["steps"] == 1, ds
+        assert "stance-foot normal force" in m["fall_reason"] and m["fall_time"] < t_max, ds
+    loop = _loop(slow["lib"], slow["id"], ds_control="pd-gravity", gravity_fade=True)
+    m = vsba_metrics(loop, loop.run(5.0))
+    assert m["outcome"] == "fell" and 2.5 < m["fall_time"] < 3.6 and m["steps"] == 3
+
+
+def test_gravity_compensation_with_pinned_feet(slow: dict[str, object]) -> None:
+    """Diagnostic, the thesis's pinned stance foot (``unilateral=False``): with
+    ``pd-gravity`` the robot walks the 10.0-10.1 s push (section 7.3's claim), but the stance
+    foot is pulled by about 200 N, so it would not walk on real ground."""
+    from bipedcli.simulate.pushes import parse_pushes
+    from bipedcli.simulate.vsba_robot import vsba_metrics
+
+    loop = _loop(slow["lib"], slow["id"], ds_control="pd-gravity", unilateral=False)
+    m = vsba_metrics(loop, loop.run(11.0, parse_pushes(("10.0:10.1:-100:0",))))
+    assert m["outcome"] == "walked" and m["steps"] >= 10
+    assert m["min_stance_normal_force"] < -100.0

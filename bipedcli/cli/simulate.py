@@ -176,6 +176,14 @@ def simulate(
              "as written) | force (unloading only). vs-ba: template (default: controller to "
              "single stance when the encoded template lifts off) | force (double stance "
              "control until the rear foot's force reaches 0).")] = None,
+    ds_control: Annotated[str | None, typer.Option(
+        help="vs-ba double stance: pd (default, eq. 7.21 as written) | pd-gravity (plus the "
+             "torques holding the robot against gravity) | fl (eq. 7.18 with the constrained "
+             "dynamics); the last two are not in the thesis (docs/vsba.md).")] = None,
+    gravity_fade: Annotated[bool | None, typer.Option(
+        "--gravity-fade/--no-gravity-fade",
+        help="vs-ba with --ds-control pd-gravity|fl: fade the compensation in over the "
+             "reference blend (default off).")] = None,
     switch_blend: Annotated[float | None, typer.Option(
         help="vslipsl, vs-ba: blend the references into the robot's state over this time "
              "after every touch-down and lift-off [s] (default 0.1; 0: they jump, as "
@@ -256,6 +264,8 @@ def simulate(
                          "--stiffness-law": (stiffness_law, "deviation"),
                          "--liftoff": (liftoff, None),
                          "--switch-blend": (switch_blend, None),
+                         "--ds-control": (ds_control, None),
+                         "--gravity-fade": (gravity_fade, None),
                          "--torso-acc": (torso_acc, None),
                          "--landing-speed": (landing_speed, None),
                          "--torque-limit": (torque_limit, 200.0), "--seed": (seed, 0),
@@ -277,6 +287,7 @@ def simulate(
         stiffness_control=stiffness_control, stiffness_law=stiffness_law, liftoff=liftoff,
         ds_allocation=ds_allocation, weighting=weighting, ds_ankle=ds_ankle, friction=friction,
         switch_blend=switch_blend, torso_acc=torso_acc, landing_speed=landing_speed,
+        ds_control=ds_control, gravity_fade=gravity_fade,
     )
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map

@@ -16,6 +16,12 @@ Trajectory tracking (section 7.2.1)
     * Single stance, eq. 7.18: ``u = (T M^-1 S)^-1 (v + T M^-1 (H - tau(u_ba)))``, so that
       ``T qddot = v`` whatever the springs do.
     * Double stance, eq. 7.21: ``u = v`` (PD torques, the gains read as Nm/rad and Nm s/rad).
+      Not in the thesis (``ds_control``, :data:`DS_CONTROLS`): ``pd-gravity``
+      ``u = v + g u_g`` with ``S u_g + J_c^T lam_g = G`` and ``lam_g`` along the rear leg
+      (foot -> CoM); ``fl``: ``u`` minimizes ``|T qddot - v|`` under eqs. 7.15-7.17 with the
+      spring torques compensated (the 4 outputs have 3 degrees of freedom), the internal
+      force fixed by the rear foot's force along the rear leg; ``u = g u_fl + (1 - g) v``.
+      ``g`` = ``P[P_LAYOUT["g_scale"]]`` (1 unless faded in).
 
     Torques are clipped to ``[-u_max, u_max]`` after the control law; the plant sees the
     clipped torque. A push ``F`` [N] at the hip enters the plant only (``J_hip^T F``).
@@ -58,12 +64,20 @@ LEVER_RATIO = 2.0
 STIFFNESS_LAWS = ("deviation", "literal")
 #: Default regularization of the energy ratio, J: ``p = (PE_var + eps) / (PE_nom + eps)``.
 PE_EPS = 1e-3
+#: Double stance tracking laws (docs/vsba.md, "Double stance control"; only ``pd`` is in the
+#: thesis): ``pd`` eq. 7.21 as written (``u = v``); ``pd-gravity``: ``u = v + u_g`` with
+#: ``u_g`` the static holding torques of gravity in the closed chain (ground forces along
+#: the legs, foot -> CoM, as the template's; springs not compensated); ``fl``: eq. 7.18's
+#: feedback linearization with the constrained dynamics of eqs. 7.15-7.17 (least squares on
+#: the 4 outputs of the 3-DOF chain; rear foot force along the rear leg).
+DS_CONTROLS = ("pd", "pd-gravity", "fl")
 
-#: Flat parameter vector of the closed-loop functions.
+#: Flat parameter vector of the closed-loop functions (``g_scale``: weight of the double
+#: stance compensation of ``pd-gravity`` / ``fl``, 1 by default).
 P_LAYOUT = {"q_ref": slice(0, 5), "qd_ref": slice(5, 10), "kp": slice(10, 11),
             "kd": slice(11, 12), "u_max": slice(12, 13), "u_ba": slice(13, 15),
-            "push": slice(15, 17)}
-N_P = 17
+            "push": slice(15, 17), "g_scale": slice(17, 18)}
+N_P = 18
 
 
 def robot(kappa: float = KAPPA, r: float = LEVER_RATIO) -> FiveLinkModel:
@@ -102,13 +116,15 @@ def check_model(model: FiveLinkModel) -> None:
                          f"with variable-stiffness biarticular springs; got {model!r}")
 
 
-def build_vsba(model: FiveLinkModel) -> dict[str, ca.Function]:
+def build_vsba(model: FiveLinkModel, ds_control: str = "pd") -> dict[str, ca.Function]:
     """CasADi functions of the closed loop in both phases (eqs. 7.1, 7.15-7.21).
 
     Parameters
     ----------
     model : FiveLinkModel
         See :func:`check_model`.
+    ds_control : {"pd", "pd-gravity", "fl"}
+        Double stance law (:data:`DS_CONTROLS`).
 
     Returns
     -------
@@ -121,6 +137,9 @@ def build_vsba(model: FiveLinkModel) -> dict[str, ca.Function]:
         (4, eq. 7.20). ``P`` is laid out by :data:`P_LAYOUT`.
     """
     check_model(model)
+    if ds_control not in DS_CONTROLS:
+        raise InputError(f"double stance control {ds_control!r} unknown; allowed: "
+                         f"{', '.join(DS_CONTROLS)}")
     p = ca.DM(model.p_default)
     x = ca.SX.sym("x", 10)
     P = ca.SX.sym("P", N_P)
@@ -130,6 +149,7 @@ def build_vsba(model: FiveLinkModel) -> dict[str, ca.Function]:
     u_max = P[P_LAYOUT["u_max"].start]
     u_ba = P[P_LAYOUT["u_ba"]]
     F = P[P_LAYOUT["push"]]
+    g_scale = P[P_LAYOUT["g_scale"].start]  # weight of the ``pd-gravity`` compensation
 
     M = model.fn.mass_matrix(q, p)
     H = model.fn.bias(q, qd, p)  # C qdot + G
@@ -162,10 +182,44 @@ def build_vsba(model: FiveLinkModel) -> dict[str, ca.Function]:
     R_ss = ground(qdd_ss, ca.SX.zeros(2))
 
     # ---- double stance, eqs. 7.15-7.17, 7.21
-    u_raw_ds = v  # eq. 7.21
+    MiJt = spd_solve(M, Jc.T)
+    if ds_control == "pd":
+        u_raw_ds = v  # eq. 7.21
+    elif ds_control == "pd-gravity":
+        # static holding torques S u_g + Jc^T lam = G with the rear foot's force along the
+        # rear leg (foot -> CoM), as the template's springs: both ground forces point at the
+        # CoM, which fixes the internal squeeze between the feet
+        G = model.fn.bias(q, ca.SX.zeros(5), p)
+        d_rear = model.fn.com(q, p) - foot
+        A = ca.horzcat(S, ca.mtimes(Jc.T, d_rear))
+        u_raw_ds = v + g_scale * ca.solve(A, G)[:4]
+    else:
+        # constrained dynamics qdd = a_u u + a_0, lam = l_u u + l_0 (eqs. 7.15-7.17 with the
+        # springs compensated as in eq. 7.18): minimize |T qdd - v|^2 (4 outputs, 3 degrees
+        # of freedom); the remaining internal force between the feet (no effect on the
+        # motion) is fixed by the rear foot's force along the rear leg (foot -> CoM)
+        Mi_b = spd_solve(M, tau - H)
+        W = ca.solve(ca.mtimes(Jc, MiJt), ca.SX.eye(2))
+        l_u = -ca.mtimes(W, ca.mtimes(Jc, MiS))
+        l_0 = -ca.mtimes(W, ca.mtimes(Jc, Mi_b) + Jcdq)
+        a_u = MiS + ca.mtimes(MiJt, l_u)
+        a_0 = Mi_b + ca.mtimes(MiJt, l_0)
+        B = ca.mtimes(T, a_u)
+        r_v = v - ca.mtimes(T, a_0)
+        d_rear = model.fn.com(q, p) - foot
+        n_rear = ca.vertcat(-d_rear[1], d_rear[0])  # normal to the rear leg
+        c_u = ca.mtimes(n_rear.T, l_u)
+        # both terms can vanish together (the constraint only fixes the internal force), so
+        # the weighted normal equations give the constrained least squares exactly for any
+        # weight; w2 balances the two terms' scales (an SPD system, better conditioned than
+        # the KKT system)
+        BtB = ca.mtimes(B.T, B)
+        w2 = ca.trace(BtB) / ca.mtimes(c_u, c_u.T)
+        u_fl = spd_solve(BtB + w2 * ca.mtimes(c_u.T, c_u),
+                         ca.mtimes(B.T, r_v) - w2 * c_u.T * ca.mtimes(n_rear.T, l_0))
+        u_raw_ds = g_scale * u_fl + (1 - g_scale) * v  # faded in from eq. 7.21 (g_scale)
     u_ds = ca.fmin(ca.fmax(u_raw_ds, -u_max), u_max)
     Minv_rhs = spd_solve(M, ca.mtimes(S, u_ds) + tau - H + Q_push)
-    MiJt = spd_solve(M, Jc.T)
     lam = -ca.solve(ca.mtimes(Jc, MiJt), ca.mtimes(Jc, Minv_rhs) + Jcdq)  # eq. 7.17
     qdd_ds = Minv_rhs + ca.mtimes(MiJt, lam)  # eq. 7.15
     R_ds = ground(qdd_ds, lam)
@@ -204,6 +258,7 @@ def pack_p(kp: float = KP, kd: float = KD, u_max: float = 200.0) -> NDArray[np.f
     P[P_LAYOUT["kp"]] = kp
     P[P_LAYOUT["kd"]] = kd
     P[P_LAYOUT["u_max"]] = u_max
+    P[P_LAYOUT["g_scale"]] = 1.0
     return P
 
 
@@ -321,6 +376,6 @@ def stiffness_inputs(p_st: float, p_sw: float, law: str = "deviation",
     return np.maximum(u, -kappa)
 
 
-__all__ = ["C_REDUCTION", "KAPPA", "KD", "KP", "LEVER_RATIO", "N_P", "PE_EPS", "P_LAYOUT",
-           "STIFFNESS_LAWS", "build_vsba", "check_model", "energy_ratios_ds",
+__all__ = ["C_REDUCTION", "DS_CONTROLS", "KAPPA", "KD", "KP", "LEVER_RATIO", "N_P", "PE_EPS",
+           "P_LAYOUT", "STIFFNESS_LAWS", "build_vsba", "check_model", "energy_ratios_ds",
            "energy_ratios_ss", "pack_p", "robot", "stiffness_inputs"]

@@ -139,6 +139,10 @@ class RunRequest:
     #: (``--stiffness-law``).
     stiffness_control: bool = True
     stiffness_law: str = "deviation"
+    #: vs-ba only: double-stance law (``pd`` eq. 7.21 | ``pd-gravity`` | ``fl``; not in the
+    #: thesis except ``pd``) and whether the compensation fades in over the blend; None: default.
+    ds_control: str | None = None
+    gravity_fade: bool | None = None
     #: vslipsl and vs-ba: the lift-off rule (``--liftoff``; None: the controller's default,
     #: ``first`` for vslipsl, ``template`` for vs-ba).
     liftoff: str | None = None
@@ -474,7 +478,9 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
                 raise InputError(f"{flag}: only with --controller task-fl (section 2.3.2)")
     if req.controller != "vs-ba":
         for flag, bad in (("--no-stiffness-control", not req.stiffness_control),
-                          ("--stiffness-law", req.stiffness_law != "deviation")):
+                          ("--stiffness-law", req.stiffness_law != "deviation"),
+                          ("--ds-control", req.ds_control is not None),
+                          ("--gravity-fade", req.gravity_fade is not None)):
             if bad:
                 raise InputError(f"{flag}: only with --controller vs-ba (chapter 7)")
     if req.controller != "vslipsl":

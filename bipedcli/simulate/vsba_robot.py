@@ -27,6 +27,10 @@ Tracking
     (eq. 7.21), ``Kp = 1000``, ``Kd = 75`` (eq. 7.37). References held to first order between
     control instants (``q*(t) = q*_k + qdot*_k (t - t_k)``), ``u_ba`` held.
 Choices where the thesis is open (``VSBASettings``; thesis-as-written values in brackets)
+    ``ds_control = "pd"`` [as written], ``gravity_fade = False``
+        Double stance law: eq. 7.21 (default), ``pd-gravity`` (plus the static holding
+        torques of gravity) or ``fl`` (eq. 7.18 with the constrained dynamics); not in the
+        thesis, measured in docs/vsba.md (both fall at the first touch-down).
     ``switch_blend = 0.1`` s [0]
         At every phase switch (touch-down, the controller's lift-off, the rear foot's
         lift-off) the references jump to the new phase's (at the first touch-down of the slow
@@ -145,7 +149,18 @@ class VSBASettings:
         Reference blend after every phase switch (touch-down, controller lift-off, lift-off),
         s: the robot-minus-reference error at the switch is added to ``q*, qdot*`` and faded
         out by a quintic over this time (as ``RobotSettings.switch_blend`` of the chapter 3
-        loop). 0 (default, as written): the references jump.
+        loop). 0 (as written): the references jump. Default 0.1 s.
+    ds_control : str
+        Double stance tracking law (:data:`bipedcli.control.vs_ba.DS_CONTROLS`): ``pd``
+        (default, eq. 7.21 as written), ``pd-gravity`` (eq. 7.21 plus the static holding
+        torques of gravity in the closed chain), ``fl`` (eq. 7.18's feedback linearization
+        with the double stance constrained dynamics, eqs. 7.15-7.17). docs/vsba.md. Neither
+        variant is in the thesis; both lose the landed foot at the first touch-down.
+    gravity_fade : bool
+        False (default): the ``pd-gravity`` compensation (``fl``: the feedback linearization)
+        acts in full from the touch-down. True: it is faded in from eq. 7.21's PD by the
+        ``switch_blend`` quintic (weight ``1 - h``), so that the torques start as the PD's.
+        No effect with ``ds_control = "pd"``.
     """
 
     stiffness_control: bool = True
@@ -167,8 +182,13 @@ class VSBASettings:
     unilateral: bool = True
     liftoff: str = "template"
     switch_blend: float = 0.1
+    ds_control: str = "pd"
+    gravity_fade: bool = False
 
     def __post_init__(self) -> None:
+        if self.ds_control not in vs_ba.DS_CONTROLS:
+            raise InputError(f"double stance control {self.ds_control!r} unknown; allowed: "
+                             f"{', '.join(vs_ba.DS_CONTROLS)}")
         if not (math.isfinite(self.switch_blend) and self.switch_blend >= 0):
             raise InputError(f"switch_blend {self.switch_blend!r} must be a number >= 0 (s)")
 
@@ -225,12 +245,12 @@ _FNS: dict[tuple, dict[str, Any]] = {}
 PHASES = ("ss", "ds", "ds_fl")  # single stance; double stance; both feet down, SS control
 
 
-def _compiled(model: FiveLinkModel) -> dict[str, Any]:
+def _compiled(model: FiveLinkModel, ds_control: str = "pd") -> dict[str, Any]:
     from bipedcli.codegen import compile_functions
 
-    key = (repr(model.variant), tuple(sorted(model.params.items())))
+    key = (repr(model.variant), tuple(sorted(model.params.items())), ds_control)
     if key not in _FNS:
-        f = vs_ba.build_vsba(model)
+        f = vs_ba.build_vsba(model, ds_control)
         x = ca.SX.sym("x", 10)
         P = ca.SX.sym("P", vs_ba.N_P)
         fns = [ca.Function(f"vsba_{k}_rhs", [x, P], [f[k](x, P)[0]]) for k in PHASES]
@@ -276,7 +296,7 @@ class VSBALoop(SampledLoop):
         self.L0_ds = float(self.p_t[list(self.template.p_names).index("L0_ds")])
         self.ctrl = VSLIPSLController(self.template, reference)
         self.ed = EncoderDecoder(self.model, self.template, p_template=reference.p)
-        fns = _compiled(self.model)
+        fns = _compiled(self.model, self.s.ds_control)
         self._rhs, self._aux, self._lam, self._kin = (fns["rhs"], fns["aux"], fns["lam"],
                                                       fns["kin"])
         self.P = vs_ba.pack_p(self.s.kp, self.s.kd, self.s.torque_limit)
@@ -359,6 +379,7 @@ class VSBALoop(SampledLoop):
         P = self.P
         P[0:5] = r[0:5] + r[5:10] * (t - self._t_k)
         P[5:10] = r[5:10]
+        P[vs_ba.P_LAYOUT["g_scale"]] = 1.0
         if self._blend is not None:
             t_s, e_q, e_v = self._blend
             fade = quintic_fade(t - t_s, self.s.switch_blend)
@@ -366,6 +387,8 @@ class VSBALoop(SampledLoop):
                 h, h1, _, g, g1, _ = fade
                 P[0:5] += e_q * h + e_v * g
                 P[5:10] += e_q * h1 + e_v * g1
+                if self.s.gravity_fade:
+                    P[vs_ba.P_LAYOUT["g_scale"]] = 1.0 - h
         P[vs_ba.P_LAYOUT["u_ba"]] = self._u_ba
         P[vs_ba.P_LAYOUT["push"]] = push
         return P
@@ -685,6 +708,14 @@ def prepare_vsba(req: Any, library: Any) -> VSBAPrepared:
     blend = getattr(req, "switch_blend", None)  # an open choice (VSBASettings); None: default
     if blend is not None:
         extra["switch_blend"] = float(blend)
+    ds_control = getattr(req, "ds_control", None)  # VSBASettings.ds_control; None: default
+    if ds_control is not None:
+        if ds_control not in vs_ba.DS_CONTROLS:
+            raise InputError(f"--ds-control {ds_control!r} unknown; allowed: "
+                             f"{', '.join(vs_ba.DS_CONTROLS)}")
+        extra["ds_control"] = str(ds_control)
+    if getattr(req, "gravity_fade", None) is not None:
+        extra["gravity_fade"] = bool(req.gravity_fade)
     settings = VSBASettings(stiffness_control=bool(getattr(req, "stiffness_control", True)),
                             law=law, torque_limit=float(req.torque_limit), liftoff=liftoff,
                             unilateral=not bool(getattr(req, "bilateral_feet", False)),
@@ -698,7 +729,8 @@ def prepare_vsba(req: Any, library: Any) -> VSBAPrepared:
         "controller": {"name": "vs-ba", "gains": "eq-7.37",
                        "stiffness_control": settings.stiffness_control,
                        "stiffness_law": settings.law, "C": settings.c,
-                       "liftoff": settings.liftoff},
+                       "liftoff": settings.liftoff, "ds_control": settings.ds_control,
+                       "gravity_fade": settings.gravity_fade},
         "template": {"model": "vslipsl", "kappa_p": 200.0, "kappa_d": 40.0,
                      "kappa_v": 40.0, "eps_num": 1e-7},
         "settings": settings.describe(),
