@@ -5,12 +5,16 @@ robot (:mod:`bipedcli.simulate.vsba_robot`) hold their references between 1 kHz 
 instants, integrate with the classical fourth-order Runge-Kutta method and locate touch-down
 and lift-off by bisection on the step. :class:`SampledLoop` holds that machinery;
 :func:`quintic_fade` the fade-outs of the reference blend after a phase switch;
-:func:`check_request` the validation both apply to a run request.
+:func:`check_request` the validation both apply to a run request, :class:`Prepared` and
+:func:`run_entry` the validated request and the run entry built from it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import socket
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -19,6 +23,7 @@ from numpy.typing import NDArray
 from bipedcli.errors import InputError
 from bipedcli.simulate.pushes import Push, parse_pushes, total_force
 from bipedcli.simulate.validate import check_run_length, check_torque_limit
+from bipedcli.store import Entry
 
 #: Bisection tolerance of an event time, s.
 EVENT_TOL = 1e-9
@@ -174,3 +179,66 @@ class SampledLoop:
             else:
                 hi = mid
         return hi, self._rk4(key, t, x, hi, pushes)
+
+
+@dataclass
+class Prepared:
+    """A validated robot-on-template run request.
+
+    Attributes
+    ----------
+    spec : dict
+        Canonical run spec (the cache key).
+    gait : Entry
+        The ``gait/slipsl`` entry walked on.
+    settings : Any
+        The loop's settings (``RobotSettings`` or ``VSBASettings``).
+    pushes : tuple of Push
+        Pushes at the hip.
+    """
+
+    spec: dict[str, Any]
+    gait: Entry
+    settings: Any
+    pushes: tuple[Push, ...] = field(default_factory=tuple)
+
+
+def run_entry(prep: Prepared, make_loop: Callable[[Any, Any], Any],
+              metrics_of: Callable[[Any, Any], dict[str, Any]],
+              arrays_of: Callable[[Any], dict[str, tuple[np.ndarray, str]]],
+              subkind: str, n_u: int, units: str) -> Entry:
+    """Simulate a prepared request and build its ``run/<subkind>`` entry.
+
+    Parameters
+    ----------
+    prep : Prepared
+        The validated request.
+    make_loop : callable
+        ``make_loop(reference, settings)`` -> the loop (``RobotLoop``, ``VSBALoop``).
+    metrics_of, arrays_of : callable
+        ``metrics_of(loop, run)`` -> metrics; ``arrays_of(run)`` -> datasets with units.
+    subkind : str
+        Run subkind.
+    n_u : int
+        Number of stored torque columns (the model's first ``n_u`` input names).
+    units : str
+        The ``meta.units`` note.
+    """
+    from bipedcli.control.vslipsl import NaturalReference
+    from bipedcli.optimize.slipsl.trajectory import result_from_entry
+
+    t0 = time.perf_counter()
+    loop = make_loop(NaturalReference(result_from_entry(prep.gait)), prep.settings)
+    run = loop.run(float(prep.spec["duration"]), prep.pushes)
+    metrics = metrics_of(loop, run)
+    metrics["reference_cot"] = prep.gait.metrics.get("cot")
+    metrics["reference_avg_speed"] = prep.gait.metrics.get("avg_speed")
+    status = "ok" if run.walked else "fell"
+    solver = {"outcome": "completed" if run.walked else "stopped", "reason": run.fall,
+              "sim_wall_time_s": run.wall_time, "sim_cpu_time_s": run.cpu_time,
+              "t_total_s": time.perf_counter() - t0, "timing": run.timing}
+    meta = {"events": run.events, "q_names": list(loop.model.q_names),
+            "u_names": list(loop.model.u_names[:n_u]), "model": repr(loop.model),
+            "gait_tags": prep.gait.tags, "units": units, "run_on": socket.gethostname()}
+    return Entry(kind="run", subkind=subkind, spec=prep.spec, status=status, metrics=metrics,
+                 solver=solver, meta=meta, arrays=arrays_of(run))

@@ -70,9 +70,8 @@ Run entries: ``kind = "run"``, ``subkind = "vs-ba"`` (docs/vsba.md).
 from __future__ import annotations
 
 import math
-import socket
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -86,10 +85,12 @@ from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.pushes import Push, total_force
 from bipedcli.simulate.sampled import (
+    Prepared,
     SampledLoop,
     check_request,
     encdec_timing_metrics,
     quintic_fade,
+    run_entry,
 )
 from bipedcli.simulate.vslipsl_robot import natural_state
 from bipedcli.store import Entry
@@ -673,17 +674,7 @@ def vsba_metrics(loop: VSBALoop, run: VSBARun) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------- run entries
-@dataclass
-class VSBAPrepared:
-    """A validated request."""
-
-    spec: dict[str, Any]
-    gait: Entry
-    settings: VSBASettings
-    pushes: tuple[Push, ...] = field(default_factory=tuple)
-
-
-def prepare_vsba(req: Any, library: Any) -> VSBAPrepared:
+def prepare_vsba(req: Any, library: Any) -> Prepared:
     """Validate a :class:`~bipedcli.simulate.runs.RunRequest` for ``--controller vs-ba``.
 
     Raises
@@ -742,24 +733,15 @@ def prepare_vsba(req: Any, library: Any) -> VSBAPrepared:
         "duration": float(req.duration),
         "torque_limit": float(req.torque_limit),
     }
-    return VSBAPrepared(spec, gait, settings, pushes)
+    return Prepared(spec, gait, settings, pushes)
 
 
-def vsba_entry(prep: VSBAPrepared) -> Entry:
-    """Simulate a prepared request and build its ``run/vs-ba`` entry."""
-    from bipedcli.optimize.slipsl.trajectory import result_from_entry
-
-    t0 = time.perf_counter()
-    ref = NaturalReference(result_from_entry(prep.gait))
-    loop = VSBALoop(ref, prep.settings)
-    run = loop.run(float(prep.spec["duration"]), prep.pushes)
-    metrics = vsba_metrics(loop, run)
-    metrics["reference_cot"] = prep.gait.metrics.get("cot")
-    metrics["reference_avg_speed"] = prep.gait.metrics.get("avg_speed")
+def _arrays(run: Any) -> dict[str, tuple[np.ndarray, str]]:
+    """The run's datasets with their units (docs/library-format.md)."""
     smp = run.samples
     rad5 = ",".join(["rad"] * 5)
     xu = rad5 + "," + ",".join(["rad/s"] * 5)
-    arrays: dict[str, tuple[np.ndarray, str]] = {
+    return {
         "t": (smp["t"], "s"),
         "x": (smp["x"].reshape(-1, 10), xu),
         "mode": (smp["mode"], "1"),
@@ -780,18 +762,13 @@ def vsba_entry(prep: VSBAPrepared) -> Entry:
         "u_template": (smp["u_template"].reshape(-1, 5), "N/m,N*m/rad,N/m,N/m,N/m"),
         "x0": (run.x0, xu),
     }
-    status = "ok" if run.walked else "fell"
-    solver = {"outcome": "completed" if run.walked else "stopped", "reason": run.fall,
-              "sim_wall_time_s": run.wall_time, "sim_cpu_time_s": run.cpu_time,
-              "t_total_s": time.perf_counter() - t0, "timing": run.timing}
-    meta = {"events": run.events, "q_names": list(loop.model.q_names),
-            "u_names": list(loop.model.u_names[:4]), "model": repr(loop.model),
-            "gait_tags": prep.gait.tags,
-            "units": "x: rad, rad/s (relative to the stance foot; front foot in double "
-                     "stance); u: Nm; u_ba: N/m; com, swing_foot: world m",
-            "run_on": socket.gethostname()}
-    return Entry(kind="run", subkind=SUBKIND, spec=prep.spec, status=status, metrics=metrics,
-                 solver=solver, meta=meta, arrays=arrays)
+
+
+def vsba_entry(prep: Prepared) -> Entry:
+    """Simulate a prepared request and build its ``run/vs-ba`` entry."""
+    return run_entry(prep, VSBALoop, vsba_metrics, _arrays, SUBKIND, 4,
+                     "x: rad, rad/s (relative to the stance foot; front foot in double "
+                     "stance); u: Nm; u_ba: N/m; com, swing_foot: world m")
 
 
 def simulate_vsba(req: Any, library: Any, force: bool = False) -> tuple[Entry, bool]:
@@ -816,5 +793,16 @@ def simulate_vsba(req: Any, library: Any, force: bool = False) -> tuple[Entry, b
                                   force=force)
 
 
-__all__ = ["DS", "SS", "SUBKIND", "VSBALoop", "VSBAPrepared", "VSBARun", "VSBASettings",
-           "prepare_vsba", "simulate_vsba", "vsba_entry", "vsba_metrics"]
+__all__ = [
+    "DS",
+    "SS",
+    "SUBKIND",
+    "Prepared",
+    "VSBALoop",
+    "VSBARun",
+    "VSBASettings",
+    "prepare_vsba",
+    "simulate_vsba",
+    "vsba_entry",
+    "vsba_metrics",
+]

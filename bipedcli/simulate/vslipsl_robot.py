@@ -94,9 +94,8 @@ Run entries: ``kind = "run"``, ``subkind = "vslipsl-robot"`` (docs/library-forma
 from __future__ import annotations
 
 import math
-import socket
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -110,10 +109,12 @@ from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.pushes import Push, total_force
 from bipedcli.simulate.sampled import (
+    Prepared,
     SampledLoop,
     check_request,
     encdec_timing_metrics,
     quintic_fade,
+    run_entry,
 )
 from bipedcli.store import Entry
 
@@ -691,17 +692,7 @@ def robot_metrics(loop: RobotLoop, run: RobotRun) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------- run entries
-@dataclass
-class RobotPrepared:
-    """A validated request."""
-
-    spec: dict[str, Any]
-    gait: Entry
-    settings: RobotSettings
-    pushes: tuple[Push, ...] = field(default_factory=tuple)
-
-
-def prepare_vslipsl_robot(req: Any, library: Any) -> RobotPrepared:
+def prepare_vslipsl_robot(req: Any, library: Any) -> Prepared:
     """Validate a :class:`~bipedcli.simulate.runs.RunRequest` for ``--controller vslipsl``.
 
     Raises
@@ -745,23 +736,14 @@ def prepare_vslipsl_robot(req: Any, library: Any) -> RobotPrepared:
         "duration": float(req.duration),
         "torque_limit": float(req.torque_limit),
     }
-    return RobotPrepared(spec, gait, settings, pushes)
+    return Prepared(spec, gait, settings, pushes)
 
 
-def vslipsl_robot_entry(prep: RobotPrepared) -> Entry:
-    """Simulate a prepared request and build its ``run/vslipsl-robot`` entry."""
-    from bipedcli.optimize.slipsl.trajectory import result_from_entry
-
-    t0 = time.perf_counter()
-    ref = NaturalReference(result_from_entry(prep.gait))
-    loop = RobotLoop(ref, prep.settings)
-    run = loop.run(float(prep.spec["duration"]), prep.pushes)
-    metrics = robot_metrics(loop, run)
-    metrics["reference_cot"] = prep.gait.metrics.get("cot")
-    metrics["reference_avg_speed"] = prep.gait.metrics.get("avg_speed")
+def _arrays(run: Any) -> dict[str, tuple[np.ndarray, str]]:
+    """The run's datasets with their units (docs/library-format.md)."""
     smp = run.samples
     rad5 = ",".join(["rad"] * 5)
-    arrays: dict[str, tuple[np.ndarray, str]] = {
+    return {
         "t": (smp["t"], "s"),
         "x": (smp["x"].reshape(-1, 10), rad5 + "," + ",".join(["rad/s"] * 5)),
         "mode": (smp["mode"], "1"),
@@ -779,18 +761,13 @@ def vslipsl_robot_entry(prep: RobotPrepared) -> Entry:
         "u_template": (smp["u_template"].reshape(-1, 5), "N/m,N*m/rad,N/m,N/m,N/m"),
         "x0": (run.x0, rad5 + "," + ",".join(["rad/s"] * 5)),
     }
-    status = "ok" if run.walked else "fell"
-    solver = {"outcome": "completed" if run.walked else "stopped", "reason": run.fall,
-              "sim_wall_time_s": run.wall_time, "sim_cpu_time_s": run.cpu_time,
-              "t_total_s": time.perf_counter() - t0, "timing": run.timing}
-    meta = {"events": run.events, "q_names": list(loop.model.q_names),
-            "u_names": list(loop.model.u_names), "model": repr(loop.model),
-            "gait_tags": prep.gait.tags,
-            "units": "x: rad, rad/s (relative to the stance foot; rear foot in double stance); "
-                     "u: Nm; com, swing_foot: world m; zmp: m from the ankle",
-            "run_on": socket.gethostname()}
-    return Entry(kind="run", subkind=SUBKIND, spec=prep.spec, status=status, metrics=metrics,
-                 solver=solver, meta=meta, arrays=arrays)
+
+
+def vslipsl_robot_entry(prep: Prepared) -> Entry:
+    """Simulate a prepared request and build its ``run/vslipsl-robot`` entry."""
+    return run_entry(prep, RobotLoop, robot_metrics, _arrays, SUBKIND, 5,
+                     "x: rad, rad/s (relative to the stance foot; rear foot in double stance); "
+                     "u: Nm; com, swing_foot: world m; zmp: m from the ankle")
 
 
 def simulate_vslipsl_robot(req: Any, library: Any, force: bool = False
@@ -816,6 +793,19 @@ def simulate_vslipsl_robot(req: Any, library: Any, force: bool = False
                                   lambda: vslipsl_robot_entry(prep), force=force)
 
 
-__all__ = ["DS", "LIFTOFF_RULES", "SS", "SUBKIND", "TORSO_ACC", "RobotLoop", "RobotPrepared",
-           "RobotRun", "RobotSettings", "natural_state", "prepare_vslipsl_robot",
-           "robot_metrics", "simulate_vslipsl_robot", "vslipsl_robot_entry"]
+__all__ = [
+    "DS",
+    "LIFTOFF_RULES",
+    "SS",
+    "SUBKIND",
+    "TORSO_ACC",
+    "Prepared",
+    "RobotLoop",
+    "RobotRun",
+    "RobotSettings",
+    "natural_state",
+    "prepare_vslipsl_robot",
+    "robot_metrics",
+    "simulate_vslipsl_robot",
+    "vslipsl_robot_entry",
+]
