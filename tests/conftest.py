@@ -76,3 +76,31 @@ def sim_gaits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     assert ch4.status == "ok" and ch6.status == "ok" and sd.status == "ok"
     return {"library": root / "lib", "ch4": ch4.id, "ch6": ch6.id, "ch6_stepdown": sd.id,
             "cache": root / "cache"}
+
+
+@pytest.fixture(scope="session")
+def slipsl_gait_in_fresh_library(tmp_path_factory: pytest.TempPathFactory
+                                 ) -> Callable[..., dict[str, object]]:
+    """``solve(prefix, *args)``: ``bipedcli optimize slipsl ARGS`` through the CLI into a new
+    library; returns ``{"lib", "id", "cache"}`` (library folder, gait id, compiled-function
+    cache). For module fixtures of the robot-on-template tests."""
+    return lambda prefix, *args: _solve_slipsl(tmp_path_factory, prefix, *args)
+
+
+def _solve_slipsl(tmp_path_factory: pytest.TempPathFactory, prefix: str,
+                  *args: str) -> dict[str, object]:
+    import json
+
+    from bipedcli.cli.app import app
+
+    root = tmp_path_factory.mktemp(prefix)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOME", str(root / "home"))
+        mp.setenv("BIPEDCLI_CACHE", os.environ.get("BIPEDCLI_TEST_CACHE", str(root / "cache")))
+        mp.setenv("BIPEDCLI_SHIPPED_LIBRARY", "")
+        mp.delenv("BIPEDCLI_LIBRARY", raising=False)
+        res = CliRunner().invoke(app, ["--library", str(root / "lib"), "--json", "optimize",
+                                       "slipsl", *args], catch_exceptions=False)
+        assert res.exit_code == 0, res.output
+        gid = json.loads(res.stdout)["id"]
+    return {"lib": root / "lib", "id": gid, "cache": root / "cache"}

@@ -10,33 +10,19 @@ gaits measured (docs/vsba.md) it is the one the robot walks longest on.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 from bipedcli.store import open_library
 
 
 @pytest.fixture(scope="module")
-def slow(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+def slow(slipsl_gait_in_fresh_library) -> dict[str, object]:
     """A 0.33 m/s SLIP-SL gait with step length <= 0.3 m in a fresh library."""
-    from bipedcli.cli.app import app
-
-    root = tmp_path_factory.mktemp("vsba")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("HOME", str(root / "home"))
-        mp.setenv("BIPEDCLI_CACHE", os.environ.get("BIPEDCLI_TEST_CACHE", str(root / "cache")))
-        mp.setenv("BIPEDCLI_SHIPPED_LIBRARY", "")
-        mp.delenv("BIPEDCLI_LIBRARY", raising=False)
-        res = CliRunner().invoke(app, ["--library", str(root / "lib"), "--json", "optimize",
-                                       "slipsl", "--avg-speed", "0.33", "--set",
-                                       "step_length_max=0.3"], catch_exceptions=False)
-        assert res.exit_code == 0, res.output
-        gid = json.loads(res.stdout)["id"]
-    return {"lib": root / "lib", "id": gid}
+    return slipsl_gait_in_fresh_library("vsba", "--avg-speed", "0.33", "--set",
+                                        "step_length_max=0.3")
 
 
 def _loop(lib: Path, gait: str, **settings: object):

@@ -9,33 +9,19 @@ unilateral (the product default) unless a test says otherwise.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 from bipedcli.store import open_library
 
 
 @pytest.fixture(scope="module")
-def slow(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+def slow(slipsl_gait_in_fresh_library) -> dict[str, object]:
     """A 0.31 m/s SLIP-SL gait in a fresh library (the robot can reach its CoM)."""
-    from bipedcli.cli.app import app
-
-    root = tmp_path_factory.mktemp("vslipsl_robot")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("HOME", str(root / "home"))
-        mp.setenv("BIPEDCLI_CACHE", os.environ.get("BIPEDCLI_TEST_CACHE", str(root / "cache")))
-        mp.setenv("BIPEDCLI_SHIPPED_LIBRARY", "")
-        mp.delenv("BIPEDCLI_LIBRARY", raising=False)
-        res = CliRunner().invoke(app, ["--library", str(root / "lib"), "--json", "optimize",
-                                       "slipsl", "--avg-speed", "0.31", "--set",
-                                       "y_com_max=0.99"], catch_exceptions=False)
-        assert res.exit_code == 0, res.output
-        gid = json.loads(res.stdout)["id"]
-    return {"lib": root / "lib", "id": gid, "cache": root / "cache"}
+    return slipsl_gait_in_fresh_library("vslipsl_robot", "--avg-speed", "0.31", "--set",
+                                        "y_com_max=0.99")
 
 
 def _loop(lib: Path, gait: str, **settings: object):
