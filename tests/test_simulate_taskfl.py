@@ -189,20 +189,38 @@ def test_torques_within_the_limit(walk_run):
     assert walk_run["out"]["metrics"]["max_abs_u"] <= 200.0 + 1e-9
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Measured (shipped trajectory A, Table 2.2, W = I, eq. 2.32 without feed-forward, "
-    "contact-respecting double-stance allocation): the CoP of the ankle-actuated 0.30 m foot "
-    "stays inside it in double stance (-0.14 to +0.12 m) but not in single stance: -0.17 to "
-    "+0.38 m, 55 % of the single-stance samples outside (36 % of all samples), on the toe "
-    "side while the template's fast swing is tracked. Single stance has no freedom (5 tasks, "
-    "5 torques). With perfect tracking the template itself needs -0.31 to +1.07 m (78 % "
-    "outside): its 0.157 s swing (foot acceleration up to 61 m/s^2) needs more angular "
-    "momentum than a 0.30 m foot allows, while its CoM alone would need -0.02 to +0.09 m. "
-    "Our trajectory A is not the thesis's (CoT 0.46 vs 0.752): see docs/simulate-taskfl.md."))
 def test_cop_inside_the_foot(walk_run):
+    """The issue's requirement: the shipped trajectory A walked for 10 s with the CoP of the
+    ankle-actuated 0.30 m foot inside it in every sample (default allocations: eq. 2.31 /
+    eq. 2.41 wherever they keep the foot, the constrained least-squares torques elsewhere),
+    without relaxing a constraint and within 200 Nm."""
     m = walk_run["out"]["metrics"]
-    assert m["cop_violation"] is False
-    assert m["cop_min"] >= -0.15 and m["cop_max"] <= 0.15
+    entry = walk_run["entry"]
+    assert m["outcome"] == "walked" and m["t_end"] == pytest.approx(10.0)
+    assert m["cop_violation"] is False and m["cop_violation_fraction"] == 0.0
+    cop = entry.array("cop")
+    assert cop.min() >= -0.14 - 1e-6 and cop.max() <= 0.14 + 1e-6  # 1 cm margin
+    assert m["ss_allocation_relaxed_fraction"] == 0.0
+    ss = entry.array("mode") == 0
+    assert np.all(entry.array("allocation_status")[ss] == 0)
+    # the limit is what keeps it inside: it binds in a large share of the single stance
+    assert m["ss_cop_at_limit_fraction"] > 0.2
+    assert entry.array("grf_stance")[ss, 1].min() >= 10.0 - 1e-6
+    assert entry.spec["settings"]["ss_allocation"] == "cop"
+
+
+def test_eq_2_31_as_printed_puts_the_single_stance_cop_outside(shipped_library, tmp_library):
+    """Measured, the finding behind the default: with eq. 2.31 as printed (five tasks fix the
+    five torques) the first single stance of trajectory A already needs the CoP beyond the toe
+    (the template's fast swing); the cop allocation keeps the same step inside the foot and the
+    CoM within a few mm of the eq. 2.31 run."""
+    _, _, _, smp_fl, m_fl = _short_run(tmp_library, 0.3, ss_allocation="fl")
+    _, _, _, smp_c, m_c = _short_run(tmp_library, 0.3)
+    assert m_fl["cop_ss_max"] > 0.25 and m_fl["cop_ss_violation_fraction"] > 0.3
+    assert m_fl["ss_allocation_relaxed_fraction"] is None
+    assert m_c["cop_ss_max"] <= 0.14 + 1e-6 and m_c["cop_ss_violation_fraction"] == 0.0
+    n = min(smp_fl["t"].size, smp_c["t"].size)
+    assert np.max(np.abs(smp_fl["com"][:n] - smp_c["com"][:n])) < 0.02
 
 
 def test_cop_inside_the_foot_in_double_stance(walk_run):
@@ -282,6 +300,9 @@ def test_second_call_is_cached(walk_run, run_cli, shipped_library, monkeypatch):
     (("--push", "1:1.1:10:0"), "--push"),
     (("--duration", "-1"), "--duration"),
     (("--torque-limit", "0"), "--torque-limit"),
+    (("--ss-allocation", "qp"), "ss_allocation"),
+    (("--task-weights", "1,1,x,1,1"), "--task-weights"),
+    (("--task-weights", "1,1,1"), "task weights"),
 ])
 def test_bad_options_exit_2_and_write_nothing(run_cli, shipped_library, tmp_library, extra,
                                               needle):
@@ -462,11 +483,125 @@ def test_contact_allocation_friction_cone():
     assert abs(lam_free[0]) > 0.3 * lam_free[1]  # the cone did change the answer
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_qp_small_is_the_constrained_optimum(seed):
+    """The least-distance/NNLS QP on random small problems (feasible by construction: a
+    random point satisfies every constraint): feasible, and optimal by the KKT certificate
+    (multipliers >= 0 on the active constraints with H z + g + G_a^T mu = 0; sufficient for
+    a convex QP)."""
+    from scipy.optimize import nnls
+
+    rng = np.random.default_rng(seed)
+    n, m = 5, 13
+    R = rng.standard_normal((n, n))
+    H = R @ R.T + 0.1 * np.eye(n)
+    g = 10 * rng.standard_normal(n)
+    G = rng.standard_normal((m, n))
+    z_feas = rng.standard_normal(n)
+    h = G @ z_feas + rng.uniform(0.0, 1.0, m)
+    z = task_fl.qp_small(H, g, G, h)
+    assert z is not None and np.all(G @ z <= h + 1e-8)
+    active = np.abs(G @ z - h) < 1e-7
+    assert active.any()  # the unconstrained minimum is infeasible for these data
+    _mu, resid = nnls(G[active].T, -(H @ z + g))
+    assert resid < 1e-6 * (1.0 + np.linalg.norm(g))
+    # inconsistent constraints are reported, not hidden
+    assert task_fl.qp_small(H, g, np.vstack([G[:1], -G[:1]]), np.array([-1.0, -1.0])) is None
+    # an already feasible unconstrained minimum comes back unchanged
+    z0 = -np.linalg.solve(H, g)
+    np.testing.assert_allclose(task_fl.qp_small(H, g, G, G @ z0 + 1.0), z0)
+
+
+def _ss_family(seed: int) -> dict[str, np.ndarray]:
+    """ss_family outputs at a random single-stance state (the Table 2.3 robot)."""
+    model = five_link("table_2_3")
+    fns = task_fl.build_task_fl(model)
+    rng = np.random.default_rng(seed)
+    q, qd = _state()
+    q = q + 0.05 * rng.standard_normal(5)
+    ref = np.r_[0.05, 0.95, 0.7, -0.1, 0.0, 0.0, -0.1, 0.04, 3.0, 0.5, 0.0, 0.0]
+    ref = ref + 0.1 * rng.standard_normal(12)
+    P = task_fl.pack_p(ref, task_fl.parse_gains(None), 0.0, False, 1e9, (1.0,) * 5)
+    x = np.r_[q, qd]
+    u_fl, A, c, xdd = (np.asarray(v, dtype=float) for v in fns["ss_family"](x, P))
+    return {"fns": fns, "x": x, "P": P, "u_fl": u_fl.reshape(-1), "A": A.reshape(5, 5),
+            "c": c.reshape(-1), "xdd": xdd.reshape(-1), "model": model}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ss_family_is_the_closed_loop(seed):
+    """a_t = A u + c is the task acceleration the robot gets for torques u (checked by
+    differentiating the task along the closed loop of ss_rhs_u), and eq. 2.31 makes it
+    eq. 2.32's xddot_d; ss_rhs_u with eq. 2.31's torques is ss_rhs."""
+    f = _ss_family(seed)
+    fns, x, P = f["fns"], f["x"], f["P"]
+    np.testing.assert_allclose(f["A"] @ f["u_fl"] + f["c"], f["xdd"], atol=1e-8, rtol=1e-8)
+    np.testing.assert_allclose(np.asarray(fns["ss_rhs_u"](x, P, f["u_fl"])),
+                               np.asarray(fns["ss_rhs"](x, P)), atol=1e-9)
+    u = np.array([40.0, -30.0, 20.0, 10.0, -50.0])
+    qdd = np.asarray(fns["ss_rhs_u"](x, P, u)).reshape(-1)[5:]
+    np.testing.assert_allclose(_task_accel(fns, x[:5], x[5:], qdd), f["A"] @ u + f["c"],
+                               atol=1e-4, rtol=1e-6)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_cop_allocation_is_the_constrained_optimum(seed):
+    """Feasible (CoP in the foot, stance foot loaded, |u| <= u_max, all measured on the
+    closed loop of ss_aux_u) and no feasible torque vector is closer to eq. 2.32 (SLSQP)."""
+    from scipy.optimize import minimize
+
+    f = _ss_family(seed)
+    A, c, xdd, model = f["A"], f["c"], f["xdd"], f["model"]
+    w = np.array([1.0, 2.0, 1.0, 0.5, 3.0])
+    heel, toe, u_max, fmin = -0.04, 0.04, 150.0, 10.0  # a short foot: the limits bind
+    mass, grav = model.mass, model.params["g"]
+    u, status = task_fl.cop_allocation(f["u_fl"], A, c, xdd, w, heel, toe, u_max, mass, grav,
+                                       fmin)
+    assert status == 0
+    _, _, _, cop, R, *_ = (np.asarray(v, dtype=float).reshape(-1)
+                           for v in f["fns"]["ss_aux_u"](f["x"], f["P"], u))
+    assert heel - 1e-7 <= cop[0] <= toe + 1e-7 and R[1] >= fmin - 1e-6
+    assert np.max(np.abs(u)) <= u_max + 1e-6
+
+    def cost(v: np.ndarray) -> float:
+        e = A @ v + c - xdd
+        return float(e @ (w * e))
+
+    def R_y(v: np.ndarray) -> float:
+        return mass * (A[1] @ v + c[1] + grav)
+
+    cons = [{"type": "ineq", "fun": lambda v: R_y(v) - fmin},
+            {"type": "ineq", "fun": lambda v: -v[0] - heel * R_y(v)},
+            {"type": "ineq", "fun": lambda v: toe * R_y(v) + v[0]}]
+    res = minimize(cost, np.clip(u, -u_max, u_max), constraints=cons, method="SLSQP",
+                   bounds=[(-u_max, u_max)] * 5, options={"ftol": 1e-14, "maxiter": 1000})
+    assert cost(u) <= res.fun * (1 + 1e-6) + 1e-6
+    assert cost(u) > cost(f["u_fl"]) + 1e-6  # eq. 2.31 violated a limit here
+
+
+def test_cop_allocation_is_eq_2_31_when_that_is_feasible_and_relaxes_in_order():
+    f = _ss_family(0)
+    m, grav = f["model"].mass, f["model"].params["g"]
+    args = (f["u_fl"], f["A"], f["c"], f["xdd"], np.ones(5))
+    u, status = task_fl.cop_allocation(*args, -10.0, 10.0, 1e9, m, grav)
+    assert status == 0
+    np.testing.assert_allclose(u, f["u_fl"], rtol=1e-9, atol=1e-7)
+    # twice the weight on the foot needs more than 1 Nm: the torque limits are dropped first
+    u, status = task_fl.cop_allocation(*args, -0.04, 0.04, 1.0, m, grav, 2 * m * grav)
+    assert status == 1 and np.max(np.abs(u)) > 1.0
+    R_y = m * (f["A"][1] @ u + f["c"][1] + grav)
+    assert R_y >= 2 * m * grav - 1e-6 and -0.04 - 1e-9 <= -u[0] / R_y <= 0.04 + 1e-9
+    # an empty CoP interval with the foot loaded: nothing is feasible, eq. 2.31
+    u, status = task_fl.cop_allocation(*args, 0.05, -0.05, 1e9, m, grav, 10.0)
+    assert status == 2
+    np.testing.assert_allclose(u, f["u_fl"])
+
+
 def test_cop_matches_the_angular_momentum_balance(shipped_library, tmp_library):
     """The stored CoP (x_cop = -u_ankle / R_y) agrees with the robot's angular momentum about
     the ankle-actuated foot, dH/dt = x_cop R_y + x_other lam_y - m g x_G, in both phases and
     for both choices of the ankle-actuated foot in double stance."""
-    for kw in ({}, {"ds_ankle": "front", "ds_allocation": "pinv"}):
+    for kw in ({}, {"ds_ankle": "front", "ds_allocation": "pinv", "ss_allocation": "fl"}):
         model, _, _, smp, _ = _short_run(tmp_library, 1.2, **kw)
         t, X, mode, st = smp["t"], smp["x"], smp["mode"], smp["stance"][:, 0]
         H = np.asarray(model.angular_momentum(X[:, :5], X[:, 5:])).reshape(-1)
@@ -508,7 +643,8 @@ def test_a_foot_pulling_at_mode_start_stops_the_run(shipped_library, tmp_library
 def slow_a(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     """The other, lower-CoT local optimum of trajectory A's problem (CoT 0.338, 0.365 m/s,
     single stance 0.383 s), found from the default guess with the (inactive) bound
-    t_ss >= 0.25 s, tracked for 10 s with the defaults (about 10 s in all)."""
+    t_ss >= 0.25 s, tracked for 10 s with the defaults and with eq. 2.31 as printed in single
+    stance (with the contact and the eq. 2.41 double-stance allocations; about 15 s in all)."""
     from bipedcli.optimize.slipsl.runner import optimize_slipsl, trajectory_request
     from bipedcli.simulate.tracking import (
         SlipslReference,
@@ -523,7 +659,8 @@ def slow_a(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     ref = SlipslReference(gait)
     model = five_link("table_2_3")
     out: dict[str, object] = {"gait": gait, "ref": ref, "model": model}
-    for name, kw in (("contact", {}), ("pinv", {"ds_allocation": "pinv"})):
+    for name, kw in (("default", {}), ("contact", {"ss_allocation": "fl"}),
+                     ("pinv", {"ds_allocation": "pinv", "ss_allocation": "fl"})):
         loop = TrackingLoop(model, ref, TrackingSettings(**kw))
         tr = loop.run(10.0)
         smp = loop.samples(tr)
@@ -571,11 +708,21 @@ def test_slow_optimum_walks_10_s_with_the_double_stance_cop_inside(slow_a):
     assert max(abs(e["x"] - (k + 1) * L) for k, e in enumerate(tds)) < 0.13
 
 
-def test_slow_optimum_single_stance_cop_still_leaves_the_foot(slow_a):
-    """Measured, not hidden: in single stance the CoP leaves the heel (-0.24 m), right after
-    lift-off and while the robot's foot lands after the template's (Table 2.2's swing gains:
-    about 90 ms late, about 0.11 m beyond the foothold); the first step, from the matched
-    initial state, stays inside."""
+def test_slow_optimum_walks_10_s_with_the_cop_inside_by_default(slow_a):
+    """The default allocations keep the CoP in the foot in every sample of the 10 s."""
+    _tr, _smp, m = slow_a["default"]
+    assert m["outcome"] == "walked" and m["t_end"] == pytest.approx(10.0)
+    assert m["cop_violation_fraction"] == 0.0
+    assert m["cop_min"] >= -0.14 - 1e-6 and m["cop_max"] <= 0.14 + 1e-6
+    assert m["ss_allocation_relaxed_fraction"] == 0.0 == m["ds_allocation_relaxed_fraction"]
+    assert m["avg_speed"] == pytest.approx(slow_a["gait"].metrics["avg_speed"], abs=0.01)
+
+
+def test_slow_optimum_single_stance_cop_leaves_the_foot_with_eq_2_31(slow_a):
+    """Measured, not hidden: with eq. 2.31 as printed the single-stance CoP leaves the heel
+    (-0.24 m), right after lift-off and while the robot's foot lands after the template's
+    (Table 2.2's swing gains: about 90 ms late, about 0.11 m beyond the foothold); the first
+    step, from the matched initial state, stays inside."""
     _tr, smp, m = slow_a["contact"]
     assert -0.3 < m["cop_ss_min"] < -0.15 and m["cop_ss_max"] < 0.15
     assert 0.0 < m["cop_ss_violation_fraction"] < 0.2
@@ -599,7 +746,9 @@ def test_thesis_allocation_puts_the_double_stance_cop_outside(slow_a):
 
 
 @pytest.mark.parametrize("kw", [{"ds_allocation": "qp"}, {"ds_ankle": "left"},
-                                {"weighting": "ankle"}, {"cop_margin": 0.2}])
+                                {"weighting": "ankle"}, {"cop_margin": 0.2},
+                                {"ss_allocation": "qp"}, {"task_weights": (1.0, 1.0)},
+                                {"task_weights": (1.0, 1.0, 0.0, 1.0, 1.0)}])
 def test_bad_settings_raise(kw):
     from bipedcli.errors import InputError
     from bipedcli.simulate.tracking import TrackingSettings

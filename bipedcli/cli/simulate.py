@@ -21,7 +21,8 @@ _SUMMARY_KEYS = ("outcome", "fall_reason", "fall_time", "t_end", "steps", "dista
 _TASKFL_KEYS = ("liftoffs", "cop_min", "cop_max", "cop_violation", "cop_violation_fraction",
                 "cop_ss_violation_fraction", "cop_ds_violation_fraction",
                 "template_cop_ss_min", "template_cop_ss_max", "ds_allocation_relaxed_fraction",
-                "max_abs_u_raw", "com_rms", "swing_rms", "trunk_rms", "phase_order_ok",
+                "ss_cop_at_limit_fraction", "ss_allocation_relaxed_fraction", "max_abs_u_raw",
+                "com_rms", "swing_rms", "trunk_rms", "phase_order_ok",
                 "reference_cot", "reference_avg_speed")
 #: Extra rows of a --controller vslipsl run (section 3.3.2: ZMP range, encoder/decoder times).
 _VSLIPSL_KEYS = ("max_abs_u_raw", "zmp_ss_min", "zmp_ss_max", "min_stance_normal_force",
@@ -91,7 +92,8 @@ def _render(entry: Entry, cached: bool) -> None:
         rows[2] = ("controller", f"task-fl (gains {c.get('gains')}, W diag {c.get('W_diag')}, "
                                  f"feedforward {c.get('feedforward')}, double stance "
                                  f"{ts.get('ds_allocation')}/{ts.get('weighting')}, ankle "
-                                 f"{ts.get('ds_ankle')}, friction {ts.get('friction')})")
+                                 f"{ts.get('ds_ankle')}, friction {ts.get('friction')}, "
+                                 f"single stance {ts.get('ss_allocation', 'fl')})")
     rows += [(k, entry.metrics.get(k)) for k in keys if k in entry.metrics]
     emit(_summary(entry, cached), table(None, ["quantity", "value"], rows))
 
@@ -157,6 +159,14 @@ def simulate(
     friction: Annotated[float | None, typer.Option(
         help="task-fl with --ds-allocation contact: keep both ground forces in this "
              "friction cone (default none).")] = None,
+    ss_allocation: Annotated[str | None, typer.Option(
+        help="task-fl single stance: cop (default: eq. 2.31 whenever it keeps the CoP in the "
+             "foot and |u| within the limit, else the closest task accelerations that do) | "
+             "fl (eq. 2.31 as printed).")] = None,
+    task_weights: Annotated[str | None, typer.Option(
+        help="task-fl with --ss-allocation cop: weights of the CoM x, CoM y, swing x, "
+             "swing y, trunk acceleration errors, five numbers > 0 (default 1,1,1,1,1).")
+                            ] = None,
     template_response: Annotated[bool, typer.Option(
         "--template-response/--no-template-response",
         help="vslipsl: --no-template-response sets qddot* = 0 (eq. 3.35).")] = True,
@@ -228,6 +238,7 @@ def simulate(
       bipedcli simulate ch6-ba --ground soft --k 90e3 --d 10 --json
       bipedcli simulate slipsl-A --controller task-fl --gains table-2.2 --duration 10
       bipedcli simulate slipsl-A --controller task-fl --ds-allocation pinv --duration 10
+      bipedcli simulate slipsl-A --controller task-fl --ss-allocation fl  # eq. 2.31 as printed
       bipedcli simulate slipsl-A --model vslipsl --push 2.0:2.1:50:50 --duration 10
       bipedcli simulate slipsl-ch3 --controller vslipsl --push 10.0:10.1:-100:0 --duration 12
       bipedcli simulate slipsl-ch3 --controller vslipsl --switch-blend 0 --liftoff template
@@ -258,6 +269,8 @@ def simulate(
                          "--ds-allocation": (ds_allocation, None),
                          "--weighting": (weighting, None), "--ds-ankle": (ds_ankle, None),
                          "--friction": (friction, None),
+                         "--ss-allocation": (ss_allocation, None),
+                         "--task-weights": (task_weights, None),
                          "--no-template-response": (template_response, True),
                          "--bilateral-feet": (bilateral_feet, False),
                          "--no-stiffness-control": (stiffness_control, True),
@@ -286,6 +299,7 @@ def simulate(
         template_response=template_response, bilateral_feet=bilateral_feet,
         stiffness_control=stiffness_control, stiffness_law=stiffness_law, liftoff=liftoff,
         ds_allocation=ds_allocation, weighting=weighting, ds_ankle=ds_ankle, friction=friction,
+        ss_allocation=ss_allocation, task_weights=task_weights,
         switch_blend=switch_blend, torso_acc=torso_acc, landing_speed=landing_speed,
         ds_control=ds_control, gravity_fade=gravity_fade,
     )

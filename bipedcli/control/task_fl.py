@@ -43,7 +43,7 @@ Double-stance allocation (what eq. 2.41 leaves open)
       ``joint``.
     * :func:`contact_allocation`: the same cost minimized subject to both feet pressing on
       the ground, the CoP inside the ankle-actuated foot and ``|u| <= u_max`` (a 2-variable
-      QP solved exactly); eq. 2.41 whenever it already satisfies them.
+      QP, :func:`qp_small`); eq. 2.41 whenever it already satisfies them.
 
 Feed-forward
     Eq. 2.32/2.40 contain no reference acceleration. ``feedforward=True`` adds the template's
@@ -297,6 +297,23 @@ def build_task_fl(model: FiveLinkModel) -> dict[str, ca.Function]:
                              [ca.vertcat(foot[1], hip[1], q[4], R_u[1], lam_u[1])], namesu,
                              ["g"])
 
+    # single stance for given (unsaturated) torques (the CoP-constrained allocation): the task
+    # acceleration is affine in u, a_t = A_ss u + c_ss (A_ss = J M^-1 S, c_ss = Jdot qdot -
+    # J M^-1 h), and eq. 2.31 is the u with a_t = xddot_d
+    Minv_S = spd_solve(M, S)
+    A_ss = ca.mtimes(J_ss, Minv_S)
+    c_ss = drift_ss - ca.mtimes(J_ss, spd_solve(M, h))
+    qdd_ss_u = spd_solve(M, ca.mtimes(S, u_in_sat) - h)
+    R_ss_u = mass * (model.fn.com_acceleration(q, qd, qdd_ss_u, p) + ca.vertcat(0, g))
+    cop_ss_u = -u_in_sat[0] / R_ss_u[1]
+    ss_rhs_u = ca.Function("taskfl_ss_rhs_u", insu, [ca.vertcat(qd, qdd_ss_u)], namesu,
+                           ["xdot"])
+    ss_aux_u = ca.Function("taskfl_ss_aux_u", insu,
+                           [u_in_sat, u_in, e_ss, cop_ss_u, R_ss_u, ca.SX.zeros(2), com, foot],
+                           namesu, ["u", "u_raw", "err", "cop", "R_st", "lam", "com", "foot"])
+    ss_guard_u = ca.Function("taskfl_ss_guard_u", insu,
+                             [ca.vertcat(foot[1], hip[1], q[4], R_ss_u[1], 1.0)], namesu, ["g"])
+
     ins, names = [x, P], ["x", "P"]
     aux_out = ["u", "u_raw", "err", "cop", "R_st", "lam", "com", "foot"]
     fns = {
@@ -319,6 +336,11 @@ def build_task_fl(model: FiveLinkModel) -> dict[str, ca.Function]:
         "ds_guard_u": ds_guard_u,
         "ds_family": ca.Function("taskfl_ds_family", ins, [u_raw_ds, u_m, B, F_tot, W_u],
                                  names, ["u_pinv", "u_m", "B", "F_tot", "W_u"]),
+        "ss_rhs_u": ss_rhs_u,
+        "ss_aux_u": ss_aux_u,
+        "ss_guard_u": ss_guard_u,
+        "ss_family": ca.Function("taskfl_ss_family", ins, [u_raw_ss, A_ss, c_ss, xdd_d],
+                                 names, ["u_fl", "A", "c", "xdd_d"]),
         "ss_inverse": ss_inverse,
         "gamma": ca.Function("taskfl_gamma", [q], [Gam], ["q"], ["Gamma"]),
         "task_ss": ca.Function("taskfl_task_ss", [q], [xt, J_ss], ["q"], ["x_t", "J_t"]),
@@ -329,47 +351,6 @@ def build_task_fl(model: FiveLinkModel) -> dict[str, ca.Function]:
 #: Outcome codes of :func:`contact_allocation`, most constrained first.
 ALLOCATION_STATUS = ("all constraints", "torque limits dropped", "CoP dropped",
                      "friction dropped", "eq. 2.41 (infeasible)")
-
-
-def _qp2(H: np.ndarray, g: np.ndarray, G: np.ndarray, h: np.ndarray,
-         tol: float = 1e-9) -> np.ndarray | None:
-    """Minimize ``0.5 z^T H z + g^T z`` subject to ``G z <= h`` for z in R^2 (H SPD).
-
-    Exact for this size: the optimum of a strictly convex QP has at most two active
-    constraints, so the unconstrained minimum, the minimum on each constraint line and every
-    vertex are the candidates; the feasible one with the lowest cost wins. None if no
-    candidate is feasible (the constraints are inconsistent).
-    """
-    Hi = np.linalg.inv(H)
-    z0 = -Hi @ g
-    scale = 1.0 + np.abs(h)
-    if np.all(G @ z0 - h <= tol * scale):
-        return z0
-    cands = []
-    # one active constraint: z = z0 - Hi G_i^T (G_i z0 - h_i) / (G_i Hi G_i^T)
-    den = np.einsum("ij,jk,ik->i", G, Hi, G)
-    ok = den > 1e-14
-    if np.any(ok):
-        step = (G[ok] @ z0 - h[ok]) / den[ok]
-        cands.append(z0[None, :] - step[:, None] * (G[ok] @ Hi))
-    # two active constraints: vertices
-    i, j = np.triu_indices(G.shape[0], 1)
-    det = G[i, 0] * G[j, 1] - G[i, 1] * G[j, 0]
-    ok = np.abs(det) > 1e-12 * (np.abs(G[i]).sum(axis=1) * np.abs(G[j]).sum(axis=1) + 1e-300)
-    if np.any(ok):
-        i, j, det = i[ok], j[ok], det[ok]
-        zx = (h[i] * G[j, 1] - h[j] * G[i, 1]) / det
-        zy = (G[i, 0] * h[j] - G[j, 0] * h[i]) / det
-        cands.append(np.column_stack([zx, zy]))
-    if not cands:
-        return None
-    Z = np.vstack(cands)
-    feas = np.all(Z @ G.T - h[None, :] <= tol * scale[None, :], axis=1)
-    if not np.any(feas):
-        return None
-    Z = Z[feas]
-    cost = 0.5 * np.einsum("ij,jk,ik->i", Z, H, Z) + Z @ g
-    return Z[int(np.argmin(cost))]
 
 
 def contact_allocation(u_m: np.ndarray, B: np.ndarray, F_tot: np.ndarray, W_u: np.ndarray,
@@ -447,11 +428,144 @@ def contact_allocation(u_m: np.ndarray, B: np.ndarray, F_tot: np.ndarray, W_u: n
             continue  # the same problem as level 2
         G = np.vstack([np.asarray(r[0], float).reshape(-1, 2) for r in parts])
         hh = np.concatenate([np.asarray(r[1], float).reshape(-1) for r in parts])
-        z = _qp2(H, g, G, hh)
+        z = qp_small(H, g, G, hh)
         if z is not None:
             return u_m - B @ z, z, status
     z = np.linalg.solve(H, -g)
     return u_m - B @ z, z, len(levels)
+
+
+def qp_small(H: np.ndarray, g: np.ndarray, G: np.ndarray, h: np.ndarray,
+             tol: float = 1e-9) -> np.ndarray | None:
+    """Minimize ``0.5 z^T H z + g^T z`` subject to ``G z <= h`` (H SPD, small and dense).
+
+    Exact (a finite active-set method): with ``H = L L^T`` and ``w = L^T (z - z0)``, ``z0 =
+    -H^-1 g`` the unconstrained minimum, the problem is the least-distance program ``min
+    |w|`` s.t. ``G L^-T w <= h - G z0``, which Lawson and Hanson (Solving Least Squares
+    Problems, ch. 23) reduce to one non-negative least-squares problem
+    (:func:`scipy.optimize.nnls`). Constraint rows are scaled to unit norm first.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        The minimizer, or None if the constraints are inconsistent.
+    """
+    from scipy.optimize import nnls
+
+    z0 = -np.linalg.solve(H, g)
+    slack = h - G @ z0
+    if np.all(slack >= -tol * (1.0 + np.abs(h))):
+        return z0
+    L = np.linalg.cholesky(H)
+    Gt = np.linalg.solve(L, G.T).T  # G L^-T
+    norm = np.linalg.norm(Gt, axis=1)
+    keep = norm > 1e-14
+    if not np.all(keep):  # rows with no z dependence: consistent or not, by their slack
+        if np.any(slack[~keep] < -tol * (1.0 + np.abs(h[~keep]))):
+            return None
+        Gt, slack, norm = Gt[keep], slack[keep], norm[keep]
+    Gt, slack = Gt / norm[:, None], slack / norm
+    # LDP  min |w|  s.t.  (-Gt) w >= -slack:  NNLS on E = [(-Gt)^T; (-slack)^T], f = e_{n+1}
+    n = Gt.shape[1]
+    E = np.vstack([-Gt.T, -slack[None, :]])
+    f = np.zeros(n + 1)
+    f[n] = 1.0
+    y, _ = nnls(E, f, maxiter=50 * E.shape[1])
+    r = E @ y - f
+    if abs(r[n]) < 1e-12:
+        return None  # the constraints are inconsistent
+    w = -r[:n] / r[n]
+    if np.any(Gt @ w - slack > 1e-7 * (1.0 + np.abs(slack))):
+        return None
+    z = z0 + np.linalg.solve(L.T, w)
+    # polish: the equality-constrained minimum on the active set (the LDP's w carries the
+    # rounding of 1 / r[n]); kept if it is feasible with multipliers >= 0
+    act = np.flatnonzero(keep)[Gt @ w - slack > -1e-6 * (1.0 + np.abs(slack))]
+    if 0 < act.size <= G.shape[1]:
+        Ga, n_z = G[act], G.shape[1]
+        K = np.zeros((n_z + act.size, n_z + act.size))
+        K[:n_z, :n_z], K[:n_z, n_z:], K[n_z:, :n_z] = H, Ga.T, Ga
+        try:
+            sol = np.linalg.solve(K, np.concatenate([-g, h[act]]))
+        except np.linalg.LinAlgError:
+            return z
+        zp, mu = sol[:n_z], sol[n_z:]
+        if (np.all(G @ zp - h <= tol * (1.0 + np.abs(h)))
+                and np.all(mu >= -1e-9 * (1.0 + np.abs(mu).max()))):
+            return zp
+    return z
+
+
+#: Outcome codes of :func:`cop_allocation`, most constrained first.
+SS_ALLOCATION_STATUS = ("all constraints", "torque limits dropped", "eq. 2.31 (infeasible)")
+
+
+def cop_allocation(u_fl: np.ndarray, A: np.ndarray, c: np.ndarray, xdd_d: np.ndarray,
+                   task_weights: np.ndarray, heel: float, toe: float, u_max: float,
+                   mass: float, g: float, f_min: float = 0.0
+                   ) -> tuple[np.ndarray, int]:
+    """Single-stance torques closest to eq. 2.31's task accelerations with the CoP in the foot.
+
+    In single stance the task acceleration is affine in the torques, ``a_t = A u + c``
+    (output ``ss_family`` of :func:`build_task_fl`), and eq. 2.31 is the ``u`` with ``a_t =
+    xddot_d`` (eq. 2.32): five tasks fix all five torques and nothing keeps the CoP in the
+    foot. This picks the ``u`` minimizing ``(a_t - xddot_d)^T W_t (a_t - xddot_d)`` subject to
+
+    * the stance foot pressing on the ground, ``R_y = m (a_t[1] + g) >= f_min`` (task row 1 is
+      the CoM's vertical acceleration; a pinned foot carries the whole ground force);
+    * its CoP inside it, ``heel <= -u_ankle / R_y <= toe`` (the flat foot's moment balance);
+    * ``|u_i| <= u_max``.
+
+    It is eq. 2.31 whenever eq. 2.31 satisfies these; otherwise the task errors are shared
+    according to ``W_t``. If the constraints are inconsistent the torque limits are dropped
+    (the applied torques are then saturated as usual), then everything (eq. 2.31).
+
+    Parameters
+    ----------
+    u_fl : numpy.ndarray, shape (5,)
+        Eq. 2.31's torques [Nm].
+    A : numpy.ndarray, shape (5, 5)
+        ``J_t,ss M^-1 S`` [task units per Nm s^2].
+    c : numpy.ndarray, shape (5,)
+        Task acceleration with ``u = 0`` (m/s^2, rad/s^2).
+    xdd_d : numpy.ndarray, shape (5,)
+        Desired task acceleration, eq. 2.32 (m/s^2, rad/s^2).
+    task_weights : numpy.ndarray, shape (5,)
+        Diagonal of ``W_t`` for CoM x, y, swing foot x, y, trunk (> 0).
+    heel, toe : float
+        Allowed CoP interval from the ankle [m] (heel < 0 < toe).
+    u_max : float
+        Torque limit [Nm].
+    mass, g : float
+        Robot mass [kg], gravity [m/s^2].
+    f_min : float
+        Least normal force [N].
+
+    Returns
+    -------
+    u : numpy.ndarray, shape (5,)
+        Torques [Nm] (not saturated).
+    status : int
+        Index into :data:`SS_ALLOCATION_STATUS`.
+    """
+    A, c, xdd_d = (np.asarray(v, float) for v in (A, c, xdd_d))
+    WA = A * np.asarray(task_weights, float)[:, None]
+    H = A.T @ WA
+    H = 0.5 * (H + H.T)
+    gq = WA.T @ (c - xdd_d)
+    a_y, c_y = mass * A[1], mass * (c[1] + g)  # R_y = a_y u + c_y
+    e0 = np.zeros(5)
+    e0[0] = 1.0
+    rows_c = (np.vstack([-a_y, -e0 - toe * a_y, e0 + heel * a_y]),
+              np.array([c_y - f_min, toe * c_y, -heel * c_y]))
+    rows_u = (np.vstack([np.eye(5), -np.eye(5)]), np.full(10, float(u_max)))
+    for status, parts in enumerate(((rows_c, rows_u), (rows_c,))):
+        G = np.vstack([r[0] for r in parts])
+        hh = np.concatenate([r[1] for r in parts])
+        u = qp_small(H, gq, G, hh)
+        if u is not None:
+            return u, status
+    return np.asarray(u_fl, float).reshape(-1), 2
 
 
 def pack_p(ref: np.ndarray, gains: TaskFLGains, theta5_des: float, feedforward: bool,
@@ -504,14 +618,17 @@ __all__ = [
     "N_P",
     "P_LAYOUT",
     "REF_NAMES",
+    "SS_ALLOCATION_STATUS",
     "TABLE_2_2",
     "WEIGHTINGS",
     "TaskFLGains",
     "build_task_fl",
     "check_model",
     "contact_allocation",
+    "cop_allocation",
     "describe",
     "pack_p",
     "parse_gains",
     "parse_weights",
+    "qp_small",
 ]

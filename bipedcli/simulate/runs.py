@@ -159,6 +159,10 @@ class RunRequest:
     weighting: str | None = None
     ds_ankle: str | None = None
     friction: float | None = None
+    #: task-fl only: single-stance torques (``cop`` | ``fl``, eq. 2.31 as printed) and the
+    #: task weights of ``cop`` (``w_xG,w_yG,w_xsw,w_ysw,w_T``); None: the defaults.
+    ss_allocation: str | None = None
+    task_weights: str | None = None
 
 
 @dataclass
@@ -473,7 +477,9 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
     if req.controller != "task-fl":
         for flag, value in (("--ds-allocation", req.ds_allocation),
                             ("--weighting", req.weighting), ("--ds-ankle", req.ds_ankle),
-                            ("--friction", req.friction)):
+                            ("--friction", req.friction),
+                            ("--ss-allocation", req.ss_allocation),
+                            ("--task-weights", req.task_weights)):
             if value is not None:
                 raise InputError(f"{flag}: only with --controller task-fl (section 2.3.2)")
     if req.controller != "vs-ba":

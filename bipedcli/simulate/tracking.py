@@ -90,6 +90,8 @@ MODES = (SS, DS)
 DS_ANKLE = ("rear", "front")
 #: Double-stance allocation (``TrackingSettings.ds_allocation``).
 DS_ALLOCATIONS = ("contact", "pinv")
+#: Single-stance torque choices (``TrackingSettings.ss_allocation``).
+SS_ALLOCATIONS = ("fl", "cop")
 #: The robot's swing-foot reference once the template's foot has landed and the robot's has
 #: not (:meth:`SlipslReference.swing_foot`): held at the foothold, descending vertically.
 SWING_AFTER_TOUCHDOWN = "foothold-descend"
@@ -251,6 +253,17 @@ class TrackingSettings:
     friction : float or None
         With ``contact``, keep both feet's ground forces in this friction cone (None: no
         limit; the thesis models no friction).
+    ss_allocation : {"fl", "cop"}
+        Single stance: ``fl`` -- eq. 2.31 as printed (five tasks fix the five torques; the
+        CoP goes wherever the tasks need it); ``cop`` -- the torques whose task
+        accelerations are closest to eq. 2.32's in the ``task_weights`` norm subject to the
+        stance foot loaded, its CoP ``cop_margin`` inside the foot and ``|u| <=
+        torque_limit`` (:func:`bipedcli.control.task_fl.cop_allocation`; eq. 2.31 whenever
+        eq. 2.31 satisfies them). Not in the thesis.
+    task_weights : tuple of float
+        With ``cop``, the diagonal of ``W_t`` on the task-acceleration errors of CoM x, y
+        [m/s^2], swing foot x, y [m/s^2] and trunk [rad/s^2]: which tasks give way when the
+        foot cannot supply eq. 2.31's ankle torque.
     """
 
     gains: TaskFLGains = field(default_factory=lambda: task_fl.parse_gains(None))
@@ -272,8 +285,17 @@ class TrackingSettings:
     cop_margin: float = 0.01
     min_normal_force: float = 10.0
     friction: float | None = None
+    ss_allocation: str = "cop"
+    task_weights: tuple[float, ...] = (1.0,) * 5
 
     def __post_init__(self) -> None:
+        if self.ss_allocation not in SS_ALLOCATIONS:
+            raise InputError(f"ss_allocation {self.ss_allocation!r}: use one of "
+                             f"{', '.join(SS_ALLOCATIONS)}")
+        tw = self.task_weights
+        if len(tw) != 5 or not all(math.isfinite(v) and v > 0 for v in tw):
+            raise InputError(f"task weights {','.join(map(str, tw))}: five numbers > 0 "
+                             "(CoM x, CoM y, swing x, swing y, trunk)")
         if self.ds_ankle not in DS_ANKLE:
             raise InputError(f"ds_ankle {self.ds_ankle!r}: use one of {', '.join(DS_ANKLE)}")
         if self.ds_allocation not in DS_ALLOCATIONS:
@@ -292,6 +314,10 @@ class TrackingSettings:
     def describe(self) -> dict[str, Any]:
         """Canonical JSON-able form (without the gains: see ``task_fl.describe``)."""
         d = {k: v for k, v in self.__dict__.items() if k not in ("gains", "weights")}
+        if d["ss_allocation"] == "fl":  # spec (cache key) of runs made before the option
+            del d["ss_allocation"], d["task_weights"]
+        else:
+            d["task_weights"] = [float(v) for v in d["task_weights"]]
         return {k: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v)
                 for k, v in d.items()}
 
@@ -305,7 +331,8 @@ def compiled(model: FiveLinkModel) -> dict[str, Any]:
     if key not in _FNS:
         fns = task_fl.build_task_fl(model)
         names = ["ss_rhs", "ds_rhs", "ss_aux", "ds_aux", "ss_guard", "ds_guard", "ds_rhs_u",
-                 "ds_aux_u", "ds_guard_u", "ds_family"]
+                 "ds_aux_u", "ds_guard_u", "ds_family", "ss_rhs_u", "ss_aux_u", "ss_guard_u",
+                 "ss_family"]
         comp = compile_functions([fns[k] for k in names])
         out: dict[str, Any] = dict(zip(names, comp, strict=True))
         out["gamma"], out["task_ss"] = fns["gamma"], fns["task_ss"]
@@ -377,6 +404,7 @@ class TrackingLoop:
         self.seg = Segment(0.0, SS, 0, 0.0)
         self.segments: list[Segment] = []
         self._stop: str | None = None
+        self._last_torques: tuple[tuple, tuple[NDArray[np.float64], int]] | None = None
 
     # -------------------------------------------------------------- reference in P
     def ref_vector(self, t: float, seg: Segment) -> NDArray[np.float64]:
@@ -471,34 +499,62 @@ class TrackingLoop:
         return out
 
     # -------------------------------------------------------------- modes
-    def ds_torques(self, x: NDArray[np.float64], P: NDArray[np.float64]
-                   ) -> tuple[NDArray[np.float64], int]:
-        """Unsaturated double-stance torques [Nm] and the allocation status.
+    def allocated(self, name: str) -> bool:
+        """Whether mode ``name``'s torques come from a Python allocation (see :meth:`torques`)."""
+        return (self.s.ds_allocation == "contact") if name == "ds" else (
+            self.s.ss_allocation == "cop")
 
-        Eq. 2.41 (``ds_allocation="pinv"``, status -1) or the contact-respecting member of its
-        family (``"contact"``, :func:`bipedcli.control.task_fl.contact_allocation`, status 0-3
-        of :data:`bipedcli.control.task_fl.ALLOCATION_STATUS`).
+    def torques(self, name: str, x: NDArray[np.float64], P: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], int]:
+        """Unsaturated torques [Nm] of mode ``name`` and the allocation status.
+
+        Double stance: eq. 2.41 (``ds_allocation="pinv"``, status -1) or the
+        contact-respecting member of its family (``"contact"``,
+        :func:`bipedcli.control.task_fl.contact_allocation`, status 0-3 of
+        :data:`bipedcli.control.task_fl.ALLOCATION_STATUS`). Single stance: eq. 2.31
+        (``ss_allocation="fl"``, status -1) or the CoP-constrained torques (``"cop"``,
+        :func:`bipedcli.control.task_fl.cop_allocation`, status 0-2 of
+        :data:`bipedcli.control.task_fl.SS_ALLOCATION_STATUS`).
         """
-        u_p, u_m, B, F, W = (np.array(v, dtype=float) for v in self.f["ds_family"].fast(x, P))
-        if self.s.ds_allocation != "contact":
-            return u_p, -1
+        # the integrator evaluates the guards at the point of its last right-hand side
+        key = (name, P.tobytes(), x.tobytes())
+        if self._last_torques is not None and self._last_torques[0] == key:
+            return self._last_torques[1]
+        out = self._torques(name, x, P)
+        self._last_torques = (key, out)
+        return out
+
+    def _torques(self, name: str, x: NDArray[np.float64], P: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.float64], int]:
         s = self.s
         heel = -s.ankle_position + s.cop_margin
         toe = s.foot_length - s.ankle_position - s.cop_margin
+        fam = (np.array(v, dtype=float) for v in self.f[f"{name}_family"].fast(x, P))
+        if name == "ss":
+            u_fl, A, c, xdd_d = fam
+            if s.ss_allocation != "cop":
+                return u_fl, -1
+            return task_fl.cop_allocation(u_fl, A.reshape(5, 5), c, xdd_d,
+                                          np.asarray(s.task_weights), heel, toe,
+                                          s.torque_limit, self.model.mass,
+                                          self.model.params["g"], s.min_normal_force)
+        u_p, u_m, B, F, W = fam
+        if s.ds_allocation != "contact":
+            return u_p, -1
         u, _, status = task_fl.contact_allocation(u_m, B.reshape(5, 2), F, W.reshape(5, 5),
                                                   heel, toe, s.torque_limit,
                                                   s.min_normal_force, s.friction)
         return u, status
 
     def _rhs(self, name: str) -> Any:
-        if name == "ds" and self.s.ds_allocation == "contact":
-            fu = self.f["ds_rhs_u"]
+        if self.allocated(name):
+            fu = self.f[f"{name}_rhs_u"]
 
-            def rhs_c(t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray:
+            def rhs_u(t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray:
                 P = self._P(t, self.seg)
-                return fu.fast(x, P, self.ds_torques(x, P)[0]).copy()
+                return fu.fast(x, P, self.torques(name, x, P)[0]).copy()
 
-            return rhs_c
+            return rhs_u
         fn = self.f[f"{name}_rhs"]
 
         def rhs(t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray:
@@ -508,8 +564,8 @@ class TrackingLoop:
 
     def _guard_values(self, name: str, t: float, x: NDArray[np.float64]) -> NDArray:
         P = self._P(t, self.seg)
-        if name == "ds" and self.s.ds_allocation == "contact":
-            return np.array(self.f["ds_guard_u"].fast(x, P, self.ds_torques(x, P)[0]),
+        if self.allocated(name):
+            return np.array(self.f[f"{name}_guard_u"].fast(x, P, self.torques(name, x, P)[0]),
                             dtype=float)
         return np.array(self.f[f"{name}_guard"].fast(x, P), dtype=float)
 
@@ -656,9 +712,9 @@ class TrackingLoop:
             seg = segs[j]
             name = "ss" if seg.mode == SS else "ds"
             P = self._P(float(t[i]), seg)
-            if name == "ds" and self.s.ds_allocation == "contact":
-                u_c, status = self.ds_torques(X[i], P)
-                vals = self.f["ds_aux_u"](X[i], P, u_c)
+            if self.allocated(name):
+                u_c, status = self.torques(name, X[i], P)
+                vals = self.f[f"{name}_aux_u"](X[i], P, u_c)
                 out["allocation_status"][i] = status
             else:
                 vals = self.f[f"{name}_aux"](X[i], P)
@@ -747,6 +803,9 @@ def tracking_metrics(model: FiveLinkModel, ref: SlipslReference, s: TrackingSett
     sup = support_cop(s, smp)
     sup_out = ds_m & ((sup[:, 0] < heel) | (sup[:, 0] > sup[:, 1] + toe))
     status = smp.get("allocation_status", np.full(t.size, -1.0))
+    # CoP on the margin-reduced edge the cop allocation enforces
+    at_limit = ((np.abs(cop - (heel + s.cop_margin)) < 1e-6)
+                | (np.abs(cop - (toe - s.cop_margin)) < 1e-6))
 
     seq_ok = _order_ok(tr.events)
     m: dict[str, Any] = {
@@ -785,6 +844,10 @@ def tracking_metrics(model: FiveLinkModel, ref: SlipslReference, s: TrackingSett
         "cop_support_ds_violation_fraction": frac(sup_out, ds_m),
         "ds_allocation_relaxed_fraction": (frac(status > 0, ds_m)
                                            if s.ds_allocation == "contact" else None),
+        "ss_cop_at_limit_fraction": (frac(at_limit, ss_m) if s.ss_allocation == "cop"
+                                     else None),
+        "ss_allocation_relaxed_fraction": (frac(status > 0, ss_m) if s.ss_allocation == "cop"
+                                           else None),
         "min_stance_normal_force": float(smp["R_st"][:, 1].min()) if t.size else float("nan"),
         "max_friction_ratio": _friction_ratio(smp),
         "min_front_normal_force": (float(smp["lam"][ds_m, 1].min()) if np.any(ds_m)
@@ -975,8 +1038,15 @@ def prepare_taskfl(req: Any, library: Any) -> tuple[dict[str, Any], Entry, Track
     if gait.status != "ok":
         raise InputError(f"gait {gait.id[:12]} has status {gait.status!r}; need 'ok'")
     # double-stance choices (section 2.3.2); RunRequest fields once the CLI exposes them
-    choices = {name: getattr(req, name, None) for name in ("ds_allocation", "weighting",
-                                                           "ds_ankle", "friction")}
+    choices = {name: getattr(req, name, None) for name in (
+        "ds_allocation", "weighting", "ds_ankle", "friction", "ss_allocation")}
+    tw = getattr(req, "task_weights", None)
+    if tw is not None:
+        try:
+            choices["task_weights"] = tuple(float(v) for v in str(tw).split(","))
+        except ValueError:
+            raise InputError(f"--task-weights {tw!r}: five numbers > 0 (CoM x, CoM y, "
+                             "swing x, swing y, trunk)") from None
     if choices["friction"] is not None:
         try:
             choices["friction"] = float(choices["friction"])
