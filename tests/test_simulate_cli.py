@@ -85,6 +85,8 @@ def test_simulate_human_summary_and_fail_on_fall(run_cli, lib_path, sim_gaits):
         (("--liftoff", "first"), "--liftoff: only with --controller vslipsl or vs-ba"),
         (("--ds-control", "fl"), "--ds-control: only with --controller vs-ba"),
         (("--gravity-fade",), "--gravity-fade: only with --controller vs-ba"),
+        (("--contact-limits",), "--contact-limits: only with --controller vs-ba"),
+        (("--ss-allocation", "cop"), "--ss-allocation: only with --controller task-fl"),
     ],
 )
 def test_bad_options_exit_2_and_write_nothing(run_cli, lib_path, sim_gaits, extra, needle):

@@ -267,7 +267,9 @@ def test_stiffness_control_extends_walking(slow: dict[str, object]) -> None:
     "(switch_blend = 0) it falls at the first touch-down (0.519 s, landed foot pulled); "
     "neither does a double stance law that holds the weight (ds_control pd-gravity, fl; not "
     "in the thesis): they fall at the first touch-down (0.526 s, 0.519 s), pd-gravity faded "
-    "in at 3.10 s; with pinned feet pd-gravity walks the push but pulls the foot by ~200 N"))
+    "in at 3.10 s; with pinned feet pd-gravity walks the push but pulls the foot by ~200 N. "
+    "With contact-respecting torques (--contact-limits, not in the thesis) eq. 7.21 falls at "
+    "9.89 s and pd-gravity at 11.48 s, after the push; fl walks it (tested separately)"))
 def test_thesis_push_claim(slow: dict[str, object]) -> None:
     from bipedcli.simulate.pushes import parse_pushes
 
@@ -315,6 +317,11 @@ def test_cli_stores_a_vsba_run(slow: dict[str, object], run_cli) -> None:
     assert off["metrics"]["u_ba_st_max"] == 0.0
     lit = json.loads(run_cli(*args, "--stiffness-law", "literal").stdout)
     assert lit["spec"]["controller"]["stiffness_law"] == "literal"
+    assert "contact_limits" not in out["spec"]["controller"]  # old run ids kept
+    con = json.loads(run_cli(*args, "--ds-control", "fl", "--contact-limits").stdout)
+    assert con["spec"]["controller"]["contact_limits"] is True
+    assert con["spec"]["settings"]["contact"] is True and con["id"] != out["id"]
+    assert con["metrics"]["min_stance_normal_force"] >= 10.0 - 1e-3
     table = run_cli("--library", lib, "simulate", slow["id"][:12], "--controller", "vs-ba",
                     "--duration", "1.2", "--push", "0.2:0.25:-20:0")
     assert table.exit_code == 0
@@ -329,6 +336,7 @@ def test_cli_stores_a_vsba_run(slow: dict[str, object], run_cli) -> None:
     ("--controller", "vs-ba", "--no-template-response"),
     ("--controller", "vs-ba", "--duration", "0"),
     ("--controller", "phase", "--no-stiffness-control"),
+    ("--controller", "task-fl", "--contact-limits"),
     ("--controller", "vslipsl", "--stiffness-law", "literal"),
     ("--model", "vslipsl", "--no-stiffness-control"),
 ])
@@ -452,3 +460,100 @@ def test_gravity_compensation_with_pinned_feet(slow: dict[str, object]) -> None:
     m = vsba_metrics(loop, loop.run(11.0, parse_pushes(("10.0:10.1:-100:0",))))
     assert m["outcome"] == "walked" and m["steps"] >= 10
     assert m["min_stance_normal_force"] < -100.0
+
+
+# ------------------------------------------------------------------ contact limits
+@pytest.mark.parametrize("ds_control", ["pd", "fl"])
+def test_contact_torques_are_the_law_or_keep_the_feet_loaded(ds_control: str) -> None:
+    """``contact=True`` (not in the thesis): in each phase the law's torques when they keep the
+    feet loaded and within the limit; otherwise the QP's torques, which give every foot on the
+    ground at least ``f_min`` in the closed loop (measured on the plant function with the
+    torques as input) and are optimal (KKT: multipliers >= 0 on the active constraints)."""
+    from scipy.optimize import nnls
+
+    from bipedcli.control import vs_ba
+
+    m = vs_ba.robot()
+    f = vs_ba.build_vsba(m, ds_control, contact=True)
+    rng = np.random.default_rng(11)
+    q, _ = _state(m, rng)
+    J = np.asarray(m.swing_foot_jacobian(q))
+    qd = np.linalg.svd(J)[2][2:].T @ rng.normal(0, 0.3, 3)  # consistent with the contact
+    x = np.concatenate([q, qd])
+    P = vs_ba.pack_p(u_max=1e9)
+    P[0:5] = q + rng.normal(0, 0.05, 5)
+    P[5:10] = qd + rng.normal(0, 0.3, 5)
+    P[13:15] = [3e4, -2e4]
+    for phase, n_feet in (("ss", 1), ("ds", 2)):
+        H, g, Fy_u, Fy_0, u_law = (np.asarray(a, dtype=float) for a in f[f"{phase}_qp"](x, P))
+        Fy_u = Fy_u.reshape(n_feet, 4)
+        u, level = vs_ba.contact_torques(H, g, Fy_u, Fy_0, u_law, 1e9, -1e9)
+        assert level == 0
+        np.testing.assert_allclose(u, u_law.ravel(), rtol=1e-8, atol=1e-6)
+        fy_law = Fy_u @ u_law.ravel() + Fy_0.ravel()
+        f_min = float(fy_law.min()) + 50.0  # the law's torques now violate the limit
+        u, level = vs_ba.contact_torques(H, g, Fy_u, Fy_0, u_law, 1e9, f_min)
+        assert level == 0
+        P[18:22] = u
+        out = [np.asarray(a).ravel() for a in f[phase](x, P)]
+        fy = [out[4][1]] + ([out[5][1]] if phase == "ds" else [])
+        assert min(fy) >= f_min - 1e-6, phase
+        active = np.abs(Fy_u @ u + Fy_0.ravel() - f_min) < 1e-6
+        assert active.any()
+        _, resid = nnls(Fy_u[active].T, H.reshape(4, 4) @ u + g.ravel())
+        assert resid < 1e-6 * (1 + np.abs(g).max()), phase
+
+
+@pytest.fixture(scope="module")
+def contact_push_runs(slow: dict[str, object]) -> dict[str, object]:
+    """``--ds-control fl --contact-limits`` with the [-100, 0] N push at 10.0-10.1 s, 11.5 s,
+    with and without the stiffness controller (about 30 s of CPU)."""
+    from bipedcli.simulate.pushes import parse_pushes
+    from bipedcli.simulate.vsba_robot import vsba_metrics
+
+    out: dict[str, object] = {}
+    for name, sc in (("on", True), ("off", False)):
+        loop = _loop(slow["lib"], slow["id"], ds_control="fl", contact=True,
+                     stiffness_control=sc)
+        run = loop.run(11.5, parse_pushes(("10.0:10.1:-100:0",)))
+        out[name] = (run, vsba_metrics(loop, run))
+    return out
+
+
+def test_contact_limited_fl_walks_and_survives_the_push(contact_push_runs) -> None:
+    """Measured: with the double-stance feedback linearization and contact-respecting torques
+    in both phases the robot walks on physical feet through the section 7.3 push, every foot
+    on the ground loaded by at least the 10 N floor, within 200 Nm."""
+    run, m = contact_push_runs["on"]
+    assert run.walked, run.fall
+    assert m["steps"] >= 11 and 0.28 < m["avg_speed"] < 0.37
+    assert m["min_stance_normal_force"] >= 10.0 - 1e-3
+    assert m["max_abs_u"] <= 200.0
+    ds = run.samples["mode"] == 1
+    assert ds.sum() > 1000 and run.samples["lam"][ds, 1].min() >= 10.0 - 1e-3
+    assert any(e["name"] == "push_start" for e in run.events)
+
+
+def test_stiffness_inputs_do_not_move_a_compensated_robot(contact_push_runs) -> None:
+    """With the spring torques compensated in both phases (eq. 7.18 and the fl double stance)
+    the stiffness controller changes the motor torques but not the motion: the same states
+    with and without it, push included (only the contact limits or saturation could couple
+    them, and they give the same motion here); the energy differs."""
+    (on, m_on), (off, m_off) = contact_push_runs["on"], contact_push_runs["off"]
+    assert off.walked
+    assert np.abs(on.samples["u_ba"]).max() > 1e4 and np.abs(off.samples["u_ba"]).max() == 0
+    n = min(on.samples["x"].shape[0], off.samples["x"].shape[0])
+    np.testing.assert_allclose(on.samples["x"][:n], off.samples["x"][:n], atol=1e-5)
+    assert m_on["avg_speed"] == pytest.approx(m_off["avg_speed"], rel=1e-6)
+    assert m_on["cot"] != pytest.approx(m_off["cot"], rel=1e-3)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "thesis section 7.3 (without the stiffness controller the pushed robot falls) not "
+    "reproduced with the controller that walks (--ds-control fl --contact-limits): it walks "
+    "the push without the stiffness controller too, with identical states, because the "
+    "spring torques are compensated in both phases; with eq. 7.21's PD (springs acting) "
+    "both variants fall before the push (docs/vsba.md)"))
+def test_thesis_claim_falls_without_stiffness_control(contact_push_runs) -> None:
+    run, _ = contact_push_runs["off"]
+    assert not run.walked

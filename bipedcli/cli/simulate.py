@@ -86,7 +86,8 @@ def _render(entry: Entry, cached: bool) -> None:
         rows[2] = ("controller", f"vs-ba (gains {c.get('gains')}, stiffness control "
                                  f"{c.get('stiffness_control')}, law {c.get('stiffness_law')}, "
                                  f"C {c.get('C')}, lift-off {c.get('liftoff')}, feet "
-                                 f"{sp.get('feet')})")
+                                 f"{sp.get('feet')}, double stance {c.get('ds_control')}, "
+                                 f"contact limits {c.get('contact_limits', False)})")
     if entry.subkind == "task-fl":
         ts = sp.get("settings", {})
         rows[2] = ("controller", f"task-fl (gains {c.get('gains')}, W diag {c.get('W_diag')}, "
@@ -190,6 +191,11 @@ def simulate(
         help="vs-ba double stance: pd (default, eq. 7.21 as written) | pd-gravity (plus the "
              "torques holding the robot against gravity) | fl (eq. 7.18 with the constrained "
              "dynamics); the last two are not in the thesis (docs/vsba.md).")] = None,
+    contact_limits: Annotated[bool | None, typer.Option(
+        "--contact-limits/--no-contact-limits",
+        help="vs-ba: in each phase the law's torques wherever they keep the feet loaded "
+             "(>= 10 N) and within the torque limit, else the closest torques that do (a QP "
+             "per evaluation; not in the thesis; default off).")] = None,
     gravity_fade: Annotated[bool | None, typer.Option(
         "--gravity-fade/--no-gravity-fade",
         help="vs-ba with --ds-control pd-gravity|fl: fade the compensation in over the "
@@ -245,6 +251,7 @@ def simulate(
       bipedcli simulate slipsl-A --model vslipsl --push-grid fx=-150:150:50,fy=-150:150:50
       bipedcli simulate slipsl-vsba --controller vs-ba --push 10.0:10.1:-100:0 --duration 12
       bipedcli simulate slipsl-vsba --controller vs-ba --no-stiffness-control --duration 12
+      bipedcli simulate slipsl-vsba --controller vs-ba --ds-control fl --contact-limits
       bipedcli simulate ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
     """
     from bipedcli.simulate.runs import RunRequest, simulate_run
@@ -279,6 +286,7 @@ def simulate(
                          "--switch-blend": (switch_blend, None),
                          "--ds-control": (ds_control, None),
                          "--gravity-fade": (gravity_fade, None),
+                         "--contact-limits": (contact_limits, None),
                          "--torso-acc": (torso_acc, None),
                          "--landing-speed": (landing_speed, None),
                          "--torque-limit": (torque_limit, 200.0), "--seed": (seed, 0),
@@ -301,7 +309,7 @@ def simulate(
         ds_allocation=ds_allocation, weighting=weighting, ds_ankle=ds_ankle, friction=friction,
         ss_allocation=ss_allocation, task_weights=task_weights,
         switch_blend=switch_blend, torso_acc=torso_acc, landing_speed=landing_speed,
-        ds_control=ds_control, gravity_fade=gravity_fade,
+        ds_control=ds_control, gravity_fade=gravity_fade, contact_limits=contact_limits,
     )
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map

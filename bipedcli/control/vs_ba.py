@@ -76,8 +76,8 @@ DS_CONTROLS = ("pd", "pd-gravity", "fl")
 #: stance compensation of ``pd-gravity`` / ``fl``, 1 by default).
 P_LAYOUT = {"q_ref": slice(0, 5), "qd_ref": slice(5, 10), "kp": slice(10, 11),
             "kd": slice(11, 12), "u_max": slice(12, 13), "u_ba": slice(13, 15),
-            "push": slice(15, 17), "g_scale": slice(17, 18)}
-N_P = 18
+            "push": slice(15, 17), "g_scale": slice(17, 18), "u_qp": slice(18, 22)}
+N_P = 22
 
 
 def robot(kappa: float = KAPPA, r: float = LEVER_RATIO) -> FiveLinkModel:
@@ -116,7 +116,8 @@ def check_model(model: FiveLinkModel) -> None:
                          f"with variable-stiffness biarticular springs; got {model!r}")
 
 
-def build_vsba(model: FiveLinkModel, ds_control: str = "pd") -> dict[str, ca.Function]:
+def build_vsba(model: FiveLinkModel, ds_control: str = "pd", contact: bool = False
+               ) -> dict[str, ca.Function]:
     """CasADi functions of the closed loop in both phases (eqs. 7.1, 7.15-7.21).
 
     Parameters
@@ -125,6 +126,15 @@ def build_vsba(model: FiveLinkModel, ds_control: str = "pd") -> dict[str, ca.Fun
         See :func:`check_model`.
     ds_control : {"pd", "pd-gravity", "fl"}
         Double stance law (:data:`DS_CONTROLS`).
+    contact : bool
+        Contact-respecting torques (not in the thesis): in each phase the law's torques
+        wherever they keep the feet loaded and within the torque limit, else the closest
+        torques that do (:func:`contact_torques`). The torques are then an input,
+        ``P["u_qp"]``, and ``ss_qp``/``ds_qp(x, P) -> (H, g, Fy_u, Fy_0, u_law)`` give the QP:
+        cost ``0.5 u^T H u + g^T u`` (single stance and ``fl``: the feedback linearization's
+        least squares; ``pd``/``pd-gravity``: ``|u - u_law|^2 / 2``) and the vertical ground
+        forces ``Fy_u u + Fy_0`` [N] of the feet on the ground (the controller's model: the
+        springs known, a push not).
 
     Returns
     -------
@@ -173,10 +183,32 @@ def build_vsba(model: FiveLinkModel, ds_control: str = "pd") -> dict[str, ca.Fun
     ydot = ca.mtimes(T, qd_r - qd)
     v = kp * y + kd * ydot  # eq. 7.19
 
+    u_s = ca.SX.sym("u_s", 4)  # torques of the contact QPs
+    u_qp = P[P_LAYOUT["u_qp"]]
+
+    def vertical(qdd_u: ca.SX, lam_u: ca.SX | None) -> tuple[ca.SX, ca.SX]:
+        """Vertical ground forces affine in u_s: (d/du, value at u = 0), no push."""
+        acom = ca.mtimes(Jcom, qdd_u) + ca.jtimes(ca.mtimes(Jcom, qd), q, qd)
+        total = mass * (acom[1] + g)
+        fy = total if lam_u is None else ca.vertcat(lam_u[1], total - lam_u[1])
+        return ca.jacobian(fy, u_s), ca.substitute(fy, u_s, ca.SX.zeros(4))
+
     # ---- single stance, eq. 7.18 (spring torques compensated)
     MiS = spd_solve(M, S)
     Mi_h = spd_solve(M, H - tau)
-    u_raw_ss = ca.solve(ca.mtimes(T, MiS), v + ca.mtimes(T, Mi_h))
+    A_ss = ca.mtimes(T, MiS)
+    b_ss = v + ca.mtimes(T, Mi_h)
+    u_law_ss = ca.solve(A_ss, b_ss)
+    u_raw_ss = u_law_ss
+    qp_fns: dict[str, ca.Function] = {}
+    ins, names = [x, P], ["x", "P"]
+    qp_names = ["H", "g", "Fy_u", "Fy_0", "u_law"]
+    if contact:  # least |T qdd - v| with the stance foot loaded
+        Fy_u, Fy_0 = vertical(ca.mtimes(MiS, u_s) - Mi_h, None)
+        qp_fns["ss_qp"] = ca.Function("vsba_ss_qp", ins, [
+            ca.mtimes(A_ss.T, A_ss), -ca.mtimes(A_ss.T, b_ss), Fy_u, Fy_0, u_law_ss],
+            names, qp_names)
+        u_raw_ss = u_qp
     u_ss = ca.fmin(ca.fmax(u_raw_ss, -u_max), u_max)
     qdd_ss = spd_solve(M, ca.mtimes(S, u_ss) + tau - H + Q_push)  # eq. 7.1 + push
     R_ss = ground(qdd_ss, ca.SX.zeros(2))
@@ -193,17 +225,18 @@ def build_vsba(model: FiveLinkModel, ds_control: str = "pd") -> dict[str, ca.Fun
         d_rear = model.fn.com(q, p) - foot
         A = ca.horzcat(S, ca.mtimes(Jc.T, d_rear))
         u_raw_ds = v + g_scale * ca.solve(A, G)[:4]
-    else:
-        # constrained dynamics qdd = a_u u + a_0, lam = l_u u + l_0 (eqs. 7.15-7.17 with the
-        # springs compensated as in eq. 7.18): minimize |T qdd - v|^2 (4 outputs, 3 degrees
-        # of freedom); the remaining internal force between the feet (no effect on the
-        # motion) is fixed by the rear foot's force along the rear leg (foot -> CoM)
-        Mi_b = spd_solve(M, tau - H)
-        W = ca.solve(ca.mtimes(Jc, MiJt), ca.SX.eye(2))
-        l_u = -ca.mtimes(W, ca.mtimes(Jc, MiS))
-        l_0 = -ca.mtimes(W, ca.mtimes(Jc, Mi_b) + Jcdq)
-        a_u = MiS + ca.mtimes(MiJt, l_u)
-        a_0 = Mi_b + ca.mtimes(MiJt, l_0)
+    # constrained dynamics qdd = a_u u + a_0, lam = l_u u + l_0 (eqs. 7.15-7.17, springs
+    # compensated as in eq. 7.18)
+    Mi_b = spd_solve(M, tau - H)
+    W = ca.solve(ca.mtimes(Jc, MiJt), ca.SX.eye(2))
+    l_u = -ca.mtimes(W, ca.mtimes(Jc, MiS))
+    l_0 = -ca.mtimes(W, ca.mtimes(Jc, Mi_b) + Jcdq)
+    a_u = MiS + ca.mtimes(MiJt, l_u)
+    a_0 = Mi_b + ca.mtimes(MiJt, l_0)
+    if ds_control == "fl":
+        # minimize |T qdd - v|^2 (4 outputs, 3 degrees of freedom); the remaining internal
+        # force between the feet (no effect on the motion) is fixed by the rear foot's force
+        # along the rear leg (foot -> CoM)
         B = ca.mtimes(T, a_u)
         r_v = v - ca.mtimes(T, a_0)
         d_rear = model.fn.com(q, p) - foot
@@ -218,6 +251,16 @@ def build_vsba(model: FiveLinkModel, ds_control: str = "pd") -> dict[str, ca.Fun
         u_fl = spd_solve(BtB + w2 * ca.mtimes(c_u.T, c_u),
                          ca.mtimes(B.T, r_v) - w2 * c_u.T * ca.mtimes(n_rear.T, l_0))
         u_raw_ds = g_scale * u_fl + (1 - g_scale) * v  # faded in from eq. 7.21 (g_scale)
+    if contact:  # the law's torques wherever both feet stay loaded
+        Fy_u, Fy_0 = vertical(ca.mtimes(a_u, u_s) + a_0, ca.mtimes(l_u, u_s) + l_0)
+        if ds_control == "fl":  # its least squares (same normal equations as above)
+            H_ds = BtB + w2 * ca.mtimes(c_u.T, c_u)
+            g_ds = -(ca.mtimes(B.T, r_v) - w2 * c_u.T * ca.mtimes(n_rear.T, l_0))
+        else:  # pd, pd-gravity: the closest torques to the law's
+            H_ds, g_ds = ca.SX.eye(4), -u_raw_ds
+        qp_fns["ds_qp"] = ca.Function("vsba_ds_qp", ins, [H_ds, g_ds, Fy_u, Fy_0, u_raw_ds],
+                                      names, qp_names)
+        u_raw_ds = u_qp
     u_ds = ca.fmin(ca.fmax(u_raw_ds, -u_max), u_max)
     Minv_rhs = spd_solve(M, ca.mtimes(S, u_ds) + tau - H + Q_push)
     lam = -ca.solve(ca.mtimes(Jc, MiJt), ca.mtimes(Jc, Minv_rhs) + Jcdq)  # eq. 7.17
@@ -225,23 +268,56 @@ def build_vsba(model: FiveLinkModel, ds_control: str = "pd") -> dict[str, ca.Fun
     R_ds = ground(qdd_ds, lam)
 
     # ---- both feet on the ground under the single stance law (controller already in single
-    # stance, the rear foot still pressed: docs/vsba.md, "Lift-off")
-    Minv_rhs_f = spd_solve(M, ca.mtimes(S, u_ss) + tau - H + Q_push)
+    # stance, the rear foot still pressed: docs/vsba.md, "Lift-off"; eq. 7.18 unconstrained)
+    u_ss_f = ca.fmin(ca.fmax(u_law_ss, -u_max), u_max)
+    Minv_rhs_f = spd_solve(M, ca.mtimes(S, u_ss_f) + tau - H + Q_push)
     lam_f = -ca.solve(ca.mtimes(Jc, MiJt), ca.mtimes(Jc, Minv_rhs_f) + Jcdq)
     qdd_f = Minv_rhs_f + ca.mtimes(MiJt, lam_f)
     R_f = ground(qdd_f, lam_f)
 
     guard = ca.vertcat(foot[1], hip[1], q[4])
-    ins, names = [x, P], ["x", "P"]
     outs = ["xdot", "u", "u_raw", "tau", "R_st", "lam", "guard", "y"]
     return {
+        **qp_fns,
         "ss": ca.Function("vsba_ss", ins, [ca.vertcat(qd, qdd_ss), u_ss, u_raw_ss, tau, R_ss,
                                            ca.SX.zeros(2), guard, y], names, outs),
         "ds": ca.Function("vsba_ds", ins, [ca.vertcat(qd, qdd_ds), u_ds, u_raw_ds, tau, R_ds,
                                            lam, guard, y], names, outs),
-        "ds_fl": ca.Function("vsba_ds_fl", ins, [ca.vertcat(qd, qdd_f), u_ss, u_raw_ss, tau,
-                                                 R_f, lam_f, guard, y], names, outs),
+        "ds_fl": ca.Function("vsba_ds_fl", ins, [ca.vertcat(qd, qdd_f), u_ss_f, u_law_ss,
+                                                 tau, R_f, lam_f, guard, y], names, outs),
     }
+
+
+def contact_torques(H: NDArray[np.float64], g: NDArray[np.float64],
+                    Fy_u: NDArray[np.float64], Fy_0: NDArray[np.float64],
+                    u_law: NDArray[np.float64], u_max: float, f_min: float
+                    ) -> tuple[NDArray[np.float64], int]:
+    """Torques of a phase's law that keep its feet loaded (``build_vsba(contact=True)``).
+
+    Minimizes ``0.5 u^T H u + g^T u`` (outputs ``ss_qp``/``ds_qp`` of :func:`build_vsba`)
+    subject to the vertical ground forces ``Fy_u u + Fy_0 >= f_min`` [N] and ``|u| <= u_max``
+    [Nm]; it is the law's ``u_law`` whenever that satisfies them. If they are inconsistent the
+    torque limits are dropped, then everything (``u_law``).
+
+    Returns
+    -------
+    u : numpy.ndarray, shape (4,)
+        Torques [Nm] (not saturated).
+    level : int
+        0 all constraints, 1 torque limits dropped, 2 the law's torques.
+    """
+    from bipedcli.control.task_fl import qp_small
+
+    Fy_u = np.asarray(Fy_u, float).reshape(-1, 4)
+    G_f, h_f = -Fy_u, np.asarray(Fy_0, float).reshape(-1) - f_min
+    G_u = np.vstack([np.eye(4), -np.eye(4)])
+    h_u = np.full(8, float(u_max))
+    for level, (G, h) in enumerate(((np.vstack([G_f, G_u]), np.concatenate([h_f, h_u])),
+                                    (G_f, h_f))):
+        u = qp_small(np.asarray(H, float).reshape(4, 4), np.asarray(g, float).reshape(-1), G, h)
+        if u is not None:
+            return u, level
+    return np.asarray(u_law, float).reshape(-1), 2
 
 
 def pack_p(kp: float = KP, kd: float = KD, u_max: float = 200.0) -> NDArray[np.float64]:

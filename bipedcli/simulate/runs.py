@@ -163,6 +163,9 @@ class RunRequest:
     #: task weights of ``cop`` (``w_xG,w_yG,w_xsw,w_ysw,w_T``); None: the defaults.
     ss_allocation: str | None = None
     task_weights: str | None = None
+    #: vs-ba only: contact-respecting torques in both phases (``--contact-limits``; None:
+    #: the default, off).
+    contact_limits: bool | None = None
 
 
 @dataclass
@@ -486,6 +489,7 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
         for flag, bad in (("--no-stiffness-control", not req.stiffness_control),
                           ("--stiffness-law", req.stiffness_law != "deviation"),
                           ("--ds-control", req.ds_control is not None),
+                          ("--contact-limits", req.contact_limits is not None),
                           ("--gravity-fade", req.gravity_fade is not None)):
             if bad:
                 raise InputError(f"{flag}: only with --controller vs-ba (chapter 7)")

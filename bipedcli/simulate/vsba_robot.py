@@ -156,12 +156,22 @@ class VSBASettings:
         (default, eq. 7.21 as written), ``pd-gravity`` (eq. 7.21 plus the static holding
         torques of gravity in the closed chain), ``fl`` (eq. 7.18's feedback linearization
         with the double stance constrained dynamics, eqs. 7.15-7.17). docs/vsba.md. Neither
-        variant is in the thesis; both lose the landed foot at the first touch-down.
+        variant is in the thesis; without ``contact`` both lose the landed foot at the first
+        touch-down.
     gravity_fade : bool
         False (default): the ``pd-gravity`` compensation (``fl``: the feedback linearization)
         acts in full from the touch-down. True: it is faded in from eq. 7.21's PD by the
         ``switch_blend`` quintic (weight ``1 - h``), so that the torques start as the PD's.
         No effect with ``ds_control = "pd"``.
+    contact : bool
+        Contact-respecting torques in both phases (not in the thesis; ``--contact-limits``):
+        the law's torques wherever they keep every foot on the ground loaded by at least
+        ``min_normal_force`` and within ``torque_limit``, otherwise the closest torques that
+        do (:func:`bipedcli.control.vs_ba.contact_torques`; single stance and ``fl``: the
+        feedback linearization's least squares, ``pd``/``pd-gravity``: least ``|u -
+        u_law|``). Default False (the thesis's laws as written).
+    min_normal_force : float
+        With ``contact``, the least vertical force on a foot on the ground [N].
     """
 
     stiffness_control: bool = True
@@ -185,6 +195,8 @@ class VSBASettings:
     switch_blend: float = 0.1
     ds_control: str = "pd"
     gravity_fade: bool = False
+    contact: bool = False
+    min_normal_force: float = 10.0
 
     def __post_init__(self) -> None:
         if self.ds_control not in vs_ba.DS_CONTROLS:
@@ -197,6 +209,8 @@ class VSBASettings:
         """Canonical JSON-able form."""
         out: dict[str, Any] = {}
         for k, v in self.__dict__.items():
+            if k in ("contact", "min_normal_force") and not self.contact:
+                continue  # only contact reads them (and older run ids stay valid)
             if isinstance(v, (bool, str)):
                 out[k] = v
             elif isinstance(v, int):
@@ -246,12 +260,13 @@ _FNS: dict[tuple, dict[str, Any]] = {}
 PHASES = ("ss", "ds", "ds_fl")  # single stance; double stance; both feet down, SS control
 
 
-def _compiled(model: FiveLinkModel, ds_control: str = "pd") -> dict[str, Any]:
+def _compiled(model: FiveLinkModel, ds_control: str = "pd", contact: bool = False
+              ) -> dict[str, Any]:
     from bipedcli.codegen import compile_functions
 
-    key = (repr(model.variant), tuple(sorted(model.params.items())), ds_control)
+    key = (repr(model.variant), tuple(sorted(model.params.items())), ds_control, contact)
     if key not in _FNS:
-        f = vs_ba.build_vsba(model, ds_control)
+        f = vs_ba.build_vsba(model, ds_control, contact)
         x = ca.SX.sym("x", 10)
         P = ca.SX.sym("P", vs_ba.N_P)
         fns = [ca.Function(f"vsba_{k}_rhs", [x, P], [f[k](x, P)[0]]) for k in PHASES]
@@ -260,11 +275,29 @@ def _compiled(model: FiveLinkModel, ds_control: str = "pd") -> dict[str, Any]:
         fns.append(ca.Function("vsba_kin", [x], [
             model.fn.com(x[:5], model.p_default), model.fn.swing_foot(x[:5], model.p_default),
             model.fn.com_velocity(x[:5], x[5:], model.p_default)]))
+        qp_keys = [k for k in ("ss_qp", "ds_qp") if k in f]
+        fns += [f[k] for k in qp_keys]
         c = compile_functions(fns)
         _FNS[key] = {"rhs": dict(zip(PHASES, c[0:3], strict=True)),
                      "aux": dict(zip(PHASES, c[3:6], strict=True)),
-                     "lam": dict(zip(PHASES[1:], c[6:8], strict=True)), "kin": c[8]}
+                     "lam": dict(zip(PHASES[1:], c[6:8], strict=True)), "kin": c[8],
+                     "qp": {k[:2]: fn for k, fn in zip(qp_keys, c[9:], strict=True)}}
     return _FNS[key]
+
+
+class _ContactTorques:
+    """A phase's compiled function of ``(x, P)`` whose torques ``P["u_qp"]`` are first solved
+    by :func:`bipedcli.control.vs_ba.contact_torques` at ``(x, P)`` (``contact``)."""
+
+    def __init__(self, inner: Any, qp: Any, settings: VSBASettings) -> None:
+        self.inner, self.qp, self.s = inner, qp, settings
+
+    def fast(self, x: NDArray[np.float64], P: NDArray[np.float64]) -> Any:
+        H, g, Fy_u, Fy_0, u_law = (np.array(v, dtype=float) for v in self.qp.fast(x, P))
+        u, _ = vs_ba.contact_torques(H, g, Fy_u, Fy_0, u_law, self.s.torque_limit,
+                                     self.s.min_normal_force)
+        P[vs_ba.P_LAYOUT["u_qp"]] = u
+        return self.inner.fast(x, P)
 
 
 class VSBALoop(SampledLoop):
@@ -297,9 +330,13 @@ class VSBALoop(SampledLoop):
         self.L0_ds = float(self.p_t[list(self.template.p_names).index("L0_ds")])
         self.ctrl = VSLIPSLController(self.template, reference)
         self.ed = EncoderDecoder(self.model, self.template, p_template=reference.p)
-        fns = _compiled(self.model, self.s.ds_control)
-        self._rhs, self._aux, self._lam, self._kin = (fns["rhs"], fns["aux"], fns["lam"],
-                                                      fns["kin"])
+        fns = _compiled(self.model, self.s.ds_control, self.s.contact)
+        self._rhs, self._aux, self._lam, self._kin = (dict(fns["rhs"]), dict(fns["aux"]),
+                                                      dict(fns["lam"]), fns["kin"])
+        for phase, qp in fns["qp"].items():  # contact: the phase's torques are a QP
+            for table in (self._rhs, self._aux, self._lam):
+                if phase in table:
+                    table[phase] = _ContactTorques(table[phase], qp, self.s)
         self.P = vs_ba.pack_p(self.s.kp, self.s.kd, self.s.torque_limit)
         self._ref_k = np.zeros(10)  # q*, qdot* at the last control instant
         self._u_ba = np.zeros(2)
@@ -707,6 +744,8 @@ def prepare_vsba(req: Any, library: Any) -> Prepared:
         extra["ds_control"] = str(ds_control)
     if getattr(req, "gravity_fade", None) is not None:
         extra["gravity_fade"] = bool(req.gravity_fade)
+    if getattr(req, "contact_limits", None) is not None:
+        extra["contact"] = bool(req.contact_limits)
     settings = VSBASettings(stiffness_control=bool(getattr(req, "stiffness_control", True)),
                             law=law, torque_limit=float(req.torque_limit), liftoff=liftoff,
                             unilateral=not bool(getattr(req, "bilateral_feet", False)),
@@ -721,7 +760,8 @@ def prepare_vsba(req: Any, library: Any) -> Prepared:
                        "stiffness_control": settings.stiffness_control,
                        "stiffness_law": settings.law, "C": settings.c,
                        "liftoff": settings.liftoff, "ds_control": settings.ds_control,
-                       "gravity_fade": settings.gravity_fade},
+                       "gravity_fade": settings.gravity_fade,
+                       **({"contact_limits": True} if settings.contact else {})},
         "template": {"model": "vslipsl", "kappa_p": 200.0, "kappa_d": 40.0,
                      "kappa_v": 40.0, "eps_num": 1e-7},
         "settings": settings.describe(),
