@@ -436,14 +436,15 @@ def contact_allocation(u_m: np.ndarray, B: np.ndarray, F_tot: np.ndarray, W_u: n
 
 
 def qp_small(H: np.ndarray, g: np.ndarray, G: np.ndarray, h: np.ndarray,
-             tol: float = 1e-9) -> np.ndarray | None:
+             tol: float = 1e-9, z0: np.ndarray | None = None) -> np.ndarray | None:
     """Minimize ``0.5 z^T H z + g^T z`` subject to ``G z <= h`` (H SPD, small and dense).
 
     Exact (a finite active-set method): with ``H = L L^T`` and ``w = L^T (z - z0)``, ``z0 =
     -H^-1 g`` the unconstrained minimum, the problem is the least-distance program ``min
     |w|`` s.t. ``G L^-T w <= h - G z0``, which Lawson and Hanson (Solving Least Squares
     Problems, ch. 23) reduce to one non-negative least-squares problem
-    (:func:`scipy.optimize.nnls`). Constraint rows are scaled to unit norm first.
+    (:func:`scipy.optimize.nnls`). Constraint rows are scaled to unit norm first. ``z0``, the
+    unconstrained minimum when the caller already has it, saves a solve.
 
     Returns
     -------
@@ -452,7 +453,7 @@ def qp_small(H: np.ndarray, g: np.ndarray, G: np.ndarray, h: np.ndarray,
     """
     from scipy.optimize import nnls
 
-    z0 = -np.linalg.solve(H, g)
+    z0 = -np.linalg.solve(H, g) if z0 is None else np.asarray(z0, float).reshape(-1)
     slack = h - G @ z0
     if np.all(slack >= -tol * (1.0 + np.abs(h))):
         return z0
@@ -496,6 +497,8 @@ def qp_small(H: np.ndarray, g: np.ndarray, G: np.ndarray, h: np.ndarray,
     return z
 
 
+#: Rows of ``|u| <= u_max`` for five torques, ``[I; -I] u <= u_max``.
+_BOX5 = np.vstack([np.eye(5), -np.eye(5)])
 #: Outcome codes of :func:`cop_allocation`, most constrained first.
 SS_ALLOCATION_STATUS = ("all constraints", "torque limits dropped", "eq. 2.31 (infeasible)")
 
@@ -549,6 +552,7 @@ def cop_allocation(u_fl: np.ndarray, A: np.ndarray, c: np.ndarray, xdd_d: np.nda
         Index into :data:`SS_ALLOCATION_STATUS`.
     """
     A, c, xdd_d = (np.asarray(v, float) for v in (A, c, xdd_d))
+    u_fl = np.asarray(u_fl, float).reshape(-1)
     WA = A * np.asarray(task_weights, float)[:, None]
     H = A.T @ WA
     H = 0.5 * (H + H.T)
@@ -558,14 +562,13 @@ def cop_allocation(u_fl: np.ndarray, A: np.ndarray, c: np.ndarray, xdd_d: np.nda
     e0[0] = 1.0
     rows_c = (np.vstack([-a_y, -e0 - toe * a_y, e0 + heel * a_y]),
               np.array([c_y - f_min, toe * c_y, -heel * c_y]))
-    rows_u = (np.vstack([np.eye(5), -np.eye(5)]), np.full(10, float(u_max)))
-    for status, parts in enumerate(((rows_c, rows_u), (rows_c,))):
-        G = np.vstack([r[0] for r in parts])
-        hh = np.concatenate([r[1] for r in parts])
-        u = qp_small(H, gq, G, hh)
+    G = np.vstack([rows_c[0], _BOX5])
+    hh = np.concatenate([rows_c[1], np.full(10, float(u_max))])
+    for status, n_rows in enumerate((G.shape[0], 3)):  # all rows; without the torque box
+        u = qp_small(H, gq, G[:n_rows], hh[:n_rows], z0=u_fl)  # u_fl: unconstrained minimum
         if u is not None:
             return u, status
-    return np.asarray(u_fl, float).reshape(-1), 2
+    return u_fl, 2
 
 
 def pack_p(ref: np.ndarray, gains: TaskFLGains, theta5_des: float, feedforward: bool,

@@ -253,12 +253,14 @@ def build_vsba(model: FiveLinkModel, ds_control: str = "pd", contact: bool = Fal
         u_raw_ds = g_scale * u_fl + (1 - g_scale) * v  # faded in from eq. 7.21 (g_scale)
     if contact:  # the law's torques wherever both feet stay loaded
         Fy_u, Fy_0 = vertical(ca.mtimes(a_u, u_s) + a_0, ca.mtimes(l_u, u_s) + l_0)
-        if ds_control == "fl":  # its least squares (same normal equations as above)
+        if ds_control == "fl":  # its least squares (same normal equations; not faded)
             H_ds = BtB + w2 * ca.mtimes(c_u.T, c_u)
             g_ds = -(ca.mtimes(B.T, r_v) - w2 * c_u.T * ca.mtimes(n_rear.T, l_0))
+            u_law_ds = u_fl
         else:  # pd, pd-gravity: the closest torques to the law's
-            H_ds, g_ds = ca.SX.eye(4), -u_raw_ds
-        qp_fns["ds_qp"] = ca.Function("vsba_ds_qp", ins, [H_ds, g_ds, Fy_u, Fy_0, u_raw_ds],
+            H_ds, g_ds, u_law_ds = ca.SX.eye(4), -u_raw_ds, u_raw_ds
+        # u_law is the QP's unconstrained minimum (contact_torques starts from it)
+        qp_fns["ds_qp"] = ca.Function("vsba_ds_qp", ins, [H_ds, g_ds, Fy_u, Fy_0, u_law_ds],
                                       names, qp_names)
         u_raw_ds = u_qp
     u_ds = ca.fmin(ca.fmax(u_raw_ds, -u_max), u_max)
@@ -296,8 +298,8 @@ def contact_torques(H: NDArray[np.float64], g: NDArray[np.float64],
 
     Minimizes ``0.5 u^T H u + g^T u`` (outputs ``ss_qp``/``ds_qp`` of :func:`build_vsba`)
     subject to the vertical ground forces ``Fy_u u + Fy_0 >= f_min`` [N] and ``|u| <= u_max``
-    [Nm]; it is the law's ``u_law`` whenever that satisfies them. If they are inconsistent the
-    torque limits are dropped, then everything (``u_law``).
+    [Nm]; it is the law's ``u_law`` (the cost's unconstrained minimum) whenever that satisfies
+    them. If they are inconsistent the torque limits are dropped, then everything (``u_law``).
 
     Returns
     -------
@@ -308,16 +310,21 @@ def contact_torques(H: NDArray[np.float64], g: NDArray[np.float64],
     """
     from bipedcli.control.task_fl import qp_small
 
+    u_law = np.asarray(u_law, float).reshape(-1)  # the unconstrained minimum of the cost
     Fy_u = np.asarray(Fy_u, float).reshape(-1, 4)
-    G_f, h_f = -Fy_u, np.asarray(Fy_0, float).reshape(-1) - f_min
-    G_u = np.vstack([np.eye(4), -np.eye(4)])
-    h_u = np.full(8, float(u_max))
-    for level, (G, h) in enumerate(((np.vstack([G_f, G_u]), np.concatenate([h_f, h_u])),
-                                    (G_f, h_f))):
-        u = qp_small(np.asarray(H, float).reshape(4, 4), np.asarray(g, float).reshape(-1), G, h)
+    n_f = Fy_u.shape[0]
+    G = np.vstack([-Fy_u, _BOX4])
+    h = np.concatenate([np.asarray(Fy_0, float).reshape(-1) - f_min, np.full(8, float(u_max))])
+    H, g = np.asarray(H, float).reshape(4, 4), np.asarray(g, float).reshape(-1)
+    for level, n_rows in enumerate((G.shape[0], n_f)):  # all rows; without the torque box
+        u = qp_small(H, g, G[:n_rows], h[:n_rows], z0=u_law)
         if u is not None:
             return u, level
-    return np.asarray(u_law, float).reshape(-1), 2
+    return u_law, 2
+
+
+#: Rows of ``|u| <= u_max`` for the four joint torques, ``[I; -I] u <= u_max``.
+_BOX4 = np.vstack([np.eye(4), -np.eye(4)])
 
 
 def pack_p(kp: float = KP, kd: float = KD, u_max: float = 200.0) -> NDArray[np.float64]:

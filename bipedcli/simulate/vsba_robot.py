@@ -162,7 +162,7 @@ class VSBASettings:
         False (default): the ``pd-gravity`` compensation (``fl``: the feedback linearization)
         acts in full from the touch-down. True: it is faded in from eq. 7.21's PD by the
         ``switch_blend`` quintic (weight ``1 - h``), so that the torques start as the PD's.
-        No effect with ``ds_control = "pd"``.
+        No effect with ``ds_control = "pd"``, nor with ``fl`` and ``contact``.
     contact : bool
         Contact-respecting torques in both phases (not in the thesis; ``--contact-limits``):
         the law's torques wherever they keep every foot on the ground loaded by at least
