@@ -1,6 +1,7 @@
 """One grammar for value lists on the command line: ``START:STOP:STEP`` or ``v1,v2,...``.
 
-Used by ``optimize walk --continuation KEY=...`` and ``optimize slipsl --family KEY=...``.
+Used by ``optimize walk --continuation KEY=...``, ``optimize slipsl --family KEY=...`` and the
+axes of ``sweep delta-bar`` (``--r``, ``--kappa``, ``--seeds``).
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ def split_key(text: str, option: str, form: str) -> tuple[str, str]:
     return key, rhs
 
 
-def parse_values(rhs: str, option: str, text: str) -> list[float]:
+def parse_values(rhs: str, option: str, text: str,
+                 default_step: float | None = None) -> list[float]:
     """Values of ``START:STOP:STEP`` (STOP included within rounding) or ``v1,v2,...``.
 
     Parameters
@@ -30,6 +32,9 @@ def parse_values(rhs: str, option: str, text: str) -> list[float]:
         The part after ``KEY=``.
     option, text : str
         The option name and its whole value, for the error messages.
+    default_step : float, optional
+        If given, ``START:STOP`` is accepted too and means ``START:STOP:default_step``
+        (e.g. 1 for seeds: ``0:9``).
 
     Returns
     -------
@@ -46,6 +51,8 @@ def parse_values(rhs: str, option: str, text: str) -> list[float]:
     try:
         if ":" in rhs:
             parts = [float(v) for v in rhs.split(":")]
+            if len(parts) == 2 and default_step is not None:
+                parts.append(float(default_step))
             if len(parts) != 3:
                 raise ValueError
         else:
@@ -53,7 +60,8 @@ def parse_values(rhs: str, option: str, text: str) -> list[float]:
         if not all(math.isfinite(v) for v in parts):
             raise ValueError
     except ValueError:
-        raise InputError(f"{option} {text!r}: values must be START:STOP:STEP or a comma "
+        form = "START:STOP[:STEP]" if default_step is not None else "START:STOP:STEP"
+        raise InputError(f"{option} {text!r}: values must be {form} or a comma "
                          "list of numbers") from None
     if ":" in rhs:
         start, stop, step = parts

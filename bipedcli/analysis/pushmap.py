@@ -23,26 +23,25 @@ Outcome of a point: ``survived`` (run status ``ok``: walked to the end of the ru
 (status ``fell``; fall time [s] and reason recorded) or ``failed`` (the integrator could not go
 on; the map's status is then ``partial``).
 
-Points can be simulated in parallel on local processes (``workers > 1``,
-:class:`concurrent.futures.ProcessPoolExecutor`, ``spawn`` start method); each worker opens
-the same library folder and stores its runs there (library writes are atomic and locked per
-key), and the results are assembled by grid index, so they are identical to a serial map.
+Points can be simulated in parallel on local processes (``workers > 1``) or a Dask cluster,
+through :mod:`bipedcli.analysis.executors`; each worker opens the same library folder and
+stores its runs there (library writes are atomic and locked per key), and the results are
+assembled by grid index, so they are identical to a serial map.
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing
 import re
 import time
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bipedcli.analysis.executors import ExecutorSpec, executor_spec, open_executor
 from bipedcli.errors import InputError
 from bipedcli.simulate.pushes import Push
 from bipedcli.store import Entry, Library, open_library
@@ -134,17 +133,18 @@ class PushGrid:
         return {"fx": self.fx.describe(), "fy": self.fy.describe()}
 
 
-def _number(text: str, what: str, grid: str) -> float:
+def _number(text: str, what: str, grid: str, option: str = "--push-grid") -> float:
     try:
         v = float(text)
     except ValueError:
-        raise InputError(f"--push-grid {grid!r}: {what} {text!r} is not a number") from None
+        raise InputError(f"{option} {grid!r}: {what} {text!r} is not a number") from None
     if not math.isfinite(v):
-        raise InputError(f"--push-grid {grid!r}: {what} {text!r} must be finite")
+        raise InputError(f"{option} {grid!r}: {what} {text!r} must be finite")
     return v
 
 
-def parse_push_grid(text: str, max_points: int = MAX_POINTS) -> PushGrid:
+def parse_push_grid(text: str, max_points: int = MAX_POINTS,
+                    option: str = "--push-grid") -> PushGrid:
     """Parse ``fx=A:B:S,fy=C:D:S`` [N].
 
     Each axis is ``start:stop:step`` (step > 0, stop >= start, stop included when on the grid)
@@ -156,6 +156,8 @@ def parse_push_grid(text: str, max_points: int = MAX_POINTS) -> PushGrid:
         The ``--push-grid`` value, e.g. ``"fx=-150:150:25,fy=-150:150:25"``.
     max_points : int
         Largest number of grid points allowed.
+    option : str
+        The option named in error messages (``--push-grid``, ``--grid``).
 
     Returns
     -------
@@ -169,45 +171,47 @@ def parse_push_grid(text: str, max_points: int = MAX_POINTS) -> PushGrid:
     form = "use fx=START:STOP:STEP,fy=START:STOP:STEP [N]"
     parts = [p for p in str(text).split(",")]
     if not str(text).strip() or any(not p.strip() for p in parts):
-        raise InputError(f"--push-grid {text!r} is malformed; {form}")
+        raise InputError(f"{option} {text!r} is malformed; {form}")
     axes: dict[str, Axis] = {}
     for part in parts:
         m = _AXIS_RE.match(part)
         if m is None:
-            raise InputError(f"--push-grid {text!r}: {part.strip()!r} is not fx=... or fy=...; "
+            raise InputError(f"{option} {text!r}: {part.strip()!r} is not fx=... or fy=...; "
                              f"{form}")
         name, rng = m.group(1), m.group(2)
         if name in axes:
-            raise InputError(f"--push-grid {text!r}: {name} is given twice")
+            raise InputError(f"{option} {text!r}: {name} is given twice")
         bits = rng.split(":")
         if len(bits) == 1:
-            v = _number(bits[0], name, text)
+            v = _number(bits[0], name, text, option)
             axes[name] = Axis(name, v, v, 0.0)
             continue
         if len(bits) != 3:
-            raise InputError(f"--push-grid {text!r}: {name}={rng} must be START:STOP:STEP; "
+            raise InputError(f"{option} {text!r}: {name}={rng} must be START:STOP:STEP; "
                              f"{form}")
-        a, b, s = (_number(x, name, text) for x in bits)
+        a, b, s = (_number(x, name, text, option) for x in bits)
         if not s > 0:
-            raise InputError(f"--push-grid {text!r}: {name} step {bits[2]} must be > 0 N")
+            raise InputError(f"{option} {text!r}: {name} step {bits[2]} must be > 0 N")
         if b < a:
-            raise InputError(f"--push-grid {text!r}: {name}={rng} is empty (stop < start)")
+            raise InputError(f"{option} {text!r}: {name}={rng} is empty (stop < start)")
         axes[name] = Axis(name, a, b, s)
     grid = PushGrid(axes.get("fx", Axis("fx", 0.0, 0.0, 0.0)),
                     axes.get("fy", Axis("fy", 0.0, 0.0, 0.0)))
     if grid.size > max_points:
-        raise InputError(f"--push-grid {text!r} has {grid.size} points "
+        raise InputError(f"{option} {text!r} has {grid.size} points "
                          f"({grid.shape[1]} fx x {grid.shape[0]} fy); at most {max_points}")
     return grid
 
 
-def parse_push_window(text: str) -> tuple[float, float]:
+def parse_push_window(text: str, option: str = "--push-window") -> tuple[float, float]:
     """Parse ``--push-window t0:t1`` [s] (0 <= t0 < t1).
 
     Parameters
     ----------
     text : str
         E.g. ``"10.0:10.1"``.
+    option : str
+        The option named in error messages (``--push-window``, ``--window``).
 
     Returns
     -------
@@ -220,9 +224,9 @@ def parse_push_window(text: str) -> tuple[float, float]:
             raise ValueError
         t0, t1 = float(bits[0]), float(bits[1])
     except ValueError:
-        raise InputError(f"--push-window {text!r} must be t0:t1 (two numbers, s)") from None
+        raise InputError(f"{option} {text!r} must be t0:t1 (two numbers, s)") from None
     if not (math.isfinite(t0) and math.isfinite(t1) and 0 <= t0 < t1):
-        raise InputError(f"--push-window {text!r} must satisfy 0 <= t0 < t1 (s)")
+        raise InputError(f"{option} {text!r} must satisfy 0 <= t0 < t1 (s)")
     return t0, t1
 
 
@@ -382,7 +386,8 @@ class PushMapResult:
 
 def push_map(base: Any, grid: PushGrid, window: tuple[float, float], library: Library, *,
              workers: int = 1, force: bool = False, keep_runs: bool = False,
-             progress: Callable[[int, int], Any] | None = None) -> PushMapResult:
+             progress: Callable[[int, int], Any] | None = None,
+             executor: ExecutorSpec | None = None) -> PushMapResult:
     """Compute (or read back) the push map of a base request.
 
     Parameters
@@ -396,7 +401,7 @@ def push_map(base: Any, grid: PushGrid, window: tuple[float, float], library: Li
     library : Library
         Where gaits are read and the runs and the map stored.
     workers : int
-        Local processes (1: in this process).
+        Local processes (1: in this process); ignored when ``executor`` is given.
     force : bool
         Re-simulate every point and recompute the map.
     keep_runs : bool
@@ -405,6 +410,9 @@ def push_map(base: Any, grid: PushGrid, window: tuple[float, float], library: Li
         points are read back either way. Not part of the map's key.
     progress : callable, optional
         ``progress(done, total)`` after each grid point.
+    executor : ExecutorSpec, optional
+        Where the points run (:mod:`bipedcli.analysis.executors`); default local processes
+        with ``workers``. Not part of the map's key (results are identical).
 
     Returns
     -------
@@ -415,8 +423,8 @@ def push_map(base: Any, grid: PushGrid, window: tuple[float, float], library: Li
     InputError
         Bad base request, a window not ending before the duration, ``workers < 1``.
     """
-    if not (isinstance(workers, int) and workers >= 1):
-        raise InputError(f"--workers {workers!r} must be an integer >= 1")
+    if executor is None:
+        executor = executor_spec("processes", workers)
     t0, t1 = window
     Push(t0, t1, 0.0, 0.0)  # validates the window
     if not float(base.duration) > t1:
@@ -437,37 +445,14 @@ def push_map(base: Any, grid: PushGrid, window: tuple[float, float], library: Li
         t_start = time.perf_counter()
         pts = grid.points()
         reqs = [with_push(base, f"{t0!r}:{t1!r}:{fx!r}:{fy!r}") for _, _, fx, fy in pts]
-        rows: list[dict[str, Any] | None] = [None] * len(pts)
-        done = 0
-        if workers == 1:
-            for k, r in enumerate(reqs):
-                rows[k] = point_row(*run_request(r, point_library(library, keep_runs),
-                                                 force=force))
-                done += 1
-                if progress is not None:
-                    progress(done, len(pts))
-        else:
-            ctx = multiprocessing.get_context("spawn")
-            root = str(library.path)
-            with ProcessPoolExecutor(max_workers=min(workers, len(pts)), mp_context=ctx) as ex:
-                futs: dict[Future[dict[str, Any]], int] = {
-                    ex.submit(_worker, (root, r, force, keep_runs)): k for k, r in enumerate(reqs)}
-                pending = set(futs)
-                try:
-                    while pending:
-                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                        for f in finished:
-                            rows[futs[f]] = f.result()
-                            done += 1
-                            if progress is not None:
-                                progress(done, len(pts))
-                except BaseException:  # an error or Ctrl-C: do not run the remaining points
-                    ex.shutdown(wait=True, cancel_futures=True)
-                    raise
-        full = [r for r in rows if r is not None]
+        root = str(library.path)
+        with open_executor(executor) as ex:
+            full = ex.map(_worker, [(root, r, force, keep_runs) for r in reqs], progress)
         counter["simulated"] = sum(1 for r in full if not r["cached"])
-        entry = make_entry(spec, grid, pts, full, time.perf_counter() - t_start, workers)
+        entry = make_entry(spec, grid, pts, full, time.perf_counter() - t_start,
+                           executor.workers)
         entry.solver["keep_runs"] = keep_runs
+        entry.solver.update(executor.describe())
         return entry
 
     entry, cached = library.get_or_compute("sweep", "push-map", spec, compute, force=force)

@@ -63,6 +63,7 @@ Examples:
   bipedcli optimize walk --chapter 6 --biarticular
   bipedcli simulate ch6-ba --terrain rough --delta 0.02 --seed 3
   bipedcli poincare ch6-ba --plot ch6-ba.png
+  bipedcli sweep delta-bar ch6-ba --r 1.0,2.2 --kappa 0,105 --seeds 0:3 --workers 2
   bipedcli --json report table
 """
 
@@ -121,12 +122,14 @@ def register_subcommands() -> None:
     from bipedcli.cli.poincare import poincare
     from bipedcli.cli.report import app as report_app
     from bipedcli.cli.simulate import simulate
+    from bipedcli.cli.sweep import app as sweep_app
 
     app.add_typer(library_app, name="library")
     app.add_typer(optimize_app, name="optimize")
     app.add_typer(report_app, name="report")
     app.command("poincare")(poincare)
     app.command("simulate")(simulate)
+    app.add_typer(sweep_app, name="sweep")
 
 
 register_subcommands()

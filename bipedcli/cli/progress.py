@@ -138,7 +138,7 @@ class GridProgress(_LiveDisplay):
                 from rich.progress import MofNCompleteColumn
 
                 self._bar(total, MofNCompleteColumn())
-            self._live.update(self._task, completed=done)
+            self._live.update(self._task, completed=done, total=total)  # may change
             return
         pct = (100 * done) // total
         if pct // 10 > self._last_pct // 10 or done == total:

@@ -1,8 +1,9 @@
 """``bipedcli simulate ... --push-grid fx=A:B:S,fy=C:D:S``: disturbance maps (thesis Fig. 3.11).
 
-Called by :mod:`bipedcli.cli.simulate` (5-link and task-fl runs) and
-:mod:`bipedcli.cli.simulate_template` (template runs) once the base request is built; the
-computation is :func:`bipedcli.analysis.pushmap.push_map`.
+Called by :mod:`bipedcli.cli.simulate` (5-link and task-fl runs),
+:mod:`bipedcli.cli.simulate_template` (template runs) and ``bipedcli sweep push``
+(:mod:`bipedcli.cli.sweep`) once the base request is built; the computation is
+:func:`bipedcli.analysis.pushmap.push_map`.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
+from bipedcli.analysis.executors import ExecutorSpec
 from bipedcli.analysis.pushmap import (
     FELL,
     RECOVERY_TIME,
@@ -47,6 +49,9 @@ class PushMapOptions:
         ``max(10 s, window end + RECOVERY_TIME)``).
     keep_runs : bool
         ``--keep-runs``: store every point's run as a ``run`` entry.
+    executor : ExecutorSpec or None
+        Where the points run (``bipedcli sweep push --executor``); None: local processes
+        with ``workers``.
     """
 
     grid: PushGrid
@@ -54,9 +59,10 @@ class PushMapOptions:
     workers: int
     duration_given: bool
     keep_runs: bool = False
+    executor: ExecutorSpec | None = None
 
 
-def _duration_given() -> bool:
+def duration_given() -> bool:
     """Whether ``--duration`` came from the command line (the click context's parameter source).
 
     Typer >= 0.20 vendors click as ``typer._click``; older versions use ``click``. Without a
@@ -115,7 +121,7 @@ def parse_options(push_grid: str | None, push_window: str | None, workers: int,
     window = parse_push_window(push_window) if push_window is not None else None
     if workers < 1:
         raise InputError(f"--workers {workers!r} must be an integer >= 1")
-    return PushMapOptions(grid, window, workers, _duration_given(), keep_runs)
+    return PushMapOptions(grid, window, workers, duration_given(), keep_runs)
 
 
 def summary(res: PushMapResult) -> dict[str, Any]:
@@ -170,7 +176,7 @@ def run_push_map(base: Any, opts: PushMapOptions, force: bool) -> None:
     label = f"push map {base.gait} ({opts.grid.size} points)"
     with GridProgress(label) as progress:
         res = push_map(base, opts.grid, window, lib, workers=opts.workers, force=force,
-                       keep_runs=opts.keep_runs, progress=progress)
+                       keep_runs=opts.keep_runs, progress=progress, executor=opts.executor)
     if res.cached:
         info(f"push map {res.entry.id[:12]} found in the library (not simulated again; "
              "--force re-runs)")

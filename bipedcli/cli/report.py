@@ -67,21 +67,30 @@ def table_command(
 
 @app.command("plot")
 def plot_command(
-    entry_id: Annotated[str, typer.Argument(metavar="ID", help="Gait id, prefix or name.")],
+    entry_id: Annotated[str, typer.Argument(
+        metavar="ID", help="Gait id, prefix or name; or a delta-bar sweep id.")],
     output: Annotated[Path, typer.Option("--output", "-o",
                                          help="Figure file: .png, .pdf or .svg.")],
     snapshots: Annotated[int, typer.Option(help="Stick figures drawn over the step.")] = 7,
 ) -> None:
-    """Draw a stored 5-link gait: link angles, inputs and a stick-figure strip.
+    """Draw a stored 5-link gait: link angles, inputs and a stick-figure strip; or a
+    delta-bar sweep (`bipedcli sweep delta-bar`): delta_bar and 1/SR against kappa_bar per r
+    (Figs. 6.11, 6.12).
 
     Examples:
 
     \b
       bipedcli report plot ch6-ba -o ch6-ba.png
       bipedcli report plot ch6-ba-stepdown -o stepdown.pdf --snapshots 9
+      bipedcli report plot 5e3a9c -o fig6-11.png
     """
     from bipedcli.report.plots import plot_gait
 
     entry = open_library(STATE.library).get(entry_id)
-    path = plot_gait(entry, output, snapshots=snapshots)
+    if entry.kind == "sweep" and entry.subkind == "delta-bar":
+        from bipedcli.report.sweep_plots import plot_delta_bar
+
+        path = plot_delta_bar(entry, output)
+    else:
+        path = plot_gait(entry, output, snapshots=snapshots)
     emit({"id": entry.id, "file": str(path)}, str(path))

@@ -72,6 +72,9 @@ def _render(entry: Entry, cached: bool) -> None:
         ("wall time [s]", f"{s.get('sim_wall_time_s', 0.0):.3f} simulation, "
                           f"{s.get('t_total_s', 0.0):.3f} total"),
     ]
+    if "springs" in sp:  # --springs: the gait's biarticular springs replaced
+        rows.insert(6, ("springs", f"r = {sp['springs']['r']:g}, kappa_bar = "
+                                   f"{sp['springs']['kappa_bar']:g} Nm (replaced)"))
     keys = _SUMMARY_KEYS + (_TASKFL_KEYS if entry.subkind == "task-fl" else ())
     if entry.subkind == "vslipsl-robot":
         keys = _SUMMARY_KEYS + _VSLIPSL_KEYS
@@ -135,6 +138,10 @@ def simulate(
     max_step: Annotated[float | None, typer.Option(
         help="Largest integrator step [s] (default: none).")] = None,
     torque_limit: Annotated[float, typer.Option(help="Actuator saturation [Nm].")] = 200.0,
+    springs: Annotated[str | None, typer.Option(
+        help="phase, ffpd: replace the gait's biarticular springs by R,KAPPA_BAR (lever-arm "
+             "ratio r in 0.01..5, kappa_bar in 0..2000 Nm; same reference trajectory; "
+             "docs/sweep.md).")] = None,
     ground: Annotated[str, typer.Option(
         help="rigid | soft (floating base on a spring-damper ground, eq. 6.10).")] = "rigid",
     k: Annotated[float, typer.Option("--k", help="Soft-ground stiffness [N/m].")] = 90e3,
@@ -253,8 +260,10 @@ def simulate(
       bipedcli simulate slipsl-vsba --controller vs-ba --no-stiffness-control --duration 12
       bipedcli simulate slipsl-vsba --controller vs-ba --ds-control fl --contact-limits
       bipedcli simulate ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
+      bipedcli simulate ch6-ba --springs 2.2,105 --terrain rough --delta 0.05 --seed 3
     """
     from bipedcli.simulate.runs import RunRequest, simulate_run
+    from bipedcli.simulate.springs import parse_springs
 
     if push is not None and len(push) == 0:
         push = None
@@ -290,6 +299,7 @@ def simulate(
                          "--torso-acc": (torso_acc, None),
                          "--landing-speed": (landing_speed, None),
                          "--torque-limit": (torque_limit, 200.0), "--seed": (seed, 0),
+                         "--springs": (springs, None),
                          "--step-edges": (step_edges, None),
                          "--step-heights": (step_heights, None),
                          "--slope-deg": (slope_deg, 0.0),
@@ -310,6 +320,7 @@ def simulate(
         ss_allocation=ss_allocation, task_weights=task_weights,
         switch_blend=switch_blend, torso_acc=torso_acc, landing_speed=landing_speed,
         ds_control=ds_control, gravity_fade=gravity_fade, contact_limits=contact_limits,
+        springs=parse_springs(springs),
     )
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map

@@ -159,6 +159,9 @@ class RunRequest:
     weighting: str | None = None
     ds_ankle: str | None = None
     friction: float | None = None
+    #: phase and ffpd only (``bipedcli.simulate.springs``): ``(r, kappa_bar)`` [-, Nm]
+    #: replacing the gait's biarticular springs (same reference trajectory; ``--springs``).
+    springs: tuple[float, float] | None = None
     #: task-fl only: single-stance torques (``cop`` | ``fl``, eq. 2.31 as printed) and the
     #: task weights of ``cop`` (``w_xG,w_yG,w_xsw,w_ysw,w_T``); None: the defaults.
     ss_allocation: str | None = None
@@ -214,8 +217,13 @@ def find_stepdown(library: Library, walk: Entry) -> Entry | None:
     return None
 
 
-def gait_model(walk: Entry) -> tuple[FiveLinkModel, np.ndarray]:
-    """The model (with the gait's spring parameters) and ``p_model`` of a gait entry."""
+def gait_model(walk: Entry, springs: tuple[float, float] | None = None
+               ) -> tuple[FiveLinkModel, np.ndarray]:
+    """The model (with the gait's spring parameters) and ``p_model`` of a gait entry.
+
+    ``springs = (r, kappa_bar)`` [-, Nm] replaces the gait's biarticular springs (a gait
+    without springs gets them); see :mod:`bipedcli.simulate.springs`.
+    """
     ms = dict(walk.spec.get("model") or {})
     if not ms:
         raise InputError(f"gait {walk.id[:12]} has no model spec")
@@ -223,6 +231,13 @@ def gait_model(walk: Entry) -> tuple[FiveLinkModel, np.ndarray]:
     ba = None
     if ms.get("biarticular"):
         ba = {"kappa_bar": float(p_model[0]), "r": float(p_model[1])}
+    if springs is not None:
+        from bipedcli.simulate.springs import with_springs
+
+        # the springs act through p_model (a run-time parameter of every compiled function);
+        # the model object stays the gait's, so its compiled functions are reused
+        p_model = with_springs(p_model, springs)
+        ba = {} if ba is None else ba
     model = five_link(preset=ms["preset"], actuation=ms["actuation"], biarticular=ba,
                       wobbling_mass=ms.get("wobbling_mass"))
     if model.wobbling_mass is not None:
@@ -289,12 +304,16 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     terrain = make_terrain(req)
     pushes = parse_pushes(req.pushes)
     options = make_options(req)
+    if req.springs is not None:
+        from bipedcli.simulate.springs import check_springs
+
+        check_springs(req.springs)
     walk = find_gait(library, req.gait)
     if walk.subkind != "walk":
         raise InputError(f"gait {walk.id[:12]} is a {walk.subkind} gait; simulate a walking gait")
     if walk.status != "ok":
         raise InputError(f"gait {walk.id[:12]} has status {walk.status!r}; need 'ok'")
-    model, p_model = gait_model(walk)
+    model, p_model = gait_model(walk, req.springs)
     ctrl: Controller
     if req.controller == "ffpd":
         ctrl = FFPD(model, walk, req.gains, req.interpolation)
@@ -324,6 +343,8 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
         "ground": ({"kind": "soft", "k": float(req.k), "d": float(req.d)}
                    if req.ground == "soft" else {"kind": "rigid"}),
     }
+    if req.springs is not None:  # only when given: the keys of other runs stay as they were
+        spec["springs"] = {"r": float(p_model[1]), "kappa_bar": float(p_model[0])}
     return Prepared(spec, walk, model, p_model, ctrl, terrain, pushes, options, req)
 
 
@@ -443,7 +464,7 @@ def make_run_entry(prep: Prepared, wr: WalkResult, smp: dict[str, np.ndarray],
         "events": wr.events,
         "point_names": list(model.point_names),
         "q_names": list(model.q_names), "u_names": list(model.u_names),
-        "model": repr(model), "gait_tags": prep.walk.tags,
+        "model": model.describe(prep.p_model), "gait_tags": prep.walk.tags,
         "reference_labels": ["walk", "stepdown"],
         "units": "x: rad, rad/s; u: Nm; points: (sample, point, xy) m world; phase: "
                  + phase_unit,
@@ -502,6 +523,9 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
         raise InputError("--switch-blend: only with --controller vslipsl or vs-ba")
     if req.liftoff is not None and req.controller not in ("vslipsl", "vs-ba"):
         raise InputError("--liftoff: only with --controller vslipsl or vs-ba")
+    if req.springs is not None and req.controller not in CONTROLLERS:
+        raise InputError(f"--springs: only with --controller {' or '.join(CONTROLLERS)} "
+                         "(5-link gaits)")
     if req.controller == "vs-ba":  # chapter 7: variable-stiffness biarticular springs
         from bipedcli.simulate.vsba_robot import simulate_vsba
 

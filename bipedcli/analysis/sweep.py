@@ -1,0 +1,526 @@
+"""Robustness sweep of thesis section 6.4.3 (Figs. 6.10-6.12): delta-bar over spring parameters.
+
+For every biarticular spring combination ``(r, kappa_bar)`` of a grid [-, Nm] and every
+rough-terrain seed, the largest terrain amplitude ``delta_bar`` [m] (section 6.1.3) on which the
+chapter 6 ``phase`` controller walks the whole run (thesis: 10 s) without falling, searched on
+the grid ``delta = k * resolution``, ``k = 0..n``, ``n = floor(delta_max / resolution)``.
+
+Reading (the thesis says "for each combination ... run the walking simulation"): the *same*
+stored gait (reference trajectory, alpha table, stepping-down gait), simulated with its springs
+replaced (:mod:`bipedcli.simulate.springs`); the feedback linearization of eq. 6.15 then sees
+the new spring torques. ``kappa_bar = 0`` is the default model (``tau = 0`` in eq. 6.1).
+
+Search
+------
+``delta = 0`` is the flat-ground run ("we start with delta = 0 (flat terrain)"); it is
+simulated once per grid point, is shared by all seeds and gives the flat-ground specific
+resistance SR (eq. 6.18, the run's ``sr``) and speed. A grid point that falls on flat ground
+gets ``delta_bar = 0`` and ``walks_flat = False`` for every seed (the thesis's "can't even walk
+on even terrain" region).
+
+``step`` (the thesis): ``k = 1, 2, ...`` until the first fall; ``delta_bar = (k_fall - 1) *
+resolution`` (``delta_max`` if it never falls). About ``delta_bar / resolution + 1`` runs.
+
+``bisect`` (default): with ``lo = 0`` (walked) and a virtual fall at ``hi = n + 1``, halve
+``[lo, hi]`` until ``hi = lo + 1``; ``delta_bar = lo * resolution``. ``ceil(log2(n + 1))`` runs
+(7 instead of up to 101 for the thesis's 1 mm on [0, 0.1] m).
+
+Bisection assumes that the outcome is monotone in delta for a seed (the terrain's shape is
+fixed by the seed and scaled by delta, section 6.1.3, but walking over it is not guaranteed to
+get harder at every millimetre). When it is monotone both searches give the same ``delta_bar``.
+When it is not, bisection returns *some* delta that walked while the next grid value fell (its
+tested walks all lie below its tested falls), which is never below the stepping result (the
+first fall) and may be above it: a delta above an isolated fall. Use ``--search step`` to get
+the thesis's definition exactly; the per-search trace (every delta simulated and its outcome)
+is stored so either can be checked.
+
+Points and seeds run through :mod:`bipedcli.analysis.executors` (serial, local processes,
+Dask); results are assembled by grid index and are identical for every executor. Each run has
+the cache key of the single ``bipedcli simulate GAIT --springs R,KAPPA --terrain rough --delta
+D --seed S`` run; runs are stored only with ``keep_runs`` (a 10 s run is about 3 MB), stored
+runs are read back either way. The sweep is a ``sweep`` entry (subkind ``delta-bar``) whose key
+is the base run's canonical spec (without terrain and springs), the axes, ``delta_max``,
+``resolution`` and ``search``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bipedcli.analysis.executors import ExecutorSpec, executor_spec, open_executor
+from bipedcli.analysis.pushmap import base_key, point_library
+from bipedcli.errors import InputError
+from bipedcli.ranges import parse_values
+from bipedcli.simulate.springs import KAPPA_BAR_BOUNDS, R_BOUNDS
+from bipedcli.simulate.terrain import DELTA_MAX
+from bipedcli.store import Entry, Library, open_library
+
+SEARCHES = ("bisect", "step")
+#: Most (r, kappa_bar) points of a sweep (the thesis grid has 21 x 41 = 861).
+MAX_POINTS = 2000
+#: Run outcome codes in ``trace/outcome``.
+WALKED, FELL, FAILED = 1, 0, -1
+
+
+def _sig(value: float) -> float:
+    """A float rounded to 12 significant digits (grid values without float noise)."""
+    return float(f"{value:.12g}") + 0.0
+
+
+@dataclass(frozen=True)
+class DeltaBarGrid:
+    """The axes and the search of a delta-bar sweep (validated by :func:`make_grid`).
+
+    Attributes
+    ----------
+    r : tuple of float
+        Lever-arm ratios ``r = r_h / r_k`` [-].
+    kappa_bar : tuple of float
+        Spring constants ``kappa_bar = kappa r_k^2`` [Nm].
+    seeds : tuple of int
+        Rough-terrain seeds.
+    delta_max : float
+        Largest amplitude searched [m] (<= 0.1).
+    resolution : float
+        Spacing of the delta grid [m].
+    search : str
+        ``bisect`` or ``step``.
+    """
+
+    r: tuple[float, ...]
+    kappa_bar: tuple[float, ...]
+    seeds: tuple[int, ...]
+    delta_max: float = DELTA_MAX
+    resolution: float = 0.001
+    search: str = "bisect"
+
+    @property
+    def n(self) -> int:
+        """Largest delta index: ``delta = k * resolution``, ``k = 0..n``."""
+        return math.floor(self.delta_max / self.resolution + 1e-9)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(len(r), len(kappa_bar))``."""
+        return len(self.r), len(self.kappa_bar)
+
+    def delta(self, k: int) -> float:
+        """Amplitude of grid index ``k`` [m]."""
+        return _sig(k * self.resolution)
+
+    def describe(self) -> dict[str, Any]:
+        """Canonical JSON-able form (part of the sweep's key)."""
+        return {"r": list(self.r), "kappa_bar": list(self.kappa_bar),
+                "seeds": list(self.seeds), "delta_max": self.delta_max,
+                "resolution": self.resolution, "search": self.search}
+
+
+def make_grid(r: str, kappa: str, seeds: str, delta_max: float = DELTA_MAX,
+              resolution: float = 0.001, search: str = "bisect") -> DeltaBarGrid:
+    """Parse and validate the axes (``START:STOP:STEP`` or ``v1,v2,...``, see ``ranges``).
+
+    Parameters
+    ----------
+    r : str
+        ``--r``, lever-arm ratios [-], each in 0.01..5 (e.g. ``1:5:0.2``).
+    kappa : str
+        ``--kappa``, kappa_bar [Nm], each in 0..2000 (e.g. ``0:200:5``).
+    seeds : str
+        ``--seeds``, integers >= 0 (``0:9`` is ``0:9:1``).
+    delta_max : float
+        [m], 0 < delta_max <= 0.1.
+    resolution : float
+        [m], 0 < resolution <= delta_max.
+    search : str
+        ``bisect`` or ``step``.
+
+    Returns
+    -------
+    DeltaBarGrid
+
+    Raises
+    ------
+    InputError
+        Malformed ranges, values out of range, too many points, a bad search or resolution.
+    """
+    rv = parse_values(str(r), "--r", str(r))
+    kv = parse_values(str(kappa), "--kappa", str(kappa))
+    sv = parse_values(str(seeds), "--seeds", str(seeds), default_step=1.0)
+    for option, vals, (lo, hi), unit in (("--r", rv, R_BOUNDS, ""),
+                                         ("--kappa", kv, KAPPA_BAR_BOUNDS, " Nm")):
+        for v in vals:
+            if not lo <= v <= hi:
+                raise InputError(f"{option} value {v:g}{unit} is out of range; allowed: "
+                                 f"{lo:g} to {hi:g}{unit}")
+        if len(set(vals)) != len(vals):
+            raise InputError(f"{option} has repeated values: {', '.join(f'{v:g}' for v in vals)}")
+    for v in sv:
+        if not (v >= 0 and v == int(v)):
+            raise InputError(f"--seeds value {v:g} is not allowed; seeds are integers >= 0")
+    if len(set(sv)) != len(sv):
+        raise InputError(f"--seeds has repeated values: {', '.join(f'{v:g}' for v in sv)}")
+    if len(rv) * len(kv) > MAX_POINTS:
+        raise InputError(f"--r x --kappa has {len(rv) * len(kv)} points ({len(rv)} x "
+                         f"{len(kv)}); at most {MAX_POINTS}")
+    if search not in SEARCHES:
+        raise InputError(f"--search {search!r} unknown; allowed: {', '.join(SEARCHES)}")
+    if not (math.isfinite(delta_max) and 0.0 < delta_max <= DELTA_MAX):
+        raise InputError(f"--delta-max {delta_max!r} m is out of range; allowed: "
+                         f"0 < delta-max <= {DELTA_MAX} m")
+    if not (math.isfinite(resolution) and 0.0 < resolution <= delta_max):
+        raise InputError(f"--resolution {resolution!r} m is out of range; allowed: "
+                         f"0 < resolution <= --delta-max ({delta_max:g} m)")
+    grid = DeltaBarGrid(tuple(_sig(v) for v in rv), tuple(_sig(v) for v in kv),
+                        tuple(int(v) for v in sv), _sig(delta_max), _sig(resolution), search)
+    if grid.n > 100_000:
+        raise InputError(f"--resolution {resolution:g} m gives {grid.n} delta steps; "
+                         "at most 100000")
+    return grid
+
+
+# ------------------------------------------------------------------ the searches
+def bisect_search(walks: Callable[[int], bool], n: int) -> int:
+    """Largest ``k`` in ``0..n`` that walks, by bisection; ``walks(0)`` is taken as True.
+
+    Parameters
+    ----------
+    walks : callable
+        ``walks(k)``: whether the robot walks on ``delta = k * resolution``.
+    n : int
+        Largest index.
+
+    Returns
+    -------
+    int
+        ``lo`` with ``walks(lo)`` (or ``lo = 0``) and ``not walks(lo + 1)`` (or ``lo = n``).
+    """
+    lo, hi = 0, n + 1  # walks(0) known, a fall assumed past n
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if walks(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def step_search(walks: Callable[[int], bool], n: int) -> int:
+    """The thesis's search: ``k = 1, 2, ...`` until the first fall; returns the last ``k`` walked.
+
+    Parameters
+    ----------
+    walks : callable
+        ``walks(k)``.
+    n : int
+        Largest index.
+
+    Returns
+    -------
+    int
+        ``k_fall - 1`` (``n`` if it never falls); ``walks(0)`` is taken as True.
+    """
+    k = 1
+    while k <= n and walks(k):
+        k += 1
+    return k - 1
+
+
+# ------------------------------------------------------------------ tasks (run anywhere)
+def _outcome(entry: Entry) -> int:
+    return {"ok": WALKED, "fell": FELL}.get(entry.status, FAILED)
+
+
+def _flat_task(args: tuple[str, Any, tuple[float, float], bool, bool]) -> dict[str, Any]:
+    """The flat-ground (delta = 0) run of one grid point: outcome, SR and speed."""
+    root, base, springs, force, keep_runs = args
+    from bipedcli.simulate.runs import simulate_run
+
+    lib = point_library(open_library(Path(root)), keep_runs)
+    entry, cached = simulate_run(replace(base, terrain="flat", springs=springs), lib,
+                                 force=force)
+    m = entry.metrics
+    walked = _outcome(entry) == WALKED
+    return {"run": entry.id, "outcome": _outcome(entry), "cached": cached,
+            "sr": m.get("sr") if walked else None,
+            "avg_speed": m.get("avg_speed") if walked else None,
+            "max_abs_u": m.get("max_abs_u"), "saturated_fraction": m.get("saturated_fraction"),
+            "fall_time": m.get("fall_time"), "fall_reason": m.get("fall_reason")}
+
+
+def _search_task(args: tuple[str, Any, tuple[float, float], int, DeltaBarGrid, bool, bool]
+                 ) -> dict[str, Any]:
+    """One (grid point, seed) search over rough terrains (delta = 0 walked: the flat run)."""
+    root, base, springs, seed, grid, force, keep_runs = args
+    from bipedcli.simulate.runs import simulate_run
+
+    lib = point_library(open_library(Path(root)), keep_runs)
+    trace: list[tuple[int, int, float | None]] = []
+    cached_runs = 0
+
+    def walks(k: int) -> bool:
+        nonlocal cached_runs
+        req = replace(base, terrain="rough", delta=grid.delta(k), seed=seed, springs=springs)
+        entry, cached = simulate_run(req, lib, force=force)
+        cached_runs += int(cached)
+        code = _outcome(entry)
+        trace.append((k, code, entry.metrics.get("fall_time")))
+        return code == WALKED
+
+    search = bisect_search if grid.search == "bisect" else step_search
+    k_bar = search(walks, grid.n)
+    return {"k_bar": k_bar, "trace": trace, "cached": cached_runs}
+
+
+# ------------------------------------------------------------------ the sweep
+@dataclass
+class SweepResult:
+    """A computed (or read back) delta-bar sweep.
+
+    Attributes
+    ----------
+    entry : Entry
+        The ``sweep`` / ``delta-bar`` entry.
+    cached : bool
+        Whether it came from the library.
+    simulated : int
+        Runs simulated by this call (0 for a cached sweep).
+    """
+
+    entry: Entry
+    cached: bool
+    simulated: int = 0
+
+
+def sweep_key(base: Any, grid: DeltaBarGrid, library: Library) -> dict[str, Any]:
+    """Validate the base request against the library and return the sweep's canonical spec.
+
+    Parameters
+    ----------
+    base : RunRequest
+        The run every point starts from (``phase`` controller; its terrain, delta, seed and
+        springs are replaced per run).
+    grid : DeltaBarGrid
+        Axes and search.
+    library : Library
+        Where the gait is looked up.
+
+    Returns
+    -------
+    dict
+        ``base`` (kind, subkind, spec of the flat run without ``terrain`` and ``springs``),
+        the grid, ``terrain``.
+    """
+    if base.controller != "phase":
+        raise InputError(f"--controller {base.controller!r}: the delta-bar sweep uses the "
+                         "chapter 6 phase controller")
+    springs = (grid.r[0], grid.kappa_bar[0])
+    kind, subkind, spec = base_key(replace(base, terrain="flat", springs=springs), library)
+    # a rough point too: validates delta and seed before anything is simulated
+    base_key(replace(base, terrain="rough", delta=grid.delta(grid.n), seed=grid.seeds[0],
+                     springs=springs), library)
+    shared = {k: v for k, v in spec.items() if k not in ("terrain", "springs")}
+    return {"base": {"kind": kind, "subkind": subkind, "spec": shared},
+            **grid.describe(),
+            "terrain": "rough (section 6.1.3), delta = k * resolution; delta = 0: flat"}
+
+
+def delta_bar_sweep(base: Any, grid: DeltaBarGrid, library: Library, *,
+                    executor: ExecutorSpec | None = None, force: bool = False,
+                    keep_runs: bool = False,
+                    progress: Callable[[int, int], Any] | None = None) -> SweepResult:
+    """Compute (or read back) the delta-bar sweep of a gait (thesis Figs. 6.10-6.12).
+
+    Parameters
+    ----------
+    base : RunRequest
+        The base run (gait, ``phase`` controller, duration [s], integrator, torque limit).
+    grid : DeltaBarGrid
+        Axes (r [-], kappa_bar [Nm], seeds), delta_max [m], resolution [m], search.
+    library : Library
+        Where the gait is read and the sweep (and with ``keep_runs`` the runs) stored.
+    executor : ExecutorSpec, optional
+        Where the runs go (default: this process). Not part of the key.
+    force : bool
+        Re-simulate every run and recompute the sweep.
+    keep_runs : bool
+        Store every run as a ``run`` entry (about 3 MB per 10 s run). Not part of the key.
+    progress : callable, optional
+        ``progress(done, total)`` after each flat run and each (point, seed) search; the
+        total is ``points x (1 + seeds)`` until the flat runs are known, then shrinks by the
+        seeds of the points that fell on flat ground.
+
+    Returns
+    -------
+    SweepResult
+    """
+    executor = executor or executor_spec("serial")
+    spec = sweep_key(base, grid, library)
+    counter = {"simulated": 0}
+
+    def compute() -> Entry:
+        t_start = time.perf_counter()
+        root = str(library.path)
+        pts = [(i, j, r, kb) for i, r in enumerate(grid.r) for j, kb in enumerate(grid.kappa_bar)]
+        bound = len(pts) * (1 + len(grid.seeds))  # total if every point walks on flat ground
+
+        def stage1(done: int, _: int) -> None:
+            if progress is not None:
+                progress(done, bound)
+
+        with open_executor(executor) as ex:
+            flat = ex.map(_flat_task, [(root, base, (r, kb), force, keep_runs)
+                                       for _, _, r, kb in pts], stage1)
+            walking = [p for p, f in zip(pts, flat, strict=True) if f["outcome"] == WALKED]
+            tasks = [(root, base, (r, kb), s, grid, force, keep_runs)
+                     for _, _, r, kb in walking for s in grid.seeds]
+            n_flat = len(pts)
+            total = n_flat + len(tasks)
+
+            def stage2(done: int, _: int) -> None:
+                if progress is not None:
+                    progress(n_flat + done, total)
+
+            found = ex.map(_search_task, tasks, stage2)
+        searches = {}
+        for k, (i, j, _, _) in enumerate(walking):
+            for s_idx in range(len(grid.seeds)):
+                searches[(i, j, s_idx)] = found[k * len(grid.seeds) + s_idx]
+        entry = make_entry(spec, grid, pts, flat, searches, time.perf_counter() - t_start)
+        entry.solver.update(executor.describe())
+        entry.solver["keep_runs"] = keep_runs
+        counter["simulated"] = int(entry.solver["simulated"])
+        return entry
+
+    entry, cached = library.get_or_compute("sweep", "delta-bar", spec, compute, force=force)
+    return SweepResult(entry, cached, counter["simulated"])
+
+
+def make_entry(spec: dict[str, Any], grid: DeltaBarGrid,
+               pts: list[tuple[int, int, float, float]], flat: list[dict[str, Any]],
+               searches: dict[tuple[int, int, int], dict[str, Any]], wall: float) -> Entry:
+    """The ``sweep`` / ``delta-bar`` entry (datasets in ``docs/library-format.md``).
+
+    Parameters
+    ----------
+    spec : dict
+        The canonical spec (:func:`sweep_key`).
+    grid : DeltaBarGrid
+        Axes and search.
+    pts : list of tuple
+        ``(i_r, j_kappa, r, kappa_bar)`` of every grid point, row-major.
+    flat : list of dict
+        The flat run of every point (same order).
+    searches : dict
+        ``(i_r, j_kappa, i_seed) -> search result`` for the points that walked on flat ground.
+    wall : float
+        Wall time of the computation [s].
+
+    Returns
+    -------
+    Entry
+    """
+    nr, nk = grid.shape
+    ns = len(grid.seeds)
+    delta_bar = np.zeros((nr, nk, ns))
+    capped = np.zeros((nr, nk, ns), dtype=bool)
+    n_runs = np.zeros((nr, nk, ns), dtype=np.int32)
+    walks_flat = np.zeros((nr, nk), dtype=bool)
+    sr = np.full((nr, nk), np.nan)
+    speed = np.full((nr, nk), np.nan)
+    max_u = np.full((nr, nk), np.nan)
+    tr_point: list[tuple[int, int, int]] = []
+    tr_delta: list[float] = []
+    tr_out: list[int] = []
+    tr_fall: list[float] = []
+    flat_rows = []
+    n_failed = 0
+    cached = 0
+    for (i, j, r, kb), f in zip(pts, flat, strict=True):
+        walks_flat[i, j] = f["outcome"] == WALKED
+        n_failed += int(f["outcome"] == FAILED)
+        cached += int(f["cached"])
+        if walks_flat[i, j]:
+            sr[i, j] = float(f["sr"]) if f["sr"] is not None else np.nan
+            speed[i, j] = float(f["avg_speed"]) if f["avg_speed"] is not None else np.nan
+        max_u[i, j] = float(f["max_abs_u"]) if f["max_abs_u"] is not None else np.nan
+        flat_rows.append({"r": r, "kappa_bar": kb, "run": f["run"],
+                          "outcome": {WALKED: "walked", FELL: "fell"}.get(f["outcome"],
+                                                                          "failed"),
+                          "fall_time": f["fall_time"], "fall_reason": f["fall_reason"]})
+        for s_idx in range(ns):
+            res = searches.get((i, j, s_idx))
+            if res is None:
+                continue
+            delta_bar[i, j, s_idx] = grid.delta(res["k_bar"])
+            capped[i, j, s_idx] = res["k_bar"] == grid.n
+            n_runs[i, j, s_idx] = len(res["trace"])
+            cached += int(res["cached"])
+            for k, code, t_fall in res["trace"]:
+                tr_point.append((i, j, s_idx))
+                tr_delta.append(grid.delta(k))
+                tr_out.append(code)
+                tr_fall.append(np.nan if t_fall is None else float(t_fall))
+                n_failed += int(code == FAILED)
+    mean = delta_bar.mean(axis=2)
+    n_sim = len(pts) + int(n_runs.sum())
+    best = np.unravel_index(int(np.argmax(mean)), mean.shape)
+    metrics: dict[str, Any] = {
+        "n_points": len(pts), "n_r": nr, "n_kappa": nk, "n_seeds": ns,
+        "n_runs": n_sim, "n_failed_runs": n_failed,
+        "walks_flat_fraction": float(walks_flat.mean()),
+        "best_r": grid.r[best[0]], "best_kappa_bar": grid.kappa_bar[best[1]],
+        "best_delta_bar_mean": float(mean[best]),
+        "best_sr_flat": None if np.isnan(sr[best]) else float(sr[best]),
+        "n_capped": int(capped.sum()),
+    }
+    if 0.0 in grid.kappa_bar:  # the default model (kappa_bar = 0: no springs, any r)
+        j0 = grid.kappa_bar.index(0.0)
+        metrics["default_delta_bar_mean"] = float(mean[0, j0])
+        metrics["default_sr_flat"] = None if np.isnan(sr[0, j0]) else float(sr[0, j0])
+        metrics["default_speed_flat"] = None if np.isnan(speed[0, j0]) else float(speed[0, j0])
+    solver = {"wall_time_s": wall, "simulated": n_sim - cached, "read_back": cached,
+              "runs_per_search_max": int(n_runs.max()) if n_runs.size else 0}
+    arrays: dict[str, tuple[np.ndarray, str]] = {
+        "r": (np.asarray(grid.r, dtype=float), "1"),
+        "kappa_bar": (np.asarray(grid.kappa_bar, dtype=float), "Nm"),
+        "seeds": (np.asarray(grid.seeds, dtype=np.int64), "1"),
+        "delta_bar": (delta_bar, "m"),
+        "delta_bar_mean": (mean, "m"),
+        "capped": (capped, "1"),
+        "walks_flat": (walks_flat, "1"),
+        "sr_flat": (sr, "1"),
+        "speed_flat": (speed, "m/s"),
+        "max_abs_u_flat": (max_u, "Nm"),
+        "runs_per_search": (n_runs, "1"),
+        "trace/point": (np.asarray(tr_point, dtype=np.int32).reshape(-1, 3), "1"),
+        "trace/delta": (np.asarray(tr_delta, dtype=float), "m"),
+        "trace/outcome": (np.asarray(tr_out, dtype=np.int8), "1"),
+        "trace/fall_time": (np.asarray(tr_fall, dtype=float), "s"),
+    }
+    meta = {
+        "layout": "delta_bar[i, j, s]: r[i], kappa_bar[j], seeds[s]; *_flat[i, j]: the "
+                  "flat-ground (delta = 0) run of r[i], kappa_bar[j]; trace/*[m]: the m-th "
+                  "rough run, point = (i, j, s), in search order",
+        "outcome_codes": {"walked": WALKED, "fell": FELL, "failed": FAILED},
+        "units": "r: 1; kappa_bar: Nm; delta_bar, trace/delta: m; sr_flat: 1 (eq. 6.18); "
+                 "speed_flat: m/s; max_abs_u_flat: Nm; trace/fall_time: s",
+        "flat_runs": flat_rows,
+        "reading": "same gait (reference trajectory), springs replaced (--springs r,kappa_bar)"
+                   "; delta_bar = 0 where the point falls on flat ground (walks_flat False); "
+                   "capped: walked at delta_max (delta_bar is a lower bound)",
+    }
+    return Entry(kind="sweep", subkind="delta-bar", spec=spec,
+                 status="partial" if n_failed else "ok", metrics=metrics, solver=solver,
+                 meta=meta, arrays=arrays)
+
+
+__all__ = ["FAILED", "FELL", "MAX_POINTS", "SEARCHES", "WALKED", "DeltaBarGrid", "SweepResult",
+           "bisect_search", "delta_bar_sweep", "make_entry", "make_grid", "step_search",
+           "sweep_key"]

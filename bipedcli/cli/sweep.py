@@ -1,0 +1,233 @@
+"""``bipedcli sweep``: grids of closed-loop runs (delta-bar robustness maps, push maps).
+
+``sweep delta-bar`` is thesis section 6.4.3 (Figs. 6.10-6.12, :mod:`bipedcli.analysis.sweep`);
+``sweep push`` is the push map of ``bipedcli simulate ... --push-grid`` (Fig. 3.11,
+:mod:`bipedcli.analysis.pushmap`), the same entry, with the executors of
+:mod:`bipedcli.analysis.executors`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+from rich.markup import escape
+
+from bipedcli.cli.output import emit, info, stdout_console, table
+from bipedcli.cli.progress import GridProgress
+from bipedcli.cli.state import STATE
+from bipedcli.errors import InputError, JobFailedError
+
+app = typer.Typer(help="Grids of closed-loop runs: delta-bar robustness maps (Figs. 6.10-6.12) "
+                       "and push maps (Fig. 3.11).", no_args_is_help=True)
+
+_WORKERS_HELP = "Worker processes (processes: local; dask: LocalCluster size)."
+_EXECUTOR_HELP = ("serial | processes (local, spawn) | dask (Dask distributed, extra "
+                  "bipedcli[distributed]); results are identical.")
+_SCHEDULER_HELP = ("--executor dask: scheduler address, e.g. tcp://host:8786 (workers must see "
+                   "the library folder); default: a LocalCluster of --workers processes.")
+
+
+def _cm(values: Any) -> list[Any]:
+    """Metres to centimetres for a table row (None for NaN)."""
+    return [None if not np.isfinite(v) else float(100.0 * v) for v in values]
+
+
+def summary(res: Any) -> dict[str, Any]:
+    """The ``--json`` form of a delta-bar sweep."""
+    e = res.entry
+    return {"id": e.id, "kind": e.kind, "subkind": e.subkind, "status": e.status,
+            "cached": res.cached, "simulated": res.simulated,
+            "r": e.array("r"), "kappa_bar": e.array("kappa_bar"), "seeds": e.array("seeds"),
+            "delta_bar": e.array("delta_bar"), "delta_bar_mean": e.array("delta_bar_mean"),
+            "capped": e.array("capped"), "walks_flat": e.array("walks_flat"),
+            "sr_flat": e.array("sr_flat"), "speed_flat": e.array("speed_flat"),
+            "runs_per_search": e.array("runs_per_search"),
+            "layout": "delta_bar[i][j][s]: r[i], kappa_bar[j] (Nm), seeds[s]; values in m; "
+                      "*_flat[i][j]: flat ground (SR eq. 6.18, speed m/s)",
+            "metrics": e.metrics, "solver": e.solver, "spec": e.spec}
+
+
+def render(res: Any) -> None:
+    """Print a delta-bar sweep: mean delta-bar [cm] and flat-ground SR, rows r, columns kappa."""
+    e = res.entry
+    r, kb = e.array("r"), e.array("kappa_bar")
+    mean, sr, wf = e.array("delta_bar_mean"), e.array("sr_flat"), e.array("walks_flat")
+    m = e.metrics
+    if STATE.json:
+        emit(summary(res), None)
+        return
+    cols = ["r \\ kappa_bar [Nm]"] + [f"{v:g}" for v in kb]
+    rows = [[f"{r[i]:g}"] + [c if wf[i, j] else "fell (flat)" for j, c in
+                             enumerate(_cm(mean[i]))] for i in range(len(r))]
+    tab = table(escape(f"delta-bar sweep {e.id[:12]}: mean delta_bar [cm] over "
+                       f"{m['n_seeds']} seed(s), search {e.spec['search']}, resolution "
+                       f"{100 * e.spec['resolution']:g} cm"), cols, rows)
+    tab.caption = escape(f"best: r = {m['best_r']:g}, kappa_bar = {m['best_kappa_bar']:g} Nm, "
+                   f"{100 * m['best_delta_bar_mean']:.3g} cm"
+                   + (f"; default model (kappa_bar = 0): "
+                      f"{100 * m['default_delta_bar_mean']:.3g} cm"
+                      if "default_delta_bar_mean" in m else "")
+                   + f" ({'cached' if res.cached else f'{res.simulated} runs simulated'})")
+    emit(summary(res), tab)
+    sr_rows = [[f"{r[i]:g}"] + [float(v) if np.isfinite(v) else None for v in sr[i]]
+               for i in range(len(r))]
+    stdout_console().print(table("specific resistance SR on flat ground (eq. 6.18; - fell)",
+                                 cols, sr_rows))
+
+
+@app.command("delta-bar")
+def delta_bar(
+    gait: Annotated[str, typer.Argument(help="Chapter 6 gait id (prefix) or name, e.g. ch6-ba.")],
+    r: Annotated[str, typer.Option(
+        "--r", help="Lever-arm ratios r = r_h/r_k [-], START:STOP:STEP or a list; each in "
+                    "0.01..5.")] = "1:5:0.2",
+    kappa: Annotated[str, typer.Option(
+        "--kappa", help="Spring constants kappa_bar = kappa r_k^2 [Nm], START:STOP:STEP or a "
+                        "list; each in 0..2000.")] = "0:200:5",
+    seeds: Annotated[str, typer.Option(
+        help="Rough-terrain seeds, START:STOP[:STEP] or a list (the thesis: 10 terrains).")
+    ] = "0:9",
+    delta_max: Annotated[float, typer.Option(
+        help="Largest terrain amplitude searched [m], at most 0.1.")] = 0.1,
+    resolution: Annotated[float, typer.Option(
+        help="delta grid spacing [m] (the thesis stepped by 0.001).")] = 0.001,
+    search: Annotated[str, typer.Option(
+        help="bisect (log2 runs; assumes the outcome is monotone in delta) | step (the "
+             "thesis: up from 0 to the first fall).")] = "bisect",
+    duration: Annotated[float, typer.Option(help="Walk time that counts as success [s].")
+                        ] = 10.0,
+    workers: Annotated[int, typer.Option(help=_WORKERS_HELP)] = 1,
+    executor: Annotated[str, typer.Option(help=_EXECUTOR_HELP)] = "processes",
+    scheduler: Annotated[str | None, typer.Option(help=_SCHEDULER_HELP)] = None,
+    keep_runs: Annotated[bool, typer.Option(
+        help="Also store every run entry (~3 MB per 10 s run).")] = False,
+    plot: Annotated[Path | None, typer.Option(
+        help="Draw delta_bar vs kappa_bar per r (Fig. 6.11) and 1/SR (.png, .pdf, .svg).")
+    ] = None,
+    force: Annotated[bool, typer.Option(help="Re-simulate and recompute even if stored.")
+                     ] = False,
+) -> None:
+    """Largest rough-terrain amplitude walked, per biarticular spring combination (Fig. 6.10).
+
+    For each (r, kappa_bar) the stored gait walks with its springs replaced (same reference
+    trajectory, phase controller of section 6.3) on rough terrains (section 6.1.3): delta_bar
+    is the largest delta on the grid k * resolution that walks --duration s without falling,
+    per seed and averaged over the seeds. The flat-ground run (delta = 0) of each point also
+    gives SR (eq. 6.18) and speed. Stored as a sweep entry; asking again reads it back.
+    The thesis grid is the default: 861 points x 10 seeds (hours on 2 cores).
+
+    Examples:
+
+    \b
+      bipedcli sweep delta-bar ch6-ba --r 1,1.8,2.2,3 --kappa 0,30,105,150 --seeds 0:3
+      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa 0:200:25 --seeds 0:9 --search step
+      bipedcli --json sweep delta-bar ch6-ba --executor dask --workers 2
+      bipedcli sweep delta-bar ch6-ba --r 2,3 --kappa 0,100 --seeds 0 --plot fig6-11.png
+    """
+    from bipedcli.analysis.executors import executor_spec
+    from bipedcli.analysis.sweep import delta_bar_sweep, make_grid, sweep_key
+    from bipedcli.simulate.runs import RunRequest
+    from bipedcli.store import open_library
+
+    grid = make_grid(r, kappa, seeds, delta_max, resolution, search)
+    ex = executor_spec(executor, workers, scheduler)
+    if plot is not None:
+        from bipedcli.report.plots import check_output
+
+        check_output(plot)
+    base = RunRequest(gait=gait, controller="phase", duration=duration)
+    lib = open_library(STATE.library)
+    sweep_key(base, grid, lib)  # gait, controller, duration: refused before the first message
+    n_pts = len(grid.r) * len(grid.kappa_bar)
+    info(f"delta-bar sweep of {gait}: {len(grid.r)} r x {len(grid.kappa_bar)} kappa_bar = "
+         f"{n_pts} points x {len(grid.seeds)} seed(s), delta 0..{grid.delta_max:g} m by "
+         f"{grid.resolution:g} m ({grid.search}), {ex.kind} x {ex.workers}")
+    with GridProgress(f"delta-bar {gait}") as progress:
+        res = delta_bar_sweep(base, grid, lib, executor=ex, force=force, keep_runs=keep_runs,
+                              progress=progress)
+    if res.cached:
+        info(f"sweep {res.entry.id[:12]} found in the library (not simulated again; --force "
+             "recomputes)")
+    render(res)
+    if plot is not None:
+        from bipedcli.report.sweep_plots import plot_delta_bar
+
+        info(f"wrote {plot_delta_bar(res.entry, plot)}")
+    if res.entry.status != "ok":
+        raise JobFailedError(f"sweep {res.entry.id[:12]}: {res.entry.metrics['n_failed_runs']} "
+                             "run(s) failed (integrator); stored with status 'partial'")
+
+
+@app.command("push")
+def push(
+    gait: Annotated[str, typer.Argument(help="Gait id (prefix) or reference name.")],
+    grid: Annotated[str, typer.Option(
+        help="Push forces fx=A:B:S,fy=C:D:S [N] (an axis left out is 0 N; at most 2000 "
+             "points).")],
+    window: Annotated[str | None, typer.Option(
+        help="Push window t0:t1 [s] (default 10.0:10.1 5-link, 2.0:2.1 template).")] = None,
+    model: Annotated[str, typer.Option(
+        help="5link | slipsl | vslipsl (a SLIP-SL gait's template itself).")] = "5link",
+    controller: Annotated[str, typer.Option(
+        help="5link: phase | ffpd | task-fl | vslipsl | vs-ba (see bipedcli simulate).")
+    ] = "phase",
+    gains: Annotated[str | None, typer.Option(
+        help="5link: controller gains (see bipedcli simulate --help).")] = None,
+    springs: Annotated[str | None, typer.Option(
+        help="phase, ffpd: the gait's biarticular springs replaced by R,KAPPA_BAR [-, Nm].")
+    ] = None,
+    duration: Annotated[float, typer.Option(
+        help="Simulated time [s] (default max(10, t1 + 5)).")] = 10.0,
+    workers: Annotated[int, typer.Option(help=_WORKERS_HELP)] = 1,
+    executor: Annotated[str, typer.Option(help=_EXECUTOR_HELP)] = "processes",
+    scheduler: Annotated[str | None, typer.Option(help=_SCHEDULER_HELP)] = None,
+    keep_runs: Annotated[bool, typer.Option(
+        help="Also store every point's run entry (resumable; ~1-5 MB each).")] = False,
+    force: Annotated[bool, typer.Option(help="Re-simulate every point.")] = False,
+) -> None:
+    """Disturbance map over push forces (thesis figure 3.11): o survived, x fell.
+
+    The same map (and library entry) as `bipedcli simulate GAIT --push-grid ...` with the
+    same options, here with the sweep executors.
+
+    Examples:
+
+    \b
+      bipedcli sweep push ch6-ba --grid fx=-300:300:100,fy=-300:300:100 --workers 2
+      bipedcli sweep push slipsl-A --model vslipsl --grid fx=-150:150:25,fy=-150:150:25
+      bipedcli --json sweep push ch6-ba --grid fx=-300:0:100 --executor dask --workers 2
+    """
+    from bipedcli.analysis.executors import executor_spec
+    from bipedcli.analysis.pushmap import parse_push_grid, parse_push_window
+    from bipedcli.cli.pushmap_render import PushMapOptions, duration_given, run_push_map
+    from bipedcli.cli.simulate_template import check_model
+
+    check_model(model)
+    pgrid = parse_push_grid(grid, option="--grid")
+    pwindow = parse_push_window(window, option="--window") if window is not None else None
+    ex = executor_spec(executor, workers, scheduler)
+    base: Any
+    if model == "5link":
+        from bipedcli.simulate.runs import RunRequest
+        from bipedcli.simulate.springs import parse_springs
+
+        base = RunRequest(gait=gait, controller=controller, gains=gains, duration=duration,
+                          springs=parse_springs(springs))
+    else:
+        from bipedcli.simulate.template import TemplateRequest
+
+        bad = [flag for flag, given in (("--controller", controller != "phase"),
+                                        ("--gains", gains is not None),
+                                        ("--springs", springs is not None)) if given]
+        if bad:
+            raise InputError(f"{', '.join(bad)} do(es) not apply to --model {model} "
+                             "(template runs)")
+        base = TemplateRequest(gait=gait, model=model, duration=duration)
+    opts = PushMapOptions(pgrid, pwindow, workers, duration_given(), keep_runs, ex)
+    run_push_map(base, opts, force)
+
+
+__all__ = ["app", "delta_bar", "push", "render", "summary"]
