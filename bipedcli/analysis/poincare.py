@@ -22,7 +22,6 @@ Nothing here knows about bipeds; :mod:`bipedcli.analysis` wires walkers to it.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -342,7 +341,8 @@ def basin_probe(map_factory: Callable[[], ReturnMap], z_star: ArrayLike, n: int,
     seed : int
         Random seed: the samples are reproducible.
     workers : int
-        Local processes (1: in this process).
+        Local processes (1: in this process; :mod:`bipedcli.analysis.executors`, spawn start
+        method, results in sample order).
 
     Returns
     -------
@@ -359,11 +359,10 @@ def basin_probe(map_factory: Callable[[], ReturnMap], z_star: ArrayLike, n: int,
     width = scale * np.maximum(np.abs(z_star), fl)
     starts = [z_star + rng.uniform(-1.0, 1.0, z_star.size) * width for _ in range(n)]
     jobs = [(map_factory, z_star, z0, steps) for z0 in starts]
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            dist = list(pool.map(_probe_one, jobs))
-    else:
-        dist = [_probe_one(job) for job in jobs]
+    from bipedcli.analysis.executors import executor_spec, open_executor
+
+    with open_executor(executor_spec("processes", workers)) as ex:  # spawned processes
+        dist = ex.map(_probe_one, jobs)
     ok = sum(d <= tol for d in dist)
     return BasinProbe(n, float(scale), int(steps), float(tol), int(ok), ok / n, dist)
 
