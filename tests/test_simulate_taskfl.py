@@ -303,6 +303,7 @@ def test_second_call_is_cached(walk_run, run_cli, shipped_library, monkeypatch):
     (("--ss-allocation", "qp"), "ss_allocation"),
     (("--task-weights", "1,1,x,1,1"), "--task-weights"),
     (("--task-weights", "1,1,1"), "task weights"),
+    (("--ss-allocation", "fl", "--task-weights", "1,1,1,1,1"), "--task-weights"),
 ])
 def test_bad_options_exit_2_and_write_nothing(run_cli, shipped_library, tmp_library, extra,
                                               needle):

@@ -1041,6 +1041,9 @@ def prepare_taskfl(req: Any, library: Any) -> tuple[dict[str, Any], Entry, Track
     choices = {name: getattr(req, name, None) for name in (
         "ds_allocation", "weighting", "ds_ankle", "friction", "ss_allocation")}
     tw = getattr(req, "task_weights", None)
+    if tw is not None and choices["ss_allocation"] == "fl":
+        raise InputError("--task-weights: only with --ss-allocation cop (the weights of its "
+                         "least squares; eq. 2.31 tracks every task exactly)")
     if tw is not None:
         try:
             choices["task_weights"] = tuple(float(v) for v in str(tw).split(","))
