@@ -112,6 +112,19 @@ def test_tiny_sweep_bisection_equals_stepping_and_is_cached(cli, serial, shipped
                   "--springs", "1,0", "--terrain", "rough", "--delta", f"{delta:.3f}",
                   "--seed", "0", "--duration", "5")
         assert json.loads(res.stdout)["status"] == status
+    # Fig. 6.12's SR at delta = 2.5 cm (off the 1 cm grid: one more run per search) is the
+    # single run's SR where it walks, NaN (null) where it falls or the point fell on flat
+    srr = out["sr_rough"]
+    assert out["metrics"]["sr_delta"] == 0.025 and srr[1][1][0] is None
+    res = cli("--library", str(tmp_path / "single"), "--json", "simulate", "ch6-ba",
+              "--springs", "1,0", "--terrain", "rough", "--delta", "0.025", "--seed", "0",
+              "--duration", "5")
+    single = json.loads(res.stdout)
+    if single["status"] == "ok":
+        assert srr[0][0][0] == pytest.approx(single["metrics"]["sr"], rel=1e-12)
+        assert out["sr_rough_mean"][0][0] == pytest.approx(srr[0][0][0])
+    else:
+        assert srr[0][0][0] is None and out["sr_rough_mean"][0][0] is None
     # asked again: read back, nothing simulated, nothing written; the figure from the entry
     n_files = len(_files(lib))
     png = tmp_path / "fig.png"
@@ -242,6 +255,7 @@ _DB = ("sweep", "delta-bar", "ch6-ba")
     ((*_DB, "--workers", "0"), "--workers 0"),
     ((*_DB, "--delta-max", "0.2"), "--delta-max 0.2 m is out of range"),
     ((*_DB, "--resolution", "0"), "--resolution 0.0 m is out of range"),
+    ((*_DB, "--sr-delta", "0.5"), "--sr-delta 0.5 m is out of range"),
     ((*_DB, "--duration", "0"), "duration"),
     ((*_DB, "--plot", "fig.gif"), "unknown format '.gif'"),
     (("sweep", "delta-bar", "no-such-gait"), "'no-such-gait' not found"),

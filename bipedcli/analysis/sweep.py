@@ -65,6 +65,8 @@ from bipedcli.store import Entry, Library, open_library
 SEARCHES = ("bisect", "step")
 #: Most (r, kappa_bar) points of a sweep (the thesis grid has 21 x 41 = 861).
 MAX_POINTS = 2000
+#: Terrain amplitude of the thesis's Fig. 6.12 (1/SR at delta = 2.5 cm) [m].
+SR_DELTA = 0.025
 #: Run outcome codes in ``trace/outcome``.
 WALKED, FELL, FAILED = 1, 0, -1
 
@@ -92,6 +94,10 @@ class DeltaBarGrid:
         Spacing of the delta grid [m].
     search : str
         ``bisect`` or ``step``.
+    sr_delta : float or None
+        Terrain amplitude [m] of the rough-terrain SR of Fig. 6.12 (thesis: 0.025 m), one run
+        per (point, seed), read from the search when it simulated that amplitude; None: not
+        measured.
     """
 
     r: tuple[float, ...]
@@ -100,6 +106,7 @@ class DeltaBarGrid:
     delta_max: float = DELTA_MAX
     resolution: float = 0.001
     search: str = "bisect"
+    sr_delta: float | None = SR_DELTA
 
     @property
     def n(self) -> int:
@@ -119,11 +126,13 @@ class DeltaBarGrid:
         """Canonical JSON-able form (part of the sweep's key)."""
         return {"r": list(self.r), "kappa_bar": list(self.kappa_bar),
                 "seeds": list(self.seeds), "delta_max": self.delta_max,
-                "resolution": self.resolution, "search": self.search}
+                "resolution": self.resolution, "search": self.search,
+                "sr_delta": self.sr_delta}
 
 
 def make_grid(r: str, kappa: str, seeds: str, delta_max: float = DELTA_MAX,
-              resolution: float = 0.001, search: str = "bisect") -> DeltaBarGrid:
+              resolution: float = 0.001, search: str = "bisect",
+              sr_delta: float | None = SR_DELTA) -> DeltaBarGrid:
     """Parse and validate the axes (``START:STOP:STEP`` or ``v1,v2,...``, see ``ranges``).
 
     Parameters
@@ -140,6 +149,8 @@ def make_grid(r: str, kappa: str, seeds: str, delta_max: float = DELTA_MAX,
         [m], 0 < resolution <= delta_max.
     search : str
         ``bisect`` or ``step``.
+    sr_delta : float or None
+        [m], 0 < sr_delta <= 0.1, or None (no rough-terrain SR).
 
     Returns
     -------
@@ -177,8 +188,12 @@ def make_grid(r: str, kappa: str, seeds: str, delta_max: float = DELTA_MAX,
     if not (math.isfinite(resolution) and 0.0 < resolution <= delta_max):
         raise InputError(f"--resolution {resolution!r} m is out of range; allowed: "
                          f"0 < resolution <= --delta-max ({delta_max:g} m)")
+    if sr_delta is not None and not (math.isfinite(sr_delta) and 0.0 < sr_delta <= DELTA_MAX):
+        raise InputError(f"--sr-delta {sr_delta!r} m is out of range; allowed: 0 < sr-delta "
+                         f"<= {DELTA_MAX} m (or --no-sr)")
     grid = DeltaBarGrid(tuple(_sig(v) for v in rv), tuple(_sig(v) for v in kv),
-                        tuple(int(v) for v in sv), _sig(delta_max), _sig(resolution), search)
+                        tuple(int(v) for v in sv), _sig(delta_max), _sig(resolution), search,
+                        None if sr_delta is None else _sig(sr_delta))
     if grid.n > 100_000:
         raise InputError(f"--resolution {resolution:g} m gives {grid.n} delta steps; "
                          "at most 100000")
@@ -263,19 +278,30 @@ def _search_task(args: tuple[str, Any, tuple[float, float], int, DeltaBarGrid, b
     lib = point_library(open_library(Path(root)), keep_runs)
     trace: list[tuple[int, int, float | None]] = []
     cached_runs = 0
+    sr_at: dict[float, float | None] = {}  # SR [1] of the runs at each amplitude (None: fell)
 
-    def walks(k: int) -> bool:
+    def run(delta: float) -> tuple[int, float | None]:
         nonlocal cached_runs
-        req = replace(base, terrain="rough", delta=grid.delta(k), seed=seed, springs=springs)
+        req = replace(base, terrain="rough", delta=delta, seed=seed, springs=springs)
         entry, cached = simulate_run(req, lib, force=force)
         cached_runs += int(cached)
         code = _outcome(entry)
-        trace.append((k, code, entry.metrics.get("fall_time")))
+        sr_at[delta] = entry.metrics.get("sr") if code == WALKED else None
+        return code, entry.metrics.get("fall_time")
+
+    def walks(k: int) -> bool:
+        code, t_fall = run(grid.delta(k))
+        trace.append((k, code, t_fall))
         return code == WALKED
 
     search = bisect_search if grid.search == "bisect" else step_search
     k_bar = search(walks, grid.n)
-    return {"k_bar": k_bar, "trace": trace, "cached": cached_runs}
+    extra = 0
+    if grid.sr_delta is not None and grid.sr_delta not in sr_at:
+        run(grid.sr_delta)  # Fig. 6.12's amplitude, if the search did not simulate it
+        extra = 1
+    return {"k_bar": k_bar, "trace": trace, "cached": cached_runs, "extra_runs": extra,
+            "sr_rough": None if grid.sr_delta is None else sr_at[grid.sr_delta]}
 
 
 # ------------------------------------------------------------------ the sweep
@@ -433,6 +459,8 @@ def make_entry(spec: dict[str, Any], grid: DeltaBarGrid,
     n_runs = np.zeros((nr, nk, ns), dtype=np.int32)
     walks_flat = np.zeros((nr, nk), dtype=bool)
     sr = np.full((nr, nk), np.nan)
+    sr_rough = np.full((nr, nk, ns), np.nan)  # SR at grid.sr_delta (NaN: fell or not run)
+    extra_runs = 0
     speed = np.full((nr, nk), np.nan)
     max_u = np.full((nr, nk), np.nan)
     tr_point: list[tuple[int, int, int]] = []
@@ -462,6 +490,9 @@ def make_entry(spec: dict[str, Any], grid: DeltaBarGrid,
             capped[i, j, s_idx] = res["k_bar"] == grid.n
             n_runs[i, j, s_idx] = len(res["trace"])
             cached += int(res["cached"])
+            extra_runs += int(res.get("extra_runs", 0))
+            if res.get("sr_rough") is not None:
+                sr_rough[i, j, s_idx] = float(res["sr_rough"])
             for k, code, t_fall in res["trace"]:
                 tr_point.append((i, j, s_idx))
                 tr_delta.append(grid.delta(k))
@@ -469,7 +500,11 @@ def make_entry(spec: dict[str, Any], grid: DeltaBarGrid,
                 tr_fall.append(np.nan if t_fall is None else float(t_fall))
                 n_failed += int(code == FAILED)
     mean = delta_bar.mean(axis=2)
-    n_sim = len(pts) + int(n_runs.sum())
+    n_sim = len(pts) + int(n_runs.sum()) + extra_runs
+    walked_sr = np.isfinite(sr_rough)
+    sr_rough_mean = np.full((nr, nk), np.nan)  # over the seeds that walked at sr_delta
+    np.divide(np.where(walked_sr, sr_rough, 0.0).sum(axis=2), walked_sr.sum(axis=2),
+              out=sr_rough_mean, where=walked_sr.sum(axis=2) > 0)
     best = np.unravel_index(int(np.argmax(mean)), mean.shape)
     metrics: dict[str, Any] = {
         "n_points": len(pts), "n_r": nr, "n_kappa": nk, "n_seeds": ns,
@@ -479,6 +514,7 @@ def make_entry(spec: dict[str, Any], grid: DeltaBarGrid,
         "best_delta_bar_mean": float(mean[best]),
         "best_sr_flat": None if np.isnan(sr[best]) else float(sr[best]),
         "n_capped": int(capped.sum()),
+        "sr_delta": grid.sr_delta,
     }
     if 0.0 in grid.kappa_bar:  # the default model (kappa_bar = 0: no springs, any r)
         j0 = grid.kappa_bar.index(0.0)
@@ -498,6 +534,8 @@ def make_entry(spec: dict[str, Any], grid: DeltaBarGrid,
         "sr_flat": (sr, "1"),
         "speed_flat": (speed, "m/s"),
         "max_abs_u_flat": (max_u, "Nm"),
+        "sr_rough": (sr_rough, "1"),
+        "sr_rough_mean": (sr_rough_mean, "1"),
         "runs_per_search": (n_runs, "1"),
         "trace/point": (np.asarray(tr_point, dtype=np.int32).reshape(-1, 3), "1"),
         "trace/delta": (np.asarray(tr_delta, dtype=float), "m"),
@@ -506,10 +544,13 @@ def make_entry(spec: dict[str, Any], grid: DeltaBarGrid,
     }
     meta = {
         "layout": "delta_bar[i, j, s]: r[i], kappa_bar[j], seeds[s]; *_flat[i, j]: the "
-                  "flat-ground (delta = 0) run of r[i], kappa_bar[j]; trace/*[m]: the m-th "
-                  "rough run, point = (i, j, s), in search order",
+                  "flat-ground (delta = 0) run of r[i], kappa_bar[j]; sr_rough[i, j, s]: SR "
+                  "at delta = sr_delta (Fig. 6.12; NaN: fell, or the point fell on flat "
+                  "ground), sr_rough_mean[i, j] over the seeds that walked; trace/*[m]: the "
+                  "m-th rough run of the searches, point = (i, j, s), in search order",
         "outcome_codes": {"walked": WALKED, "fell": FELL, "failed": FAILED},
-        "units": "r: 1; kappa_bar: Nm; delta_bar, trace/delta: m; sr_flat: 1 (eq. 6.18); "
+        "units": "r: 1; kappa_bar: Nm; delta_bar, trace/delta: m; sr_flat, sr_rough: 1 "
+                 "(eq. 6.18); "
                  "speed_flat: m/s; max_abs_u_flat: Nm; trace/fall_time: s",
         "flat_runs": flat_rows,
         "reading": "same gait (reference trajectory), springs replaced (--springs r,kappa_bar)"
@@ -521,6 +562,6 @@ def make_entry(spec: dict[str, Any], grid: DeltaBarGrid,
                  meta=meta, arrays=arrays)
 
 
-__all__ = ["FAILED", "FELL", "MAX_POINTS", "SEARCHES", "WALKED", "DeltaBarGrid", "SweepResult",
-           "bisect_search", "delta_bar_sweep", "make_entry", "make_grid", "step_search",
-           "sweep_key"]
+__all__ = ["FAILED", "FELL", "MAX_POINTS", "SEARCHES", "SR_DELTA", "WALKED", "DeltaBarGrid",
+           "SweepResult", "bisect_search", "delta_bar_sweep", "make_entry", "make_grid",
+           "step_search", "sweep_key"]

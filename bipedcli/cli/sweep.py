@@ -44,6 +44,8 @@ def summary(res: Any) -> dict[str, Any]:
             "delta_bar": e.array("delta_bar"), "delta_bar_mean": e.array("delta_bar_mean"),
             "capped": e.array("capped"), "walks_flat": e.array("walks_flat"),
             "sr_flat": e.array("sr_flat"), "speed_flat": e.array("speed_flat"),
+            **({"sr_rough": e.array("sr_rough"), "sr_rough_mean": e.array("sr_rough_mean")}
+               if "sr_rough" in e.arrays else {}),
             "runs_per_search": e.array("runs_per_search"),
             "layout": "delta_bar[i][j][s]: r[i], kappa_bar[j] (Nm), seeds[s]; values in m; "
                       "*_flat[i][j]: flat ground (SR eq. 6.18, speed m/s)",
@@ -76,6 +78,13 @@ def render(res: Any) -> None:
                for i in range(len(r))]
     stdout_console().print(table("specific resistance SR on flat ground (eq. 6.18; - fell)",
                                  cols, sr_rows))
+    if m.get("sr_delta") is not None and "sr_rough_mean" in e.arrays:
+        srr = e.array("sr_rough_mean")
+        rows_r = [[f"{r[i]:g}"] + [float(v) if np.isfinite(v) else None for v in srr[i]]
+                  for i in range(len(r))]
+        stdout_console().print(table(escape(
+            f"SR on rough terrain, delta = {100 * m['sr_delta']:g} cm (Fig. 6.12), mean over "
+            "the seeds that walked (- none)"), cols, rows_r))
 
 
 @app.command("delta-bar")
@@ -97,6 +106,9 @@ def delta_bar(
     search: Annotated[str, typer.Option(
         help="bisect (log2 runs; assumes the outcome is monotone in delta) | step (the "
              "thesis: up from 0 to the first fall).")] = "bisect",
+    sr_delta: Annotated[float, typer.Option(
+        help="Terrain amplitude of the rough-terrain SR of Fig. 6.12 [m] (one more run per "
+             "point and seed unless the search ran it; 0: not measured).")] = 0.025,
     duration: Annotated[float, typer.Option(help="Walk time that counts as success [s].")
                         ] = 10.0,
     workers: Annotated[int, typer.Option(help=_WORKERS_HELP)] = 1,
@@ -116,7 +128,8 @@ def delta_bar(
     trajectory, phase controller of section 6.3) on rough terrains (section 6.1.3): delta_bar
     is the largest delta on the grid k * resolution that walks --duration s without falling,
     per seed and averaged over the seeds. The flat-ground run (delta = 0) of each point also
-    gives SR (eq. 6.18) and speed. Stored as a sweep entry; asking again reads it back.
+    gives SR (eq. 6.18) and speed; a run at --sr-delta per seed the SR of Fig. 6.12.
+    Stored as a sweep entry; asking again reads it back.
     The thesis grid is the default: 861 points x 10 seeds (hours on 2 cores).
 
     Examples:
@@ -132,7 +145,8 @@ def delta_bar(
     from bipedcli.simulate.runs import RunRequest
     from bipedcli.store import open_library
 
-    grid = make_grid(r, kappa, seeds, delta_max, resolution, search)
+    grid = make_grid(r, kappa, seeds, delta_max, resolution, search,
+                     None if sr_delta == 0 else sr_delta)
     ex = executor_spec(executor, workers, scheduler)
     if plot is not None:
         from bipedcli.report.plots import check_output

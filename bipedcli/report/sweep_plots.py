@@ -2,8 +2,9 @@
 
 Left: the mean ``delta_bar`` [cm] against ``kappa_bar`` [Nm], one line per lever-arm ratio r
 (Fig. 6.11; grid points that fall on flat ground are drawn at 0 with an open marker). Right:
-``1/SR`` on flat ground (eq. 6.18) against ``kappa_bar``, one line per r (Fig. 6.12 shows 1/SR
-at delta = 2.5 cm; ours is the flat-ground SR the text quotes: 0.27 / 0.18 / 0.65).
+``1/SR`` (eq. 6.18) against ``kappa_bar``, one line per r: on rough terrain at the sweep's
+``sr_delta`` (Fig. 6.12: delta = 2.5 cm; mean over the seeds that walked) when the sweep
+measured it, else on flat ground (the SR values the text quotes: 0.27 / 0.18 / 0.65).
 """
 
 from __future__ import annotations
@@ -43,7 +44,11 @@ def plot_delta_bar(entry: Entry, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     r, kb = entry.array("r"), entry.array("kappa_bar")
-    mean, wf, sr = entry.array("delta_bar_mean"), entry.array("walks_flat"), entry.array("sr_flat")
+    mean, wf = entry.array("delta_bar_mean"), entry.array("walks_flat")
+    sr_delta = entry.metrics.get("sr_delta")
+    rough = sr_delta is not None and "sr_rough_mean" in entry.arrays
+    sr = entry.array("sr_rough_mean") if rough else entry.array("sr_flat")
+    where = f"delta = {100 * sr_delta:g} cm" if rough else "flat ground"
     n_seeds = len(entry.array("seeds"))
     fig, (ax_d, ax_s) = plt.subplots(1, 2, figsize=(11.0, 4.3))
     for i, ri in enumerate(r):
@@ -61,8 +66,8 @@ def plot_delta_bar(entry: Entry, path: Path) -> Path:
     ax_d.grid(alpha=0.3)
     ax_d.legend(fontsize=8)
     ax_s.set_xlabel("kappa_bar [Nm]")
-    ax_s.set_ylabel("1 / SR on flat ground [-]")
-    ax_s.set_title("efficiency (eq. 6.18; missing: falls on flat)", fontsize=9)
+    ax_s.set_ylabel(f"1 / SR, {where} [-]")
+    ax_s.set_title(f"efficiency (eq. 6.18, {where}; missing: fell)", fontsize=9)
     ax_s.grid(alpha=0.3)
     return _save(fig, path)
 
