@@ -10,7 +10,8 @@ simulation itself, compiled functions already built) and the whole ``simulate_ru
 per-sample outputs, metrics and the entry write). Prints one line per configuration with the
 best-of-``repeat`` CPU time of the process (robust to other load on the machine; the wall
 time beside it), the real-time factor (simulated time / CPU time) and the integrator
-counters.
+counters. Every configuration runs with the default ``RK45`` and again with ``RK45C`` (the
+same method and step control, each step attempt one compiled call; ``--methods`` selects).
 """
 
 from __future__ import annotations
@@ -45,7 +46,10 @@ def main() -> None:
     ap.add_argument("--library", type=Path, default=None)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--methods", default="RK45,RK45C",
+                    help="comma-separated integrators for the RK45 configurations")
     args = ap.parse_args()
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     from bipedcli.simulate.runs import RunRequest, prepare
     from bipedcli.simulate.walker import ClosedLoop
 
@@ -55,9 +59,11 @@ def main() -> None:
         (g4, "ffpd", {}), (g4, "ffpd", {"gains": "table-4.3"}), (g6, "phase", {}),
         (g6, "phase", {"terrain": "rough", "delta": 0.05, "seed": 3}),
         (g6, "phase", {"rtol": 1e-8, "atol": 1e-8, "max_step": 1e-3}),
-        (g6, "phase", {"method": "LSODA"}),
         (g6, "phase", {"ground": "soft", "k": 90e3, "d": 10.0}),
     ]
+    configs = [(g, c, {**kw, "method": m} if m != "RK45" else kw)
+               for g, c, kw in configs for m in methods]
+    configs.append((g6, "phase", {"method": "LSODA"}))
     for gid, ctrl, kw in configs:
         prep = prepare(RunRequest(gait=gid, controller=ctrl, duration=args.duration, **kw), lib)
         ground = (prep.request.k, prep.request.d) if prep.request.ground == "soft" else None
@@ -74,7 +80,7 @@ def main() -> None:
         st = best.sim.stats
         label = f"{ctrl:5s} {str(gid)[:14]:14s} {kw}"
         rtf = best.sim.t_end / best.cpu_time
-        print(f"{label:62s} cpu {best.cpu_time:.3f} s (wall {best.wall_time:.3f})  RTF {rtf:5.1f}x"
+        print(f"{label:72s} cpu {best.cpu_time:.3f} s (wall {best.wall_time:.3f})  RTF {rtf:5.1f}x"
               f"  {'walked' if best.walked else 'fell: ' + str(best.fall)}"
               f"  steps {st.n_steps} nfev {st.nfev} restarts {st.n_segments}"
               f"  (+{t_samples:.3f} s per-sample outputs)", flush=True)

@@ -17,6 +17,10 @@ Three ways to call it, from convenient to fast:
     dense argument: the column-major flattening, i.e. a 1-D contiguous vector or an
     F-contiguous 2-D array). Buffers are checked when first seen; reusing the same buffer
     objects costs nothing extra. ``None`` as an output skips computing it.
+``run = f.bound(outs, *ins)``
+    Binds the caller's buffers once and returns a zero-argument ``run()`` (for the hottest
+    loops; valid until the instance is called with other buffers, so bind a private
+    ``copy.copy(f)``).
 
 An instance owns its buffers and is not thread-safe; use one per thread (``copy.copy`` works).
 Pickling stores the casadi Function and recompiles (from the disk cache) when unpickled.
@@ -24,7 +28,7 @@ Pickling stores the casadi Function and recompiles (from the disk cache) when un
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -491,6 +495,52 @@ class CompiledFunction:
                 bound[j] = buf
                 self._external = True
         kernel.run()
+
+    def bound(self, outs: Sequence[np.ndarray | None], *ins: np.ndarray | None
+              ) -> Callable[[], None]:
+        """Bind caller buffers once; return a zero-argument evaluation (the fastest call).
+
+        The returned callable evaluates from ``ins`` into ``outs`` (buffers as for
+        :meth:`call_into`, checked here once) with no per-call checks. It is valid until the
+        next :meth:`call_into`, :meth:`fast` or call of this instance with other buffers
+        rebinds them, so use it on a private instance (``copy.copy(f)``).
+
+        Parameters
+        ----------
+        outs : sequence of numpy.ndarray or None
+            One writable output buffer per output (``None`` skips it).
+        *ins : numpy.ndarray or None
+            One input buffer per input (``None`` means all zeros).
+
+        Returns
+        -------
+        callable
+            ``run()`` evaluating the function in place.
+
+        Raises
+        ------
+        InputError
+            A wrong count, dtype, size or memory layout of a buffer.
+        """
+        if len(ins) != len(self._in) or len(outs) != len(self._out):
+            raise InputError(
+                f"function {self._name!r}: bound needs {len(self._out)} output and "
+                f"{len(self._in)} input buffer(s), got {len(outs)} and {len(ins)}"
+            )
+        for i, buf in enumerate(ins):
+            if buf is not None:
+                self._check_buffer(self._in[i], buf, "input", writable=False)
+        for j, buf in enumerate(outs):
+            if buf is not None:
+                self._check_buffer(self._out[j], buf, "output", writable=True)
+        for i, buf in enumerate(ins):
+            self._kernel.bind_in(i, buf)
+            self._bound_in[i] = buf
+        for j, buf in enumerate(outs):
+            self._kernel.bind_out(j, buf)
+            self._bound_out[j] = buf
+        self._external = True
+        return self._kernel.run
 
     # ------------------------------------------------------------------ copying, pickling
     def __copy__(self) -> CompiledFunction:

@@ -82,7 +82,8 @@ def dense_output(solver: OdeSolver) -> Callable[[Any], NDArray[np.float64]]:
 
     The fast paths evaluate the same interpolating polynomials as SciPy (checked against
     ``solve_ivp`` in the tests); any other solver, or a SciPy whose internals moved, uses
-    ``solver.dense_output()``.
+    ``solver.dense_output()`` (for ``RK45C`` that is already the cheap one: its stepper
+    returns the dense-output matrix with the step).
     """
     kind = type(solver)
     if kind is RK45 or kind is RK23:

@@ -6,7 +6,10 @@ each with a continuous right-hand side ``rhs(t, x, w) -> xdot`` and a list of
 (fx, fy) [N], constant over every integration segment.
 
 Integration uses SciPy's ODE solvers (``RK45``, ``DOP853``, ``Radau``, ``LSODA``, ... the
-classes behind ``scipy.integrate.solve_ivp``) stepped directly by the engine's own loop,
+classes behind ``scipy.integrate.solve_ivp``), or ``RK45C`` (:mod:`bipedcli.simulate.rk45c`:
+RK45's steps and step-size control with each step attempt one call of the mode's
+``stepper``, compiled C for the walker; equal to RK45 to round-off), stepped directly by the
+engine's own loop,
 which does what ``solve_ivp`` does (same solver, same steps, same ``brentq`` root finding on
 the dense output, same crossing rules) plus what a hybrid system needs:
 
@@ -46,10 +49,12 @@ from bipedcli.simulate.dense import root_scalar as _root_scalar
 from bipedcli.simulate.events import Event, EventRecord
 from bipedcli.simulate.pushes import Push, total_force
 from bipedcli.simulate.result import SimResult, SimStats
+from bipedcli.simulate.rk45c import RK45C, Stepper
 
-#: Integrators accepted by ``SimOptions.method``.
-METHODS: dict[str, type[OdeSolver]] = {
+#: Integrators accepted by ``SimOptions.method`` (``RK45C``: :mod:`bipedcli.simulate.rk45c`).
+METHODS: dict[str, type[OdeSolver] | type[RK45C]] = {
     "RK45": RK45,
+    "RK45C": RK45C,
     "RK23": RK23,
     "DOP853": DOP853,
     "Radau": Radau,
@@ -63,6 +68,8 @@ _MAX_CONTINUOUS = 100
 
 RhsFn = Callable[[float, NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
 GuardsFn = Callable[[float, NDArray[np.float64], NDArray[np.float64]], ArrayLike]
+#: ``stepper(rtol, atol, w) -> Stepper`` (see :mod:`bipedcli.simulate.rk45c`).
+StepperFactory = Callable[[float, float, NDArray[np.float64]], Stepper]
 
 
 @dataclass(frozen=True)
@@ -86,6 +93,10 @@ class Mode:
     max_dwell : float, optional
         Longest time [s] the system may stay in this mode before the run stops with
         "mode never ended" (the biped's "step that never ends"); None: no limit.
+    stepper : callable, optional
+        ``stepper(rtol, atol, w) -> step`` building the one-call Dormand–Prince step used by
+        ``method="RK45C"`` (e.g. compiled with :mod:`bipedcli.simulate.dopri`; ``w`` is the
+        engine's push-force buffer); None: RK45C steps ``rhs`` with NumPy.
     """
 
     name: str
@@ -94,6 +105,7 @@ class Mode:
     guards: GuardsFn | None = None
     jac: RhsFn | None = None
     max_dwell: float | None = None
+    stepper: StepperFactory | None = None
 
 
 @dataclass
@@ -142,7 +154,9 @@ class SimOptions:
     Parameters
     ----------
     method : str
-        One of :data:`METHODS` (RK45, RK23, DOP853, Radau, BDF, LSODA).
+        One of :data:`METHODS` (RK45, RK45C, RK23, DOP853, Radau, BDF, LSODA). ``RK45C`` is
+        RK45 (same steps, same step-size control, results equal to round-off) with each step
+        attempt computed by one call of the mode's ``stepper`` (compiled for the walker).
     rtol, atol : float
         Relative and absolute tolerances (> 0).
     max_step : float
@@ -220,11 +234,16 @@ class SimOptions:
 class _CompiledMode:
     """Per-mode callables and event tables, built once per :class:`Simulator`."""
 
-    def __init__(self, mode: Mode, w: NDArray[np.float64], counter: list[int]) -> None:
+    def __init__(
+        self, mode: Mode, w: NDArray[np.float64], counter: list[int], options: SimOptions
+    ) -> None:
         self.mode = mode
         self.name = mode.name
         rhs = mode.rhs
         self.fun = lambda t, x: rhs(t, x, w)
+        self.stepper: Stepper | None = None
+        if options.method == "RK45C" and mode.stepper is not None:
+            self.stepper = mode.stepper(options.rtol, options.atol, w)
         self.jac = None
         if mode.jac is not None:
             jac = mode.jac
@@ -302,7 +321,9 @@ class Simulator:
         self.options = options if options is not None else SimOptions()
         self._w = np.zeros(2)
         self._gcount = [0]
-        self._modes = {m.name: _CompiledMode(m, self._w, self._gcount) for m in system.modes}
+        self._modes = {
+            m.name: _CompiledMode(m, self._w, self._gcount, self.options) for m in system.modes
+        }
         self._mode_names = tuple(m.name for m in system.modes)
         self._mode_index = {n: i for i, n in enumerate(self._mode_names)}
 
@@ -321,9 +342,11 @@ class Simulator:
         x: NDArray[np.float64],
         t_bound: float,
         h_carry: float | None = None,
-    ) -> OdeSolver:
+    ) -> OdeSolver | RK45C:
         o = self.options
         kw: dict[str, Any] = {"rtol": o.rtol, "atol": o.atol, "max_step": o.max_step}
+        if o.method == "RK45C":
+            kw["stepper"] = cm.stepper
         if h_carry is not None and h_carry > 0:
             kw["first_step"] = min(h_carry, o.max_step, t_bound - t)
         elif o.first_step is not None:

@@ -9,7 +9,11 @@ Continuous part
     controller law, ``sat`` the torque saturation (default +-200 Nm), ``w`` the push force at
     the hip (Jacobian transpose). Controller law and dynamics are one CasADi function compiled
     to C (:mod:`bipedcli.codegen`) with a flat parameter vector ``P`` that holds the active
-    reference segment; built once per model and controller structure and cached.
+    reference segment; built once per model and controller structure and cached. With
+    ``SimOptions(method="RK45C")`` a whole Dormand–Prince step of this right-hand side (six
+    stages, error norm, dense output) is one more compiled function
+    (:func:`~bipedcli.simulate.walker_fns.step_function`, compiled on first use), and the
+    integrator calls it once per step attempt.
 Reference knots
     The phase variable crossing a knot of the (piecewise) reference is an engine transition
     with the identity reset: the supervisor writes the next segment into ``P`` and the
@@ -40,6 +44,7 @@ Soft ground (``ground=(k, d)``)
 from __future__ import annotations
 
 import bisect
+import copy
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -56,8 +61,15 @@ from bipedcli.simulate.events import Event, EventRecord
 from bipedcli.simulate.hybrid import HybridSystem, Mode, SimOptions, Simulator
 from bipedcli.simulate.pushes import Push
 from bipedcli.simulate.result import SimResult
+from bipedcli.simulate.rk45c import Stepper
 from bipedcli.simulate.terrain import Terrain
-from bipedcli.simulate.walker_fns import build_functions, floating_twin, p_layout, vlo_function
+from bipedcli.simulate.walker_fns import (
+    build_functions,
+    floating_twin,
+    p_layout,
+    step_function,
+    vlo_function,
+)
 
 #: Default actuator torque limit [Nm] (thesis: +-200 Nm).
 TORQUE_LIMIT = 200.0
@@ -189,7 +201,7 @@ class ClosedLoop:
             raise InputError(f"knots={knots!r} unknown; allowed: {', '.join(KNOT_MODES)}")
         self.knots = knots
         self.model = model
-        self.p_model = np.asarray(p_model, dtype=float)
+        self.p_model = np.ascontiguousarray(p_model, dtype=float)
         self.ctrl = controller
         self.terrain = terrain
         self.pushes = tuple(pushes)
@@ -222,6 +234,22 @@ class ClosedLoop:
         self._is_time = controller.name == "ffpd"
         self._l1, self._l2 = float(model.params["l1"]), float(model.params["l2"])
         self._alpha_fn = model.fn.alpha
+        self._bind_buffers()
+
+    def _bind_buffers(self) -> None:
+        """Call buffers, bound once to private copies of the compiled functions."""
+        nx = 2 * (self.model.n_q + self._qo)
+        self._tb = np.zeros(1)
+        self._xb = np.zeros(nx)
+        self._xdot = np.zeros(nx)
+        self._g = np.zeros(16)
+        self._vlo_v = np.zeros(1)
+        self._w0 = np.zeros(2)
+        self._rhs_run = copy.copy(self.rhs_c).bound([self._xdot], self._tb, self._xb, self.P)
+        self._geom_run = copy.copy(self.geom_c).bound([self._g], self._tb, self._xb, self.P)
+        self._vlo_run = (None if self._vlo_c is None else
+                         copy.copy(self._vlo_c).bound([self._vlo_v], self._xb, self.p_model))
+        self._step_fn: Any = None  # (run, buffers) of the compiled RK45C step, on first use
 
     # ------------------------------------------------------------------ supervisor state
     def _set_segment(self, i: int) -> None:
@@ -279,43 +307,79 @@ class ClosedLoop:
         P[6] = w[1]
         self._tb[0] = t
         self._xb[:] = x
-        self.rhs_c.call_into(self._rhs_out, self._tb, self._xb, P)
+        self._rhs_run()
         return self._xdot.copy()
+
+    def _stepper(self, rtol: float, atol: float, w: NDArray[np.float64]) -> Stepper:
+        """One-call compiled Dormand–Prince step for ``method="RK45C"`` (compiled on first
+        use; see :mod:`bipedcli.simulate.rk45c`)."""
+        if self._step_fn is None:
+            nx = self._xb.size
+            ins = [np.zeros(1), np.zeros(nx), np.zeros(nx), np.zeros(1), self.P, np.zeros(2)]
+            outs = [np.zeros(nx), np.zeros(7 * nx), np.zeros(4 * nx), np.zeros(1)]
+            run = copy.copy(step_function(self.rhs_c)).bound(outs, *ins)
+            self._step_fn = (run, ins, outs)
+        run, (tb, xb, fb, hb, P, tol), (y_new, K, Q, err) = self._step_fn
+        nx = xb.size
+        K2, Q2 = K.reshape(7, nx), Q.reshape(4, nx)
+        tol[0], tol[1] = rtol, atol
+
+        def step(t: float, x: NDArray[np.float64], f: NDArray[np.float64], h: float
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                            float]:
+            P[5] = w[0]
+            P[6] = w[1]
+            tb[0] = t
+            hb[0] = h
+            xb[:] = x
+            fb[:] = f
+            run()
+            return y_new, K2, Q2, err.item()
+
+        return step
 
     def _guards(self, t: float, x: NDArray[np.float64], w: NDArray[np.float64]
                 ) -> NDArray[np.float64]:
+        """All guard values (event order of :meth:`_system`; index 13: x_CoM - x_stance
+        [m] on rigid ground), from one geometry call (plus one CoM call)."""
         self._tb[0] = t
         self._xb[:] = x
-        self.geom_c.call_into(self._geom_out, self._tb, self._xb, self.P)
+        self._geom_run()
         g = self._g
         xs, ys = (x[0], x[1]) if self.soft else self.stance
-        px = g[1:13:2] + xs
-        py = g[2:13:2] + ys
-        h = np.full(6, self._h0) if self._flat else np.asarray(self.terrain.height(px))
-        lm = self.limits
-        out = np.empty(13)
-        s = g[0]
-        sw_rel = g[9]
-        armed = sw_rel > lm.min_progress and t - self.t_imp > lm.min_step_time
-        out[0] = py[4] - h[4] if armed else 1.0
-        seg = self.seg
-        if self.knots == "restart":
-            out[1] = s - seg.hi
-            out[2] = seg.lo - s
+        py = g[2:13:2] + ys  # heights above the terrain: py - h
+        if self._flat:
+            py -= self._h0
         else:
-            out[1] = out[2] = -1.0
-        out[3] = py[2] - h[2] - lm.hip_min
-        out[4] = py[5] - h[5] - lm.torso_top_min
-        out[5] = g[13] - lm.torso_max
-        out[6] = -lm.torso_max - g[13]
-        out[7] = lm.knee_min - g[14]
-        out[8] = lm.knee_min - g[15]
-        out[9] = py[1] - h[1]
-        out[10] = py[3] - h[3]
-        out[11] = (t - self.t_imp) - self.max_step_time
-        out[12] = (s - (self.ctrl.table.range[0] - lm.phase_margin)
-                   if self.ctrl.name == "phase" else 1.0)
-        return out
+            py -= np.asarray(self.terrain.height(g[1:13:2] + xs))
+        d = py.tolist()
+        gl = g.tolist()
+        lm = self.limits
+        s = gl[0]
+        dt = t - self.t_imp
+        armed = gl[9] > lm.min_progress and dt > lm.min_step_time
+        seg = self.seg
+        restart = self.knots == "restart"
+        out = [
+            d[4] if armed else 1.0,
+            s - seg.hi if restart else -1.0,
+            seg.lo - s if restart else -1.0,
+            d[2] - lm.hip_min,
+            d[5] - lm.torso_top_min,
+            gl[13] - lm.torso_max,
+            -lm.torso_max - gl[13],
+            lm.knee_min - gl[14],
+            lm.knee_min - gl[15],
+            d[1],
+            d[3],
+            dt - self.max_step_time,
+            (s - (self.ctrl.table.range[0] - lm.phase_margin)
+             if self.ctrl.name == "phase" else 1.0),
+        ]
+        if self._vlo_run is not None:
+            self._vlo_run()
+            out.append(self._vlo_v[0])
+        return np.array(out)
 
     def _stance_now(self, x: NDArray[np.float64]) -> tuple[float, float]:
         return (float(x[0]), float(x[1])) if self.soft else self.stance
@@ -409,14 +473,12 @@ class ClosedLoop:
         if self._vlo_c is not None:
             # Poincare section of the thesis (Figs. 2.12, 4.9): vertical leg orientation,
             # x_CoM = x of the stance foot, crossed forward (recorded, run continues)
-            events.append(Event("vlo", self._vlo_guard, "record", 1.0))
-        rhs = self._rhs if self.knots == "restart" else self._rhs_free
-        mode = Mode(MODE, rhs, events, guards=self._guards)
+            events.append(Event("vlo", 13, "record", 1.0))
+        restart = self.knots == "restart"
+        rhs = self._rhs if restart else self._rhs_free
+        mode = Mode(MODE, rhs, events, guards=self._guards,
+                    stepper=self._stepper if restart else None)
         return HybridSystem([mode], on_event=self._listener)
-
-    def _vlo_guard(self, t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> float:
-        """x_CoM relative to the stance foot [m] (pinned coordinates)."""
-        return float(self._vlo_c.fast(x, self.p_model)[0])
 
     # ------------------------------------------------------------------ run
     def initial_state(self) -> NDArray[np.float64]:
@@ -451,14 +513,6 @@ class ClosedLoop:
             Engine result and supervisor records.
         """
         n = self.model.n_q
-        nx = 2 * (n + self._qo)
-        self._tb = np.zeros(1)
-        self._xb = np.zeros(nx)
-        self._xdot = np.zeros(nx)
-        self._rhs_out = [self._xdot]
-        self._g = np.zeros(16)
-        self._geom_out = [self._g]
-        self._w0 = np.zeros(2)
         self.stance = (0.0, self._h0)
         self.step_log: list[StepLog] = []
         self.n_steps = 0

@@ -5,6 +5,8 @@ caches the right-hand side (controller law + saturation + dynamics + push), the 
 outputs and the guard geometry of a model and controller *structure*; everything that varies
 (model parameters, push force, active reference segment, gains, step data, soft-ground
 constants) is in the flat parameter vector ``P`` laid out by :func:`p_layout`.
+``step_function(rhs)`` compiles, on first use, the one-call Dormand–Prince step of that
+right-hand side (:mod:`bipedcli.simulate.dopri`) for ``SimOptions(method="RK45C")``.
 """
 
 from __future__ import annotations
@@ -19,11 +21,13 @@ from bipedcli.control.base import Controller, lagrange_eval
 from bipedcli.models import five_link
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.models.chain import spd_solve
+from bipedcli.simulate.dopri import dopri_step_function
 
 _N_FIXED = 12  # p (5), w (2), t_imp, remap (3), u_max
 
 
 _CACHE: dict[tuple[Any, ...], tuple[CompiledFunction, ...]] = {}
+_STEP_CACHE: dict[str, CompiledFunction] = {}
 
 
 def p_layout(model: FiveLinkModel, ctrl: Controller, soft: bool = False) -> dict[str, slice]:
@@ -122,6 +126,25 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
     fns = tuple(compile_functions([rhs, aux, geom]))
     _CACHE[key] = fns
     return fns
+
+
+def step_function(rhs: CompiledFunction) -> CompiledFunction:
+    """Compiled Dormand–Prince 5(4) step of a compiled ``rhs(t, x, P)`` (cached by name).
+
+    Parameters
+    ----------
+    rhs : CompiledFunction
+        A right-hand side of :func:`build_functions`.
+
+    Returns
+    -------
+    CompiledFunction
+        ``step(t, x, f, h, P, tol) -> (x_new, K, Q, err)`` of
+        :func:`bipedcli.simulate.dopri.dopri_step_function`.
+    """
+    if rhs.name not in _STEP_CACHE:
+        _STEP_CACHE[rhs.name] = compile_functions([dopri_step_function(rhs.function)])[0]
+    return _STEP_CACHE[rhs.name]
 
 
 def floating_twin(model: FiveLinkModel) -> FiveLinkModel:
