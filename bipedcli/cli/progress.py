@@ -121,16 +121,19 @@ class GridProgress(_LiveDisplay):
     ----------
     label : str
         What is being mapped.
+    unit : str
+        What ``done`` counts (``points``; a delta-bar sweep counts flat runs and searches).
     """
 
-    def __init__(self, label: str) -> None:
+    def __init__(self, label: str, unit: str = "points") -> None:
         super().__init__(label)
+        self.unit = unit
         self.quiet = STATE.quiet
         self.terminal = err_console.is_terminal
         self._last_pct = -1
 
     def __call__(self, done: int, total: int) -> None:
-        """``done`` of ``total`` grid points finished."""
+        """``done`` of ``total`` units finished."""
         if self.quiet:
             return
         if self.terminal:
@@ -143,4 +146,5 @@ class GridProgress(_LiveDisplay):
         pct = (100 * done) // total
         if pct // 10 > self._last_pct // 10 or done == total:
             self._last_pct = pct
-            info(f"{self.label}: {done}/{total} points ({time.perf_counter() - self._t0:.1f} s)")
+            info(f"{self.label}: {done}/{total} {self.unit} "
+                 f"({time.perf_counter() - self._t0:.1f} s)")

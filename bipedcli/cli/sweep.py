@@ -159,7 +159,7 @@ def delta_bar(
     info(f"delta-bar sweep of {gait}: {len(grid.r)} r x {len(grid.kappa_bar)} kappa_bar = "
          f"{n_pts} points x {len(grid.seeds)} seed(s), delta 0..{grid.delta_max:g} m by "
          f"{grid.resolution:g} m ({grid.search}), {ex.kind} x {ex.workers}")
-    with GridProgress(f"delta-bar {gait}") as progress:
+    with GridProgress(f"delta-bar {gait}", "flat runs + (point, seed) searches") as progress:
         res = delta_bar_sweep(base, grid, lib, executor=ex, force=force, keep_runs=keep_runs,
                               progress=progress)
     if res.cached:
