@@ -1,7 +1,8 @@
 """One grammar for value lists on the command line: ``START:STOP:STEP`` or ``v1,v2,...``.
 
 Used by ``optimize walk --continuation KEY=...``, ``optimize slipsl --family KEY=...`` and the
-axes of ``sweep delta-bar`` (``--r``, ``--kappa``, ``--seeds``).
+axes of ``sweep delta-bar`` (``--r``, ``--kappa``, ``--seeds``); :func:`grid_value` is the
+rounding of the push-map and delta-bar grids.
 """
 
 from __future__ import annotations
@@ -12,6 +13,12 @@ from bipedcli.errors import InputError
 
 #: Largest number of values a family may have.
 MAX_VALUES = 200
+
+
+def grid_value(value: float) -> float:
+    """A grid value rounded to 12 significant digits (the precision of the cache keys,
+    ``store.canonical``), without float noise and with ``-0.0`` as ``0.0``."""
+    return float(f"{value:.12g}") + 0.0
 
 
 def split_key(text: str, option: str, form: str) -> tuple[str, str]:

@@ -371,13 +371,19 @@ def _short_run(tmp_library: Path, duration: float = 1.2, **kw: object):
     return model, loop, tr, smp, tracking_metrics(model, ref, loop.s, tr, smp)
 
 
-def _random_family(seed: int) -> dict[str, np.ndarray]:
-    """ds_family outputs at a random constraint-consistent double-stance state."""
+def _random_state(seed: int) -> tuple:
+    """The Table 2.3 robot, its task-fl functions, a seeded generator and ``_state()`` with
+    the angles perturbed by 0.05 rad (normal)."""
     model = five_link("table_2_3")
     fns = task_fl.build_task_fl(model)
     rng = np.random.default_rng(seed)
-    q, _ = _state()
-    q = q + 0.05 * rng.standard_normal(5)
+    q, qd = _state()
+    return model, fns, rng, q + 0.05 * rng.standard_normal(5), qd
+
+
+def _random_family(seed: int) -> dict[str, np.ndarray]:
+    """ds_family outputs at a random constraint-consistent double-stance state."""
+    model, fns, rng, q, _ = _random_state(seed)
     qd = np.asarray(fns["gamma"](q)) @ rng.standard_normal(3)
     ref = np.r_[0.05, 0.95, 0.7, 0.1, 0.0, 0.0, [0.0] * 6] + 0.05 * rng.standard_normal(12)
     out = {}
@@ -515,11 +521,7 @@ def test_qp_small_is_the_constrained_optimum(seed):
 
 def _ss_family(seed: int) -> dict[str, np.ndarray]:
     """ss_family outputs at a random single-stance state (the Table 2.3 robot)."""
-    model = five_link("table_2_3")
-    fns = task_fl.build_task_fl(model)
-    rng = np.random.default_rng(seed)
-    q, qd = _state()
-    q = q + 0.05 * rng.standard_normal(5)
+    model, fns, rng, q, qd = _random_state(seed)
     ref = np.r_[0.05, 0.95, 0.7, -0.1, 0.0, 0.0, -0.1, 0.04, 3.0, 0.5, 0.0, 0.0]
     ref = ref + 0.1 * rng.standard_normal(12)
     P = task_fl.pack_p(ref, task_fl.parse_gains(None), 0.0, False, 1e9, (1.0,) * 5)

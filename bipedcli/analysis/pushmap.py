@@ -43,6 +43,7 @@ import numpy as np
 
 from bipedcli.analysis.executors import ExecutorSpec, executor_spec, open_executor
 from bipedcli.errors import InputError
+from bipedcli.ranges import grid_value
 from bipedcli.simulate.pushes import Push
 from bipedcli.store import Entry, Library, open_library
 
@@ -57,11 +58,6 @@ RECOVERY_TIME = 5.0
 #: Outcome codes of the ``outcome`` dataset.
 SURVIVED, FELL, FAILED = 1, 0, -1
 _AXIS_RE = re.compile(r"^\s*(fx|fy)\s*=\s*(.+?)\s*$")
-
-
-def _sig(value: float) -> float:
-    """A float rounded to 12 significant digits (grid values without float noise)."""
-    return float(f"{value:.12g}") + 0.0
 
 
 @dataclass(frozen=True)
@@ -93,7 +89,7 @@ class Axis:
         """The grid values, N (ascending)."""
         if self.step == 0.0:
             return (self.start,)
-        return tuple(_sig(self.start + i * self.step) for i in range(self.count))
+        return tuple(grid_value(self.start + i * self.step) for i in range(self.count))
 
     def describe(self) -> dict[str, float]:
         """Canonical JSON-able form."""

@@ -57,7 +57,7 @@ import numpy as np
 from bipedcli.analysis.executors import ExecutorSpec, executor_spec, open_executor
 from bipedcli.analysis.pushmap import base_key, point_library
 from bipedcli.errors import InputError
-from bipedcli.ranges import parse_values
+from bipedcli.ranges import grid_value, parse_values
 from bipedcli.simulate.springs import KAPPA_BAR_BOUNDS, R_BOUNDS
 from bipedcli.simulate.terrain import DELTA_MAX
 from bipedcli.store import Entry, Library, open_library
@@ -69,11 +69,6 @@ MAX_POINTS = 2000
 SR_DELTA = 0.025
 #: Run outcome codes in ``trace/outcome``.
 WALKED, FELL, FAILED = 1, 0, -1
-
-
-def _sig(value: float) -> float:
-    """A float rounded to 12 significant digits (grid values without float noise)."""
-    return float(f"{value:.12g}") + 0.0
 
 
 @dataclass(frozen=True)
@@ -120,7 +115,7 @@ class DeltaBarGrid:
 
     def delta(self, k: int) -> float:
         """Amplitude of grid index ``k`` [m]."""
-        return _sig(k * self.resolution)
+        return grid_value(k * self.resolution)
 
     def describe(self) -> dict[str, Any]:
         """Canonical JSON-able form (part of the sweep's key)."""
@@ -190,10 +185,11 @@ def make_grid(r: str, kappa: str, seeds: str, delta_max: float = DELTA_MAX,
                          f"0 < resolution <= --delta-max ({delta_max:g} m)")
     if sr_delta is not None and not (math.isfinite(sr_delta) and 0.0 < sr_delta <= DELTA_MAX):
         raise InputError(f"--sr-delta {sr_delta!r} m is out of range; allowed: 0 < sr-delta "
-                         f"<= {DELTA_MAX} m (or --no-sr)")
-    grid = DeltaBarGrid(tuple(_sig(v) for v in rv), tuple(_sig(v) for v in kv),
-                        tuple(int(v) for v in sv), _sig(delta_max), _sig(resolution), search,
-                        None if sr_delta is None else _sig(sr_delta))
+                         f"<= {DELTA_MAX} m (0: not measured)")
+    grid = DeltaBarGrid(tuple(grid_value(v) for v in rv), tuple(grid_value(v) for v in kv),
+                        tuple(int(v) for v in sv), grid_value(delta_max),
+                        grid_value(resolution), search,
+                        None if sr_delta is None else grid_value(sr_delta))
     if grid.n > 100_000:
         raise InputError(f"--resolution {resolution:g} m gives {grid.n} delta steps; "
                          "at most 100000")

@@ -472,11 +472,7 @@ class CompiledFunction:
         InputError
             A wrong count, dtype, size or memory layout of a buffer.
         """
-        if len(ins) != len(self._in) or len(outs) != len(self._out):
-            raise InputError(
-                f"function {self._name!r}: call_into needs {len(self._out)} output and "
-                f"{len(self._in)} input buffer(s), got {len(outs)} and {len(ins)}"
-            )
+        self._check_counts("call_into", outs, ins)
         kernel = self._kernel
         bound = self._bound_in
         for i, buf in enumerate(ins):
@@ -495,6 +491,15 @@ class CompiledFunction:
                 bound[j] = buf
                 self._external = True
         kernel.run()
+
+    def _check_counts(self, what: str, outs: Sequence[np.ndarray | None],
+                      ins: Sequence[np.ndarray | None]) -> None:
+        """One buffer per output and per input, or a clear error naming ``what``."""
+        if len(ins) != len(self._in) or len(outs) != len(self._out):
+            raise InputError(
+                f"function {self._name!r}: {what} needs {len(self._out)} output and "
+                f"{len(self._in)} input buffer(s), got {len(outs)} and {len(ins)}"
+            )
 
     def bound(self, outs: Sequence[np.ndarray | None], *ins: np.ndarray | None
               ) -> Callable[[], None]:
@@ -522,11 +527,7 @@ class CompiledFunction:
         InputError
             A wrong count, dtype, size or memory layout of a buffer.
         """
-        if len(ins) != len(self._in) or len(outs) != len(self._out):
-            raise InputError(
-                f"function {self._name!r}: bound needs {len(self._out)} output and "
-                f"{len(self._in)} input buffer(s), got {len(outs)} and {len(ins)}"
-            )
+        self._check_counts("bound", outs, ins)
         for i, buf in enumerate(ins):
             if buf is not None:
                 self._check_buffer(self._in[i], buf, "input", writable=False)

@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 _EPS = np.finfo(float).eps
 
 
-class _RkDense:
+class RkDense:
     """Dense output of an explicit RK45/RK23 step, evaluated without SciPy's wrappers.
 
     Same polynomial as ``scipy.integrate._ivp.rk.RkDenseOutput`` (y_old + h Q p(x)), a few
@@ -27,12 +27,16 @@ class _RkDense:
 
     __slots__ = ("Q", "h", "n", "t_old", "y_old")
 
-    def __init__(self, solver: OdeSolver) -> None:
-        self.t_old = solver.t_old
-        self.h = solver.t - solver.t_old
-        self.Q = solver.K.T.dot(solver.P)  # type: ignore[attr-defined]
-        self.y_old = solver.y_old  # type: ignore[attr-defined]
-        self.n = self.Q.shape[1]
+    def __init__(self, t_old: float, h: float, y_old: NDArray[np.float64],
+                 Q: NDArray[np.float64]) -> None:
+        self.t_old, self.h, self.y_old, self.Q = t_old, h, y_old, Q
+        self.n = Q.shape[1]
+
+    @classmethod
+    def from_solver(cls, solver: OdeSolver) -> RkDense:
+        """The last step of a SciPy RK45/RK23 solver (``Q = K^T P``)."""
+        return cls(solver.t_old, solver.t - solver.t_old, solver.y_old,  # type: ignore[attr-defined]
+                   solver.K.T.dot(solver.P))  # type: ignore[attr-defined]
 
     def __call__(self, t: float | NDArray[np.float64]) -> NDArray[np.float64]:
         x = (t - self.t_old) / self.h
@@ -87,7 +91,7 @@ def dense_output(solver: OdeSolver) -> Callable[[Any], NDArray[np.float64]]:
     """
     kind = type(solver)
     if kind is RK45 or kind is RK23:
-        return _RkDense(solver)
+        return RkDense.from_solver(solver)
     if kind is LSODA:
         try:
             return _lsoda_dense(solver)

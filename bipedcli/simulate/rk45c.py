@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from bipedcli.simulate.dense import RkDense
 from bipedcli.simulate.dopri import A_MATRIX, B_WEIGHTS, C_NODES, E_WEIGHTS, N_STAGES, P_DENSE
 
 SAFETY = 0.9
@@ -98,27 +99,6 @@ def select_initial_step(
     tiny = d1 <= 1e-15 and d2 <= 1e-15
     h1 = max(1e-6, h0 * 1e-3) if tiny else (0.01 / max(d1, d2)) ** (1 / 5)
     return min(100 * h0, h1, interval, max_step)
-
-
-class _Dense:
-    """Dense output of the last step: ``y_old + h Q [s, s^2, s^3, s^4]``, s = (t - t_old)/h."""
-
-    __slots__ = ("h", "hQ", "t_old", "y_old")
-
-    def __init__(self, t_old: float, h: float, y_old: Vector, Qt: Vector) -> None:
-        self.t_old, self.h, self.y_old = t_old, h, y_old
-        self.hQ = h * Qt.T  # (n, 4), a new array: the stepper's buffer is reused
-
-    def __call__(self, t: float | Vector) -> Vector:
-        if isinstance(t, float):  # Python or NumPy scalar
-            x = (t - self.t_old) / self.h
-            x2 = x * x
-            return self.y_old + self.hQ.dot((x, x2, x2 * x, x2 * x2))
-        x = (np.asarray(t, dtype=float) - self.t_old) / self.h
-        return self.y_old[:, None] + self.hQ.dot(x**_POWERS)
-
-
-_POWERS = np.arange(1.0, 5.0)[:, None]
 
 
 class RK45C:
@@ -239,8 +219,9 @@ class RK45C:
             self.status = "finished"
         return None
 
-    def dense_output(self) -> _Dense:
-        """Interpolant of the last step (valid until the next :meth:`step`)."""
+    def dense_output(self) -> RkDense:
+        """Interpolant of the last step (the stepper's buffer is copied: valid after the next
+        :meth:`step` too)."""
         if self._Qt is None or self.t_old is None or self.y_old is None:
             raise RuntimeError("dense output needs at least one step")
-        return _Dense(self.t_old, self._h, self.y_old, self._Qt)
+        return RkDense(self.t_old, self._h, self.y_old, self._Qt.T.copy())
