@@ -25,6 +25,11 @@ def slow(slipsl_gait_in_fresh_library) -> dict[str, object]:
                                         "step_length_max=0.3")
 
 
+#: The thesis's controller as written (eq. 7.21's PD in double stance, no contact limits);
+#: the package default is ``ds_control = "fl"`` with ``contact = True``.
+AS_WRITTEN: dict[str, object] = {"ds_control": "pd", "contact": False}
+
+
 def _loop(lib: Path, gait: str, **settings: object):
     from bipedcli.control.vslipsl import NaturalReference
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
@@ -167,8 +172,9 @@ def test_first_single_stance_does_not_depend_on_stiffness(slow: dict[str, object
     is identical with and without the stiffness controller; only the torques differ."""
     from bipedcli.simulate.pushes import parse_pushes
 
-    on = _loop(slow["lib"], slow["id"]).run(0.5, parse_pushes(()))
-    off = _loop(slow["lib"], slow["id"], stiffness_control=False).run(0.5, parse_pushes(()))
+    on = _loop(slow["lib"], slow["id"], **AS_WRITTEN).run(0.5, parse_pushes(()))
+    off = _loop(slow["lib"], slow["id"], stiffness_control=False, **AS_WRITTEN).run(
+        0.5, parse_pushes(()))
     assert on.walked and off.walked
     assert not any(e["name"] == "touchdown" for e in on.events)
     np.testing.assert_allclose(on.samples["x"], off.samples["x"], atol=1e-7)
@@ -177,10 +183,10 @@ def test_first_single_stance_does_not_depend_on_stiffness(slow: dict[str, object
 
 
 def test_walks_three_steps_with_physical_contacts(slow: dict[str, object]) -> None:
-    """Measured (3 s, default settings): 3 steps at 0.35 m/s, torques below 135 Nm, the rear
-    foot held on the ground in double stance with a positive force until it leaves, the
-    stance foot pressed after every integration step (smallest 52 N), impact then
-    relabelling at every touch-down."""
+    """Measured (3 s, default settings: fl double stance, contact limits): 3 steps at
+    0.35 m/s, torques below 141 Nm, the rear foot held on the ground in double stance with at
+    least the 10 N floor until it leaves, the stance foot pressed by at least 10 N after every
+    integration step, impact then relabelling at every touch-down."""
     from bipedcli.simulate.vsba_robot import vsba_metrics
 
     loop = _loop(slow["lib"], slow["id"])
@@ -190,11 +196,11 @@ def test_walks_three_steps_with_physical_contacts(slow: dict[str, object]) -> No
     assert m["steps"] >= 3 and m["double_stances"] >= 3
     assert abs(m["avg_speed"] - 0.33) < 0.03
     assert m["max_abs_u"] <= 200.0 and m["saturated_fraction"] == 0.0
-    assert m["min_stance_normal_force"] > 0 and loop.min_normal_force > 0
+    assert m["min_stance_normal_force"] >= 10.0 - 1e-6 and loop.min_normal_force >= 10.0 - 1e-6
     smp = run.samples
     ds = smp["mode"] == 1
     assert np.all(np.abs(smp["swing_foot"][ds, 1]) < 1e-6)  # rear foot on the ground
-    assert np.all(smp["lam"][ds, 1] >= 0)  # and pressed
+    assert np.all(smp["lam"][ds, 1] >= 10.0 - 1e-6)  # and pressed by the contact floor
     names = [e["name"] for e in run.events]
     assert names[:3] == ["touchdown", "control_liftoff", "liftoff"]
     for e in run.events:
@@ -213,14 +219,14 @@ def test_foot_forces_checked_between_control_instants(slow: dict[str, object]) -
     in ``min_stance_normal_force``."""
     from bipedcli.simulate.vsba_robot import vsba_metrics
 
-    loop = _loop(slow["lib"], slow["id"], switch_blend=0.0)
+    loop = _loop(slow["lib"], slow["id"], switch_blend=0.0, **AS_WRITTEN)
     run = loop.run(0.6)
     m = vsba_metrics(loop, run)
     td = [e for e in run.events if e["name"] == "touchdown"]
     assert m["outcome"] == "fell" and len(td) == 1
     assert "stance-foot normal force below zero at 0.519" in m["fall_reason"]
     assert m["fall_time"] == pytest.approx(td[0]["t"])
-    held = _loop(slow["lib"], slow["id"], switch_blend=0.0, unilateral=False)
+    held = _loop(slow["lib"], slow["id"], switch_blend=0.0, unilateral=False, **AS_WRITTEN)
     run = held.run(0.6)
     m = vsba_metrics(held, run)
     assert m["outcome"] == "walked"
@@ -232,7 +238,7 @@ def test_switch_blend_makes_references_continuous(slow: dict[str, object]) -> No
     joint velocities (a 22 Nm PD kick); with the default 0.1 s blend the error just after
     the switch is zero and the landed foot carries 178 N at the next control instant
     (31.8 N with jumping references)."""
-    loop = _loop(slow["lib"], slow["id"])
+    loop = _loop(slow["lib"], slow["id"], **AS_WRITTEN)
     run = loop.run(0.6)
     td = next(e for e in run.events if e["name"] == "touchdown")
     assert 0.1 < td["ref_jump"][1] < 1.0 and td["ref_jump"][0] < 0.01
@@ -248,9 +254,9 @@ def test_stiffness_control_extends_walking(slow: dict[str, object]) -> None:
     normal force below zero). A small difference, not walking."""
     from bipedcli.simulate.vsba_robot import vsba_metrics
 
-    loop = _loop(slow["lib"], slow["id"])
+    loop = _loop(slow["lib"], slow["id"], **AS_WRITTEN)
     m_on = vsba_metrics(loop, loop.run(8.0))
-    loop = _loop(slow["lib"], slow["id"], stiffness_control=False)
+    loop = _loop(slow["lib"], slow["id"], stiffness_control=False, **AS_WRITTEN)
     m_off = vsba_metrics(loop, loop.run(8.0))
     assert m_on["outcome"] == m_off["outcome"] == "fell"
     assert "stance-foot normal force" in m_on["fall_reason"]
@@ -261,7 +267,8 @@ def test_stiffness_control_extends_walking(slow: dict[str, object]) -> None:
 
 @pytest.mark.xfail(strict=True, reason=(
     "thesis section 7.3 (walks; survives a [-100, 0] N push at the hip over 10.0-10.1 s) not "
-    "reproduced: with the foot forces checked after every integration step the robot falls "
+    "reproduced with its laws as written (ds_control pd, no contact limits): with the foot "
+    "forces checked after every integration step the robot falls "
     "at 7.147 s, before the push (8 steps; the rear foot unloads 6 ms after the 8th "
     "touch-down and the robot falls back in the following single stance); as written "
     "(switch_blend = 0) it falls at the first touch-down (0.519 s, landed foot pulled); "
@@ -269,11 +276,13 @@ def test_stiffness_control_extends_walking(slow: dict[str, object]) -> None:
     "in the thesis): they fall at the first touch-down (0.526 s, 0.519 s), pd-gravity faded "
     "in at 3.10 s; with pinned feet pd-gravity walks the push but pulls the foot by ~200 N. "
     "With contact-respecting torques (--contact-limits, not in the thesis) eq. 7.21 falls at "
-    "9.89 s and pd-gravity at 11.48 s, after the push; fl walks it (tested separately)"))
+    "9.89 s and pd-gravity at 11.48 s, after the push; fl (the default) walks it (tested "
+    "separately)"))
 def test_thesis_push_claim(slow: dict[str, object]) -> None:
     from bipedcli.simulate.pushes import parse_pushes
 
-    run = _loop(slow["lib"], slow["id"]).run(11.5, parse_pushes(("10.0:10.1:-100:0",)))
+    run = _loop(slow["lib"], slow["id"], **AS_WRITTEN).run(
+        11.5, parse_pushes(("10.0:10.1:-100:0",)))
     assert run.walked, run.fall
 
 
@@ -285,7 +294,7 @@ def test_thesis_push_claim(slow: dict[str, object]) -> None:
 def test_early_push_survived_with_stiffness_control(slow: dict[str, object]) -> None:
     from bipedcli.simulate.pushes import parse_pushes
 
-    run = _loop(slow["lib"], slow["id"]).run(3.5, parse_pushes(("2.0:2.1:-100:0",)))
+    run = _loop(slow["lib"], slow["id"], **AS_WRITTEN).run(3.5, parse_pushes(("2.0:2.1:-100:0",)))
     assert run.walked, run.fall
 
 
@@ -317,11 +326,18 @@ def test_cli_stores_a_vsba_run(slow: dict[str, object], run_cli) -> None:
     assert off["metrics"]["u_ba_st_max"] == 0.0
     lit = json.loads(run_cli(*args, "--stiffness-law", "literal").stdout)
     assert lit["spec"]["controller"]["stiffness_law"] == "literal"
-    assert "contact_limits" not in out["spec"]["controller"]  # old run ids kept
-    con = json.loads(run_cli(*args, "--ds-control", "fl", "--contact-limits").stdout)
-    assert con["spec"]["controller"]["contact_limits"] is True
-    assert con["spec"]["settings"]["contact"] is True and con["id"] != out["id"]
-    assert con["metrics"]["min_stance_normal_force"] >= 10.0 - 1e-3
+    # default: fl double stance with contact limits; every foot on the ground kept loaded
+    assert out["spec"]["controller"]["contact_limits"] is True
+    assert out["spec"]["settings"]["contact"] is True
+    assert out["spec"]["settings"]["ds_control"] == "fl"
+    assert m["min_stance_normal_force"] >= 10.0 - 1e-3
+    explicit = json.loads(run_cli(*args, "--ds-control", "fl", "--contact-limits").stdout)
+    assert explicit["cached"] and explicit["id"] == out["id"]
+    # as written: the spec (and so the run id) of the earlier default, without contact keys
+    aw = json.loads(run_cli(*args, "--ds-control", "pd", "--no-contact-limits").stdout)
+    assert aw["id"] != out["id"] and "contact_limits" not in aw["spec"]["controller"]
+    assert "contact" not in aw["spec"]["settings"]
+    assert aw["spec"]["settings"]["ds_control"] == "pd"
     table = run_cli("--library", lib, "simulate", slow["id"][:12], "--controller", "vs-ba",
                     "--duration", "1.2", "--push", "0.2:0.25:-20:0")
     assert table.exit_code == 0
@@ -440,11 +456,12 @@ def test_double_stance_variants_fall_at_the_first_touchdown(slow: dict[str, obje
     from bipedcli.simulate.vsba_robot import vsba_metrics
 
     for ds, t_max in (("pd-gravity", 0.53), ("fl", 0.53)):
-        loop = _loop(slow["lib"], slow["id"], ds_control=ds)
+        loop = _loop(slow["lib"], slow["id"], ds_control=ds, contact=False)
         m = vsba_metrics(loop, loop.run(1.0))
         assert m["outcome"] == "fell" and m["steps"] == 1, ds
         assert "stance-foot normal force" in m["fall_reason"] and m["fall_time"] < t_max, ds
-    loop = _loop(slow["lib"], slow["id"], ds_control="pd-gravity", gravity_fade=True)
+    loop = _loop(slow["lib"], slow["id"], ds_control="pd-gravity", gravity_fade=True,
+                 contact=False)
     m = vsba_metrics(loop, loop.run(5.0))
     assert m["outcome"] == "fell" and 2.5 < m["fall_time"] < 3.6 and m["steps"] == 3
 
@@ -456,7 +473,8 @@ def test_gravity_compensation_with_pinned_feet(slow: dict[str, object]) -> None:
     from bipedcli.simulate.pushes import parse_pushes
     from bipedcli.simulate.vsba_robot import vsba_metrics
 
-    loop = _loop(slow["lib"], slow["id"], ds_control="pd-gravity", unilateral=False)
+    loop = _loop(slow["lib"], slow["id"], ds_control="pd-gravity", unilateral=False,
+                 contact=False)
     m = vsba_metrics(loop, loop.run(11.0, parse_pushes(("10.0:10.1:-100:0",))))
     assert m["outcome"] == "walked" and m["steps"] >= 10
     assert m["min_stance_normal_force"] < -100.0
@@ -506,24 +524,25 @@ def test_contact_torques_are_the_law_or_keep_the_feet_loaded(ds_control: str) ->
 
 @pytest.fixture(scope="module")
 def contact_push_runs(slow: dict[str, object]) -> dict[str, object]:
-    """``--ds-control fl --contact-limits`` with the [-100, 0] N push at 10.0-10.1 s, 11.5 s,
-    with and without the stiffness controller (about 30 s of CPU)."""
+    """The default controller (``fl`` double stance, contact limits) with the [-100, 0] N
+    push at 10.0-10.1 s, 11.5 s, with and without the stiffness controller (about 30 s of
+    CPU)."""
     from bipedcli.simulate.pushes import parse_pushes
     from bipedcli.simulate.vsba_robot import vsba_metrics
 
     out: dict[str, object] = {}
     for name, sc in (("on", True), ("off", False)):
-        loop = _loop(slow["lib"], slow["id"], ds_control="fl", contact=True,
-                     stiffness_control=sc)
+        loop = _loop(slow["lib"], slow["id"], stiffness_control=sc)  # the defaults
         run = loop.run(11.5, parse_pushes(("10.0:10.1:-100:0",)))
         out[name] = (run, vsba_metrics(loop, run))
     return out
 
 
-def test_contact_limited_fl_walks_and_survives_the_push(contact_push_runs) -> None:
-    """Measured: with the double-stance feedback linearization and contact-respecting torques
-    in both phases the robot walks on physical feet through the section 7.3 push, every foot
-    on the ground loaded by at least the 10 N floor, within 200 Nm."""
+def test_default_walks_and_survives_the_push(contact_push_runs) -> None:
+    """Section 7.3's first claim, measured with the defaults: with the double-stance feedback
+    linearization and contact-respecting torques in both phases the robot walks on physical
+    feet through the [-100, 0] N push at 10 s, every foot on the ground loaded by at least the
+    10 N floor, within 200 Nm."""
     run, m = contact_push_runs["on"]
     assert run.walked, run.fall
     assert m["steps"] >= 11 and 0.28 < m["avg_speed"] < 0.37
@@ -550,7 +569,7 @@ def test_stiffness_inputs_do_not_move_a_compensated_robot(contact_push_runs) -> 
 
 @pytest.mark.xfail(strict=True, reason=(
     "thesis section 7.3 (without the stiffness controller the pushed robot falls) not "
-    "reproduced with the controller that walks (--ds-control fl --contact-limits): it walks "
+    "reproduced with the default controller (fl double stance, contact limits): it walks "
     "the push without the stiffness controller too, with identical states, because the "
     "spring torques are compensated in both phases; with eq. 7.21's PD (springs acting) "
     "both variants fall before the push (docs/vsba.md)"))

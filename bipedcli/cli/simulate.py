@@ -196,14 +196,15 @@ def simulate(
              "single stance when the encoded template lifts off) | force (double stance "
              "control until the rear foot's force reaches 0).")] = None,
     ds_control: Annotated[str | None, typer.Option(
-        help="vs-ba double stance: pd (default, eq. 7.21 as written) | pd-gravity (plus the "
-             "torques holding the robot against gravity) | fl (eq. 7.18 with the constrained "
-             "dynamics); the last two are not in the thesis (docs/vsba.md).")] = None,
+        help="vs-ba double stance: fl (default: eq. 7.18 with the constrained dynamics) | "
+             "pd (eq. 7.21 as written) | pd-gravity (pd plus the torques holding the robot "
+             "against gravity); only pd is in the thesis (docs/vsba.md).")] = None,
     contact_limits: Annotated[bool | None, typer.Option(
         "--contact-limits/--no-contact-limits",
         help="vs-ba: in each phase the law's torques wherever they keep the feet loaded "
              "(>= 10 N) and within the torque limit, else the closest torques that do (a QP "
-             "per evaluation; not in the thesis; default off).")] = None,
+             "per evaluation; not in the thesis; default on, --no-contact-limits with "
+             "--ds-control pd is the thesis's controller as written).")] = None,
     gravity_fade: Annotated[bool | None, typer.Option(
         "--gravity-fade/--no-gravity-fade",
         help="vs-ba with --ds-control pd-gravity|fl: fade the compensation in over the "
@@ -259,7 +260,7 @@ def simulate(
       bipedcli simulate slipsl-A --model vslipsl --push-grid fx=-150:150:50,fy=-150:150:50
       bipedcli simulate slipsl-vsba --controller vs-ba --push 10.0:10.1:-100:0 --duration 12
       bipedcli simulate slipsl-vsba --controller vs-ba --no-stiffness-control --duration 12
-      bipedcli simulate slipsl-vsba --controller vs-ba --ds-control fl --contact-limits
+      bipedcli simulate slipsl-vsba --controller vs-ba --ds-control pd --no-contact-limits
       bipedcli simulate ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
       bipedcli simulate ch6-ba --springs 2.2,105 --terrain rough --delta 0.05 --seed 3
     """

@@ -167,7 +167,7 @@ class RunRequest:
     ss_allocation: str | None = None
     task_weights: str | None = None
     #: vs-ba only: contact-respecting torques in both phases (``--contact-limits``; None:
-    #: the default, off).
+    #: the default, on).
     contact_limits: bool | None = None
 
 

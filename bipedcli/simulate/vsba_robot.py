@@ -27,10 +27,14 @@ Tracking
     (eq. 7.21), ``Kp = 1000``, ``Kd = 75`` (eq. 7.37). References held to first order between
     control instants (``q*(t) = q*_k + qdot*_k (t - t_k)``), ``u_ba`` held.
 Choices where the thesis is open (``VSBASettings``; thesis-as-written values in brackets)
-    ``ds_control = "pd"`` [as written], ``gravity_fade = False``
-        Double stance law: eq. 7.21 (default), ``pd-gravity`` (plus the static holding
-        torques of gravity) or ``fl`` (eq. 7.18 with the constrained dynamics); not in the
-        thesis, measured in docs/vsba.md (both fall at the first touch-down).
+    ``ds_control = "fl"`` ["pd"], ``contact = True`` [False], ``gravity_fade = False``
+        Double stance law: ``fl`` (default; eq. 7.18 with the constrained dynamics), eq.
+        7.21's PD (``pd``, as written) or ``pd-gravity`` (PD plus the static holding torques
+        of gravity); ``contact``: in both phases the law's torques wherever they keep every
+        foot on the ground loaded, else the closest torques that do. Neither is in the
+        thesis; with the thesis's laws as written (``pd``, no contact limits) the robot falls
+        at 7.15 s on ``slipsl-vsba``, with the defaults it walks and survives the section 7.3
+        push (docs/vsba.md, "Defaults").
     ``switch_blend = 0.1`` s [0]
         At every phase switch (touch-down, the controller's lift-off, the rear foot's
         lift-off) the references jump to the new phase's (at the first touch-down of the slow
@@ -152,12 +156,12 @@ class VSBASettings:
         out by a quintic over this time (as ``RobotSettings.switch_blend`` of the chapter 3
         loop). 0 (as written): the references jump. Default 0.1 s.
     ds_control : str
-        Double stance tracking law (:data:`bipedcli.control.vs_ba.DS_CONTROLS`): ``pd``
-        (default, eq. 7.21 as written), ``pd-gravity`` (eq. 7.21 plus the static holding
-        torques of gravity in the closed chain), ``fl`` (eq. 7.18's feedback linearization
-        with the double stance constrained dynamics, eqs. 7.15-7.17). docs/vsba.md. Neither
-        variant is in the thesis; without ``contact`` both lose the landed foot at the first
-        touch-down.
+        Double stance tracking law (:data:`bipedcli.control.vs_ba.DS_CONTROLS`): ``fl``
+        (default; eq. 7.18's feedback linearization with the double stance constrained
+        dynamics, eqs. 7.15-7.17), ``pd`` (eq. 7.21 as written), ``pd-gravity`` (eq. 7.21
+        plus the static holding torques of gravity in the closed chain). docs/vsba.md. Only
+        ``pd`` is in the thesis; without ``contact`` the other two lose the landed foot at
+        the first touch-down.
     gravity_fade : bool
         False (default): the ``pd-gravity`` compensation (``fl``: the feedback linearization)
         acts in full from the touch-down. True: it is faded in from eq. 7.21's PD by the
@@ -169,7 +173,7 @@ class VSBASettings:
         ``min_normal_force`` and within ``torque_limit``, otherwise the closest torques that
         do (:func:`bipedcli.control.vs_ba.contact_torques`; single stance and ``fl``: the
         feedback linearization's least squares, ``pd``/``pd-gravity``: least ``|u -
-        u_law|``). Default False (the thesis's laws as written).
+        u_law|``). Default True; False: the thesis's laws as written.
     min_normal_force : float
         With ``contact``, the least vertical force on a foot on the ground [N].
     """
@@ -193,9 +197,9 @@ class VSBASettings:
     unilateral: bool = True
     liftoff: str = "template"
     switch_blend: float = 0.1
-    ds_control: str = "pd"
+    ds_control: str = "fl"
     gravity_fade: bool = False
-    contact: bool = False
+    contact: bool = True
     min_normal_force: float = 10.0
 
     def __post_init__(self) -> None:
@@ -260,8 +264,7 @@ _FNS: dict[tuple, dict[str, Any]] = {}
 PHASES = ("ss", "ds", "ds_fl")  # single stance; double stance; both feet down, SS control
 
 
-def _compiled(model: FiveLinkModel, ds_control: str = "pd", contact: bool = False
-              ) -> dict[str, Any]:
+def _compiled(model: FiveLinkModel, ds_control: str, contact: bool) -> dict[str, Any]:
     from bipedcli.codegen import compile_functions
 
     key = (repr(model.variant), tuple(sorted(model.params.items())), ds_control, contact)
