@@ -134,22 +134,24 @@ def test_unknown_method_rejected_with_allowed_list():
     assert SimOptions(method="RK45C").describe()["method"] == "RK45C"
 
 
-def test_closed_loop_on_shipped_gait_matches_default(shipped_library):
-    """ch6-ba, phase controller, 3 s: same outcome, steps and events; metrics to 1e-6."""
+def test_closed_loop_on_shipped_gait_matches_rk45(shipped_library):
+    """ch6-ba, phase controller, 3 s: the default (RK45C) and SciPy's RK45 take the same
+    steps and events; outcome the same, metrics to 1e-6."""
     from bipedcli.simulate.runs import RunRequest, prepare, run_metrics
     from bipedcli.simulate.walker import ClosedLoop
     from bipedcli.store import open_library
 
     lib = open_library(shipped_library)
     out = {}
-    for method in (None, "RK45C"):
+    for method in ("RK45", None):
         prep = prepare(RunRequest(gait="ch6-ba", controller="phase", duration=3.0,
                                   method=method), lib)
         cl = ClosedLoop(prep.model, prep.p_model, prep.controller, prep.terrain,
                         options=prep.options)
         wr = cl.run(3.0)
         out[method] = (wr, run_metrics(prep, wr, cl.samples(wr)))
-    (wa, ma), (wb, mb) = out[None], out["RK45C"]
+    assert prep.options.method == "RK45C"  # the default
+    (wa, ma), (wb, mb) = out["RK45"], out[None]
     assert wa.walked and wb.walked
     sa, sb = wa.sim.stats, wb.sim.stats
     assert (sa.n_steps, sa.nfev, sa.n_segments) == (sb.n_steps, sb.nfev, sb.n_segments)

@@ -132,8 +132,8 @@ def simulate(
     push: Annotated[list[str] | None, typer.Option(
         help="Push at the hip t0:t1:fx:fy [s, s, N, N]; repeatable.")] = None,
     method: Annotated[str | None, typer.Option(
-        help="Integrator: RK45 | RK45C (RK45 in one compiled call per step, 2x faster) | "
-             "DOP853 | LSODA | ... (default RK45).")] = None,
+        help="Integrator: RK45C (default: RK45's steps, one compiled call per step, 2x "
+             "faster) | RK45 (SciPy's) | DOP853 | LSODA | ... .")] = None,
     rtol: Annotated[float | None, typer.Option(help="Relative tolerance (default 1e-5).")] = None,
     atol: Annotated[float | None, typer.Option(help="Absolute tolerance (default 1e-5).")] = None,
     max_step: Annotated[float | None, typer.Option(

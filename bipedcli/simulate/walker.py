@@ -665,10 +665,13 @@ class ClosedLoop:
                 "xq": np.hstack([X[:, o:o + n], X[:, 2 * o + n:]]) if (o := self._qo) else X}
 
 
-#: Default integrator settings: RK45, rtol = atol = 1e-5, no max step. The engine restarts at
-#: every reference knot, so no step crosses a kink and the thesis's 1 ms max step is not
-#: needed. Measured against rtol = atol = 1e-8 with a 1 ms max step (the thesis's setting) on
-#: the chapter 4 and 6 reference gaits, flat and rough terrain: same outcome, same steps, the
-#: same fall time to 1 ms, speed and SR within 0.1 % (``bench/bench_simulate.py`` for the
-#: speed; ``tests/test_simulate_walk.py::test_defaults_reproduce_tight_reference``).
-DEFAULT_OPTIONS = SimOptions(method="RK45", rtol=1e-5, atol=1e-5, max_step=math.inf)
+#: Default integrator settings: RK45C (SciPy RK45's steps and step-size control, each step
+#: attempt one compiled Dormand-Prince call; :mod:`bipedcli.simulate.rk45c`), rtol = atol =
+#: 1e-5, no max step. The engine restarts at every reference knot, so no step crosses a kink
+#: and the thesis's 1 ms max step is not needed. Measured against rtol = atol = 1e-8 with a
+#: 1 ms max step (the thesis's setting) on the chapter 4 and 6 reference gaits, flat and rough
+#: terrain: same outcome, same steps, the same fall time to 1 ms, speed and SR within 0.1 %
+#: (``bench/bench_simulate.py`` for the speed;
+#: ``tests/test_simulate_walk.py::test_defaults_reproduce_tight_reference``). ``RK45`` (the
+#: default until 2026-12-17, its run ids unchanged) agrees to round-off (tests/test_rk45c.py).
+DEFAULT_OPTIONS = SimOptions(method="RK45C", rtol=1e-5, atol=1e-5, max_step=math.inf)
