@@ -10,8 +10,9 @@ simulation itself, compiled functions already built) and the whole ``simulate_ru
 per-sample outputs, metrics and the entry write). Prints one line per configuration with the
 best-of-``repeat`` CPU time of the process (robust to other load on the machine; the wall
 time beside it), the real-time factor (simulated time / CPU time) and the integrator
-counters. Every configuration runs with the default ``RK45`` and again with ``RK45C`` (the
-same method and step control, each step attempt one compiled call; ``--methods`` selects).
+counters. Every configuration runs with SciPy's ``RK45`` and again with the default
+``RK45C`` (the same method and step control, each step attempt one compiled call;
+``--methods`` selects).
 """
 
 from __future__ import annotations
@@ -61,8 +62,7 @@ def main() -> None:
         (g6, "phase", {"rtol": 1e-8, "atol": 1e-8, "max_step": 1e-3}),
         (g6, "phase", {"ground": "soft", "k": 90e3, "d": 10.0}),
     ]
-    configs = [(g, c, {**kw, "method": m} if m != "RK45" else kw)
-               for g, c, kw in configs for m in methods]
+    configs = [(g, c, {**kw, "method": m}) for g, c, kw in configs for m in methods]
     configs.append((g6, "phase", {"method": "LSODA"}))
     for gid, ctrl, kw in configs:
         prep = prepare(RunRequest(gait=gid, controller=ctrl, duration=args.duration, **kw), lib)

@@ -56,6 +56,20 @@ def test_simulate_json_stores_a_cached_run_entry(run_cli, lib_path, sim_gaits):
     assert forced["id"] == out["id"] and forced["cached"] is False
 
 
+def test_level_terrains_are_the_flat_run(run_cli, lib_path, sim_gaits):
+    """Zero-amplitude rough ground and a 0 degree slope are flat ground: one run entry."""
+    gid = sim_gaits["ch6"][:10]
+    base = ("--library", str(lib_path), "--json", "simulate", gid, "--duration", "0.5")
+    flat = json.loads(run_cli(*base).stdout)
+    assert flat["spec"]["terrain"] == {"kind": "flat", "height": 0.0}
+    for extra in (("--terrain", "rough", "--delta", "0", "--seed", "4"),
+                  ("--terrain", "slope", "--slope-deg", "0")):
+        same = json.loads(run_cli(*base, *extra).stdout)
+        assert same["id"] == flat["id"] and same["cached"] is True, extra
+    rough = json.loads(run_cli(*base, "--terrain", "rough", "--delta", "0.001").stdout)
+    assert rough["id"] != flat["id"] and rough["spec"]["terrain"]["kind"] == "rough"
+
+
 def test_simulate_human_summary_and_fail_on_fall(run_cli, lib_path, sim_gaits):
     gid = sim_gaits["ch6"][:10]
     res = run_cli("--library", str(lib_path), "simulate", gid, "--duration", "4",

@@ -104,6 +104,14 @@ def test_flat_sloped_steps() -> None:
         tr.steps([1.0, 2.0], [0.1])
 
 
+def test_canonical_level_ground_is_flat() -> None:
+    assert tr.canonical(tr.rough(0.0, 3)).describe() == tr.flat().describe()
+    assert tr.canonical(tr.sloped(0.0)).describe() == tr.flat().describe()
+    assert tr.canonical(tr.steps([1.0, 2.0], [0.0, 0.0])).describe() == tr.flat().describe()
+    for t in (tr.rough(0.01, 3), tr.sloped(0.01), tr.steps([1.0], [0.02]), tr.flat(0.1)):
+        assert tr.canonical(t) is t
+
+
 def test_specs_are_json_and_rebuild() -> None:
     for ter in (
         tr.flat(0.0),

@@ -247,7 +247,12 @@ def gait_model(walk: Entry, springs: tuple[float, float] | None = None
 
 
 def make_terrain(req: RunRequest) -> Terrain:
-    """The terrain of a request (validated)."""
+    """The terrain of a request (validated; level ground at 0 m as flat, see
+    :func:`bipedcli.simulate.terrain.canonical`)."""
+    return terrain_mod.canonical(_requested_terrain(req))
+
+
+def _requested_terrain(req: RunRequest) -> Terrain:
     if req.terrain not in TERRAINS:
         raise InputError(f"--terrain {req.terrain!r} unknown; allowed: {', '.join(TERRAINS)}")
     if not (isinstance(req.delta, (int, float)) and 0.0 <= float(req.delta) <= DELTA_MAX):

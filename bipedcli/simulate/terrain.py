@@ -353,6 +353,28 @@ class StepTerrain:
         return np.array(xs), np.array(ys)
 
 
+def canonical(terrain: Terrain) -> Terrain:
+    """The same ground in its simplest form: level ground at zero height as :func:`flat`.
+
+    A rough terrain of zero amplitude, a 0 degree slope, steps of zero height or a profile of
+    zeros is the flat ground, so that it gets the flat ground's spec (and run key).
+
+    Parameters
+    ----------
+    terrain : Terrain
+        Any terrain.
+
+    Returns
+    -------
+    Terrain
+        ``flat()`` if every sample of ``terrain`` is at height 0 m, else ``terrain``.
+    """
+    if isinstance(terrain, FlatTerrain):
+        return terrain
+    _, y = terrain.samples()
+    return flat() if np.all(y == 0.0) else terrain
+
+
 def flat(height: float = 0.0) -> FlatTerrain:
     """Level ground.
 
