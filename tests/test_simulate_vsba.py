@@ -351,6 +351,8 @@ def test_cli_stores_a_vsba_run(slow: dict[str, object], run_cli) -> None:
     ("--controller", "vs-ba", "--gains", "1,2"),
     ("--controller", "vs-ba", "--no-template-response"),
     ("--controller", "vs-ba", "--duration", "0"),
+    ("--controller", "vs-ba", "--gravity-fade"),  # no effect with the defaults (fl + contact)
+    ("--controller", "vs-ba", "--gravity-fade", "--ds-control", "pd", "--no-contact-limits"),
     ("--controller", "phase", "--no-stiffness-control"),
     ("--controller", "task-fl", "--contact-limits"),
     ("--controller", "vslipsl", "--stiffness-law", "literal"),
@@ -551,6 +553,14 @@ def test_default_walks_and_survives_the_push(contact_push_runs) -> None:
     ds = run.samples["mode"] == 1
     assert ds.sum() > 1000 and run.samples["lam"][ds, 1].min() >= 10.0 - 1e-3
     assert any(e["name"] == "push_start" for e in run.events)
+
+
+def test_gravity_fade_has_no_effect_on_the_default(slow: dict[str, object]) -> None:
+    """Why ``--gravity-fade`` is refused with the defaults: with contact limits the fl double
+    stance solves its least squares, which the fade weight does not enter (same states)."""
+    runs = [_loop(slow["lib"], slow["id"], gravity_fade=f).run(1.2) for f in (False, True)]
+    assert any(e["name"] == "touchdown" for e in runs[0].events)
+    np.testing.assert_array_equal(runs[0].samples["x"], runs[1].samples["x"])
 
 
 def test_stiffness_inputs_do_not_move_a_compensated_robot(contact_push_runs) -> None:

@@ -207,8 +207,9 @@ def simulate(
              "--ds-control pd is the thesis's controller as written).")] = None,
     gravity_fade: Annotated[bool | None, typer.Option(
         "--gravity-fade/--no-gravity-fade",
-        help="vs-ba with --ds-control pd-gravity|fl: fade the compensation in over the "
-             "reference blend (default off).")] = None,
+        help="vs-ba with --ds-control pd-gravity (or fl with --no-contact-limits): fade the "
+             "compensation in over the reference blend (default off; refused where it has "
+             "no effect).")] = None,
     switch_blend: Annotated[float | None, typer.Option(
         help="vslipsl, vs-ba: blend the references into the robot's state over this time "
              "after every touch-down and lift-off [s] (default 0.1; 0: they jump, as "

@@ -166,7 +166,8 @@ class VSBASettings:
         False (default): the ``pd-gravity`` compensation (``fl``: the feedback linearization)
         acts in full from the touch-down. True: it is faded in from eq. 7.21's PD by the
         ``switch_blend`` quintic (weight ``1 - h``), so that the torques start as the PD's.
-        No effect with ``ds_control = "pd"``, nor with ``fl`` and ``contact``.
+        No effect with ``ds_control = "pd"``, nor with ``fl`` and ``contact`` (so the CLI
+        refuses it there).
     contact : bool
         Contact-respecting torques in both phases (not in the thesis; ``--contact-limits``):
         the law's torques wherever they keep every foot on the ground loaded by at least
@@ -753,6 +754,11 @@ def prepare_vsba(req: Any, library: Any) -> Prepared:
                             law=law, torque_limit=float(req.torque_limit), liftoff=liftoff,
                             unilateral=not bool(getattr(req, "bilateral_feet", False)),
                             **extra)
+    if settings.gravity_fade and (settings.ds_control == "pd"
+                                  or (settings.ds_control == "fl" and settings.contact)):
+        raise InputError(f"--gravity-fade has no effect with --ds-control {settings.ds_control}"
+                         f"{' and contact limits' if settings.contact else ''}; allowed with "
+                         "--ds-control pd-gravity, or fl with --no-contact-limits")
     spec = {
         "gait": gait.id,
         "robot": {"preset": "table_2_3", "actuation": "under",
