@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: install demo test lint bench gaits clean
+.PHONY: install demo claims test lint bench gaits clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,11 @@ demo: $(STAMP)
 	$(BIN)/bipedcli --library $(DEMO_LIB) simulate ch6-ba --terrain rough --delta 0.02 --seed 3 --duration 10 --fail-on-fall
 	$(BIN)/bipedcli --library $(DEMO_LIB) poincare ch6-ba --plot $(DEMO_LIB)/ch6-ba-poincare.png
 	$(BIN)/bipedcli report table
+
+## The thesis's closed-loop claims beside ours (README "Closed-loop claims"): about a minute
+## of CPU cold, instant once the runs are in $(DEMO_LIB).
+claims: $(STAMP)
+	$(BIN)/bipedcli --library $(DEMO_LIB) report claims --workers 2 --markdown
 
 ## Regenerate the shipped reference gaits into library/ (solves only what is missing;
 ## `make gaits GAITS_ARGS=--force` re-solves everything).

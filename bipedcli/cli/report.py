@@ -9,6 +9,7 @@ import typer
 
 from bipedcli.cli.output import emit, table
 from bipedcli.cli.state import STATE
+from bipedcli.cli.sweep import _EXECUTOR_HELP, _SCHEDULER_HELP, _WORKERS_HELP
 from bipedcli.errors import InputError
 from bipedcli.store import open_library
 
@@ -63,6 +64,53 @@ def table_command(
                  for k, _ in columns]
         cells.append([row["name"], row["status"], *pairs])
     emit(rows, table("ours / thesis", ["gait", "status"] + [h for _, h in columns], cells))
+
+
+@app.command("claims")
+def claims_command(
+    chapter: Annotated[int | None, typer.Option(
+        help="Only the claims of this chapter (2, 3, 4, 6 or 7).")] = None,
+    markdown: Annotated[bool, typer.Option(
+        help="Print the Markdown table used in the README instead of a rich table.")] = False,
+    workers: Annotated[int, typer.Option(help=_WORKERS_HELP)] = 1,
+    executor: Annotated[str, typer.Option(help=_EXECUTOR_HELP)] = "processes",
+    scheduler: Annotated[str | None, typer.Option(help=_SCHEDULER_HELP)] = None,
+    force: Annotated[bool, typer.Option(help="Re-run even when the runs are stored.")] = False,
+) -> None:
+    """The thesis's closed-loop claims beside ours: walks, falls, survives a push; CoT,
+    speed, ZMP, solver times (chapters 2, 3, 4, 6, 7).
+
+    Each claim is tested by ordinary runs of the shipped gaits at the package defaults
+    (unless the claim names a setting), simulated on first use and then read from the
+    library (20 runs, about a minute of CPU for all, cold). "agrees" is about the outcome (walks,
+    falls, recovers), not the numbers beside it; "-" for a claim that is only a number.
+    README and docs/ explain the differences.
+
+    Examples:
+
+    \b
+      bipedcli report claims
+      bipedcli report claims --chapter 7 --workers 2
+      bipedcli report claims --markdown
+      bipedcli --json report claims --chapter 4 | jq '.[] | {key, thesis, ours, agrees}'
+    """
+    from bipedcli.analysis.executors import executor_spec
+    from bipedcli.cli.progress import GridProgress
+    from bipedcli.report.claims import evaluate, select, verdict
+    from bipedcli.report.claims import markdown as claims_markdown
+
+    chosen = select(chapter)
+    ex = executor_spec(executor, workers, scheduler)
+    lib = open_library(STATE.library)
+    with GridProgress("claims", "runs") as progress:
+        rows = evaluate(chosen, lib.user.root, ex, force=force, progress=progress)
+    if markdown and not STATE.json:
+        typer.echo(claims_markdown(rows))
+        return
+    cells = [[r["key"], r["claim"], r["thesis"], r["ours"], verdict(r["agrees"])]
+             for r in rows]
+    emit(rows, table("the thesis's closed-loop claims beside ours",
+                     ["key", "claim", "thesis", "ours", "agrees"], cells))
 
 
 @app.command("plot")

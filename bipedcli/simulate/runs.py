@@ -479,25 +479,13 @@ def make_run_entry(prep: Prepared, wr: WalkResult, smp: dict[str, np.ndarray],
                  metrics=metrics, solver=solver, meta=meta, arrays=arrays)
 
 
-def simulate_run(req: RunRequest, library: Library, force: bool = False,
-                 progress: Callable[[float, float], Any] | None = None) -> tuple[Entry, bool]:
-    """Get a run from the library or simulate and store it.
+def check_options(req: RunRequest) -> None:
+    """Refuse options that do not apply to the request's controller (before any work).
 
-    Parameters
-    ----------
-    req : RunRequest
-        What to simulate.
-    library : Library
-        Where the gait is read and the run stored.
-    force : bool
-        Re-run even when stored.
-    progress : callable, optional
-        ``progress(t, duration)`` at every touch-down [s, s] (a progress display).
-
-    Returns
-    -------
-    tuple of (Entry, bool)
-        The run entry and whether it came from the cache.
+    Raises
+    ------
+    InputError
+        One line naming the option and the controllers it belongs to.
     """
     if not req.template_response and req.controller != "vslipsl":
         raise InputError("--no-template-response: only with --controller vslipsl (eq. 3.35)")
@@ -531,6 +519,29 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
     if req.springs is not None and req.controller not in CONTROLLERS:
         raise InputError(f"--springs: only with --controller {' or '.join(CONTROLLERS)} "
                          "(5-link gaits)")
+
+
+def simulate_run(req: RunRequest, library: Library, force: bool = False,
+                 progress: Callable[[float, float], Any] | None = None) -> tuple[Entry, bool]:
+    """Get a run from the library or simulate and store it.
+
+    Parameters
+    ----------
+    req : RunRequest
+        What to simulate.
+    library : Library
+        Where the gait is read and the run stored.
+    force : bool
+        Re-run even when stored.
+    progress : callable, optional
+        ``progress(t, duration)`` at every touch-down [s, s] (a progress display).
+
+    Returns
+    -------
+    tuple of (Entry, bool)
+        The run entry and whether it came from the cache.
+    """
+    check_options(req)
     if req.controller == "vs-ba":  # chapter 7: variable-stiffness biarticular springs
         from bipedcli.simulate.vsba_robot import simulate_vsba
 
@@ -561,6 +572,7 @@ __all__ = [
     "TERRAINS",
     "Prepared",
     "RunRequest",
+    "check_options",
     "find_gait",
     "find_stepdown",
     "make_run_entry",

@@ -1,0 +1,379 @@
+"""The thesis's closed-loop claims beside ours (``bipedcli report claims``).
+
+A :class:`Claim` is one thing the thesis reports about a closed-loop run — an outcome (walks,
+falls, survives a push) or a number (CoT, speed, ZMP range, solver time) — with the thesis's
+value read from ``bipedcli/data/thesis_results.toml``, the runs of this package that test it
+(ordinary run entries, simulated on first use and then read from the library cache:
+:func:`bipedcli.simulate.runs.simulate_run`, :func:`bipedcli.simulate.template.simulate_template`)
+and how our result reads. A claim with an outcome (walks, falls, recovers) gets a verdict on
+that outcome (``agrees`` True or False) — not on the numbers beside it; a claim that is only a
+number (a ZMP range, a solver time) gets none (``agrees`` None). Both sides' numbers are
+shown, and README and ``docs/`` say why they differ. Nothing here is tuned: every run uses
+the package defaults unless the claim names a setting.
+
+Not covered here (their own commands, each with its entries): the chapter 2 and 4–6 gait
+tables (``bipedcli report table``), the delta-bar sweeps of section 6.4.3 (``bipedcli sweep
+delta-bar``), the disturbance maps of Fig. 3.11 (``simulate --push-grid``) and the Poincaré
+analyses (``bipedcli poincare``).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from bipedcli.report.reference import thesis_results
+
+#: Chapters with claims (``--chapter``).
+CHAPTERS = (2, 3, 4, 6, 7)
+
+Metrics = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One closed-loop claim of the thesis and the runs that test it.
+
+    Attributes
+    ----------
+    key : str
+        Stable identifier (``ch7-push``).
+    chapter : int
+        Thesis chapter.
+    claim : str
+        What the thesis claims, in words (the run it is about).
+    runs : tuple of (str, object)
+        ``(label, request)``: a :class:`~bipedcli.simulate.runs.RunRequest` or a
+        :class:`~bipedcli.simulate.template.TemplateRequest`.
+    thesis : str
+        The thesis's value, as text (numbers from ``thesis_results.toml``).
+    ours : callable
+        ``ours(metrics_by_label) -> (text, agrees)``: ``agrees`` whether the outcome is the
+        thesis's, None for a claim that is only a number.
+    """
+
+    key: str
+    chapter: int
+    claim: str
+    runs: tuple[tuple[str, Any], ...]
+    thesis: str
+    ours: Callable[[dict[str, Metrics]], tuple[str, bool | None]]
+
+
+# ---------------------------------------------------------------------- wording
+def _outcome(m: Metrics) -> str:
+    """``walks 10 s`` or ``falls at 4.28 s: reason``."""
+    if m.get("outcome") == "walked":
+        return f"walks {m['t_end']:g} s"
+    reason = m.get("fall_reason")
+    return f"falls at {m['fall_time']:.2f} s" + (f": {reason}" if reason else "")
+
+
+def _walked(m: Metrics) -> bool:
+    return m.get("outcome") == "walked"
+
+
+def _rate(m: Metrics) -> str:
+    """SR and positive-work CoT at the speed (the thesis's CoT definition is not given)."""
+    return (f"SR {m['sr']:.3f} (absolute work), CoT {m['cot']:.3f} (positive work) at "
+            f"{m['avg_speed']:.3f} m/s")
+
+
+def _range(lo: float, hi: float, unit: str = "m") -> str:
+    return f"{lo:+.3f} … {hi:+.3f} {unit}"
+
+
+def _push(t0: float, t1: float, force: Sequence[float]) -> str:
+    """A ``--push`` window ``t0:t1:fx:fy`` [s, s, N, N]."""
+    return f"{t0}:{t1}:{force[0]}:{force[1]}"
+
+
+# ---------------------------------------------------------------------- the claims
+def _robot(gait: str, controller: str, **kw: Any) -> Any:
+    from bipedcli.simulate.runs import RunRequest
+
+    return RunRequest(gait=gait, controller=controller, **kw)
+
+
+def _template(gait: str, model: str, **kw: Any) -> Any:
+    from bipedcli.simulate.template import TemplateRequest
+
+    return TemplateRequest(gait=gait, model=model, **kw)
+
+
+def _ch2(t: dict[str, Any]) -> list[Claim]:
+    tr = t["ch2"]["fivelink_tracking"]
+    run = (("A", _robot("slipsl-A", "task-fl", duration=10.0)),)
+
+    def tracks(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        a = m["A"]
+        return (f"{_outcome(a)}; {_rate(a)} (template CoT {a['reference_cot']:.3f} at "
+                f"{a['reference_avg_speed']:.3f} m/s)", _walked(a))
+
+    def cop(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        a = m["A"]
+        return (f"single stance {_range(a['cop_ss_min'], a['cop_ss_max'])}, double stance "
+                f"{_range(a['cop_ds_min'], a['cop_ds_max'])}; outside the foot in "
+                f"{100 * a['cop_violation_fraction']:.1f} % of the samples",
+                not a["cop_violation"])
+
+    return [
+        Claim("ch2-task-fl", 2, "task-space FL (Table 2.2 gains) tracks SLIP-SL trajectory A on "
+              "the Table 2.3 robot, 10 s", run,
+              f"walks; CoT {tr['tracked_cot']} at {tr['tracked_avg_speed']} m/s (template "
+              f"{tr['reference_cot']} at {tr['reference_avg_speed']} m/s)", tracks),
+        Claim("ch2-cop", 2, "its CoP stays inside the foot", run,
+              f"inside the {tr['cop_within_foot']:g} m foot", cop),
+    ]
+
+
+def _ch3(t: dict[str, Any]) -> list[Claim]:
+    c = t["ch3"]
+    sp, fp = c["slipsl_push"], c["fivelink_push"]
+    push = _push(sp["t0"], sp["t1"], sp["force"])
+    walk = _robot("slipsl-ch3", "vslipsl", duration=12.0)
+    pushed = _robot("slipsl-ch3", "vslipsl", duration=12.0,
+                    pushes=(_push(fp["t0"], fp["t1"], fp["force"]),))
+
+    def template(m: dict[str, Metrics], want_walk: bool) -> tuple[str, bool | None]:
+        a = m["A"]
+        return _outcome(a), _walked(a) == want_walk
+
+    def zmp(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        return (f"single stance {_range(m['walk']['zmp_ss_min'], m['walk']['zmp_ss_max'])}; "
+                f"with the push {_range(m['push']['zmp_ss_min'], m['push']['zmp_ss_max'])}",
+                None)
+
+    def timing(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        w = m["walk"]
+        return (f"encode {w['encode_mean_s']:.1e} / {w['encode_max_s']:.1e} s, decode "
+                f"{w['decode_mean_s']:.1e} / {w['decode_max_s']:.1e} s (Python, this machine)",
+                None)
+
+    enc, dec = c["encode_time_s"], c["decode_time_s"]
+    zr = c["zmp_range"]
+    return [
+        Claim("ch3-slipsl-push", 3, f"constant-stiffness SLIP-SL on trajectory A, push "
+              f"{sp['force']} N over {sp['t0']}-{sp['t1']} s, 10 s",
+              (("A", _template("slipsl-A", "slipsl", pushes=(push,), duration=10.0)),),
+              sp["slipsl"], lambda m: template(m, False)),
+        Claim("ch3-vslipsl-push", 3, "VSLIP-SL (section 3.2.1) under the same push",
+              (("A", _template("slipsl-A", "vslipsl", pushes=(push,), duration=10.0)),),
+              sp["vslipsl"], lambda m: template(m, True)),
+        Claim("ch3-robot-push", 3, f"Table 3.2 robot on VSLIP-SL (slipsl-ch3), push "
+              f"{fp['force']} N at the hip over {fp['t0']}-{fp['t1']} s, 12 s",
+              (("push", pushed),), fp["result"],
+              lambda m: (_outcome(m["push"]), _walked(m["push"]))),
+        Claim("ch3-robot-cot", 3, "its CoT and speed (no push)", (("walk", walk),),
+              f"CoT {c['fivelink_cot']} at {c['fivelink_avg_speed']} m/s (reference "
+              f"{c['reference_cot']} at {c['reference_avg_speed']} m/s)",
+              lambda m: (f"{_rate(m['walk'])} (reference CoT {m['walk']['reference_cot']:.3f} "
+                         f"at {m['walk']['reference_avg_speed']:.3f} m/s)", None)),
+        Claim("ch3-zmp", 3, "its ZMP range", (("walk", walk), ("push", pushed)),
+              _range(zr[0], zr[1]), zmp),
+        Claim("ch3-encdec-time", 3, "time per encoding and decoding (mean / max)",
+              (("walk", walk),),
+              f"encode {enc['mean']:.1e} / {enc['max']:.1e} s, decode {dec['mean']:.1e} / "
+              f"{dec['max']:.1e} s (MATLAB)", timing),
+    ]
+
+
+def _ch4(t: dict[str, Any]) -> list[Claim]:
+    two, pso = t["ch4"]["controller_two_gain"], t["ch4"]["controller_pso"]
+
+    def ffpd(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        a = m["run"]
+        return f"{_outcome(a)}; SR {a['sr']:.3f} at {a['avg_speed']:.3f} m/s", _walked(a)
+
+    return [
+        Claim("ch4-ffpd-550-40", 4, "FF+PD (Kp 550, Kd 40) on the BA min-SR gait, 10 s",
+              (("run", _robot("ch4-min-sr-ba", "ffpd", gains="550-40")),),
+              f"walks; SR {two['sr']} at {two['avg_speed']} m/s", ffpd),
+        Claim("ch4-ffpd-pso", 4, "FF+PD with the Table 4.3 (PSO) gains, 10 s",
+              (("run", _robot("ch4-min-sr-ba", "ffpd", gains="table-4.3")),),
+              f"walks; SR {pso['sr']} at {pso['avg_speed']} m/s", ffpd),
+    ]
+
+
+def _ch6(t: dict[str, Any]) -> list[Claim]:
+    c = t["ch6"]
+    opt = c["optimized_ba"]
+    best = c["delta_bar_best"]
+    springs = {"default": (1.0, 0.0), "optimized": (opt["r"], opt["kappa_bar"]),
+               "robust": (best["r"], best["kappa_bar"])}
+    seeds = (0, 1, 2, 3)
+
+    def flat(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        a = m["flat"]
+        return f"{_outcome(a)}; {a['avg_speed']:.3f} m/s, SR {a['sr']:.3f}", _walked(a)
+
+    def sr(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        return " / ".join(f"{m[k]['sr']:.3f}" if _walked(m[k]) else "falls"
+                          for k in springs), None
+
+    def rough(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        runs = [m[f"seed {s}"] for s in seeds]
+        n = sum(_walked(r) for r in runs)
+        fell = [r["steps"] for r in runs if not _walked(r)]
+        text = f"walks on {n} of {len(runs)} terrains (seeds {seeds[0]}-{seeds[-1]})"
+        if fell:
+            text += f"; the others fall after {min(fell)}-{max(fell)} steps"
+        return text, n == len(runs)
+
+    def soft(m: dict[str, Metrics], want_walk: bool) -> tuple[str, bool | None]:
+        return _outcome(m["soft"]), _walked(m["soft"]) == want_walk
+
+    works, fails = c["soft_ground"]["works"], c["soft_ground"]["fails"]
+    return [
+        Claim("ch6-flat", 6, "phase controller (eq. 6.15) on the BA gait (ch6-ba), flat, 10 s",
+              (("flat", _robot("ch6-ba", "phase")),),
+              f"walks at {c['flat_avg_speed']} m/s", flat),
+        Claim("ch6-sr-flat", 6, "flat-ground SR of the gait with the springs replaced: none / "
+              f"optimized (r {opt['r']}, {opt['kappa_bar']} Nm) / robust (r {best['r']}, "
+              f"{best['kappa_bar']} Nm)",
+              tuple((k, _robot("ch6-ba", "phase", springs=v)) for k, v in springs.items()),
+              " / ".join(str(c["sr_flat"][k]) for k in ("default", "optimized_ba",
+                                                       "robust_ba")), sr),
+        Claim("ch6-rough", 6, f"terrain-blind walking on rough ground, delta = "
+              f"{c['rough_delta']} m, 10 s",
+              tuple((f"seed {s}", _robot("ch6-ba", "phase", terrain="rough",
+                                         delta=c["rough_delta"], seed=s)) for s in seeds),
+              f"walks at {c['rough_avg_speed']} m/s", rough),
+        Claim("ch6-soft-works", 6, f"soft ground k = {works['k']:g} N/m, d = {works['d']:g} "
+              "N s/m, 10 s",
+              (("soft", _robot("ch6-ba", "phase", ground="soft", k=works["k"],
+                               d=works["d"])),), "walks", lambda m: soft(m, True)),
+        Claim("ch6-soft-fails", 6, f"soft ground k = {fails['k']:g} N/m, 10 s",
+              (("soft", _robot("ch6-ba", "phase", ground="soft", k=fails["k"],
+                               d=works["d"])),), "falls", lambda m: soft(m, False)),
+    ]
+
+
+def _ch7(t: dict[str, Any]) -> list[Claim]:
+    p = t["ch7"]["push"]
+    # "an impulse at the 10 second mark": 0.1 s long, as the section 3.3.2 push (issue #7)
+    kw = {"duration": 12.0, "pushes": (_push(p["t0"], p["t0"] + 0.1, p["force"]),)}
+
+    def walks(label: str, want_walk: bool) -> Callable[[dict[str, Metrics]],
+                                                       tuple[str, bool | None]]:
+        return lambda m: (_outcome(m[label]), _walked(m[label]) == want_walk)
+
+    return [
+        Claim("ch7-push", 7, f"Table 7.1 robot, vs-ba defaults (fl double stance, contact "
+              f"limits; not in the thesis) on slipsl-vsba, push {p['force']} N at {p['t0']} s, "
+              "12 s", (("on", _robot("slipsl-vsba", "vs-ba", **kw)),),
+              p["with_vs_controller"], walks("on", True)),
+        Claim("ch7-no-stiffness", 7, "the same without the stiffness controller",
+              (("off", _robot("slipsl-vsba", "vs-ba", stiffness_control=False, **kw)),),
+              p["without"], walks("off", False)),
+        Claim("ch7-as-written", 7, "the thesis's laws as written (eq. 7.21 PD double stance, "
+              "no contact limits), the same push",
+              (("pd", _robot("slipsl-vsba", "vs-ba", ds_control="pd", contact_limits=False,
+                             **kw)),),
+              p["with_vs_controller"], walks("pd", True)),
+    ]
+
+
+@functools.cache
+def claims() -> tuple[Claim, ...]:
+    """Every claim, in chapter order (thesis values from ``thesis_results.toml``)."""
+    t = thesis_results()
+    return tuple(c for make in (_ch2, _ch3, _ch4, _ch6, _ch7) for c in make(t))
+
+
+def select(chapter: int | None = None) -> list[Claim]:
+    """The claims of one chapter (all for None).
+
+    Raises
+    ------
+    InputError
+        An unknown chapter.
+    """
+    from bipedcli.errors import InputError
+
+    if chapter is not None and chapter not in CHAPTERS:
+        raise InputError(f"--chapter {chapter!r} has no closed-loop claims; allowed: "
+                         f"{', '.join(map(str, CHAPTERS))}")
+    return [c for c in claims() if chapter is None or c.chapter == chapter]
+
+
+# ---------------------------------------------------------------------- evaluation
+def _run_task(args: tuple[str, Any, bool]) -> tuple[str, Metrics, bool]:
+    """One run (an executor task): ``(entry id, metrics, cached)``."""
+    root, request, force = args
+    from bipedcli.simulate.template import TemplateRequest
+    from bipedcli.store import open_library
+
+    lib = open_library(Path(root))
+    if isinstance(request, TemplateRequest):
+        from bipedcli.simulate.template import simulate_template
+
+        entry, cached = simulate_template(request, lib, force=force)
+    else:
+        from bipedcli.simulate.runs import simulate_run
+
+        entry, cached = simulate_run(request, lib, force=force)
+    return entry.id, dict(entry.metrics), cached
+
+
+def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None,
+             force: bool = False, progress: Callable[[int, int], Any] | None = None
+             ) -> list[dict[str, Any]]:
+    """Our side of each claim: its runs (cached or simulated) and how they read.
+
+    Parameters
+    ----------
+    selected : sequence of Claim
+        The claims.
+    library_root : Path
+        User library folder (the shipped library is visible too); runs are stored there.
+    executor : ExecutorSpec, optional
+        How the runs are spread (:mod:`bipedcli.analysis.executors`; default serial). Each
+        distinct run is simulated once, whatever the number of claims that read it.
+    force : bool
+        Re-run even when stored.
+    progress : callable, optional
+        ``progress(done, total)`` per finished run.
+
+    Returns
+    -------
+    list of dict
+        Per claim: ``key, chapter, claim, thesis, ours, agrees, runs`` (``runs``: label to
+        entry id) and ``cached`` (every run came from the library).
+    """
+    from bipedcli.analysis.executors import executor_spec, open_executor
+
+    distinct: list[Any] = []
+    for c in selected:
+        for _, req in c.runs:
+            if req not in distinct:
+                distinct.append(req)
+    with open_executor(executor or executor_spec("serial")) as ex:
+        results = ex.map(_run_task, [(str(library_root), r, force) for r in distinct],
+                         progress)
+    rows = []
+    for c in selected:
+        got = {label: results[distinct.index(req)] for label, req in c.runs}
+        ours, agrees = c.ours({label: m for label, (_, m, _) in got.items()})
+        rows.append({"key": c.key, "chapter": c.chapter, "claim": c.claim,
+                     "thesis": c.thesis, "ours": ours, "agrees": agrees,
+                     "runs": {label: eid for label, (eid, _, _) in got.items()},
+                     "cached": all(cached for _, _, cached in got.values())})
+    return rows
+
+
+def verdict(agrees: bool | None) -> str:
+    """``yes``, ``no`` or ``-`` (a number: no verdict)."""
+    return "-" if agrees is None else ("yes" if agrees else "no")
+
+
+def markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The rows as the Markdown table of the README."""
+    lines = ["| ch. | claim | thesis | ours | agrees |", "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['chapter']} | {r['claim']} | {r['thesis']} | {r['ours']} | "
+                     f"{verdict(r['agrees'])} |")
+    return "\n".join(lines)

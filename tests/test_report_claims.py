@@ -1,0 +1,116 @@
+"""``bipedcli report claims``: the thesis's closed-loop claims beside ours, from real runs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from bipedcli.report import claims as cl
+from bipedcli.report.reference import thesis_results
+from bipedcli.store import open_library
+
+
+def _entries(lib: Path) -> list[str]:
+    return sorted(p.name for p in (lib / "entries").iterdir()) if (lib / "entries").exists() \
+        else []
+
+
+def test_every_claim_names_valid_runs_of_shipped_gaits(shipped_library: Path) -> None:
+    """Every run a claim asks for passes the CLI's option checks and its gait is shipped
+    (so the full report cannot fail on a typo after minutes of simulation)."""
+    from bipedcli.simulate.runs import check_options, find_gait
+    from bipedcli.simulate.template import TemplateRequest
+
+    lib = open_library(shipped_library)
+    keys = [c.key for c in cl.claims()]
+    assert len(keys) == len(set(keys))
+    assert {c.chapter for c in cl.claims()} == set(cl.CHAPTERS)
+    for c in cl.claims():
+        assert c.runs and c.thesis and c.claim, c.key
+        for _, req in c.runs:
+            if not isinstance(req, TemplateRequest):
+                check_options(req)
+            assert find_gait(lib, req.gait).kind == "gait", (c.key, req.gait)
+
+
+def test_thesis_side_is_read_from_the_results_file() -> None:
+    t = thesis_results()
+    by_key = {c.key: c for c in cl.claims()}
+    assert by_key["ch7-push"].thesis == t["ch7"]["push"]["with_vs_controller"]
+    assert by_key["ch7-no-stiffness"].thesis == t["ch7"]["push"]["without"]
+    assert by_key["ch3-slipsl-push"].thesis == t["ch3"]["slipsl_push"]["slipsl"]
+    assert str(t["ch4"]["controller_pso"]["sr"]) in by_key["ch4-ffpd-pso"].thesis
+    assert str(t["ch2"]["fivelink_tracking"]["tracked_cot"]) in by_key["ch2-task-fl"].thesis
+    assert str(t["ch6"]["sr_flat"]["robust_ba"]) in by_key["ch6-sr-flat"].thesis
+
+
+def test_cli_chapter_4_runs_once_then_reads_the_library(shipped_library: Path,
+                                                        tmp_library: Path, run_cli) -> None:
+    args = ("--library", str(tmp_library), "--json", "report", "claims", "--chapter", "4")
+    res = run_cli(*args)
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.stdout)
+    assert [r["key"] for r in rows] == ["ch4-ffpd-550-40", "ch4-ffpd-pso"]
+    lib = open_library(tmp_library)
+    for r in rows:
+        assert r["chapter"] == 4 and r["cached"] is False
+        entry = lib.get(r["runs"]["run"])
+        assert entry.kind == "run" and entry.subkind == "ffpd"
+        m = entry.metrics
+        # ours is read from the stored run, the verdict from its outcome
+        assert f"SR {m['sr']:.3f} at {m['avg_speed']:.3f} m/s" in r["ours"]
+        assert r["agrees"] is (m["outcome"] == "walked")
+    assert rows[0]["runs"]["run"] != rows[1]["runs"]["run"]  # two gain sets, two runs
+    files = _entries(tmp_library)
+    again = json.loads(run_cli(*args).stdout)
+    assert all(r["cached"] for r in again)
+    assert [r["ours"] for r in again] == [r["ours"] for r in rows]
+    assert _entries(tmp_library) == files
+
+
+def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_library: Path,
+                                                run_cli) -> None:
+    """Rough ground, soft ground and springs replaced: one run per distinct request; a
+    claim's verdict is its runs' outcome against the thesis's (walks / falls)."""
+    res = run_cli("--library", str(tmp_library), "--json", "report", "claims", "--chapter",
+                  "6", "--workers", "2")
+    assert res.exit_code == 0, res.output
+    rows = {r["key"]: r for r in json.loads(res.stdout)}
+    assert set(rows) == {"ch6-flat", "ch6-sr-flat", "ch6-rough", "ch6-soft-works",
+                         "ch6-soft-fails"}
+    lib = open_library(tmp_library)
+    outcome = {k: {label: lib.get(eid).metrics["outcome"] for label, eid in r["runs"].items()}
+               for k, r in rows.items()}
+    assert rows["ch6-soft-works"]["agrees"] is (outcome["ch6-soft-works"]["soft"] == "walked")
+    assert rows["ch6-soft-fails"]["agrees"] is (outcome["ch6-soft-fails"]["soft"] == "fell")
+    walked = sum(o == "walked" for o in outcome["ch6-rough"].values())
+    assert f"walks on {walked} of 4 terrains" in rows["ch6-rough"]["ours"]
+    assert rows["ch6-rough"]["agrees"] is (walked == 4)
+    assert rows["ch6-sr-flat"]["agrees"] is None and len(rows["ch6-sr-flat"]["runs"]) == 3
+    specs = [lib.get(eid).spec for eid in rows["ch6-sr-flat"]["runs"].values()]
+    assert len({json.dumps(s["springs"], sort_keys=True) for s in specs}) == 3  # springs differ
+    n_runs = len({eid for r in rows.values() for eid in r["runs"].values()})
+    assert len(_entries(tmp_library)) == n_runs == 1 + 3 + 4 + 2
+
+
+def test_cli_markdown_and_bad_chapter(shipped_library: Path, tmp_library: Path,
+                                      run_cli) -> None:
+    md = run_cli("--library", str(tmp_library), "report", "claims", "--chapter", "4",
+                 "--markdown")
+    assert md.exit_code == 0, md.output
+    lines = md.stdout.strip().splitlines()
+    assert lines[0] == "| ch. | claim | thesis | ours | agrees |" and len(lines) == 4
+    bad = run_cli("--library", str(tmp_library), "report", "claims", "--chapter", "5")
+    assert bad.exit_code == 2
+    assert len(bad.output.strip().splitlines()) == 1 and "'5'" not in bad.output
+    assert "5" in bad.output and "2, 3, 4, 6, 7" in bad.output
+
+
+@pytest.mark.parametrize("args", [("--workers", "0"), ("--executor", "threads")])
+def test_cli_bad_executor_options(shipped_library: Path, tmp_library: Path, run_cli,
+                                  args: tuple[str, ...]) -> None:
+    res = run_cli("--library", str(tmp_library), "report", "claims", "--chapter", "4", *args)
+    assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1
+    assert _entries(tmp_library) == []
