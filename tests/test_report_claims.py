@@ -20,6 +20,7 @@ def _entries(lib: Path) -> list[str]:
 def test_every_claim_names_valid_runs_of_shipped_gaits(shipped_library: Path) -> None:
     """Every run a claim asks for passes the CLI's option checks and its gait is shipped
     (so the full report cannot fail on a typo after minutes of simulation)."""
+    from bipedcli.analysis.sweep import sweep_key
     from bipedcli.simulate.runs import check_options, find_gait
     from bipedcli.simulate.template import TemplateRequest
 
@@ -30,6 +31,9 @@ def test_every_claim_names_valid_runs_of_shipped_gaits(shipped_library: Path) ->
     for c in cl.claims():
         assert c.runs and c.thesis and c.claim, c.key
         for _, req in c.runs:
+            if isinstance(req, cl.SweepAsk):
+                sweep_key(req.base, req.grid, lib)  # the sweep's own validation
+                req = req.base
             if not isinstance(req, TemplateRequest):
                 check_options(req)
             assert find_gait(lib, req.gait).kind == "gait", (c.key, req.gait)
@@ -72,15 +76,23 @@ def test_cli_chapter_4_runs_once_then_reads_the_library(shipped_library: Path,
 
 def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_library: Path,
                                                 run_cli) -> None:
-    """Rough ground, soft ground and springs replaced: one run per distinct request; a
-    claim's verdict is its runs' outcome against the thesis's (walks / falls)."""
+    """Rough ground, soft ground, springs replaced and a delta-bar sweep: one run (or sweep)
+    per distinct request; a claim's verdict is its runs' outcome against the thesis's (walks /
+    falls), none for the delta-bar numbers."""
     res = run_cli("--library", str(tmp_library), "--json", "report", "claims", "--chapter",
                   "6", "--workers", "2")
     assert res.exit_code == 0, res.output
     rows = {r["key"]: r for r in json.loads(res.stdout)}
-    assert set(rows) == {"ch6-flat", "ch6-sr-flat", "ch6-rough", "ch6-soft-works",
-                         "ch6-soft-fails"}
+    assert set(rows) == {"ch6-flat", "ch6-sr-flat", "ch6-rough", "ch6-delta-bar",
+                         "ch6-soft-works", "ch6-soft-fails"}
     lib = open_library(tmp_library)
+    db = rows.pop("ch6-delta-bar")
+    sweep = lib.get(db["runs"]["sweep"])
+    assert (sweep.kind, sweep.subkind) == ("sweep", "delta-bar")
+    d = sweep.array("delta_bar")
+    assert d.shape == (1, 2, 10)  # r 2.2; kappa_bar 0, 105; 10 seeds
+    assert db["ours"].startswith(f"{100 * d[0, 0].mean():.2f} cm / {100 * d[0, 1].mean():.2f} cm")
+    assert db["agrees"] is None
     outcome = {k: {label: lib.get(eid).metrics["outcome"] for label, eid in r["runs"].items()}
                for k, r in rows.items()}
     assert rows["ch6-soft-works"]["agrees"] is (outcome["ch6-soft-works"]["soft"] == "walked")
@@ -92,7 +104,8 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     specs = [lib.get(eid).spec for eid in rows["ch6-sr-flat"]["runs"].values()]
     assert len({json.dumps(s["springs"], sort_keys=True) for s in specs}) == 3  # springs differ
     n_runs = len({eid for r in rows.values() for eid in r["runs"].values()})
-    assert len(_entries(tmp_library)) == n_runs == 1 + 3 + 4 + 2
+    assert n_runs == 1 + 3 + 4 + 2
+    assert len(_entries(tmp_library)) == n_runs + 1  # and the sweep (its runs not stored)
 
 
 def test_cli_markdown_and_bad_chapter(shipped_library: Path, tmp_library: Path,

@@ -4,17 +4,18 @@ A :class:`Claim` is one thing the thesis reports about a closed-loop run — an 
 falls, survives a push) or a number (CoT, speed, ZMP range, solver time) — with the thesis's
 value read from ``bipedcli/data/thesis_results.toml``, the runs of this package that test it
 (ordinary run entries, simulated on first use and then read from the library cache:
-:func:`bipedcli.simulate.runs.simulate_run`, :func:`bipedcli.simulate.template.simulate_template`)
-and how our result reads. A claim with an outcome (walks, falls, recovers) gets a verdict on
+:func:`bipedcli.simulate.runs.simulate_run`, :func:`bipedcli.simulate.template.simulate_template`;
+or a delta-bar sweep entry, :func:`bipedcli.analysis.sweep.delta_bar_sweep`) and how our
+result reads. A claim with an outcome (walks, falls, recovers) gets a verdict on
 that outcome (``agrees`` True or False) — not on the numbers beside it; a claim that is only a
 number (a ZMP range, a solver time) gets none (``agrees`` None). Both sides' numbers are
 shown, and README and ``docs/`` say why they differ. Nothing here is tuned: every run uses
 the package defaults unless the claim names a setting.
 
 Not covered here (their own commands, each with its entries): the chapter 2 and 4–6 gait
-tables (``bipedcli report table``), the delta-bar sweeps of section 6.4.3 (``bipedcli sweep
-delta-bar``), the disturbance maps of Fig. 3.11 (``simulate --push-grid``) and the Poincaré
-analyses (``bipedcli poincare``).
+tables (``bipedcli report table``), the full delta-bar grids of section 6.4.3 (``bipedcli
+sweep delta-bar``; here only the default and the best springs), the disturbance maps of
+Fig. 3.11 (``simulate --push-grid``) and the Poincaré analyses (``bipedcli poincare``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,22 @@ Metrics = dict[str, Any]
 
 
 @dataclass(frozen=True)
+class SweepAsk:
+    """A delta-bar sweep a claim reads (:func:`bipedcli.analysis.sweep.delta_bar_sweep`).
+
+    Attributes
+    ----------
+    base : RunRequest
+        The phase-controller run every point starts from.
+    grid : DeltaBarGrid
+        Springs, seeds and search.
+    """
+
+    base: Any
+    grid: Any
+
+
+@dataclass(frozen=True)
 class Claim:
     """One closed-loop claim of the thesis and the runs that test it.
 
@@ -46,8 +63,10 @@ class Claim:
     claim : str
         What the thesis claims, in words (the run it is about).
     runs : tuple of (str, object)
-        ``(label, request)``: a :class:`~bipedcli.simulate.runs.RunRequest` or a
-        :class:`~bipedcli.simulate.template.TemplateRequest`.
+        ``(label, request)``: a :class:`~bipedcli.simulate.runs.RunRequest`, a
+        :class:`~bipedcli.simulate.template.TemplateRequest` or a :class:`SweepAsk` (its
+        "metrics": ``delta_bar`` [m] per (r, kappa_bar, seed), ``r``, ``kappa_bar``,
+        ``seeds``).
     thesis : str
         The thesis's value, as text (numbers from ``thesis_results.toml``).
     ours : callable
@@ -96,6 +115,13 @@ def _robot(gait: str, controller: str, **kw: Any) -> Any:
     from bipedcli.simulate.runs import RunRequest
 
     return RunRequest(gait=gait, controller=controller, **kw)
+
+
+def _grid(r: tuple[float, ...], kappa_bar: tuple[float, ...], seeds: tuple[int, ...],
+          resolution: float) -> Any:
+    from bipedcli.analysis.sweep import DeltaBarGrid
+
+    return DeltaBarGrid(r=r, kappa_bar=kappa_bar, seeds=seeds, resolution=resolution)
 
 
 def _template(gait: str, model: str, **kw: Any) -> Any:
@@ -227,6 +253,18 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
         return _outcome(m["soft"]), _walked(m["soft"]) == want_walk
 
     works, fails = c["soft_ground"]["works"], c["soft_ground"]["fails"]
+    n_terrains = c["grid"]["terrains"]
+    sweep = SweepAsk(_robot("ch6-ba", "phase"),
+                     _grid((best["r"],), (0.0, best["kappa_bar"]), tuple(range(n_terrains)),
+                           c["grid"]["delta_step"]))
+
+    def delta_bar(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
+        mean = [float(row.mean()) for row in d]
+        return (f"{100 * mean[0]:.2f} cm / {100 * mean[1]:.2f} cm "
+                f"({100 * (mean[1] / mean[0] - 1):+.0f} %), seeds 0-{n_terrains - 1}, "
+                "bisection on the 1 mm grid", None)
+
     return [
         Claim("ch6-flat", 6, "phase controller (eq. 6.15) on the BA gait (ch6-ba), flat, 10 s",
               (("flat", _robot("ch6-ba", "phase")),),
@@ -242,6 +280,11 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
               tuple((f"seed {s}", _robot("ch6-ba", "phase", terrain="rough",
                                          delta=c["rough_delta"], seed=s)) for s in seeds),
               f"walks at {c['rough_avg_speed']} m/s", rough),
+        Claim("ch6-delta-bar", 6, f"mean largest rough-terrain amplitude walked 10 s over "
+              f"{n_terrains} terrains (delta_bar): no springs / r {best['r']}, "
+              f"{best['kappa_bar']} Nm", (("sweep", sweep),),
+              f"{100 * c['delta_bar_default']:.2f} cm / {100 * best['value']:.2f} cm "
+              f"(+{best['increase_pct']:.0f} %)", delta_bar),
         Claim("ch6-soft-works", 6, f"soft ground k = {works['k']:g} N/m, d = {works['d']:g} "
               "N s/m, 10 s",
               (("soft", _robot("ch6-ba", "phase", ground="soft", k=works["k"],
@@ -319,6 +362,19 @@ def _run_task(args: tuple[str, Any, bool]) -> tuple[str, Metrics, bool]:
     return entry.id, dict(entry.metrics), cached
 
 
+def _sweep(ask: SweepAsk, library_root: Path, executor: Any, force: bool
+           ) -> tuple[str, Metrics, bool]:
+    """A delta-bar sweep (its own executor map): ``(entry id, arrays, cached)``."""
+    from bipedcli.analysis.sweep import delta_bar_sweep
+    from bipedcli.store import open_library
+
+    res = delta_bar_sweep(ask.base, ask.grid, open_library(library_root), executor=executor,
+                          force=force)
+    e = res.entry
+    return e.id, {"delta_bar": e.array("delta_bar"), "r": ask.grid.r,
+                  "kappa_bar": ask.grid.kappa_bar, "seeds": ask.grid.seeds}, res.cached
+
+
 def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None,
              force: bool = False, progress: Callable[[int, int], Any] | None = None
              ) -> list[dict[str, Any]]:
@@ -331,12 +387,13 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
     library_root : Path
         User library folder (the shipped library is visible too); runs are stored there.
     executor : ExecutorSpec, optional
-        How the runs are spread (:mod:`bipedcli.analysis.executors`; default serial). Each
-        distinct run is simulated once, whatever the number of claims that read it.
+        How the runs are spread (:mod:`bipedcli.analysis.executors`; default serial), then
+        each sweep's runs. Each distinct run or sweep is computed once, whatever the number
+        of claims that read it.
     force : bool
         Re-run even when stored.
     progress : callable, optional
-        ``progress(done, total)`` per finished run.
+        ``progress(done, total)`` per finished run (not the sweeps' runs).
 
     Returns
     -------
@@ -351,12 +408,17 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
         for _, req in c.runs:
             if req not in distinct:
                 distinct.append(req)
-    with open_executor(executor or executor_spec("serial")) as ex:
-        results = ex.map(_run_task, [(str(library_root), r, force) for r in distinct],
-                         progress)
+    executor = executor or executor_spec("serial")
+    runs = [r for r in distinct if not isinstance(r, SweepAsk)]
+    with open_executor(executor) as ex:
+        done = ex.map(_run_task, [(str(library_root), r, force) for r in runs], progress)
+    results = dict(zip(map(id, runs), done, strict=True))
+    for ask in (r for r in distinct if isinstance(r, SweepAsk)):
+        results[id(ask)] = _sweep(ask, library_root, executor, force)
+    results_of = {i: results[id(r)] for i, r in enumerate(distinct)}
     rows = []
     for c in selected:
-        got = {label: results[distinct.index(req)] for label, req in c.runs}
+        got = {label: results_of[distinct.index(req)] for label, req in c.runs}
         ours, agrees = c.ours({label: m for label, (_, m, _) in got.items()})
         rows.append({"key": c.key, "chapter": c.chapter, "claim": c.claim,
                      "thesis": c.thesis, "ours": ours, "agrees": agrees,
