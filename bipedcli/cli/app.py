@@ -65,6 +65,7 @@ Examples:
   bipedcli poincare ch6-ba --plot ch6-ba.png
   bipedcli sweep delta-bar ch6-ba --r 1.0,2.2 --kappa 0,105 --seeds 0:3 --workers 2
   bipedcli --json report table
+  bipedcli report claims --chapter 7
 """
 
 app = typer.Typer(
