@@ -28,6 +28,26 @@ def test_version_through_console_script() -> None:
     assert out.stdout.strip() == f"bipedcli {__version__}"
 
 
+def test_reading_runs_back_does_not_import_the_integrators(shipped_library) -> None:
+    """A cached `simulate` needs the request's spec, not SciPy's ODE solvers (whose import
+    took 0.35 s of a 0.9 s lookup): the CLI, the run preparation and the engine modules load
+    without scipy.integrate; building a solver loads it."""
+    code = (
+        "import sys\n"
+        "import bipedcli.cli.app, bipedcli.simulate.runs, bipedcli.simulate.walker\n"
+        "import bipedcli.simulate.rk45c, bipedcli.simulate.dense\n"
+        "from bipedcli.simulate.runs import RunRequest, prepare\n"
+        "from bipedcli.store import open_library\n"
+        "prepare(RunRequest(gait='ch6-ba'), open_library(sys.argv[1]))\n"
+        "print('scipy.integrate' in sys.modules)\n"
+        "from bipedcli.simulate.hybrid import solver_class\n"
+        "print(solver_class('RK45').__module__.startswith('scipy.integrate'))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code, str(shipped_library)],
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"], out.stderr
+
+
 def test_help_lists_global_options(run_cli) -> None:
     result = run_cli("--help")
     assert result.exit_code == 0

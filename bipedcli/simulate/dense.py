@@ -7,13 +7,15 @@ The fast paths evaluate the same interpolating polynomials as SciPy's ``RkDenseO
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import LSODA, RK23, RK45, OdeSolver
-from scipy.optimize import brentq
+
+if TYPE_CHECKING:  # SciPy is imported on use (reading a cached run back needs none of it)
+    from scipy.integrate import OdeSolver
 
 _EPS = np.finfo(float).eps
 
@@ -81,6 +83,14 @@ def _lsoda_dense(solver: OdeSolver) -> _NordsieckDense:
     return _NordsieckDense(solver.t, h, yh)
 
 
+@functools.cache
+def _scipy_solvers() -> tuple[type, type, type]:
+    """SciPy's RK45, RK23 and LSODA classes (imported on first use)."""
+    from scipy.integrate import LSODA, RK23, RK45
+
+    return RK45, RK23, LSODA
+
+
 def dense_output(solver: OdeSolver) -> Callable[[Any], NDArray[np.float64]]:
     """Dense output of the last step (fast paths for RK45/RK23 and LSODA).
 
@@ -89,6 +99,7 @@ def dense_output(solver: OdeSolver) -> Callable[[Any], NDArray[np.float64]]:
     ``solver.dense_output()`` (for ``RK45C`` that is already the cheap one: its stepper
     returns the dense-output matrix with the step).
     """
+    RK45, RK23, LSODA = _scipy_solvers()
     kind = type(solver)
     if kind is RK45 or kind is RK23:
         return RkDense.from_solver(solver)
@@ -108,6 +119,8 @@ def root(
     b: float,
 ) -> float:
     """Time in [a, b] where guard ``i`` crosses zero on the dense output (as ``solve_ivp``)."""
+    from scipy.optimize import brentq
+
     return float(brentq(lambda s: gvec(s, sol(s))[i], a, b, xtol=4 * _EPS, rtol=4 * _EPS))
 
 
@@ -118,4 +131,6 @@ def root_scalar(
     b: float,
 ) -> float:
     """Time in [a, b] where a scalar guard ``g(t, x)`` crosses zero on the dense output."""
+    from scipy.optimize import brentq
+
     return float(brentq(lambda s: g(s, sol(s)), a, b, xtol=4 * _EPS, rtol=4 * _EPS))

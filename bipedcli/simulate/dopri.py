@@ -23,18 +23,46 @@ with ``RK45`` to round-off, not bit for bit.
 
 from __future__ import annotations
 
+import functools
+from typing import Any, NamedTuple
+
 import casadi as ca
 import numpy as np
-from scipy.integrate import RK45
 
-#: SciPy RK45 (Dormand–Prince 5(4)) coefficients: nodes, stage matrix, weights, error
-#: weights and dense-output matrix (taken from SciPy so both can never disagree).
-C_NODES: np.ndarray = np.asarray(RK45.C, dtype=float)
-A_MATRIX: np.ndarray = np.asarray(RK45.A, dtype=float)
-B_WEIGHTS: np.ndarray = np.asarray(RK45.B, dtype=float)
-E_WEIGHTS: np.ndarray = np.asarray(RK45.E, dtype=float)
-P_DENSE: np.ndarray = np.asarray(RK45.P, dtype=float)
 N_STAGES = 6  # plus the first-same-as-last stage: K has 7 rows
+
+
+class Tableau(NamedTuple):
+    """SciPy RK45 (Dormand–Prince 5(4)) coefficients: nodes ``C``, stage matrix ``A``,
+    weights ``B``, error weights ``E`` and dense-output matrix ``P``."""
+
+    C: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    P: np.ndarray
+
+
+@functools.cache
+def tableau() -> Tableau:
+    """The coefficients, taken from SciPy's ``RK45`` so both can never disagree (SciPy is
+    imported here, on first use: reading a cached run back needs no integrator)."""
+    from scipy.integrate import RK45
+
+    tb = Tableau(*(np.asarray(getattr(RK45, k), dtype=float) for k in "CABEP"))
+    assert tb.C.size == N_STAGES
+    return tb
+
+
+_NAMES = {"C_NODES": "C", "A_MATRIX": "A", "B_WEIGHTS": "B", "E_WEIGHTS": "E", "P_DENSE": "P"}
+
+
+def __getattr__(name: str) -> Any:
+    """``C_NODES``, ``A_MATRIX``, ``B_WEIGHTS``, ``E_WEIGHTS``, ``P_DENSE``: the
+    :func:`tableau` arrays under their former module-level names."""
+    if name in _NAMES:
+        return getattr(tableau(), _NAMES[name])
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _combo(weights: np.ndarray, ks: list[ca.MX]) -> ca.MX:
@@ -79,15 +107,16 @@ def dopri_step_function(rhs: ca.Function, name: str | None = None) -> ca.Functio
     h = ca.MX.sym("h")
     P = ca.MX.sym("P", rhs.size_in(2))
     tol = ca.MX.sym("tol", 2)
+    tb = tableau()
     ks = [f]
     for s in range(1, N_STAGES):
-        dy = _combo(A_MATRIX[s, :s], ks) * h
-        ks.append(rhs(t + float(C_NODES[s]) * h, x + dy, P))
-    x_new = x + h * _combo(B_WEIGHTS, ks)
+        dy = _combo(tb.A[s, :s], ks) * h
+        ks.append(rhs(t + float(tb.C[s]) * h, x + dy, P))
+    x_new = x + h * _combo(tb.B, ks)
     ks.append(rhs(t + h, x_new, P))
     K = ca.horzcat(*ks)
-    Q = ca.mtimes(K, ca.DM(P_DENSE))
-    err = _combo(E_WEIGHTS, ks) * h
+    Q = ca.mtimes(K, ca.DM(tb.P))
+    err = _combo(tb.E, ks) * h
     scale = tol[1] + ca.fmax(ca.fabs(x), ca.fabs(x_new)) * tol[0]
     err_norm = ca.sqrt(ca.sumsqr(err / scale) / n)
     return ca.Function(

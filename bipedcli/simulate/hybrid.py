@@ -36,11 +36,13 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, OdeSolver, Radau
+
+if TYPE_CHECKING:
+    from scipy.integrate import OdeSolver
 
 from bipedcli.errors import InputError
 from bipedcli.simulate.dense import dense_output as _dense
@@ -51,20 +53,26 @@ from bipedcli.simulate.pushes import Push, total_force
 from bipedcli.simulate.result import SimResult, SimStats
 from bipedcli.simulate.rk45c import RK45C, Stepper
 
-#: Integrators accepted by ``SimOptions.method`` (``RK45C``: :mod:`bipedcli.simulate.rk45c`).
-METHODS: dict[str, type[OdeSolver] | type[RK45C]] = {
-    "RK45": RK45,
-    "RK45C": RK45C,
-    "RK23": RK23,
-    "DOP853": DOP853,
-    "Radau": Radau,
-    "BDF": BDF,
-    "LSODA": LSODA,
-}
+#: Integrators accepted by ``SimOptions.method`` (``RK45C``: :mod:`bipedcli.simulate.rk45c`;
+#: the others are ``scipy.integrate``'s classes of these names, :func:`solver_class`).
+METHODS: tuple[str, ...] = ("RK45", "RK45C", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 _IMPLICIT = {"Radau", "BDF", "LSODA"}
 _EPS = np.finfo(float).eps
 #: Continuous (``keep_step``) transitions allowed within ``min_dwell`` of each other.
 _MAX_CONTINUOUS = 100
+
+def solver_class(method: str) -> type[OdeSolver] | type[RK45C]:
+    """The integrator class of a :data:`METHODS` name.
+
+    ``scipy.integrate`` is imported here, on first use, not with this module: reading a
+    cached run back needs no integrator (and the import costs about 0.35 s).
+    """
+    if method == "RK45C":
+        return RK45C
+    import scipy.integrate
+
+    return getattr(scipy.integrate, method)  # type: ignore[no-any-return]
+
 
 RhsFn = Callable[[float, NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
 GuardsFn = Callable[[float, NDArray[np.float64], NDArray[np.float64]], ArrayLike]
@@ -353,7 +361,7 @@ class Simulator:
             kw["first_step"] = min(o.first_step, t_bound - t)
         if o.method in _IMPLICIT and cm.jac is not None:
             kw["jac"] = cm.jac
-        return METHODS[o.method](cm.fun, t, x, t_bound, **kw)
+        return solver_class(o.method)(cm.fun, t, x, t_bound, **kw)
 
     # ------------------------------------------------------------------ run
     def run(

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bipedcli.simulate.dense import RkDense
-from bipedcli.simulate.dopri import A_MATRIX, B_WEIGHTS, C_NODES, E_WEIGHTS, N_STAGES, P_DENSE
+from bipedcli.simulate.dopri import N_STAGES, tableau
 
 SAFETY = 0.9
 MIN_FACTOR = 0.2
@@ -58,17 +58,19 @@ def numpy_stepper(fun: Callable[[float, Vector], Vector], rtol: float, atol: flo
         The stepper (6 calls of ``fun`` per attempt).
     """
 
+    tb = tableau()
+
     def step(t: float, y: Vector, f: Vector, h: float) -> tuple[Vector, Vector, Vector, float]:
         K = np.empty((N_STAGES + 1, y.size))
         K[0] = f
         for s in range(1, N_STAGES):
-            dy = np.dot(K[:s].T, A_MATRIX[s, :s]) * h
-            K[s] = fun(t + C_NODES[s] * h, y + dy)
-        y_new = y + h * np.dot(K[:-1].T, B_WEIGHTS)
+            dy = np.dot(K[:s].T, tb.A[s, :s]) * h
+            K[s] = fun(t + tb.C[s] * h, y + dy)
+        y_new = y + h * np.dot(K[:-1].T, tb.B)
         K[-1] = fun(t + h, y_new)
         scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
-        err = _rms(np.dot(K.T, E_WEIGHTS) * h / scale)
-        return y_new, K, K.T.dot(P_DENSE).T, err
+        err = _rms(np.dot(K.T, tb.E) * h / scale)
+        return y_new, K, K.T.dot(tb.P).T, err
 
     return step
 
