@@ -24,7 +24,7 @@ with ``RK45`` to round-off, not bit for bit.
 from __future__ import annotations
 
 import functools
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -52,17 +52,6 @@ def tableau() -> Tableau:
     tb = Tableau(*(np.asarray(getattr(RK45, k), dtype=float) for k in "CABEP"))
     assert tb.C.size == N_STAGES
     return tb
-
-
-_NAMES = {"C_NODES": "C", "A_MATRIX": "A", "B_WEIGHTS": "B", "E_WEIGHTS": "E", "P_DENSE": "P"}
-
-
-def __getattr__(name: str) -> Any:
-    """``C_NODES``, ``A_MATRIX``, ``B_WEIGHTS``, ``E_WEIGHTS``, ``P_DENSE``: the
-    :func:`tableau` arrays under their former module-level names."""
-    if name in _NAMES:
-        return getattr(tableau(), _NAMES[name])
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _combo(weights: np.ndarray, ks: list[ca.MX]) -> ca.MX:

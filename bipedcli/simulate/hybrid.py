@@ -61,6 +61,7 @@ _EPS = np.finfo(float).eps
 #: Continuous (``keep_step``) transitions allowed within ``min_dwell`` of each other.
 _MAX_CONTINUOUS = 100
 
+
 def solver_class(method: str) -> type[OdeSolver] | type[RK45C]:
     """The integrator class of a :data:`METHODS` name.
 
