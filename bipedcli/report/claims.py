@@ -26,7 +26,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from bipedcli.analysis.sweep import DeltaBarGrid
 from bipedcli.report.reference import thesis_results
+from bipedcli.simulate.runs import RunRequest
+from bipedcli.simulate.template import TemplateRequest
 
 #: Chapters with claims (``--chapter``).
 CHAPTERS = (2, 3, 4, 6, 7)
@@ -111,28 +114,9 @@ def _push(t0: float, t1: float, force: Sequence[float]) -> str:
 
 
 # ---------------------------------------------------------------------- the claims
-def _robot(gait: str, controller: str, **kw: Any) -> Any:
-    from bipedcli.simulate.runs import RunRequest
-
-    return RunRequest(gait=gait, controller=controller, **kw)
-
-
-def _grid(r: tuple[float, ...], kappa_bar: tuple[float, ...], seeds: tuple[int, ...],
-          resolution: float) -> Any:
-    from bipedcli.analysis.sweep import DeltaBarGrid
-
-    return DeltaBarGrid(r=r, kappa_bar=kappa_bar, seeds=seeds, resolution=resolution)
-
-
-def _template(gait: str, model: str, **kw: Any) -> Any:
-    from bipedcli.simulate.template import TemplateRequest
-
-    return TemplateRequest(gait=gait, model=model, **kw)
-
-
 def _ch2(t: dict[str, Any]) -> list[Claim]:
     tr = t["ch2"]["fivelink_tracking"]
-    run = (("A", _robot("slipsl-A", "task-fl", duration=10.0)),)
+    run = (("A", RunRequest("slipsl-A", "task-fl", duration=10.0)),)
 
     def tracks(m: dict[str, Metrics]) -> tuple[str, bool | None]:
         a = m["A"]
@@ -160,8 +144,8 @@ def _ch3(t: dict[str, Any]) -> list[Claim]:
     c = t["ch3"]
     sp, fp = c["slipsl_push"], c["fivelink_push"]
     push = _push(sp["t0"], sp["t1"], sp["force"])
-    walk = _robot("slipsl-ch3", "vslipsl", duration=12.0)
-    pushed = _robot("slipsl-ch3", "vslipsl", duration=12.0,
+    walk = RunRequest("slipsl-ch3", "vslipsl", duration=12.0)
+    pushed = RunRequest("slipsl-ch3", "vslipsl", duration=12.0,
                     pushes=(_push(fp["t0"], fp["t1"], fp["force"]),))
 
     def template(m: dict[str, Metrics], want_walk: bool) -> tuple[str, bool | None]:
@@ -184,10 +168,10 @@ def _ch3(t: dict[str, Any]) -> list[Claim]:
     return [
         Claim("ch3-slipsl-push", 3, f"constant-stiffness SLIP-SL on trajectory A, push "
               f"{sp['force']} N over {sp['t0']}-{sp['t1']} s, 10 s",
-              (("A", _template("slipsl-A", "slipsl", pushes=(push,), duration=10.0)),),
+              (("A", TemplateRequest("slipsl-A", "slipsl", pushes=(push,), duration=10.0)),),
               sp["slipsl"], lambda m: template(m, False)),
         Claim("ch3-vslipsl-push", 3, "VSLIP-SL (section 3.2.1) under the same push",
-              (("A", _template("slipsl-A", "vslipsl", pushes=(push,), duration=10.0)),),
+              (("A", TemplateRequest("slipsl-A", "vslipsl", pushes=(push,), duration=10.0)),),
               sp["vslipsl"], lambda m: template(m, True)),
         Claim("ch3-robot-push", 3, f"Table 3.2 robot on VSLIP-SL (slipsl-ch3), push "
               f"{fp['force']} N at the hip over {fp['t0']}-{fp['t1']} s, 12 s",
@@ -216,10 +200,10 @@ def _ch4(t: dict[str, Any]) -> list[Claim]:
 
     return [
         Claim("ch4-ffpd-550-40", 4, "FF+PD (Kp 550, Kd 40) on the BA min-SR gait, 10 s",
-              (("run", _robot("ch4-min-sr-ba", "ffpd", gains="550-40")),),
+              (("run", RunRequest("ch4-min-sr-ba", "ffpd", gains="550-40")),),
               f"walks; SR {two['sr']} at {two['avg_speed']} m/s", ffpd),
         Claim("ch4-ffpd-pso", 4, "FF+PD with the Table 4.3 (PSO) gains, 10 s",
-              (("run", _robot("ch4-min-sr-ba", "ffpd", gains="table-4.3")),),
+              (("run", RunRequest("ch4-min-sr-ba", "ffpd", gains="table-4.3")),),
               f"walks; SR {pso['sr']} at {pso['avg_speed']} m/s", ffpd),
     ]
 
@@ -254,9 +238,10 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
 
     works, fails = c["soft_ground"]["works"], c["soft_ground"]["fails"]
     n_terrains = c["grid"]["terrains"]
-    sweep = SweepAsk(_robot("ch6-ba", "phase"),
-                     _grid((best["r"],), (0.0, best["kappa_bar"]), tuple(range(n_terrains)),
-                           c["grid"]["delta_step"]))
+    sweep = SweepAsk(RunRequest("ch6-ba", "phase"),
+                     DeltaBarGrid(r=(best["r"],), kappa_bar=(0.0, best["kappa_bar"]),
+                                  seeds=tuple(range(n_terrains)),
+                                  resolution=c["grid"]["delta_step"]))
 
     def delta_bar(m: dict[str, Metrics]) -> tuple[str, bool | None]:
         d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
@@ -267,17 +252,17 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
 
     return [
         Claim("ch6-flat", 6, "phase controller (eq. 6.15) on the BA gait (ch6-ba), flat, 10 s",
-              (("flat", _robot("ch6-ba", "phase")),),
+              (("flat", RunRequest("ch6-ba", "phase")),),
               f"walks at {c['flat_avg_speed']} m/s", flat),
         Claim("ch6-sr-flat", 6, "flat-ground SR of the gait with the springs replaced: none / "
               f"optimized (r {opt['r']}, {opt['kappa_bar']} Nm) / robust (r {best['r']}, "
               f"{best['kappa_bar']} Nm)",
-              tuple((k, _robot("ch6-ba", "phase", springs=v)) for k, v in springs.items()),
+              tuple((k, RunRequest("ch6-ba", "phase", springs=v)) for k, v in springs.items()),
               " / ".join(str(c["sr_flat"][k]) for k in ("default", "optimized_ba",
                                                        "robust_ba")), sr),
         Claim("ch6-rough", 6, f"terrain-blind walking on rough ground, delta = "
               f"{c['rough_delta']} m, 10 s",
-              tuple((f"seed {s}", _robot("ch6-ba", "phase", terrain="rough",
+              tuple((f"seed {s}", RunRequest("ch6-ba", "phase", terrain="rough",
                                          delta=c["rough_delta"], seed=s)) for s in seeds),
               f"walks at {c['rough_avg_speed']} m/s", rough),
         Claim("ch6-delta-bar", 6, f"mean largest rough-terrain amplitude walked 10 s over "
@@ -287,10 +272,10 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
               f"(+{best['increase_pct']:.0f} %)", delta_bar),
         Claim("ch6-soft-works", 6, f"soft ground k = {works['k']:g} N/m, d = {works['d']:g} "
               "N s/m, 10 s",
-              (("soft", _robot("ch6-ba", "phase", ground="soft", k=works["k"],
+              (("soft", RunRequest("ch6-ba", "phase", ground="soft", k=works["k"],
                                d=works["d"])),), "walks", lambda m: soft(m, True)),
         Claim("ch6-soft-fails", 6, f"soft ground k = {fails['k']:g} N/m, 10 s",
-              (("soft", _robot("ch6-ba", "phase", ground="soft", k=fails["k"],
+              (("soft", RunRequest("ch6-ba", "phase", ground="soft", k=fails["k"],
                                d=works["d"])),), "falls", lambda m: soft(m, False)),
     ]
 
@@ -307,14 +292,14 @@ def _ch7(t: dict[str, Any]) -> list[Claim]:
     return [
         Claim("ch7-push", 7, f"Table 7.1 robot, vs-ba defaults (fl double stance, contact "
               f"limits; not in the thesis) on slipsl-vsba, push {p['force']} N at {p['t0']} s, "
-              "12 s", (("on", _robot("slipsl-vsba", "vs-ba", **kw)),),
+              "12 s", (("on", RunRequest("slipsl-vsba", "vs-ba", **kw)),),
               p["with_vs_controller"], walks("on", True)),
         Claim("ch7-no-stiffness", 7, "the same without the stiffness controller",
-              (("off", _robot("slipsl-vsba", "vs-ba", stiffness_control=False, **kw)),),
+              (("off", RunRequest("slipsl-vsba", "vs-ba", stiffness_control=False, **kw)),),
               p["without"], walks("off", False)),
         Claim("ch7-as-written", 7, "the thesis's laws as written (eq. 7.21 PD double stance, "
               "no contact limits), the same push",
-              (("pd", _robot("slipsl-vsba", "vs-ba", ds_control="pd", contact_limits=False,
+              (("pd", RunRequest("slipsl-vsba", "vs-ba", ds_control="pd", contact_limits=False,
                              **kw)),),
               p["with_vs_controller"], walks("pd", True)),
     ]
@@ -347,7 +332,6 @@ def select(chapter: int | None = None) -> list[Claim]:
 def _run_task(args: tuple[str, Any, bool]) -> tuple[str, Metrics, bool]:
     """One run (an executor task): ``(entry id, metrics, cached)``."""
     root, request, force = args
-    from bipedcli.simulate.template import TemplateRequest
     from bipedcli.store import open_library
 
     lib = open_library(Path(root))
