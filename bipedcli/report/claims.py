@@ -26,10 +26,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bipedcli.analysis.sweep import DeltaBarGrid
+from bipedcli.analysis.executors import executor_spec, open_executor
+from bipedcli.analysis.sweep import DeltaBarGrid, delta_bar_sweep
+from bipedcli.errors import InputError
 from bipedcli.report.reference import thesis_results
-from bipedcli.simulate.runs import RunRequest
-from bipedcli.simulate.template import TemplateRequest
+from bipedcli.simulate.runs import RunRequest, simulate_run
+from bipedcli.simulate.template import TemplateRequest, simulate_template
+from bipedcli.store import open_library
 
 #: Chapters with claims (``--chapter``).
 CHAPTERS = (2, 3, 4, 6, 7)
@@ -320,8 +323,6 @@ def select(chapter: int | None = None) -> list[Claim]:
     InputError
         An unknown chapter.
     """
-    from bipedcli.errors import InputError
-
     if chapter is not None and chapter not in CHAPTERS:
         raise InputError(f"--chapter {chapter!r} has no closed-loop claims; allowed: "
                          f"{', '.join(map(str, CHAPTERS))}")
@@ -332,26 +333,15 @@ def select(chapter: int | None = None) -> list[Claim]:
 def _run_task(args: tuple[str, Any, bool]) -> tuple[str, Metrics, bool]:
     """One run (an executor task): ``(entry id, metrics, cached)``."""
     root, request, force = args
-    from bipedcli.store import open_library
-
     lib = open_library(Path(root))
-    if isinstance(request, TemplateRequest):
-        from bipedcli.simulate.template import simulate_template
-
-        entry, cached = simulate_template(request, lib, force=force)
-    else:
-        from bipedcli.simulate.runs import simulate_run
-
-        entry, cached = simulate_run(request, lib, force=force)
+    simulate = simulate_template if isinstance(request, TemplateRequest) else simulate_run
+    entry, cached = simulate(request, lib, force=force)
     return entry.id, dict(entry.metrics), cached
 
 
 def _sweep(ask: SweepAsk, library_root: Path, executor: Any, force: bool
            ) -> tuple[str, Metrics, bool]:
     """A delta-bar sweep (its own executor map): ``(entry id, arrays, cached)``."""
-    from bipedcli.analysis.sweep import delta_bar_sweep
-    from bipedcli.store import open_library
-
     res = delta_bar_sweep(ask.base, ask.grid, open_library(library_root), executor=executor,
                           force=force)
     e = res.entry
@@ -385,24 +375,25 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
         Per claim: ``key, chapter, claim, thesis, ours, agrees, runs`` (``runs``: label to
         entry id) and ``cached`` (every run came from the library).
     """
-    from bipedcli.analysis.executors import executor_spec, open_executor
-
     distinct: list[Any] = []
     for c in selected:
         for _, req in c.runs:
             if req not in distinct:
                 distinct.append(req)
     executor = executor or executor_spec("serial")
-    runs = [r for r in distinct if not isinstance(r, SweepAsk)]
+    results: list[Any] = [None] * len(distinct)
+    runs = [i for i, r in enumerate(distinct) if not isinstance(r, SweepAsk)]
     with open_executor(executor) as ex:
-        done = ex.map(_run_task, [(str(library_root), r, force) for r in runs], progress)
-    results = dict(zip(map(id, runs), done, strict=True))
-    for ask in (r for r in distinct if isinstance(r, SweepAsk)):
-        results[id(ask)] = _sweep(ask, library_root, executor, force)
-    results_of = {i: results[id(r)] for i, r in enumerate(distinct)}
+        done = ex.map(_run_task, [(str(library_root), distinct[i], force) for i in runs],
+                      progress)
+    for i, result in zip(runs, done, strict=True):
+        results[i] = result
+    for i, ask in enumerate(distinct):
+        if isinstance(ask, SweepAsk):
+            results[i] = _sweep(ask, library_root, executor, force)
     rows = []
     for c in selected:
-        got = {label: results_of[distinct.index(req)] for label, req in c.runs}
+        got = {label: results[distinct.index(req)] for label, req in c.runs}
         ours, agrees = c.ours({label: m for label, (_, m, _) in got.items()})
         rows.append({"key": c.key, "chapter": c.chapter, "claim": c.claim,
                      "thesis": c.thesis, "ours": ours, "agrees": agrees,
