@@ -133,6 +133,14 @@ def _ch2(t: dict[str, Any]) -> list[Claim]:
                 f"{100 * a['cop_violation_fraction']:.1f} % of the samples",
                 not a["cop_violation"])
 
+    def vlo(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        a = m["A"]
+        converged = a["vlo_change_last"] < 1e-3 * a["vlo_change_first"]
+        return (f"{a['vlo_sections']} VLO section points; step-to-step change "
+                f"{a['vlo_change_first']:.2g} at the first step, {a['vlo_change_last']:.2g} at "
+                f"the last (theta_P [rad], y_CoM [m], E/(m g) [m]; converged: the last below "
+                f"1e-3 of the first)", converged)
+
     return [
         Claim("ch2-task-fl", 2, "task-space FL (Table 2.2 gains) tracks SLIP-SL trajectory A on "
               "the Table 2.3 robot, 10 s", run,
@@ -140,6 +148,8 @@ def _ch2(t: dict[str, Any]) -> list[Claim]:
               f"{tr['reference_cot']} at {tr['reference_avg_speed']} m/s)", tracks),
         Claim("ch2-cop", 2, "its CoP stays inside the foot", run,
               f"inside the {tr['cop_within_foot']:g} m foot", cop),
+        Claim("ch2-poincare", 2, "its Poincaré section at vertical leg orientation (Fig. 2.12)",
+              run, tr["poincare"], vlo),
     ]
 
 
