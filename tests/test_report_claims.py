@@ -66,6 +66,7 @@ def test_cli_chapter_4_runs_once_then_reads_the_library(shipped_library: Path,
         # ours is read from the stored run, the verdict from its outcome
         assert f"SR {m['sr']:.3f} at {m['avg_speed']:.3f} m/s" in r["ours"]
         assert r["agrees"] is (m["outcome"] == "walked")
+        assert r["metrics"]["run"]["sr"] == pytest.approx(m["sr"], rel=1e-12)  # for scripts
     assert rows[0]["runs"]["run"] != rows[1]["runs"]["run"]  # two gain sets, two runs
     files = _entries(tmp_library)
     again = json.loads(run_cli(*args).stdout)

@@ -382,8 +382,9 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
     Returns
     -------
     list of dict
-        Per claim: ``key, chapter, claim, thesis, ours, agrees, runs`` (``runs``: label to
-        entry id) and ``cached`` (every run came from the library).
+        Per claim: ``key, chapter, claim, thesis, ours, agrees``, ``runs`` (label to entry
+        id), ``metrics`` (label to the run's metrics; a sweep's ``delta_bar`` [m] and axes)
+        and ``cached`` (every run came from the library).
     """
     distinct: list[Any] = []
     for c in selected:
@@ -408,6 +409,7 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
         rows.append({"key": c.key, "chapter": c.chapter, "claim": c.claim,
                      "thesis": c.thesis, "ours": ours, "agrees": agrees,
                      "runs": {label: eid for label, (eid, _, _) in got.items()},
+                     "metrics": {label: m for label, (_, m, _) in got.items()},
                      "cached": all(cached for _, _, cached in got.values())})
     return rows
 
