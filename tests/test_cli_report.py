@@ -55,12 +55,54 @@ def test_plot_writes_a_figure(shipped_library, run_cli, tmp_path):
     assert str(out) in res.stdout
 
 
+def _run_id(run_cli, lib, *args) -> str:
+    res = run_cli("--library", str(lib), "--json", "--quiet", "simulate", *args)
+    assert res.exit_code == 0, res.output
+    return json.loads(res.stdout)["id"]
+
+
+def test_plot_a_run_draws_its_stored_series(shipped_library, tmp_library, run_cli, tmp_path):
+    """A 5-link run gets link angles and torques; a template run its stiffness inputs split
+    by unit (N/m and N m/rad) and no state panel (its units change with the phase)."""
+    from bipedcli.report.run_plots import run_panels
+    from bipedcli.store import open_library
+
+    lib = open_library(tmp_library)
+    robot = _run_id(run_cli, tmp_library, "ch4-min-sr-ba", "--controller", "ffpd",
+                    "--duration", "1.5", "--push", "0.5:0.6:-50:0")
+    panels = [(name, unit) for name, _, unit, _ in run_panels(lib.get(robot))]
+    assert panels[:2] == [("x", "rad"), ("u", "Nm")]
+    template = _run_id(run_cli, tmp_library, "slipsl-A", "--model", "vslipsl", "--duration", "1")
+    panels = [(name, unit) for name, _, unit, _ in run_panels(lib.get(template))]
+    assert ("u", "N/m") in panels and ("u", "N*m/rad") in panels
+    assert all(name != "x" for name, _ in panels)
+    for rid, window in ((robot, "0.2:1.0"), (template, None)):
+        out = tmp_path / f"{rid[:8]}.png"
+        args = ["--library", str(tmp_library), "report", "plot", rid[:10], "-o", str(out)]
+        res = run_cli(*args, *(["--window", window] if window else []))
+        assert res.exit_code == 0, res.output
+        assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+
+
+@pytest.mark.parametrize(("window", "message"), [
+    ("1:0.5", "need 0 <= t0 < t1"), ("a:b", "expected t0:t1"), ("5:6", "the run ends at 1.5 s")])
+def test_plot_run_bad_window(shipped_library, tmp_library, run_cli, tmp_path, window, message):
+    rid = _run_id(run_cli, tmp_library, "ch4-min-sr-ba", "--controller", "ffpd", "--duration",
+                  "1.5")
+    out = tmp_path / "run.png"
+    res = run_cli("--library", str(tmp_library), "report", "plot", rid[:10], "-o", str(out),
+                  "--window", window)
+    assert res.exit_code == 2 and message in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
 @pytest.mark.parametrize(("args", "message"), [
     (["report", "plot", "ch6-ba", "-o", "x.gif"], "unknown format '.gif'"),
     (["report", "plot", "ch6-ba", "-o", "/no/such/folder/x.png"], "does not exist"),
     (["report", "plot", "ch6-ba", "-o", "x.png", "--snapshots", "1"], "allowed 2-30"),
     (["report", "plot", "no-such-gait", "-o", "x.png"], "neither an id"),
     (["report", "table", "--chapter", "3"], "allowed: 2, 4, 5, 6"),
+    (["report", "plot", "ch6-ba", "-o", "x.png", "--window", "0:1"], "--window applies to runs"),
 ])
 def test_bad_report_input_is_one_line_exit_2(shipped_library, run_cli, tmp_path, monkeypatch,
                                              args, message):

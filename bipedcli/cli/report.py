@@ -116,29 +116,42 @@ def claims_command(
 @app.command("plot")
 def plot_command(
     entry_id: Annotated[str, typer.Argument(
-        metavar="ID", help="Gait id, prefix or name; or a delta-bar sweep id.")],
+        metavar="ID", help="Gait id, prefix or name; a run id; or a delta-bar sweep id.")],
     output: Annotated[Path, typer.Option("--output", "-o",
                                          help="Figure file: .png, .pdf or .svg.")],
-    snapshots: Annotated[int, typer.Option(help="Stick figures drawn over the step.")] = 7,
+    snapshots: Annotated[int, typer.Option(help="Gaits: stick figures drawn over the step.")
+                         ] = 7,
+    window: Annotated[str | None, typer.Option(
+        help="Runs: only the part t0:t1 [s] (default: the whole run).")] = None,
 ) -> None:
-    """Draw a stored 5-link gait: link angles, inputs and a stick-figure strip; or a
-    delta-bar sweep (`bipedcli sweep delta-bar`): delta_bar and 1/SR against kappa_bar per r
-    (Figs. 6.11, 6.12).
+    """Draw a stored 5-link gait: link angles, inputs and a stick-figure strip; a run
+    (`bipedcli simulate`): its time series — link angles with their references, inputs,
+    stiffness inputs, ZMP or CoP, ground force — with touch-downs and pushes marked (Figs.
+    7.5-7.10 for --controller vs-ba); or a delta-bar sweep (`bipedcli sweep delta-bar`):
+    delta_bar and 1/SR against kappa_bar per r (Figs. 6.11, 6.12).
 
     Examples:
 
     \b
       bipedcli report plot ch6-ba -o ch6-ba.png
       bipedcli report plot ch6-ba-stepdown -o stepdown.pdf --snapshots 9
+      bipedcli report plot 7843a75 -o fig7-8.png --window 9.5:12
       bipedcli report plot 5e3a9c -o fig6-11.png
     """
     from bipedcli.report.plots import plot_gait
 
     entry = open_library(STATE.library).get(entry_id)
+    if window is not None and entry.kind != "run":
+        raise InputError(f"--window applies to runs; {entry.id[:12]} is a "
+                         f"{entry.kind}/{entry.subkind}")
     if entry.kind == "sweep" and entry.subkind == "delta-bar":
         from bipedcli.report.sweep_plots import plot_delta_bar
 
         path = plot_delta_bar(entry, output)
+    elif entry.kind == "run":
+        from bipedcli.report.run_plots import plot_run
+
+        path = plot_run(entry, output, window=window)
     else:
         path = plot_gait(entry, output, snapshots=snapshots)
     emit({"id": entry.id, "file": str(path)}, str(path))
