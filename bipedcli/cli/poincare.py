@@ -19,6 +19,9 @@ def poincare(
         metavar="RUN_OR_GAIT", help="A run id, or a gait id/name to simulate (cached) first.")],
     controller: Annotated[str, typer.Option(
         help="With a gait: controller, ffpd | phase.")] = "phase",
+    model: Annotated[str | None, typer.Option(
+        help="With a SLIP-SL gait: the template whose lift-off map is analysed, slipsl "
+             "(constant stiffness) | vslipsl (section 3.2.1 controller; the default).")] = None,
     gains: Annotated[str | None, typer.Option(
         help="With a gait: controller gains (see `bipedcli simulate --help`).")] = None,
     steps: Annotated[int, typer.Option(help="With a gait: steps to simulate.")] = 12,
@@ -50,12 +53,17 @@ def poincare(
     the map of any other section: same non-zero multipliers). Verdict: stable if every
     modulus is below 1 - 1e-3, unstable above 1 + 1e-3, else marginal.
 
+    A SLIP-SL gait is analysed as the template itself (--model slipsl | vslipsl): its
+    lift-off-to-lift-off map, section points the map's iterates from the gait's lift-off.
+
     Examples:
 
     \b
       bipedcli poincare ch6-ba
       bipedcli poincare 3fa2c1 --section touchdown --json
       bipedcli poincare ch6-ba --perturb 40 --scale 0.02 --workers 2 --plot ch6.png
+      bipedcli poincare slipsl-A --model slipsl
+      bipedcli poincare slipsl-A --model vslipsl --json
     """
     from bipedcli.analysis.poincare_run import PoincareRequest, analyse, run_request_of
     from bipedcli.simulate.runs import RunRequest, simulate_run
@@ -74,6 +82,16 @@ def poincare(
     settings.validate()  # before anything is simulated or written
     lib = open_library(STATE.library)
     entry = lib.get(target)
+    if (entry.kind, entry.subkind) == ("gait", "slipsl"):
+        given = {"--controller": controller != "phase", "--gains": gains is not None,
+                 "--steps": steps != 12, "--section": section != "vlo",
+                 "--perturb": perturb != 0, "--zero-dynamics": zero_dynamics}
+        _template(entry, model or "vslipsl", [k for k, v in given.items() if v], transient, h,
+                  tol, plot, force)
+        return
+    if model is not None:
+        raise InputError(f"--model applies to SLIP-SL gaits; {entry.id[:12]} is a "
+                         f"{entry.kind}/{entry.subkind}")
     if entry.kind == "run":
         run = entry
         if run.subkind not in ("ffpd", "phase"):
@@ -113,12 +131,36 @@ def poincare(
                              f"(stored as {result.id[:12]})")
 
 
-def _render(entry: Entry, run: Entry, cached: bool) -> None:
+def _template(gait: Entry, model: str, refused: list[str], transient: int, h: float,
+              tol: float, plot: Path | None, force: bool) -> None:
+    """The template's lift-off map (:mod:`bipedcli.analysis.template_poincare`)."""
+    from bipedcli.analysis.template_poincare import TemplatePoincareRequest, analyse_template
+
+    if refused:
+        raise InputError(f"{', '.join(refused)}: not for a SLIP-SL gait (its template's "
+                         "lift-off map is analysed; options: --model, --transient, --h, --tol)")
+    req = TemplatePoincareRequest(gait=gait.id, model=model, transient=transient, h=h, tol=tol)
+    result, cached = analyse_template(req, open_library(STATE.library), force=force,
+                                      progress=info)
+    if cached:
+        info(f"analysis {result.id[:12]} found in the library (--force recomputes)")
+    _render(result, f"{model} template of {gait.id[:12]}", cached)
+    if plot is not None:
+        from bipedcli.report.plots import plot_poincare
+
+        info(f"wrote {plot_poincare(result, plot)}")
+    if result.status != "ok":
+        raise JobFailedError(f"analysis failed: {result.solver.get('reason')} "
+                             f"(stored as {result.id[:12]})")
+
+
+def _render(entry: Entry, run: Entry | str, cached: bool) -> None:
     pts = entry.array("section_points")
     dist = entry.array("distance_to_last")
     names = entry.meta.get("section_names", [])
+    source = run if isinstance(run, str) else run.id
     data: dict[str, Any] = {
-        "id": entry.id, "run": run.id, "status": entry.status, "cached": cached,
+        "id": entry.id, "run": source, "status": entry.status, "cached": cached,
         "verdict": entry.solver.get("verdict"), "metrics": entry.metrics,
         "section": entry.subkind, "section_names": names,
         "section_points": pts.tolist(), "distance_to_last": dist.tolist(),
@@ -136,9 +178,11 @@ def _render(entry: Entry, run: Entry, cached: bool) -> None:
             enumerate(zip(pts, dist, strict=True))]
     emit(data, table(f"section points ({entry.subkind})",
                      ["step", *shown, "relative distance to last"], rows))
-    summary = [("analysis id", entry.id), ("run", run.id[:12]),
+    summary = [("analysis id", entry.id),
+               ("run" if isinstance(run, Entry) else "map", source[:12]
+                if isinstance(run, Entry) else source),
                ("verdict", entry.solver.get("verdict", entry.status))]
-    summary += [(k, v) for k, v in entry.metrics.items()]
+    summary += [(k, v) for k, v in entry.metrics.items() if k != "verdict"]
     if "moduli" in entry.arrays:
         mult = entry.array("multipliers")
         big = [f"{m[0]:+.4f}{m[1]:+.4f}j" for m, r in zip(mult, entry.array("moduli"),
