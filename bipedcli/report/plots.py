@@ -145,8 +145,13 @@ def plot_poincare(entry: Entry, path: Path) -> Path:
         for k, p in enumerate(pts):
             ax_s.annotate(str(k + 1), (p[0], p[1]), textcoords="offset points", xytext=(3, 3),
                           fontsize=7)
-    ax_s.set_xlabel(names[0] + (" [rad]" if names[0] == "theta_p" else ""))
-    ax_s.set_ylabel(names[1] + (" [m]" if names[1] == "y_com" else ""))
+    units = [u.strip() for u in entry.unit("section_points").split(",")]
+    if len(units) >= 2:  # the stored units of the section coordinates
+        ax_s.set_xlabel(f"{names[0]} [{units[0]}]")
+        ax_s.set_ylabel(f"{names[1]} [{units[1]}]")
+    else:
+        ax_s.set_xlabel(names[0])
+        ax_s.set_ylabel(names[1])
     ax_s.set_title(f"section points ({entry.subkind})")
     ax_s.ticklabel_format(useOffset=False)
     plt.setp(ax_s.get_xticklabels(), rotation=30, ha="right")
