@@ -21,6 +21,7 @@ def test_every_claim_names_valid_runs_of_shipped_gaits(shipped_library: Path) ->
     """Every run a claim asks for passes the CLI's option checks and its gait is shipped
     (so the full report cannot fail on a typo after minutes of simulation)."""
     from bipedcli.analysis.sweep import sweep_key
+    from bipedcli.analysis.template_poincare import TemplatePoincareRequest
     from bipedcli.simulate.runs import check_options, find_gait
     from bipedcli.simulate.template import TemplateRequest
 
@@ -34,7 +35,9 @@ def test_every_claim_names_valid_runs_of_shipped_gaits(shipped_library: Path) ->
             if isinstance(req, cl.SweepAsk):
                 sweep_key(req.base, req.grid, lib)  # the sweep's own validation
                 req = req.base
-            if not isinstance(req, TemplateRequest):
+            if isinstance(req, TemplatePoincareRequest):
+                req.validate()
+            elif not isinstance(req, TemplateRequest):
                 check_options(req)
             assert find_gait(lib, req.gait).kind == "gait", (c.key, req.gait)
 

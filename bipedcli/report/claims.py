@@ -28,6 +28,7 @@ from typing import Any
 
 from bipedcli.analysis.executors import executor_spec, open_executor
 from bipedcli.analysis.sweep import DeltaBarGrid, delta_bar_sweep
+from bipedcli.analysis.template_poincare import TemplatePoincareRequest, analyse_template
 from bipedcli.errors import InputError
 from bipedcli.report.reference import thesis_results
 from bipedcli.simulate.runs import RunRequest, simulate_run
@@ -70,9 +71,10 @@ class Claim:
         What the thesis claims, in words (the run it is about).
     runs : tuple of (str, object)
         ``(label, request)``: a :class:`~bipedcli.simulate.runs.RunRequest`, a
-        :class:`~bipedcli.simulate.template.TemplateRequest` or a :class:`SweepAsk` (its
+        :class:`~bipedcli.simulate.template.TemplateRequest`, a :class:`SweepAsk` (its
         "metrics": ``delta_bar`` [m] per (r, kappa_bar, seed), ``r``, ``kappa_bar``,
-        ``seeds``).
+        ``seeds``) or a :class:`~bipedcli.analysis.template_poincare.TemplatePoincareRequest`
+        (the analysis's metrics).
     thesis : str
         The thesis's value, as text (numbers from ``thesis_results.toml``).
     ours : callable
@@ -176,6 +178,18 @@ def _ch3(t: dict[str, Any]) -> list[Claim]:
                 f"{w['decode_mean_s']:.1e} / {w['decode_max_s']:.1e} s (Python, this machine)",
                 None)
 
+    def orbits(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        s, v = m["slipsl"], m["vslipsl"]
+
+        def reads(a: Metrics) -> str:
+            if "verdict" not in a:
+                return "no fixed point (falls)"
+            return f"{a['verdict']} (largest multiplier modulus {a['max_modulus']:.3f})"
+
+        return (f"SLIP-SL {reads(s)}, VSLIP-SL {reads(v)}: Floquet multipliers of the "
+                "template's lift-off map", s.get("verdict") != "stable"
+                and v.get("verdict") == "stable")
+
     enc, dec = c["encode_time_s"], c["decode_time_s"]
     zr = c["zmp_range"]
     return [
@@ -186,6 +200,11 @@ def _ch3(t: dict[str, Any]) -> list[Claim]:
         Claim("ch3-vslipsl-push", 3, "VSLIP-SL (section 3.2.1) under the same push",
               (("A", TemplateRequest("slipsl-A", "vslipsl", pushes=(push,), duration=10.0)),),
               sp["vslipsl"], lambda m: template(m, True)),
+        Claim("ch3-template-stability", 3, "trajectory A's periodic orbit without and with "
+              "the stiffness controller (the reason for the two outcomes above)",
+              tuple((m, TemplatePoincareRequest(gait="slipsl-A", model=m))
+                    for m in ("slipsl", "vslipsl")),
+              f"{sp['slipsl']} / {sp['vslipsl']} after a push (no multipliers given)", orbits),
         Claim("ch3-robot-push", 3, f"Table 3.2 robot on VSLIP-SL (slipsl-ch3), push "
               f"{fp['force']} N at the hip over {fp['t0']}-{fp['t1']} s, 12 s",
               (("push", pushed),), fp["result"],
@@ -393,7 +412,8 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
                 distinct.append(req)
     executor = executor or executor_spec("serial")
     results: list[Any] = [None] * len(distinct)
-    runs = [i for i, r in enumerate(distinct) if not isinstance(r, SweepAsk)]
+    later = (SweepAsk, TemplatePoincareRequest)  # computed here, each with its own loop
+    runs = [i for i, r in enumerate(distinct) if not isinstance(r, later)]
     with open_executor(executor) as ex:
         done = ex.map(_run_task, [(str(library_root), distinct[i], force) for i in runs],
                       progress)
@@ -402,6 +422,9 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
     for i, ask in enumerate(distinct):
         if isinstance(ask, SweepAsk):
             results[i] = _sweep(ask, library_root, executor, force)
+        elif isinstance(ask, TemplatePoincareRequest):
+            entry, cached = analyse_template(ask, open_library(library_root), force=force)
+            results[i] = entry.id, dict(entry.metrics), cached
     rows = []
     for c in selected:
         got = {label: results[distinct.index(req)] for label, req in c.runs}
