@@ -5,7 +5,8 @@ falls, survives a push) or a number (CoT, speed, ZMP range, solver time) — wit
 value read from ``bipedcli/data/thesis_results.toml``, the runs of this package that test it
 (ordinary run entries, simulated on first use and then read from the library cache:
 :func:`bipedcli.simulate.runs.simulate_run`, :func:`bipedcli.simulate.template.simulate_template`;
-or a delta-bar sweep entry, :func:`bipedcli.analysis.sweep.delta_bar_sweep`) and how our
+a delta-bar sweep entry, :func:`bipedcli.analysis.sweep.delta_bar_sweep`; or a template
+Poincaré entry, :func:`bipedcli.analysis.template_poincare.analyse_template`) and how our
 result reads. A claim with an outcome (walks, falls, recovers) gets a verdict on
 that outcome (``agrees`` True or False) — not on the numbers beside it; a claim that is only a
 number (a ZMP range, a solver time) gets none (``agrees`` None). Both sides' numbers are
@@ -15,7 +16,8 @@ the package defaults unless the claim names a setting.
 Not covered here (their own commands, each with its entries): the chapter 2 and 4–6 gait
 tables (``bipedcli report table``), the full delta-bar grids of section 6.4.3 (``bipedcli
 sweep delta-bar``; here only the default and the best springs), the disturbance maps of
-Fig. 3.11 (``simulate --push-grid``) and the Poincaré analyses (``bipedcli poincare``).
+Fig. 3.11 (``simulate --push-grid``) and the Poincaré analyses of the 5-link loops
+(``bipedcli poincare``; here only trajectory A's template orbit).
 """
 
 from __future__ import annotations
