@@ -66,6 +66,7 @@ def test_cli_verdicts_for_trajectory_a(shipped_library: Path, tmp_library: Path,
         out[model] = json.loads(res.stdout)
     s, v = out["slipsl"], out["vslipsl"]
     assert s["status"] == v["status"] == "ok" and s["section"] == "template-liftoff"
+    assert s["model"] == "slipsl" and v["model"] == "vslipsl" and s["gait"] == v["gait"]
     assert s["verdict"] == "unstable" and s["metrics"]["max_modulus"] > 1.0
     assert v["verdict"] == "stable" and v["metrics"]["max_modulus"] < 1.0
     for d in (s, v):

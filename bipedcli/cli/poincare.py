@@ -121,7 +121,7 @@ def poincare(
     result, cached = analyse(req, lib, run, force=force, workers=workers, progress=info)
     if cached:
         info(f"analysis {result.id[:12]} found in the library (--force recomputes)")
-    _render(result, run, cached)
+    _render(result, {"run": run.id}, cached)
     if plot is not None:
         from bipedcli.report.plots import plot_poincare
 
@@ -144,7 +144,7 @@ def _template(gait: Entry, model: str, refused: list[str], transient: int, h: fl
                                       progress=info)
     if cached:
         info(f"analysis {result.id[:12]} found in the library (--force recomputes)")
-    _render(result, f"{model} template of {gait.id[:12]}", cached)
+    _render(result, {"gait": gait.id, "model": model}, cached)
     if plot is not None:
         from bipedcli.report.plots import plot_poincare
 
@@ -154,13 +154,13 @@ def _template(gait: Entry, model: str, refused: list[str], transient: int, h: fl
                              f"(stored as {result.id[:12]})")
 
 
-def _render(entry: Entry, run: Entry | str, cached: bool) -> None:
+def _render(entry: Entry, source: dict[str, str], cached: bool) -> None:
+    """Print an analysis; ``source``: what was analysed (``run``, or ``gait`` and ``model``)."""
     pts = entry.array("section_points")
     dist = entry.array("distance_to_last")
     names = entry.meta.get("section_names", [])
-    source = run if isinstance(run, str) else run.id
     data: dict[str, Any] = {
-        "id": entry.id, "run": source, "status": entry.status, "cached": cached,
+        "id": entry.id, **source, "status": entry.status, "cached": cached,
         "verdict": entry.solver.get("verdict"), "metrics": entry.metrics,
         "section": entry.subkind, "section_names": names,
         "section_points": pts.tolist(), "distance_to_last": dist.tolist(),
@@ -178,9 +178,8 @@ def _render(entry: Entry, run: Entry | str, cached: bool) -> None:
             enumerate(zip(pts, dist, strict=True))]
     emit(data, table(f"section points ({entry.subkind})",
                      ["step", *shown, "relative distance to last"], rows))
-    summary = [("analysis id", entry.id),
-               ("run" if isinstance(run, Entry) else "map", source[:12]
-                if isinstance(run, Entry) else source),
+    summary = [("analysis id", entry.id), *((k, v[:12] if k != "model" else v)
+                                            for k, v in source.items()),
                ("verdict", entry.solver.get("verdict", entry.status))]
     summary += [(k, v) for k, v in entry.metrics.items() if k != "verdict"]
     if "moduli" in entry.arrays:
