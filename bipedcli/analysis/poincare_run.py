@@ -36,7 +36,7 @@ from bipedcli.analysis.poincare import (
     restricted_multiplier,
     stability,
 )
-from bipedcli.errors import InputError
+from bipedcli.errors import InputError, JobFailedError
 from bipedcli.store import Entry, Library
 
 #: Bumped by hand when the analysis would give other numbers for the same spec.
@@ -100,23 +100,84 @@ class PoincareRequest:
         if self.section not in SECTIONS and parse_alpha_section(self.section) is None:
             raise InputError(f"--section {self.section!r} unknown; allowed: "
                              f"{', '.join(SECTIONS)}, alpha=<rad>")
-        if not 0 < self.h < 0.1:
-            raise InputError(f"--h {self.h!r} out of range; allowed 0 < h < 0.1")
-        if not 0 < self.tol < 1e-3:
-            raise InputError(f"--tol {self.tol!r} out of range; allowed 0 < tol < 1e-3")
-        if not 0 <= self.transient <= 100:
-            raise InputError(f"--transient {self.transient!r} out of range; allowed 0-100")
+        validate_map_settings(self.transient, self.h, self.tol, self.map_tol)
         if not 0 <= self.perturb <= 10000:
             raise InputError(f"--perturb {self.perturb!r} out of range; allowed 0-10000")
         if self.perturb and not 0 < self.scale <= 1:
             raise InputError(f"--scale {self.scale!r} out of range; allowed 0 < scale <= 1")
-        if not 1e-13 <= self.map_tol <= 1e-4:
-            raise InputError(f"--map-tol {self.map_tol!r} out of range; allowed 1e-13 to 1e-4")
         if self.zero_dynamics and self.run is not None and self.run.controller != "phase":
             raise InputError("--zero-dynamics needs the phase controller (virtual constraints "
                              f"in alpha); got --controller {self.run.controller}")
         if not 1 <= self.probe_steps <= 200:
             raise InputError(f"--probe-steps {self.probe_steps!r} out of range; allowed 1-200")
+
+
+def validate_map_settings(transient: int, h: float, tol: float, map_tol: float) -> None:
+    """The settings every return-map analysis shares (walker and template).
+
+    Raises
+    ------
+    InputError
+        Naming the first bad value and its allowed range.
+    """
+    if not 0 < h < 0.1:
+        raise InputError(f"--h {h!r} out of range; allowed 0 < h < 0.1")
+    if not 0 < tol < 1e-3:
+        raise InputError(f"--tol {tol!r} out of range; allowed 0 < tol < 1e-3")
+    if not 0 <= transient <= 100:
+        raise InputError(f"--transient {transient!r} out of range; allowed 0-100")
+    if not 1e-13 <= map_tol <= 1e-4:
+        raise InputError(f"--map-tol {map_tol!r} out of range; allowed 1e-13 to 1e-4")
+
+
+@dataclass(frozen=True)
+class OrbitResult:
+    """Fixed point and multipliers of a return map, as entry parts (:func:`orbit`).
+
+    Attributes
+    ----------
+    z : numpy.ndarray
+        The fixed point.
+    arrays : dict
+        ``fixed_point``, ``jacobian``, ``multipliers`` ([re, im] rows), ``moduli``.
+    metrics : dict
+        ``max_modulus``, ``margin``, ``fixed_point_residual``, ``refinement``.
+    solver : dict
+        ``verdict``, ``refined``, ``newton``, ``iterations``.
+    verdict : str
+        ``stable``, ``unstable`` or ``marginal``.
+    """
+
+    z: np.ndarray
+    arrays: dict[str, tuple[np.ndarray, str]]
+    metrics: dict[str, Any]
+    solver: dict[str, Any]
+    verdict: str
+
+
+def orbit(P: Any, z_start: np.ndarray, tol: float, h: float, marginal_tol: float,
+          state_units: str, progress: Any = None) -> OrbitResult:
+    """Newton search for the fixed point of ``P`` from ``z_start``, then its multipliers.
+
+    Raises
+    ------
+    JobFailedError
+        The map failed (the gait fell) or the search did not converge.
+    """
+    if progress:
+        progress("fixed point")
+    fp = find_fixed_point(P, z_start, tol=tol)
+    if progress:
+        progress("Floquet multipliers")
+    st = stability(P, fp.z, h=h, marginal_tol=marginal_tol)
+    arrays = {"fixed_point": (fp.z, state_units), "jacobian": (st.jacobian, "1"),
+              "multipliers": (np.column_stack([st.multipliers.real, st.multipliers.imag]), "1"),
+              "moduli": (st.moduli, "1")}
+    metrics = {"max_modulus": float(st.moduli.max()), "margin": st.margin,
+               "fixed_point_residual": fp.residual, "refinement": st.refinement}
+    solver = {"verdict": st.verdict, "refined": st.refined, "newton": fp.method,
+              "iterations": fp.iterations}
+    return OrbitResult(fp.z, arrays, metrics, solver, st.verdict)
 
 
 def section_points(run: Entry, model: Any, p_model: np.ndarray, section: str
@@ -209,52 +270,36 @@ def analyse(req: PoincareRequest, library: Library, run_entry: Entry, force: boo
         }
         if len(path) < req.transient + 1:
             meta["failure"] = f"the walker fell within {len(path)} transient steps"
-            return _entry(spec, "failed", {}, {"reason": meta["failure"]}, meta, arrays)
-        if progress:
-            progress("fixed point")
-        try:
-            fp = find_fixed_point(P, path[-1], tol=req.tol)
-            if progress:
-                progress("Floquet multipliers")
-            st = stability(P, fp.z, h=req.h, marginal_tol=req.marginal_tol)
-        except Exception as exc:  # a failed analysis is stored and reported, not raised
-            from bipedcli.errors import JobFailedError
-
-            if not isinstance(exc, JobFailedError):
-                raise
-            meta["failure"] = str(exc)
-            return _entry(spec, "failed", {}, {"reason": str(exc)}, meta, arrays)
+            return poincare_entry(spec, "failed", {}, {"reason": meta["failure"]}, meta, arrays)
         n = model.n_q
-        xu = ",".join(["rad"] * n + ["rad/s"] * n)
-        arrays.update({
-            "fixed_point": (fp.z, xu), "jacobian": (st.jacobian, "1"),
-            "multipliers": (np.column_stack([st.multipliers.real, st.multipliers.imag]), "1"),
-            "moduli": (st.moduli, "1"),
-        })
+        try:
+            orb = orbit(P, path[-1], req.tol, req.h, req.marginal_tol,
+                        ",".join(["rad"] * n + ["rad/s"] * n), progress)
+        except JobFailedError as exc:  # a failed analysis is stored and reported, not raised
+            meta["failure"] = str(exc)
+            return poincare_entry(spec, "failed", {}, {"reason": str(exc)}, meta, arrays)
+        arrays.update(orb.arrays)
         metrics: dict[str, Any] = {
-            "max_modulus": float(st.moduli.max()), "margin": st.margin,
-            "fixed_point_residual": fp.residual, "refinement": st.refinement,
-            "section_points": len(pts),
+            **orb.metrics, "section_points": len(pts),
             "last_distance": float(dist[-2]) if len(dist) > 1 else None,
         }
-        metrics["verdict"] = st.verdict
+        metrics["verdict"] = orb.verdict
         metrics["section_converged"] = bool(len(dist) > 1 and dist[-2] < 1e-3)
         if req.zero_dynamics:
-            zd, zd_ref = restricted_multiplier(P, fp.z, model.n_q, h=req.h)
+            zd, zd_ref = restricted_multiplier(P, orb.z, model.n_q, h=req.h)
             metrics["zero_dynamics_multiplier"] = zd
             metrics["zero_dynamics_refinement"] = zd_ref
-        solver = {"verdict": st.verdict, "refined": st.refined, "newton": fp.method,
-                  "iterations": fp.iterations, "map_calls": P.calls}
+        solver = {**orb.solver, "map_calls": P.calls}
         if req.perturb:
             if progress:
                 progress(f"basin probe ({req.perturb} samples)")
-            probe = basin_probe(mapspec.build, fp.z, req.perturb, req.scale,
+            probe = basin_probe(mapspec.build, orb.z, req.perturb, req.scale,
                                 steps=req.probe_steps, tol=1e-3, seed=req.seed,
                                 workers=workers)
             metrics["basin_fraction"] = probe.fraction
             arrays["probe_distance"] = (np.asarray(probe.final_distance), "1")
         solver["t_total_s"] = time.perf_counter() - t0
-        return _entry(spec, "ok", metrics, solver, meta, arrays)
+        return poincare_entry(spec, "ok", metrics, solver, meta, arrays)
 
     return library.get_or_compute("poincare", _subkind(req.section), spec, compute, force=force)
 
@@ -263,10 +308,13 @@ def _subkind(section: str) -> str:
     return "alpha" if section.startswith("alpha=") else section
 
 
-def _entry(spec: dict[str, Any], status: str, metrics: dict[str, Any], solver: dict[str, Any],
-           meta: dict[str, Any], arrays: dict[str, tuple[np.ndarray, str]]) -> Entry:
-    return Entry(kind="poincare", subkind=_subkind(spec["section"]), spec=spec, status=status,
-                 metrics=metrics, solver=solver, meta=meta, arrays=arrays)
+def poincare_entry(spec: dict[str, Any], status: str, metrics: dict[str, Any],
+                   solver: dict[str, Any], meta: dict[str, Any],
+                   arrays: dict[str, tuple[np.ndarray, str]], subkind: str | None = None
+                   ) -> Entry:
+    """A ``poincare`` entry; subkind from the listed section unless given."""
+    return Entry(kind="poincare", subkind=subkind or _subkind(spec["section"]), spec=spec,
+                 status=status, metrics=metrics, solver=solver, meta=meta, arrays=arrays)
 
 
 def run_request_of(run: Entry) -> Any:

@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from bipedcli.analysis.poincare import convergence, find_fixed_point, iterate, stability
+from bipedcli.analysis.poincare import convergence, iterate
+from bipedcli.analysis.poincare_run import orbit, poincare_entry, validate_map_settings
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.store import Entry, Library
 
@@ -83,11 +84,7 @@ class TemplatePoincareRequest:
         if self.model not in TEMPLATE_MODELS:
             raise InputError(f"--model {self.model!r} unknown for a SLIP-SL gait; allowed: "
                              f"{', '.join(TEMPLATE_MODELS)}")
-        if not (isinstance(self.transient, int) and 0 <= self.transient <= 100):
-            raise InputError(f"--transient {self.transient!r} out of range; allowed 0-100")
-        for name, v, hi in (("h", self.h, 0.1), ("tol", self.tol, 1e-3)):
-            if not (math.isfinite(v) and 0.0 < v <= hi):
-                raise InputError(f"--{name} {v!r} out of range; allowed (0, {hi:g}]")
+        validate_map_settings(self.transient, self.h, self.tol, self.map_tol)
 
 
 class TemplateStepMap:
@@ -198,34 +195,18 @@ def analyse_template(req: TemplatePoincareRequest, library: Library, force: bool
         meta: dict[str, Any] = {"section_names": list(STATE_NAMES), "map_section": "liftoff"}
         if len(path) < req.transient + 1:
             meta["failure"] = f"the template fell within {len(path)} transient steps"
-            return _entry(spec, "failed", {}, {"reason": meta["failure"]}, meta, arrays)
+            return poincare_entry(spec, "failed", {}, {"reason": meta["failure"]}, meta, arrays,
+                          SUBKIND)
         try:
-            if progress:
-                progress("fixed point")
-            fp = find_fixed_point(P, path[-1], tol=req.tol)
-            if progress:
-                progress("Floquet multipliers")
-            st = stability(P, fp.z, h=req.h, marginal_tol=req.marginal_tol)
+            orb = orbit(P, path[-1], req.tol, req.h, req.marginal_tol, STATE_UNITS, progress)
         except JobFailedError as exc:  # a failed analysis is stored and reported
             meta["failure"] = str(exc)
-            return _entry(spec, "failed", {}, {"reason": str(exc)}, meta, arrays)
-        arrays.update({
-            "fixed_point": (fp.z, STATE_UNITS), "jacobian": (st.jacobian, "1"),
-            "multipliers": (np.column_stack([st.multipliers.real, st.multipliers.imag]), "1"),
-            "moduli": (st.moduli, "1")})
-        metrics = {"verdict": st.verdict, "max_modulus": float(st.moduli.max()),
-                   "margin": st.margin, "fixed_point_residual": fp.residual,
-                   "fixed_point_offset": float(np.abs(fp.z - P.z0).max()),
-                   "refinement": st.refinement, "section_points": len(pts)}
-        solver = {"verdict": st.verdict, "refined": st.refined, "newton": fp.method,
-                  "iterations": fp.iterations, "map_calls": P.calls,
-                  "t_total_s": time.perf_counter() - t0}
-        return _entry(spec, "ok", metrics, solver, meta, arrays)
+            return poincare_entry(spec, "failed", {}, {"reason": str(exc)}, meta, arrays, SUBKIND)
+        arrays.update(orb.arrays)
+        metrics = {"verdict": orb.verdict, **orb.metrics,
+                   "fixed_point_offset": float(np.abs(orb.z - P.z0).max()),
+                   "section_points": len(pts)}
+        solver = {**orb.solver, "map_calls": P.calls, "t_total_s": time.perf_counter() - t0}
+        return poincare_entry(spec, "ok", metrics, solver, meta, arrays, SUBKIND)
 
     return library.get_or_compute("poincare", SUBKIND, spec, compute, force=force)
-
-
-def _entry(spec: dict[str, Any], status: str, metrics: dict[str, Any], solver: dict[str, Any],
-           meta: dict[str, Any], arrays: dict[str, tuple[np.ndarray, str]]) -> Entry:
-    return Entry(kind="poincare", subkind=SUBKIND, spec=spec, status=status, metrics=metrics,
-                 solver=solver, meta=meta, arrays=arrays)

@@ -29,6 +29,11 @@ def check_output(path: Path) -> None:
         raise InputError(f"plot file {str(path)!r}: folder {str(path.parent)!r} does not exist")
 
 
+def column_units(entry: Entry, name: str) -> list[str]:
+    """The stored units of an array's columns (its ``unit`` attribute split at commas)."""
+    return [u.strip() for u in entry.unit(name).split(",")]
+
+
 def _save(fig: Any, path: Path) -> Path:
     """Write and close a figure; an unwritable file is a one-line error."""
     import matplotlib.pyplot as plt
@@ -145,7 +150,7 @@ def plot_poincare(entry: Entry, path: Path) -> Path:
         for k, p in enumerate(pts):
             ax_s.annotate(str(k + 1), (p[0], p[1]), textcoords="offset points", xytext=(3, 3),
                           fontsize=7)
-    units = [u.strip() for u in entry.unit("section_points").split(",")]
+    units = column_units(entry, "section_points")
     if len(units) >= 2:  # the stored units of the section coordinates
         ax_s.set_xlabel(f"{names[0]} [{units[0]}]")
         ax_s.set_ylabel(f"{names[1]} [{units[1]}]")

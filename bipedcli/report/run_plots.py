@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from bipedcli.errors import InputError
-from bipedcli.report.plots import _save, check_output
+from bipedcli.report.plots import _save, check_output, column_units
 from bipedcli.store import Entry
 
 #: ``(array, title, reference array or None)`` in drawing order; absent arrays are skipped.
@@ -33,7 +33,7 @@ PANELS: tuple[tuple[str, str, str | None], ...] = (
 
 def _units(entry: Entry, name: str, n_cols: int) -> list[str]:
     """The unit of each column (a single unit applies to all)."""
-    parts = [u.strip() for u in entry.unit(name).split(",")]
+    parts = column_units(entry, name)
     return parts * n_cols if len(parts) == 1 else parts
 
 
