@@ -26,7 +26,7 @@ demo: $(STAMP)
 	$(BIN)/bipedcli --library $(DEMO_LIB) poincare ch6-ba --plot $(DEMO_LIB)/ch6-ba-poincare.png
 	$(BIN)/bipedcli report table
 
-## The thesis's closed-loop claims beside ours (README "Closed-loop claims"): about 1.5 min
+## The thesis's closed-loop claims beside ours (docs/claims.md): about 1.5 min
 ## of CPU cold, instant once the runs are in $(DEMO_LIB).
 claims: $(STAMP)
 	$(BIN)/bipedcli --library $(DEMO_LIB) report claims --workers 2 --markdown
@@ -48,7 +48,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check . || true
 
-## Benchmarks (plain scripts printing tables; figures go into the README by hand).
+## Benchmarks (plain scripts printing tables; figures go into docs/benchmarks.md by hand).
 bench: $(STAMP)
 	@for f in bench/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
 

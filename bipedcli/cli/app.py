@@ -7,6 +7,8 @@ Errors are mapped to exit codes in exactly one place, :class:`BipedGroup.invoke`
 
 from __future__ import annotations
 
+import inspect
+import re
 import traceback
 from pathlib import Path
 from typing import Annotated, Any
@@ -14,10 +16,12 @@ from typing import Annotated, Any
 import typer
 from typer.core import TyperGroup
 
-from bipedcli import __version__
-from bipedcli.cli.output import err_console
+from bipedcli import __version__, notices
+from bipedcli.cli.output import err_console, warn
 from bipedcli.cli.state import STATE, CliState, env_library
 from bipedcli.errors import EXIT_INTERNAL, BipedError, exit_code_for
+
+notices.set_warning_sink(warn)  # core warnings styled like the CLI's own
 
 _PASS_THROUGH: tuple[type[BaseException], ...] = (typer.Exit, typer.Abort)
 try:  # typer vendors click from 0.2x on; older versions use click itself
@@ -27,7 +31,44 @@ except ImportError:  # pragma: no cover - depends on the installed typer
 _PASS_THROUGH = (*_PASS_THROUGH, _ClickException)
 
 
-class BipedGroup(TyperGroup):
+#: Longest command summary in a ``--help`` listing [characters]; longer ones end at a clause.
+SUMMARY_MAX = 100
+
+
+def command_summary(help_text: str | None) -> str:
+    """The summary of a command for a ``--help`` listing: its help's first paragraph, whole.
+
+    Click cuts summaries mid-sentence at the terminal width ("... section points,...") and at
+    the first full stop even inside "Figs. 6.10". Here the first paragraph is kept; only one
+    longer than :data:`SUMMARY_MAX` ends at its last ``;`` or sentence end before the limit.
+    """
+    text = " ".join(inspect.cleandoc(help_text or "").split("\n\n")[0].split())
+    if len(text) <= SUMMARY_MAX:
+        return text
+    cuts, depth = [], 0
+    for i, ch in enumerate(text[:SUMMARY_MAX]):
+        depth += {"(": 1, ")": -1}.get(ch, 0)
+        if depth == 0 and (ch == ";" or re.match(r"\.\s+[A-Z`]", text[i:i + 3])):
+            cuts.append(i)
+    return text[: cuts[-1]] + "." if cuts else text
+
+
+class SummaryGroup(TyperGroup):
+    """A command group whose ``--help`` lists each command with its whole summary line."""
+
+    def format_commands(self, ctx: Any, formatter: Any) -> None:
+        """Write the command list; summaries wrap instead of being cut (see ``command_summary``)."""
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is not None and not cmd.hidden:
+                rows.append((name, cmd.short_help or command_summary(cmd.help)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+class BipedGroup(SummaryGroup):
     """Root command group that turns exceptions into one-line errors and exit codes."""
 
     def invoke(self, ctx: Any) -> Any:
@@ -72,7 +113,7 @@ app = typer.Typer(
     cls=BipedGroup,
     help=HELP,
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,  # --install-completion / --show-completion (bash, zsh, fish)
     pretty_exceptions_enable=False,
     rich_markup_mode=None,  # help text is plain: "[m]", "[s]" are units, not styles
 )
@@ -125,12 +166,12 @@ def register_subcommands() -> None:
     from bipedcli.cli.simulate import simulate
     from bipedcli.cli.sweep import app as sweep_app
 
-    app.add_typer(library_app, name="library")
-    app.add_typer(optimize_app, name="optimize")
-    app.add_typer(report_app, name="report")
+    app.add_typer(library_app, name="library", cls=SummaryGroup)
+    app.add_typer(optimize_app, name="optimize", cls=SummaryGroup)
+    app.add_typer(report_app, name="report", cls=SummaryGroup)
     app.command("poincare")(poincare)
     app.command("simulate")(simulate)
-    app.add_typer(sweep_app, name="sweep")
+    app.add_typer(sweep_app, name="sweep", cls=SummaryGroup)
 
 
 register_subcommands()

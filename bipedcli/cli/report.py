@@ -23,7 +23,7 @@ def table_command(
         help="Only the reference gaits of this chapter (4, 5 or 6); 2: the SLIP-SL gaits "
              "beside Figure 2.7.")] = None,
     markdown: Annotated[bool, typer.Option(
-        help="Print the Markdown table used in the README instead of a rich table.")] = False,
+        help="Print a Markdown table (as in docs/claims.md) instead of a rich table.")] = False,
 ) -> None:
     """Reference gaits in the library beside the thesis's numbers (Tables 4.1, 5.3, ch. 6;
     --chapter 2: the SLIP-SL gaits beside Figure 2.7).
@@ -71,7 +71,7 @@ def claims_command(
     chapter: Annotated[int | None, typer.Option(
         help="Only the claims of this chapter (2, 3, 4, 6 or 7).")] = None,
     markdown: Annotated[bool, typer.Option(
-        help="Print the Markdown table used in the README instead of a rich table.")] = False,
+        help="Print a Markdown table (as in docs/claims.md) instead of a rich table.")] = False,
     workers: Annotated[int, typer.Option(help=_WORKERS_HELP)] = 1,
     executor: Annotated[str, typer.Option(help=_EXECUTOR_HELP)] = "processes",
     scheduler: Annotated[str | None, typer.Option(help=_SCHEDULER_HELP)] = None,
@@ -84,7 +84,7 @@ def claims_command(
     (unless the claim names a setting), simulated on first use and then read from the
     library (20 runs and a delta-bar sweep, about 1.5 minutes of CPU for all, cold).
     "agrees" is about the outcome (walks, falls, recovers), not the numbers beside it; "-"
-    for a claim that is only a number. README and docs/ explain the differences.
+    for a claim that is only a number. docs/claims.md explains the differences.
 
     Examples:
 

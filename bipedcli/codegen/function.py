@@ -36,6 +36,7 @@ from typing import Any
 import casadi
 import numpy as np
 
+from bipedcli import notices
 from bipedcli.codegen.build import (
     STATS,
     CodegenUnavailable,
@@ -100,9 +101,7 @@ def _warn_once(reason: str) -> None:
     if _warned_fallback:
         return
     _warned_fallback = True
-    from bipedcli.cli.output import warn  # lazy: keep the numeric core free of CLI imports
-
-    warn(f"compiled functions unavailable ({reason}); using casadi directly (slower)")
+    notices.warn(f"compiled functions unavailable ({reason}); using casadi directly (slower)")
 
 
 class CompiledFunction:

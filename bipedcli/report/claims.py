@@ -10,7 +10,7 @@ Poincaré entry, :func:`bipedcli.analysis.template_poincare.analyse_template`) a
 result reads. A claim with an outcome (walks, falls, recovers) gets a verdict on
 that outcome (``agrees`` True or False) — not on the numbers beside it; a claim that is only a
 number (a ZMP range, a solver time) gets none (``agrees`` None). Both sides' numbers are
-shown, and README and ``docs/`` say why they differ. Nothing here is tuned: every run uses
+shown, and ``docs/`` says why they differ. Nothing here is tuned: every run uses
 the package defaults unless the claim names a setting.
 
 Not covered here (their own commands, each with its entries): the chapter 2 and 4–6 gait
@@ -445,7 +445,7 @@ def verdict(agrees: bool | None) -> str:
 
 
 def markdown(rows: Sequence[dict[str, Any]]) -> str:
-    """The rows as the Markdown table of the README."""
+    """The rows as the Markdown table of docs/claims.md."""
     lines = ["| ch. | claim | thesis | ours | agrees |", "|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['chapter']} | {r['claim']} | {r['thesis']} | {r['ours']} | "

@@ -31,7 +31,9 @@ def default_user_library() -> Path:
 
 
 def user_library_path(path: Path | str | None = None) -> Path:
-    """Resolve the user library: ``path``, else ``--library``/``BIPEDCLI_LIBRARY``, else default.
+    """Resolve the user library: ``path``, else ``BIPEDCLI_LIBRARY``, else the default.
+
+    The CLI passes its ``--library`` option as ``path``; the core never reads CLI state.
 
     Parameters
     ----------
@@ -40,10 +42,6 @@ def user_library_path(path: Path | str | None = None) -> Path:
     """
     if path is not None:
         return Path(path).expanduser()
-    from bipedcli.cli.state import STATE  # light module; holds --library of the running command
-
-    if STATE.library is not None:
-        return Path(STATE.library).expanduser()
     env = os.environ.get("BIPEDCLI_LIBRARY", "").strip()
     if env:
         return Path(env).expanduser()
