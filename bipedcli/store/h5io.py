@@ -14,12 +14,15 @@ The metadata document is the source of truth; the mirrored attributes are checke
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.metadata
 import json
 import os
 import platform
+import shlex
 import socket
+import subprocess
 import sys
 import time
 from datetime import UTC, datetime
@@ -56,6 +59,34 @@ def _dist_version(name: str) -> str | None:
         return None
 
 
+@functools.cache
+def source_commit() -> str:
+    """The git commit of the bipedcli source that runs, ``+dirty`` if it has local changes.
+
+    ``"not a checkout"`` for an installed wheel (or when git is unavailable). Computed once per
+    process; recorded as ``versions.bipedcli_commit`` in every entry.
+    """
+    root = Path(__file__).resolve().parents[2]
+    if not (root / ".git").exists():
+        return "not a checkout"
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                "--untracked-files=no", "--", "bipedcli"], capture_output=True,
+                               text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "not a checkout"
+    return head + ("+dirty" if dirty else "") if head else "not a checkout"
+
+
+def command_line() -> str:
+    """The command line of the running process, shell-quoted (``meta.command_line``)."""
+    argv = list(sys.argv) or ["python"]
+    argv[0] = Path(argv[0]).name or argv[0]
+    return shlex.join(argv)
+
+
 def software_versions(extra: dict[str, str | None] | None = None) -> dict[str, str | None]:
     """Versions of the software that produced an entry (cheap: no import of casadi).
 
@@ -71,6 +102,7 @@ def software_versions(extra: dict[str, str | None] | None = None) -> dict[str, s
         "hdf5": h5py.version.hdf5_version,
         "casadi": _dist_version("casadi"),
         "ipopt": None,
+        "bipedcli_commit": source_commit(),
     }
     versions.update({str(k): (None if v is None else str(v)) for k, v in (extra or {}).items()})
     return versions
@@ -104,15 +136,39 @@ def build_metadata(entry: Entry, eid: str) -> dict[str, Any]:
         "solver": json_safe(entry.solver),
         "metrics": json_safe(entry.metrics),
         "tags": list(entry.tags),
-        "meta": json_safe(entry.meta),
+        "meta": json_safe({"command_line": command_line(), **entry.meta}),
         "arrays": manifest,
     }
+
+
+def column_names(entry: Entry) -> dict[str, list[str]]:
+    """Names of the last-axis columns of an entry's arrays, where the entry states them.
+
+    ``meta.columns`` (``{array: [names]}``) is used as given; otherwise a state ``x`` whose
+    width is twice ``meta.q_names`` is named ``q..., q_dot...`` and an input ``u`` as wide as
+    ``meta.u_names`` is named by them (every 5-link and template run states both). Written as
+    each dataset's ``columns`` attribute so h5py, HDFView and h5dump users see them.
+    """
+    arrays = {k: np.asarray(v[0]) for k, v in entry.arrays.items()}
+    meta = entry.meta or {}
+    width = {k: (a.shape[-1] if a.ndim >= 2 else None) for k, a in arrays.items()}
+    out: dict[str, list[str]] = {}
+    q, u = list(meta.get("q_names") or []), list(meta.get("u_names") or [])
+    if q and width.get("x") == 2 * len(q):
+        out["x"] = [*q, *(f"{n}_dot" for n in q)]
+    if u and width.get("u") == len(u):
+        out["u"] = u
+    for name, cols in (meta.get("columns") or {}).items():
+        if name in arrays and width.get(name) == len(cols):
+            out[name] = [str(c) for c in cols]
+    return out
 
 
 def write_entry_file(path: Path, entry: Entry, doc: dict[str, Any]) -> None:
     """Write ``entry`` with metadata ``doc`` to a *new* file ``path`` and fsync it."""
     delay = float(os.environ.get(WRITE_DELAY_ENV, "0") or 0)
     text = json.dumps(doc, sort_keys=True, allow_nan=False)
+    columns = column_names(entry)
     with h5py.File(path, "w-") as fh:
         fh.attrs["schema_version"] = doc["schema_version"]
         grp = fh.create_group(ARRAYS_GROUP)
@@ -123,6 +179,8 @@ def write_entry_file(path: Path, entry: Entry, doc: dict[str, Any]) -> None:
             dset = grp.create_dataset(name, data=arr)
             dset.attrs["unit"] = entry.arrays[name][1]
             dset.attrs["sha256"] = doc["arrays"][name]["sha256"]
+            if name in columns:
+                dset.attrs["columns"] = columns[name]
             if delay:
                 fh.flush()
                 time.sleep(delay)
