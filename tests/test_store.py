@@ -84,6 +84,7 @@ def test_put_get_round_trip_preserves_arrays_units_and_metadata(tmp_library):
         assert got.unit(name) == unit
     assert got.spec == {"speed": 1.0, "N": 24, "model": "five_link"}
     assert got.metrics == e.metrics and got.solver == e.solver and got.tags == e.tags
+    assert got.meta.pop("command_line")  # provenance added on write
     assert got.meta == {"note": "test"} and got.schema_version == SCHEMA_VERSION
     assert got.versions["ipopt"] == "3.14.19" and got.versions["h5py"] == h5py.__version__
     assert got.created.endswith("Z") and got.host
