@@ -18,6 +18,7 @@ from typer.core import TyperGroup
 
 from bipedcli import __version__, notices
 from bipedcli.cli.output import err_console, warn
+from bipedcli.cli.spec_files import add_spec_options
 from bipedcli.cli.state import STATE, CliState, env_library
 from bipedcli.errors import EXIT_INTERNAL, BipedError, exit_code_for
 
@@ -55,6 +56,17 @@ def command_summary(help_text: str | None) -> str:
 
 class SummaryGroup(TyperGroup):
     """A command group whose ``--help`` lists each command with its whole summary line."""
+
+    def get_command(self, ctx: Any, cmd_name: str) -> Any:
+        """The subcommand, with ``--spec`` / ``--print-spec`` where it takes a spec file."""
+        cmd = super().get_command(ctx, cmd_name)
+        if cmd is None or hasattr(cmd, "commands"):
+            return cmd
+        parts, c = [cmd_name], ctx
+        while c is not None and c.parent is not None:
+            parts.insert(0, c.info_name)
+            c = c.parent
+        return add_spec_options(cmd, " ".join(parts))
 
     def format_commands(self, ctx: Any, formatter: Any) -> None:
         """Write the command list; summaries wrap instead of being cut (see ``command_summary``)."""
