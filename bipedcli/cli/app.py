@@ -124,6 +124,7 @@ def register_subcommands() -> None:
     from bipedcli.cli.report import app as report_app
     from bipedcli.cli.simulate import simulate
     from bipedcli.cli.sweep import app as sweep_app
+    from bipedcli.cli.tune import tune
 
     app.add_typer(library_app, name="library")
     app.add_typer(optimize_app, name="optimize")
@@ -131,6 +132,7 @@ def register_subcommands() -> None:
     app.command("poincare")(poincare)
     app.command("simulate")(simulate)
     app.add_typer(sweep_app, name="sweep")
+    app.command("tune")(tune)
 
 
 register_subcommands()

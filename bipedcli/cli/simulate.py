@@ -112,7 +112,7 @@ def simulate(
     )] = "phase",
     gains: Annotated[str | None, typer.Option(
         help="ffpd: 550-40 | table-4.3 | Kp,Kd; phase: Kp,Kd (default 9700,220); "
-             "task-fl: table-2.2 | six numbers.")] = None,
+             "task-fl: table-2.2 | six numbers; any: tune:ID (a tune's best gains).")] = None,
     interpolation: Annotated[str, typer.Option(
         help="ffpd reference between collocation points: linear | collocation.")] = "linear",
     stepdown: Annotated[str, typer.Option(
@@ -309,6 +309,10 @@ def simulate(
                          "--terrain-file": (terrain_file, None), "--k": (k, 90e3),
                          "--d": (d, 10.0)}, push_map=push_map)
         return
+    if gains is not None and gains.startswith("tune:"):  # the best gains of a tune entry
+        from bipedcli.tune.run import tuned_gains
+
+        gains = tuned_gains(open_library(STATE.library), gains, controller)
     req = RunRequest(
         gait=gait, controller=controller, gains=gains, interpolation=interpolation,
         stepdown=stepdown, terrain=terrain, delta=delta, seed=seed,

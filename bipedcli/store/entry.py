@@ -13,7 +13,7 @@ from bipedcli import ALGORITHM_VERSION
 from bipedcli.errors import InputError, LibraryError
 from bipedcli.store.canonical import entry_id, normalize
 
-KINDS = ("gait", "run", "sweep", "poincare")
+KINDS = ("gait", "run", "sweep", "poincare", "tune")
 NAME_RE = re.compile(r"^[a-z0-9_-]+$")
 ARRAY_NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*(/[A-Za-z0-9_][A-Za-z0-9_.-]*)*$")
 TAG_RE = re.compile(r"^[A-Za-z0-9_.:=/+-]+$")
