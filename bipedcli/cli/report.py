@@ -148,6 +148,10 @@ def plot_command(
         from bipedcli.report.sweep_plots import plot_delta_bar
 
         path = plot_delta_bar(entry, output)
+    elif entry.kind == "tune":  # bipedcli tune: convergence (bipedcli.report.tune_plots)
+        from bipedcli.report.tune_plots import plot_tune
+
+        path = plot_tune(entry, output)
     elif entry.kind == "run":
         from bipedcli.report.run_plots import plot_run
 

@@ -266,10 +266,6 @@ def make_entry(spec: dict[str, Any], space: GainSpace, crit: Criterion,
         "n_evaluations": len(rows), "n_walked": int(walked.sum()),
         "n_fell": int((outcome == 0).sum()), "n_failed": int((outcome < 0).sum()),
     }
-    for name, r in baselines.items():
-        metrics[f"baseline_{name}_value"] = float(r["value"])
-        metrics[f"baseline_{name}_walked"] = bool(r["outcome"] == WALKED)
-        metrics[f"baseline_{name}_run"] = r["run"]
     fall = np.array([np.nan if r["fall_time"] is None else float(r["fall_time"])
                      for r in rows], dtype=float)
     arrays: dict[str, tuple[np.ndarray, str]] = {
