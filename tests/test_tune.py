@@ -166,6 +166,16 @@ def test_falling_candidates_are_penalised_and_their_gains_refused(cli, shipped_l
     assert res.exit_code == 2 and "found no walking gains" in res.stderr
 
 
+def test_delta_bar_criterion_is_minus_the_amplitude_walked(cli, shipped_library, tmp_path):
+    out = _tune(cli, tmp_path / "lib", *PHASE[:-4], "--budget", "2", "--pop", "2",
+                "--bounds", "Kp=9000:10000,Kd=200:240", "--criterion", "delta-bar",
+                "--delta-max", "0.02", "--resolution", "0.01", "--executor", "serial")
+    h = out["history"]
+    assert set(h["delta_bar"]) <= {0.0, 0.01, 0.02} and h["outcome"] == [1, 1]
+    assert h["value"] == [-d for d in h["delta_bar"]]
+    assert out["spec"]["criterion"]["terrain_seeds"] == [0]
+
+
 @pytest.mark.slow
 def test_a_killed_tune_resumes_from_its_stored_runs(shipped_library, tmp_path):
     lib = tmp_path / "lib"
