@@ -177,6 +177,7 @@ def register_subcommands() -> None:
     from bipedcli.cli.report import app as report_app
     from bipedcli.cli.simulate import simulate
     from bipedcli.cli.sweep import app as sweep_app
+    from bipedcli.cli.tune import tune
 
     app.add_typer(library_app, name="library", cls=SummaryGroup)
     app.add_typer(optimize_app, name="optimize", cls=SummaryGroup)
@@ -184,6 +185,7 @@ def register_subcommands() -> None:
     app.command("poincare")(poincare)
     app.command("simulate")(simulate)
     app.add_typer(sweep_app, name="sweep", cls=SummaryGroup)
+    app.command("tune")(tune)
 
 
 register_subcommands()
