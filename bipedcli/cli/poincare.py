@@ -123,9 +123,9 @@ def poincare(
         info(f"analysis {result.id[:12]} found in the library (--force recomputes)")
     _render(result, {"run": run.id}, cached)
     if plot is not None:
-        from bipedcli.report.plots import plot_poincare
+        from bipedcli.report.poincare_plots import plot_poincare
 
-        info(f"wrote {plot_poincare(result, plot)}")
+        info(f"wrote {plot_poincare(result, plot, library=open_library(STATE.library))}")
     if result.status != "ok":
         raise JobFailedError(f"analysis failed: {result.solver.get('reason')} "
                              f"(stored as {result.id[:12]})")
@@ -146,9 +146,9 @@ def _template(gait: Entry, model: str, refused: list[str], transient: int, h: fl
         info(f"analysis {result.id[:12]} found in the library (--force recomputes)")
     _render(result, {"gait": gait.id, "model": model}, cached)
     if plot is not None:
-        from bipedcli.report.plots import plot_poincare
+        from bipedcli.report.poincare_plots import plot_poincare
 
-        info(f"wrote {plot_poincare(result, plot)}")
+        info(f"wrote {plot_poincare(result, plot, library=open_library(STATE.library))}")
     if result.status != "ok":
         raise JobFailedError(f"analysis failed: {result.solver.get('reason')} "
                              f"(stored as {result.id[:12]})")

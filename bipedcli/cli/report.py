@@ -113,45 +113,75 @@ def claims_command(
                      ["key", "claim", "thesis", "ours", "agrees"], cells))
 
 
+_CHANNELS_HELP = ("Only these channels, comma-separated: names from the entry (theta1, "
+                  "u_ankle, u_ba_st, k_st_ss, ...), arrays or panels (x, u, zmp, grf), "
+                  "snapshots; a Poincaré analysis: section coordinates.")
+_STYLE_HELP = ("default | paper | a matplotlib style (e.g. seaborn-v0_8-paper, ggplot) | a "
+               ".mplstyle file.")
+
+
 @app.command("plot")
 def plot_command(
     entry_id: Annotated[str, typer.Argument(
-        metavar="ID", help="Gait id, prefix or name; a run id; or a delta-bar sweep id.")],
+        metavar="ID", help="Gait id, prefix or name; a run, sweep or poincare id.")],
     output: Annotated[Path, typer.Option("--output", "-o",
                                          help="Figure file: .png, .pdf or .svg.")],
     snapshots: Annotated[int, typer.Option(help="Gaits: stick figures drawn over the step.")
                          ] = 7,
     window: Annotated[str | None, typer.Option(
         help="Runs: only the part t0:t1 [s] (default: the whole run).")] = None,
+    channels: Annotated[str | None, typer.Option(help=_CHANNELS_HELP)] = None,
+    dpi: Annotated[int, typer.Option(help="Raster resolution [dots per inch], 50-1200.")
+                   ] = 150,
+    style: Annotated[str, typer.Option(help=_STYLE_HELP)] = "default",
 ) -> None:
-    """Draw a stored 5-link gait: link angles, inputs and a stick-figure strip; a run
-    (`bipedcli simulate`): its time series — link angles with their references, inputs,
-    stiffness inputs, ZMP or CoP, ground force — with touch-downs and pushes marked (Figs.
-    7.5-7.10 for --controller vs-ba); or a delta-bar sweep (`bipedcli sweep delta-bar`):
-    delta_bar and 1/SR against kappa_bar per r (Figs. 6.11, 6.12).
+    """Draw a stored entry, whatever its kind: a 5-link gait (link angles, knee flexions
+    against their bounds, torques against the limit, spring torques, stick figures over the
+    step); a SLIP-SL gait (Fig. 2.7); a run (named series with references dashed, limits,
+    touch-downs, pushes and falls marked, the robot at each touch-down over its terrain;
+    Figs. 7.5-7.10 for vs-ba); a delta-bar sweep (Figs. 6.10-6.12); a push map (Fig. 3.11);
+    a Poincaré analysis (every section coordinate, convergence, multipliers on the unit
+    circle).
 
     Examples:
 
     \b
       bipedcli report plot ch6-ba -o ch6-ba.png
       bipedcli report plot ch6-ba-stepdown -o stepdown.pdf --snapshots 9
-      bipedcli report plot 7843a75 -o fig7-8.png --window 9.5:12
-      bipedcli report plot 5e3a9c -o fig6-11.png
+      bipedcli report plot slipsl-A -o fig2-7.png
+      bipedcli report plot 7843a75 -o fig7-8.png --window 9.5:12 --channels x,u_ba
+      bipedcli report plot 5e3a9c -o fig6-11.png --style paper --dpi 300
     """
-    from bipedcli.report.plots import plot_gait
+    from bipedcli.report.plots import PlotOptions, parse_channels
 
-    entry = open_library(STATE.library).get(entry_id)
+    opts = PlotOptions(parse_channels(channels), dpi, style, snapshots, window).validate()
+    lib = open_library(STATE.library)
+    entry = lib.get(entry_id)
     if window is not None and entry.kind != "run":
         raise InputError(f"--window applies to runs; {entry.id[:12]} is a "
                          f"{entry.kind}/{entry.subkind}")
     if entry.kind == "sweep" and entry.subkind == "delta-bar":
         from bipedcli.report.sweep_plots import plot_delta_bar
 
-        path = plot_delta_bar(entry, output)
+        path = plot_delta_bar(entry, output, opts, lib)
+    elif entry.kind == "sweep" and entry.subkind == "push-map":
+        from bipedcli.report.sweep_plots import plot_push_map
+
+        path = plot_push_map(entry, output, opts, lib)
     elif entry.kind == "run":
         from bipedcli.report.run_plots import plot_run
 
-        path = plot_run(entry, output, window=window)
+        path = plot_run(entry, output, opts, lib)
+    elif entry.kind == "poincare":
+        from bipedcli.report.poincare_plots import plot_poincare
+
+        path = plot_poincare(entry, output, opts, lib)
+    elif entry.kind == "gait" and entry.subkind == "slipsl":
+        from bipedcli.report.gait_plots import plot_slipsl
+
+        path = plot_slipsl([entry], output, opts)
     else:
-        path = plot_gait(entry, output, snapshots=snapshots)
+        from bipedcli.report.gait_plots import plot_gait
+
+        path = plot_gait(entry, output, opts)
     emit({"id": entry.id, "file": str(path)}, str(path))

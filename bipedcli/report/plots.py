@@ -1,11 +1,17 @@
-"""Figures of stored 5-link gaits for papers: joint angles, torques and a stick-figure strip.
+"""Figures of stored entries for papers: shared options, labels, limits; gait and Poincaré plots.
 
 Matplotlib with the non-interactive Agg backend (no screen needed); the file format follows
-the output file's suffix (``.png``, ``.pdf``, ``.svg``).
+the output file's suffix (``.png``, ``.pdf``, ``.svg``). Every figure of ``bipedcli report
+plot`` takes the same :class:`PlotOptions` (``--channels``, ``--dpi``, ``--style``) and names
+its curves from the entry's ``meta`` names (``q_names``, ``u_names``, ``stiffness_names``,
+``section_names``), its axes with the stored units, and its title from the entry's
+reference name (tag ``reference:<name>``) and key settings rather than the bare hash.
 """
 
 from __future__ import annotations
 
+import contextlib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +23,101 @@ from bipedcli.store import Entry
 #: Output formats matplotlib writes without extra packages.
 FORMATS = (".png", ".pdf", ".svg")
 
+#: Our own styles (``--style``), besides matplotlib's named styles and ``.mplstyle`` files.
+STYLES: dict[str, dict[str, Any]] = {
+    "default": {"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8,
+                "legend.fontsize": 7, "xtick.labelsize": 7, "ytick.labelsize": 7,
+                "axes.grid": True, "grid.alpha": 0.25, "legend.framealpha": 0.8},
+    "paper": {"font.family": "serif", "font.size": 9, "axes.titlesize": 9,
+              "axes.labelsize": 9, "legend.fontsize": 7.5, "xtick.labelsize": 8,
+              "ytick.labelsize": 8, "axes.grid": True, "grid.alpha": 0.2,
+              "lines.linewidth": 1.2, "legend.framealpha": 0.9},
+}
+
+#: Thesis link names of the absolute angles (links 1..5, ``docs/conventions.md``).
+LINK_NAMES = {"theta1": "stance shank", "theta2": "stance thigh", "theta3": "swing thigh",
+              "theta4": "swing shank", "theta5": "torso", "x_wm": "wobbling mass",
+              "x_st": "stance foot x", "y_st": "stance foot y"}
+
+#: Colours of the stance and the swing leg in every stick figure (two colours, issue #21).
+STANCE, SWING, TORSO = "#1f4e9c", "#d9541e", "0.25"
+
 _CHAIN = ("stance_foot", "stance_knee", "hip", "swing_knee", "swing_foot")
+
+
+@dataclass(frozen=True)
+class PlotOptions:
+    """What every ``report plot`` figure takes.
+
+    Attributes
+    ----------
+    channels : tuple of str
+        Only these channels (names from the entry's ``meta`` names or array names, e.g.
+        ``theta1``, ``u_ankle``, ``u``, ``zmp``); empty: all.
+    dpi : int
+        Raster resolution [dots per inch] (``.png``).
+    style : str
+        ``default`` | ``paper`` | a matplotlib style name | a ``.mplstyle`` file.
+    snapshots : int
+        Gaits: stick figures drawn over the step.
+    window : str or None
+        Runs: ``t0:t1`` [s].
+    """
+
+    channels: tuple[str, ...] = ()
+    dpi: int = 150
+    style: str = "default"
+    snapshots: int = 7
+    window: str | None = None
+
+    def validate(self) -> PlotOptions:
+        """Check the values (one-line errors, exit 2); returns self."""
+        if not 50 <= self.dpi <= 1200:
+            raise InputError(f"--dpi {self.dpi!r} out of range; allowed 50-1200")
+        if not 2 <= self.snapshots <= 30:
+            raise InputError(f"--snapshots {self.snapshots!r} out of range; allowed 2-30")
+        style_params(self.style)
+        return self
+
+
+def parse_channels(text: str | None) -> tuple[str, ...]:
+    """``--channels a,b,c`` -> ``("a", "b", "c")`` (None or empty: all)."""
+    if not text:
+        return ()
+    names = tuple(c.strip() for c in text.split(",") if c.strip())
+    if not names:
+        raise InputError(f"--channels {text!r}: expected comma-separated names, e.g. "
+                         "theta1,u_ankle")
+    return names
+
+
+def style_params(style: str) -> Any:
+    """The rcParams (dict) or matplotlib style (name, file) ``--style`` stands for."""
+    if style in STYLES:
+        return STYLES[style]
+    import matplotlib.style
+
+    if style in matplotlib.style.available:
+        return style
+    if style.endswith(".mplstyle"):
+        if not Path(style).is_file():
+            raise InputError(f"--style {style!r}: no such file")
+        return style
+    raise InputError(f"--style {style!r} unknown; allowed: {', '.join(STYLES)}, a matplotlib "
+                     "style (e.g. seaborn-v0_8-paper, ggplot) or a .mplstyle file")
+
+
+def pyplot(style: str = "default") -> Any:
+    """``matplotlib.pyplot`` on the Agg backend with ``style`` applied (our defaults first)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcdefaults()
+    plt.rcParams.update(STYLES["default"])
+    plt.style.use(style_params(style))
+    return plt
 
 
 def check_output(path: Path) -> None:
@@ -34,13 +134,14 @@ def column_units(entry: Entry, name: str) -> list[str]:
     return [u.strip() for u in entry.unit(name).split(",")]
 
 
-def _save(fig: Any, path: Path) -> Path:
+def _save(fig: Any, path: Path, dpi: int = 150) -> Path:
     """Write and close a figure; an unwritable file is a one-line error."""
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
+    with contextlib.suppress(ValueError, RuntimeError):  # crowded: keep matplotlib's layout
+        fig.tight_layout()
     try:
-        fig.savefig(path, dpi=150)
+        fig.savefig(path, dpi=dpi)
     except OSError as exc:
         raise LibraryError(f"cannot write plot file {str(path)!r}: {exc.strerror}") from None
     finally:
@@ -48,126 +149,110 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def plot_gait(entry: Entry, path: Path, snapshots: int = 7) -> Path:
-    """Draw a 5-link gait entry (walk or stepdown) into ``path``.
+def reference_name(entry: Entry) -> str | None:
+    """The entry's reference name (tag ``reference:<name>``), else None."""
+    for tag in list(entry.tags) + list(entry.meta.get("gait_tags", [])):
+        if tag.startswith("reference:"):
+            return tag[len("reference:"):]
+    return None
 
-    Three panels: absolute link angles [rad] and joint torques [Nm] against time [s], and
-    ``snapshots`` stick figures evenly spaced over the step, drawn side by side in the
-    sagittal plane [m].
 
-    Parameters
-    ----------
-    entry : Entry
-        A gait entry of subkind ``walk`` or ``stepdown``.
-    path : Path
-        Output file (``.png``, ``.pdf`` or ``.svg``; its folder must exist).
-    snapshots : int
-        Number of stick figures (2-30).
+def gait_name(entry: Entry, library: Any = None) -> str:
+    """A run's gait as a name: its reference name if the library knows it, else a short id."""
+    gid = str(entry.spec.get("gait", ""))
+    name = reference_name(entry) if entry.meta.get("gait_tags") else None
+    if name:
+        return name
+    if library is not None and gid:
+        try:
+            name = reference_name(library.get(gid))
+        except (InputError, LibraryError):  # a title falls back to the id
+            name = None
+    return name or gid[:10]
 
-    Returns
-    -------
-    Path
-        The file written.
+
+def channel_label(name: str) -> str:
+    """``theta1`` -> ``theta1 (stance shank)``; other names unchanged."""
+    link = LINK_NAMES.get(name)
+    return f"{name} ({link})" if link else name
+
+
+def wanted(opts: PlotOptions, *names: str) -> bool:
+    """Whether a channel is selected: any of ``names`` (channel, array) is in --channels."""
+    return not opts.channels or any(n in opts.channels for n in names)
+
+
+def check_channels(opts: PlotOptions, known: list[str], what: str) -> None:
+    """Refuse --channels names the figure does not have (one line, the names it has)."""
+    unknown = [c for c in opts.channels if c not in known]
+    if unknown:
+        raise InputError(f"--channels {','.join(unknown)}: not in {what}; known: "
+                         f"{', '.join(dict.fromkeys(known))}")
+
+
+def robust_limits(values: np.ndarray, lo_q: float = 1.0, hi_q: float = 99.0,
+                  spread: float = 4.0) -> tuple[float, float] | None:
+    """Axis limits that keep short spikes from flattening a curve, or None (no clipping).
+
+    The limits are the ``lo_q``-``hi_q`` percentile band widened by half its width; they
+    are used only when the full range is more than ``spread`` times that band (e.g. the
+    2e6 N/m stiffness spikes of a landing), and the figure then says what was cut.
     """
-    from bipedcli.optimize.gaits.runner import build_model
-    from bipedcli.optimize.gaits.trajectory import dense, result_from_entry
-
-    if entry.kind != "gait" or entry.subkind not in ("walk", "stepdown"):
-        raise InputError(f"entry {entry.id[:12]} is a {entry.kind}/{entry.subkind}; "
-                         "plots exist for 5-link gaits (walk, stepdown)")
-    if not 2 <= snapshots <= 30:
-        raise InputError(f"--snapshots {snapshots!r} out of range; allowed 2-30")
-    path = Path(path)
-    check_output(path)
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t, x, u = dense(result_from_entry(entry), samples=401)
-    model = build_model(entry.spec["model"])
-    n_q = model.n_q
-    fig, (ax_q, ax_u, ax_s) = plt.subplots(3, 1, figsize=(7.0, 8.5),
-                                           gridspec_kw={"height_ratios": [1, 1, 1.2]})
-    for i, name in enumerate(model.q_names):
-        ax_q.plot(t, x[:, i], label=name)
-    ax_q.set_ylabel("angle [rad]" if "x_wm" not in model.q_names else "q [rad, m]")
-    ax_q.legend(ncol=3, fontsize=7)
-    for i, name in enumerate(model.u_names):
-        ax_u.step(t, u[:, i], where="post", label=name)
-    ax_u.set_xlabel("time [s]")
-    ax_u.set_ylabel("input [Nm] (u_wm [N])")
-    ax_u.legend(ncol=3, fontsize=7)
-    stride = 1.2 * max(abs(entry.metrics.get("step_length", 0.3)), 0.3)
-    for k, idx in enumerate(np.linspace(0, len(t) - 1, snapshots).astype(int)):
-        pts = model.points(x[idx, :n_q])
-        off = np.array([k * stride, 0.0])
-        leg = np.array([pts[name] for name in _CHAIN]) + off
-        torso = np.array([pts["hip"], pts["torso_top"]]) + off
-        ax_s.plot(leg[:, 0], leg[:, 1], "-o", ms=2, color="C0", lw=1.5)
-        ax_s.plot(torso[:, 0], torso[:, 1], "-", color="C3", lw=2)
-    ax_s.axhline(0.0, color="0.5", lw=0.8)
-    ax_s.set_aspect("equal")
-    ax_s.set_xlabel("x [m] (figures spaced for clarity)")
-    ax_s.set_ylabel("y [m]")
-    m = entry.metrics
-    fig.suptitle(f"{entry.subkind} {entry.id[:12]}: T = {m.get('step_time', float('nan')):.3f} s, "
-                 f"v = {m.get('avg_speed', float('nan')):.3f} m/s, "
-                 f"SR = {m.get('sr', float('nan')):.3g}", fontsize=10)
-    return _save(fig, path)
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size < 10:
+        return None
+    lo, hi = np.percentile(v, [lo_q, hi_q])
+    band = hi - lo
+    if band <= 0:
+        band = max(abs(hi), 1e-12)
+    if (v.max() - v.min()) <= spread * band:
+        return None
+    return float(lo - 0.5 * band), float(hi + 0.5 * band)
 
 
-def plot_poincare(entry: Entry, path: Path) -> Path:
-    """Draw a Poincaré analysis: section points with step numbers, multipliers vs unit circle.
+def clip_note(ax: Any, values: np.ndarray, unit: str) -> None:
+    """Apply :func:`robust_limits` to ``ax`` and write what lies outside in its corner."""
+    lim = robust_limits(values)
+    if lim is None:
+        return
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    ax.set_ylim(*lim)
+    ax.text(0.99, 0.03, f"axis clipped to 1-99 % band; peaks {v.min():.3g} … {v.max():.3g} "
+            f"{unit}", transform=ax.transAxes, ha="right", va="bottom", fontsize=6,
+            color="0.3", bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1})
 
-    Parameters
-    ----------
-    entry : Entry
-        A ``poincare`` entry.
-    path : Path
-        Output file (``.png``, ``.pdf`` or ``.svg``).
 
-    Returns
-    -------
-    Path
-        The file written.
-    """
-    if entry.kind != "poincare":
-        raise InputError(f"entry {entry.id[:12]} is a {entry.kind}, not a poincare analysis")
-    path = Path(path)
-    check_output(path)
-    import matplotlib
+def draw_limit(ax: Any, values: tuple[float | None, ...], label: str, color: str = "0.35"
+               ) -> None:
+    """Horizontal limit lines (dash-dot), labelled once in the legend."""
+    first = True
+    for v in values:
+        if v is None or not np.isfinite(v):
+            continue
+        ax.axhline(v, color=color, lw=0.9, ls="-.", label=label if first else None, zorder=1)
+        first = False
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    pts = entry.array("section_points")
-    names = entry.meta.get("section_names", ["z1", "z2"])
-    fig, (ax_s, ax_m) = plt.subplots(1, 2, figsize=(10.0, 4.5))
-    if len(pts):
-        ax_s.plot(pts[:, 0], pts[:, 1], "-o", ms=3, color="C0")
-        for k, p in enumerate(pts):
-            ax_s.annotate(str(k + 1), (p[0], p[1]), textcoords="offset points", xytext=(3, 3),
-                          fontsize=7)
-    units = column_units(entry, "section_points")
-    if len(units) >= 2:  # the stored units of the section coordinates
-        ax_s.set_xlabel(f"{names[0]} [{units[0]}]")
-        ax_s.set_ylabel(f"{names[1]} [{units[1]}]")
+def torque_limit(ax: Any, values: np.ndarray, limit: float | None) -> None:
+    """The ±limit lines [Nm] with the axis range including them, or, when every torque is
+    below 30 % of the limit (the lines would flatten the curves), a note saying so."""
+    if limit is None or not np.isfinite(limit):
+        return
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    big = float(np.max(np.abs(v))) if v.size else 0.0
+    if big >= 0.3 * limit:
+        draw_limit(ax, (-limit, limit), f"torque limit ±{limit:g} Nm", "C3")
+        ax.set_ylim(-1.08 * limit, 1.08 * limit)
     else:
-        ax_s.set_xlabel(names[0])
-        ax_s.set_ylabel(names[1])
-    ax_s.set_title(f"section points ({entry.subkind})")
-    ax_s.ticklabel_format(useOffset=False)
-    plt.setp(ax_s.get_xticklabels(), rotation=30, ha="right")
-    circle = np.linspace(0.0, 2.0 * np.pi, 400)
-    ax_m.plot(np.cos(circle), np.sin(circle), color="0.6", lw=1)
-    if "multipliers" in entry.arrays:
-        m = entry.array("multipliers")
-        ax_m.plot(m[:, 0], m[:, 1], "x", color="C3", ms=8)
-    ax_m.set_aspect("equal")
-    ax_m.set_xlabel("Re")
-    ax_m.set_ylabel("Im")
-    verdict = entry.solver.get("verdict", entry.status)
-    ax_m.set_title(f"Floquet multipliers: {verdict}")
-    return _save(fig, path)
+        ax.text(0.01, 0.03, f"torque limit ±{limit:g} Nm off scale (|u| ≤ {big:.0f} Nm)",
+                transform=ax.transAxes, fontsize=6, color="C3")
+
+
+def outside_legend(ax: Any, **kw: Any) -> None:
+    """The legend to the right of the axis (it never covers a curve)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=6, borderaxespad=0,
+                  **kw)

@@ -1,24 +1,39 @@
-"""Figures of ``delta-bar`` sweep entries (thesis Figs. 6.11 and 6.12 style).
+"""Figures of sweep entries: delta-bar maps (thesis Figs. 6.10-6.12) and push maps (Fig. 3.11).
 
-Left: the mean ``delta_bar`` [cm] against ``kappa_bar`` [Nm], one line per lever-arm ratio r
-(Fig. 6.11; grid points that fall on flat ground are drawn at 0 with an open marker). Right:
-``1/SR`` (eq. 6.18) against ``kappa_bar``, one line per r: on rough terrain at the sweep's
-``sr_delta`` (Fig. 6.12: delta = 2.5 cm; mean over the seeds that walked) when the sweep
-measured it, else on flat ground (the SR values the text quotes: 0.27 / 0.18 / 0.65).
+Delta-bar (``sweep/delta-bar``): top, the mean ``delta_bar`` [cm] over (r, kappa_bar) as a
+heat map (Fig. 6.10 seen from above; hatched: falls on flat ground); below, the same per r
+against ``kappa_bar`` (Fig. 6.11; lines that coincide are drawn with distinct markers and
+dashes so that none hides another) and ``1/SR`` (eq. 6.18, Fig. 6.12) on rough terrain at the
+sweep's ``sr_delta`` (mean over the seeds that walked) when the sweep measured it, else on
+flat ground; a point with no SR (every run fell) is listed, so an empty panel says why.
+
+Push map (``sweep/push-map``): survived (filled) and fell (cross) over (fx, fy) [N], as
+Fig. 3.11, with the survived region shaded.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from bipedcli.errors import InputError
-from bipedcli.report.plots import _save, check_output
+from bipedcli.report.plots import PlotOptions, _save, check_output, gait_name, pyplot
 from bipedcli.store import Entry
 
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">")
+_DASHES = ("-", "--", "-.", ":")
 
-def plot_delta_bar(entry: Entry, path: Path) -> Path:
+
+def _no_channels(opts: PlotOptions, what: str) -> None:
+    if opts.channels:
+        raise InputError(f"--channels applies to gaits, runs and Poincaré analyses, not to "
+                         f"{what}")
+
+
+def plot_delta_bar(entry: Entry, path: Path, opts: PlotOptions | None = None,
+                   library: Any = None) -> Path:
     """Draw a delta-bar sweep entry into ``path``.
 
     Parameters
@@ -27,49 +42,158 @@ def plot_delta_bar(entry: Entry, path: Path) -> Path:
         A ``sweep`` entry of subkind ``delta-bar``.
     path : Path
         Output file (``.png``, ``.pdf`` or ``.svg``; its folder must exist).
+    opts : PlotOptions, optional
+        dpi and style.
+    library : Library, optional
+        To name the swept gait.
 
     Returns
     -------
     Path
         The file written.
     """
+    opts = (opts or PlotOptions()).validate()
     if entry.kind != "sweep" or entry.subkind != "delta-bar":
         raise InputError(f"entry {entry.id[:12]} is a {entry.kind}/{entry.subkind}, not a "
                          "delta-bar sweep")
+    _no_channels(opts, "a delta-bar sweep")
     path = Path(path)
     check_output(path)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot(opts.style)
     r, kb = entry.array("r"), entry.array("kappa_bar")
-    mean, wf = entry.array("delta_bar_mean"), entry.array("walks_flat")
+    mean, wf = entry.array("delta_bar_mean"), entry.array("walks_flat").astype(bool)
     sr_delta = entry.metrics.get("sr_delta")
     rough = sr_delta is not None and "sr_rough_mean" in entry.arrays
     sr = entry.array("sr_rough_mean") if rough else entry.array("sr_flat")
-    where = f"delta = {100 * sr_delta:g} cm" if rough else "flat ground"
+    where = f"δ = {100 * sr_delta:g} cm" if rough else "flat ground"
     n_seeds = len(entry.array("seeds"))
-    fig, (ax_d, ax_s) = plt.subplots(1, 2, figsize=(11.0, 4.3))
+    fig = plt.figure(figsize=(10.0, 7.0))
+    grid = fig.add_gridspec(2, 2, height_ratios=[1.0, 1.05])
+    ax_h = fig.add_subplot(grid[0, :])
+    ax_d, ax_s = fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1])
+    _heatmap(ax_h, fig, r, kb, 100.0 * mean, wf)
+    missing = []
     for i, ri in enumerate(r):
-        color = f"C{i % 10}"
-        ax_d.plot(kb, 100.0 * mean[i], "-o", ms=4, color=color, label=f"r = {ri:g}")
+        style = {"color": f"C{i % 10}", "marker": _MARKERS[i % len(_MARKERS)],
+                 "ls": _DASHES[i % len(_DASHES)], "ms": 6 - 3.0 * i / max(len(r), 1) + 1,
+                 "mfc": "none" if i % 2 else None, "lw": 1.6 - 0.8 * i / max(len(r), 1)}
+        ax_d.plot(kb, 100.0 * mean[i], label=f"r = {ri:g}", zorder=3 + len(r) - i, **style)
         if not wf[i].all():
-            ax_d.plot(kb[~wf[i]], np.zeros(int((~wf[i]).sum())), "o", ms=6, mfc="white",
-                      color=color)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ax_s.plot(kb, 1.0 / sr[i], "-o", ms=4, color=color, label=f"r = {ri:g}")
-    ax_d.set_xlabel("kappa_bar [Nm]")
-    ax_d.set_ylabel("delta_bar [cm]")
-    ax_d.set_title(f"mean over {n_seeds} terrain(s) ({entry.spec.get('search')}; "
-                   "open: falls on flat)", fontsize=9)
-    ax_d.grid(alpha=0.3)
-    ax_d.legend(fontsize=8)
-    ax_s.set_xlabel("kappa_bar [Nm]")
+            ax_d.plot(kb[~wf[i]], np.zeros(int((~wf[i]).sum())), "x", ms=7, color="k",
+                      zorder=10)
+        y = np.full(len(kb), np.nan)
+        ok = np.isfinite(sr[i]) & (sr[i] > 0)
+        y[ok] = 1.0 / sr[i][ok]
+        missing += [f"r {ri:g}, κ̄ {kb[j]:g}" for j in np.flatnonzero(~ok)]
+        if ok.any():
+            ax_s.plot(kb, y, label=f"r = {ri:g}", zorder=3 + len(r) - i, **style)
+    ax_d.set_xlabel("κ̄ (kappa_bar) [Nm]")
+    ax_d.set_ylabel("δ̄ mean [cm]")
+    ax_d.set_title(f"Fig. 6.11: mean over {n_seeds} terrain(s) ({entry.spec.get('search')} "
+                   "search; ×: falls on flat ground)", fontsize=8, loc="left")
+    ax_d.legend(fontsize=7)
+    ax_s.set_xlabel("κ̄ (kappa_bar) [Nm]")
     ax_s.set_ylabel(f"1 / SR, {where} [-]")
-    ax_s.set_title(f"efficiency (eq. 6.18, {where}; missing: fell)", fontsize=9)
-    ax_s.grid(alpha=0.3)
-    return _save(fig, path)
+    ax_s.set_title(f"Fig. 6.12: efficiency (eq. 6.18), {where}", fontsize=8, loc="left")
+    if missing:
+        why = ("every rough run fell" if rough else "the flat run fell")
+        ax_s.text(0.02, 0.02, f"no SR ({why}) at: " + "; ".join(missing[:6])
+                  + (" …" if len(missing) > 6 else ""), transform=ax_s.transAxes,
+                  fontsize=6, color="0.3", wrap=True)
+    if ax_s.lines:
+        ax_s.legend(fontsize=7)
+    else:
+        ax_s.text(0.5, 0.5, f"no point walked at {where}: no SR to draw",
+                  transform=ax_s.transAxes, ha="center", fontsize=8)
+    base = entry.spec.get("base", {})
+    gname = gait_name(Entry(kind="run", subkind="phase", spec=base.get("spec", {})), library)
+    fig.suptitle(f"delta-bar sweep of {gname}: δ_max = {100 * entry.spec.get('delta_max', 0):g}"
+                 f" cm, resolution {1000 * entry.spec.get('resolution', 0):g} mm", fontsize=9)
+    return _save(fig, path, opts.dpi)
 
 
-__all__ = ["plot_delta_bar"]
+def _heatmap(ax: Any, fig: Any, r: np.ndarray, kb: np.ndarray, cm: np.ndarray,
+             wf: np.ndarray) -> None:
+    """Fig. 6.10 from above: delta_bar [cm] over kappa_bar (x) and r (y)."""
+    def edges(v: np.ndarray) -> np.ndarray:
+        v = np.asarray(v, float)
+        if len(v) == 1:
+            return np.array([v[0] - 0.5, v[0] + 0.5])
+        mid = 0.5 * (v[1:] + v[:-1])
+        return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+    mesh = ax.pcolormesh(edges(kb), edges(r), cm, cmap="viridis", shading="flat")
+    fig.colorbar(mesh, ax=ax, label="δ̄ mean [cm]", pad=0.01)
+    ii, jj = np.nonzero(~wf)
+    if len(ii):
+        ax.plot(kb[jj], r[ii], "x", color="white", ms=6, label="falls on flat ground")
+        ax.legend(fontsize=6, loc="upper right")
+    best = np.unravel_index(np.nanargmax(cm), cm.shape)
+    ax.plot(kb[best[1]], r[best[0]], "*", color="red", ms=10)
+    ax.annotate(f"best {cm[best]:.2f} cm (r {r[best[0]]:g}, κ̄ {kb[best[1]]:g} Nm)",
+                (kb[best[1]], r[best[0]]), xytext=(6, 6), textcoords="offset points",
+                fontsize=7, color="white")
+    ax.set_xlabel("κ̄ (kappa_bar) [Nm]")
+    ax.set_ylabel("r [-]")
+    ax.set_title("Fig. 6.10 seen from above: δ̄ mean over (r, κ̄)", fontsize=8, loc="left")
+
+
+def plot_push_map(entry: Entry, path: Path, opts: PlotOptions | None = None,
+                  library: Any = None) -> Path:
+    """Draw a push-map entry as thesis Fig. 3.11: survived/fell over (fx, fy) [N].
+
+    Parameters
+    ----------
+    entry : Entry
+        A ``sweep`` entry of subkind ``push-map``.
+    path : Path
+        Output file.
+    opts : PlotOptions, optional
+        dpi and style.
+    library : Library, optional
+        To name the base run's gait.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    from bipedcli.report.run_plots import run_settings
+
+    opts = (opts or PlotOptions()).validate()
+    if entry.kind != "sweep" or entry.subkind != "push-map":
+        raise InputError(f"entry {entry.id[:12]} is a {entry.kind}/{entry.subkind}, not a "
+                         "push map")
+    _no_channels(opts, "a push map")
+    path = Path(path)
+    check_output(path)
+    plt = pyplot(opts.style)
+    fx, fy, out = entry.array("fx"), entry.array("fy"), entry.array("outcome")
+    X, Y = np.meshgrid(fx, fy)
+    fig, ax = plt.subplots(figsize=(5.8, 5.0))
+    if len(fx) > 1 and len(fy) > 1:
+        ax.contourf(X, Y, (out == 1).astype(float), levels=[0.5, 1.5], colors=["#b9dcb0"],
+                    zorder=0)
+    for code, mk, color, label in ((1, "o", "C2", "survived"), (0, "x", "C3", "fell"),
+                                   (-1, "s", "0.4", "failed (integrator)")):
+        sel = out == code
+        if sel.any():
+            ax.plot(X[sel], Y[sel], mk, color=color, ms=6, mew=1.5, label=label, ls="none")
+    ax.set_xlabel("F_x push force [N] (positive forward)")
+    ax.set_ylabel("F_y push force [N] (positive up)")
+    base = entry.spec.get("base", {})
+    fake = Entry(kind="run", subkind=base.get("subkind", "run"), spec=base.get("spec", {}))
+    w = entry.spec.get("window", {})
+    m = entry.metrics
+    settings = run_settings(fake)
+    ax.set_title(f"push map (as Fig. 3.11): {gait_name(fake, library)} under "
+                 f"{base.get('subkind')}{' (' + '; '.join(settings) + ')' if settings else ''}"
+                 f"\npush {w.get('t0', 0):g}-{w.get('t1', 0):g} s: {m.get('n_survived')}/"
+                 f"{m.get('n_points')} survived, area {m.get('survived_area', 0):.3g} N²",
+                 fontsize=8)
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3)
+    return _save(fig, path, opts.dpi)
+
+
+__all__ = ["plot_delta_bar", "plot_push_map"]
