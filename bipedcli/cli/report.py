@@ -185,3 +185,72 @@ def plot_command(
 
         path = plot_gait(entry, output, opts)
     emit({"id": entry.id, "file": str(path)}, str(path))
+
+
+@app.command("animate")
+def animate_command(
+    run_id: Annotated[str, typer.Argument(metavar="RUN", help="A run id or prefix.")],
+    output: Annotated[Path, typer.Option("--output", "-o",
+                                         help="Animation file: .gif, or .mp4 with ffmpeg.")],
+    speed: Annotated[float, typer.Option(help="Playback speed, 1 = real time (0.05-20).")
+                     ] = 1.0,
+    fps: Annotated[float, typer.Option(help="Frames per second of the file (1-60).")] = 25.0,
+    window: Annotated[str | None, typer.Option(
+        help="Only the part t0:t1 [s] (default: the whole run).")] = None,
+    dpi: Annotated[int, typer.Option(help="Frame resolution [dots per inch], 30-300.")] = 90,
+    style: Annotated[str, typer.Option(help=_STYLE_HELP)] = "default",
+) -> None:
+    """Animate a stored run: the robot (or template) over its terrain, a time stamp,
+    pushes as arrows; frames are the stored 1 kHz samples, real time by default.
+
+    Examples:
+
+    \b
+      bipedcli report animate 7843a75 -o walk.gif
+      bipedcli report animate 7843a75 -o push.gif --window 9:12 --speed 0.5
+      bipedcli report animate 7843a75 -o walk.mp4 --fps 30
+    """
+    from bipedcli.cli.progress import GridProgress
+    from bipedcli.report.animate import animate_run
+    from bipedcli.report.plots import style_params
+
+    style_params(style)
+    entry = open_library(STATE.library).get(run_id)
+    with GridProgress(f"animation {entry.id[:10]}", "frames") as progress:
+        out = animate_run(entry, output, speed=speed, fps=fps, window=window, dpi=dpi,
+                          style=style, progress=progress)
+    emit({"id": entry.id, **out}, f"{out['file']}: {out['frames']} frames, "
+         f"{out['duration']:.1f} s at {out['fps']:g} fps (x{out['speed']:g})")
+
+
+@app.command("html")
+def html_command(
+    output: Annotated[Path, typer.Option("--output", "-o", help="The page: a .html file.")],
+    compute_claims: Annotated[bool, typer.Option(
+        help="Simulate the claims' runs that are not stored (default: list them as "
+             "missing).")] = False,
+    figures: Annotated[bool, typer.Option(help="Draw the figures (--no-figures: tables only)."
+                                          )] = True,
+    dpi: Annotated[int, typer.Option(help="Figure resolution [dots per inch], 50-300.")] = 70,
+) -> None:
+    """One self-contained HTML page (images embedded) with the gait tables, the claims
+    table and the figures of the reference gaits and claim runs, read from the library;
+    it opens offline.
+
+    Examples:
+
+    \b
+      bipedcli report html -o report.html
+      bipedcli report html -o report.html --compute-claims
+      bipedcli report html -o tables.html --no-figures
+    """
+    from bipedcli.cli.progress import GridProgress
+    from bipedcli.report.html import write_html
+
+    if not 50 <= dpi <= 300:
+        raise InputError(f"--dpi {dpi!r} out of range; allowed 50-300")
+    lib = open_library(STATE.library)
+    with GridProgress("report html", "figures") as progress:
+        path = write_html(lib, output, compute_claims=compute_claims, figures=figures, dpi=dpi,
+                          progress=progress)
+    emit({"file": str(path), "bytes": path.stat().st_size}, str(path))

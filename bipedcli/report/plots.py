@@ -138,8 +138,9 @@ def _save(fig: Any, path: Path, dpi: int = 150) -> Path:
     """Write and close a figure; an unwritable file is a one-line error."""
     import matplotlib.pyplot as plt
 
+    top = 1.0 - 0.5 / float(fig.get_size_inches()[1])  # room for a two-line title
     with contextlib.suppress(ValueError, RuntimeError):  # crowded: keep matplotlib's layout
-        fig.tight_layout()
+        fig.tight_layout(rect=(0.0, 0.0, 1.0, top if fig._suptitle is not None else 1.0))
     try:
         fig.savefig(path, dpi=dpi)
     except OSError as exc:

@@ -156,14 +156,26 @@ def run_panels(entry: Entry) -> list[Panel]:
         com, ref = entry.array("com"), entry.array("reference")
         sw = entry.array("swing_foot") if "swing_foot" in arrays else None
         curves = [Curve("com_y", "CoM y", com[:, 1], ref[:, 1])]
-        if sw is not None:
-            curves.append(Curve("swing_y", "swing foot y", sw[:, 1], ref[:, 3]))
+        if sw is not None:  # the template has a swing foot in its single stance only
+            ss = entry.array("template_phase") < 0.5 if "template_phase" in arrays else True
+            curves.append(Curve("swing_y", "swing foot y", sw[:, 1],
+                                np.where(ss, ref[:, 3], np.nan)))
         panels.append(Panel("com", "CoM and swing foot vs the template", "m", curves))
     if sub in _TEMPLATES and "com" in arrays:
         com = entry.array("com")
         panels.append(Panel("com", "template CoM height", "m", [Curve("com_y", "CoM y",
                                                                       com[:, 1])]))
-    if "error" in arrays and sub != "ffpd" and sub != "phase":
+    if "error" in arrays and sub in _TEMPLATES and "phase" in arrays:
+        e, ds = entry.array("error"), entry.array("phase") > 0.5
+        def part(col: int, mask: np.ndarray) -> np.ndarray:
+            return np.where(mask, e[:, col], np.nan)
+        panels.append(Panel("error", "tracking error, outputs (eqs. 3.13, 3.18)", "m", [
+            Curve("h1", "h1 (ss)", part(0, ~ds)), Curve("h2", "h2 (ss)", part(1, ~ds)),
+            Curve("h3", "h3 (ss)", part(2, ~ds)), Curve("h4", "h4 (ds)", part(0, ds))],
+            robust=True))
+        panels.append(Panel("error", "speed output (eq. 3.18)", "m/s",
+                            [Curve("h5", "h5 (ds)", part(1, ds))], robust=True))
+    elif "error" in arrays and sub not in ("ffpd", "phase"):
         panels += _by_unit(entry, "error", "tracking error", robust=True)
     if "u" in arrays:
         title = "stiffness inputs" if sub in _TEMPLATES else "joint torques"
@@ -328,7 +340,11 @@ def plot_run(entry: Entry, path: Path, opts: PlotOptions | None = None, library:
     check_output(path)
     from bipedcli.report.stick import run_points
 
-    pts = run_points(entry) if (not opts.channels or "snapshots" in opts.channels) else None
+    want = not opts.channels or "snapshots" in opts.channels
+    pts = run_points(entry) if want else None
+    slip = want and entry.subkind in _TEMPLATES and "main_mass" in entry.arrays
+    if slip:
+        pts = np.zeros((0, 6, 2))  # a marker: the snapshot panel draws the template
     if not panels and pts is None:
         raise InputError(f"run {entry.id[:12]} ({entry.subkind}): nothing to plot for "
                          f"--channels {','.join(opts.channels)}")
@@ -373,6 +389,7 @@ def plot_run(entry: Entry, path: Path, opts: PlotOptions | None = None, library:
             ax.axvline(td, color="0.7", lw=0.5, zorder=0)
         if fall is not None and t0 <= fall <= t1:
             ax.axvline(fall, color="C3", lw=1.2)
+        ax.ticklabel_format(axis="y", useOffset=False)
         ax.set_ylabel(f"{panel.title}\n[{panel.unit}]", fontsize=7)
         if any(c.ref is not None for c in panel.curves):
             ax.plot([], [], "--", color="0.3", lw=0.8, label="reference")
@@ -380,7 +397,9 @@ def plot_run(entry: Entry, path: Path, opts: PlotOptions | None = None, library:
     if axes:
         axes[-1].set_xlabel("time [s]")
         axes[0].set_xlim(t0, t1)
-    if pts is not None:
+    if slip:
+        _slip_snapshots(fig.add_subplot(grid[n, 0]), entry, t, t0, t1)
+    elif pts is not None:
         _snapshots(fig.add_subplot(grid[n, 0]), entry, pts, t, t0, t1)
     marks = ["thin lines: touch-downs"]
     if pushes:
@@ -437,6 +456,32 @@ def _snapshots(ax: Any, entry: Entry, pts: np.ndarray, t: np.ndarray, t0: float,
     ax.set_ylabel("y [m]")
     ax.set_title("the robot at each touch-down, over the terrain profile", fontsize=7,
                  loc="left")
+
+
+def _slip_snapshots(ax: Any, entry: Entry, t: np.ndarray, t0: float, t1: float) -> None:
+    """The template at every touch-down and lift-off (and the window's ends), world x."""
+    from bipedcli.report.stick import SlipArtist
+
+    mass, sw = entry.array("main_mass"), entry.array("swing_foot")
+    st, ph = entry.array("stance"), entry.array("phase")
+    change = np.flatnonzero(np.diff(ph) != 0) + 1
+    idx = sorted({int(np.searchsorted(t, t0)), min(int(np.searchsorted(t, t1)), len(t) - 1),
+                  *[int(i) for i in change if t0 <= t[i] <= t1]})
+    if len(idx) > 16:
+        idx = [idx[int(i + 0.5)] for i in np.linspace(0, len(idx) - 1, 16)]
+    for i in idx:
+        SlipArtist(ax).set(mass[i], float(st[i]), sw[i], bool(ph[i] > 0.5))
+    lo = float(min(mass[idx, 0].min(), sw[idx, 0].min(), st[idx].min())) - 0.3
+    hi = float(max(mass[idx, 0].max(), sw[idx, 0].max(), st[idx].max())) + 0.3
+    ax.fill_between([lo, hi], [0, 0], -0.1, color="0.88", lw=0, zorder=0)
+    ax.axhline(0.0, color="0.35", lw=0.9)
+    ax.set_xlim(lo, hi)
+    ax.set_ylim(-0.1, float(mass[idx, 1].max()) + 0.15)
+    ax.set_aspect("equal")
+    ax.set_xlabel("world x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("the template at each touch-down and lift-off (double stance: two leg "
+                 "springs)", fontsize=7, loc="left")
 
 
 __all__ = ["Curve", "Panel", "parse_window", "plot_run", "run_panels", "run_title"]

@@ -123,7 +123,10 @@ def draw_terrain(ax: Any, x: np.ndarray, y: np.ndarray, x_range: tuple[float, fl
 def run_terrain(entry: Entry, x_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
     """A run's ground profile [m]: its stored ``terrain/x, terrain/y``, else flat ground."""
     if "terrain/x" in entry.arrays:
-        return entry.array("terrain/x"), entry.array("terrain/y")
+        x, y = entry.array("terrain/x"), entry.array("terrain/y")
+        # the profile holds its end heights beyond its points (linear interpolation, clamped)
+        return (np.concatenate([[min(x_range[0] - 1.0, x[0])], x, [max(x_range[1] + 1.0, x[-1])]]),
+                np.concatenate([[y[0]], y, [y[-1]]]))
     return np.array([x_range[0] - 1.0, x_range[1] + 1.0]), np.zeros(2)
 
 
