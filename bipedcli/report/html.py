@@ -37,6 +37,17 @@ img { max-width: 100%; border: 1px solid #eee; }
 """
 
 
+#: Inline, offline: after loading, the page records how many of its images decoded
+#: (``data-images="loaded/total"`` on <body>), for a headless browser check.
+_SELF_CHECK = """<script>
+window.addEventListener('load', function () {
+  var imgs = Array.prototype.slice.call(document.images);
+  var ok = imgs.filter(function (i) { return i.complete && i.naturalWidth > 0; }).length;
+  document.body.setAttribute('data-images', ok + '/' + imgs.length);
+});
+</script>"""
+
+
 class NotStoredError(LibraryError):
     """Raised instead of computing an entry in :func:`stored_only`."""
 
@@ -76,10 +87,11 @@ def claim_rows(lib: Library, compute: bool = False) -> list[dict[str, Any]]:
         try:
             with stored_only():
                 rows.append({**evaluate([c], lib.user.root, serial)[0], "stored": True})
-        except NotStoredError:
+        except (NotStoredError, InputError) as exc:  # a run, or even its gait, is missing
+            why = "not in the library" if isinstance(exc, NotStoredError) else str(exc)
             rows.append({"key": c.key, "chapter": c.chapter, "claim": c.claim,
                          "thesis": c.thesis, "ours": None, "agrees": None, "runs": {},
-                         "stored": False})
+                         "stored": False, "missing": why})
     return rows
 
 
@@ -174,7 +186,7 @@ def build_html(lib: Library, compute_claims: bool = False, figures: bool = True,
                      "page again, or pass <code>--compute-claims</code>.</p>")
     parts.append(_table(["key", "claim", "thesis", "ours", "agrees"], [
         [r["key"], r["claim"], r["thesis"],
-         (r["ours"], "") if r["stored"] else ("not in the library", "missing"),
+         (r["ours"], "") if r["stored"] else (r["missing"], "missing"),
          (verdict(r["agrees"]), {True: "yes", False: "no"}.get(r["agrees"], ""))
          if r["stored"] else ("", "")] for r in claims]))
 
@@ -208,7 +220,7 @@ def build_html(lib: Library, compute_claims: bool = False, figures: bool = True,
                          f"<figcaption>{html.escape(caption)}</figcaption></figure>")
             if progress:
                 progress(k + 1, len(jobs))
-    parts.append("</body></html>")
+    parts.append(_SELF_CHECK + "</body></html>")
     return "\n".join(parts)
 
 

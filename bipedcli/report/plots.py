@@ -117,6 +117,7 @@ def pyplot(style: str = "default") -> Any:
     plt.rcdefaults()
     plt.rcParams.update(STYLES["default"])
     plt.style.use(style_params(style))
+    plt.rcParams["svg.fonttype"] = "none"  # SVG text stays text (editable, searchable)
     return plt
 
 
