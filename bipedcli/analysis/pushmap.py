@@ -31,6 +31,7 @@ assembled by grid index, so they are identical to a serial map.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 import time
@@ -42,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from bipedcli.analysis.executors import ExecutorSpec, executor_spec, open_executor
-from bipedcli.errors import InputError
+from bipedcli.errors import InputError, LibraryError
 from bipedcli.ranges import grid_value
 from bipedcli.simulate.pushes import Push
 from bipedcli.store import Entry, Library, open_library
@@ -274,7 +275,10 @@ class _NoStore:
     """A library stand-in that reads back stored runs but does not store new ones.
 
     ``get_or_compute`` returns a stored entry of the key if there is one (unless ``force``),
-    else computes the entry and returns it (with its id) without writing it.
+    else the run's outcome record (:mod:`bipedcli.analysis.outcomes`: status, metrics, no
+    time series) if an earlier grid finished it, else computes the entry, records its
+    outcome (so an interrupted grid resumes) and returns it (with its id) without storing
+    the entry.
     """
 
     def __init__(self, library: Library) -> None:
@@ -285,12 +289,25 @@ class _NoStore:
 
     def get_or_compute(self, kind: str, subkind: str, spec: Any, compute: Callable[[], Entry],
                        force: bool = False, **_: Any) -> tuple[Entry, bool]:
+        from bipedcli.analysis.outcomes import read_outcome, write_outcome
+        from bipedcli.store import entry_id
+
+        root = self._library.path
+        eid = entry_id(kind, subkind, spec)
         if not force:
             found = self._library.find(kind, subkind, spec)
             if found is not None:
                 return found, True
+            recorded = read_outcome(root, eid)
+            if recorded is not None:
+                return recorded, True
+        t0 = time.perf_counter()
         entry = compute()
         entry.id = entry.compute_id()
+        wall = time.perf_counter() - t0
+        with contextlib.suppress(LibraryError):  # a read-only library: nothing recorded
+            self._library.user.ensure()
+            write_outcome(root, entry, wall)
         return entry, False
 
 

@@ -300,6 +300,140 @@ def _search_task(args: tuple[str, Any, tuple[float, float], int, DeltaBarGrid, b
             "sr_rough": None if grid.sr_delta is None else sr_at[grid.sr_delta]}
 
 
+# ------------------------------------------------------------------ the cost estimate
+#: delta_bar [m] the stepping-search estimate assumes per search (ours: 2.1-3.5 cm on ch6-ba).
+ASSUMED_DELTA_BAR = 0.03
+#: A sweep estimated to take longer than this prints the estimate before it starts [s].
+NOTICE_SECONDS = 120.0
+
+
+@dataclass(frozen=True)
+class SweepEstimate:
+    """What a delta-bar sweep will cost, from one measured run (:func:`estimate_sweep`).
+
+    Attributes
+    ----------
+    points, searches : int
+        Grid points (flat runs) and (point, seed) searches.
+    runs : int
+        Runs of the whole sweep if every point walks on flat ground: ``points + searches x
+        runs_per_search``.
+    runs_per_search : float
+        ``ceil(log2(n + 1))`` for bisection; ``ASSUMED_DELTA_BAR / resolution + 1`` (capped
+        at ``n``) for stepping, an assumption since it depends on the result.
+    recorded : int
+        Runs of the sweep already in the library (flat runs checked one by one; the
+        searches' runs are read back when met, not counted here).
+    seconds_per_run : float
+        Wall time of one run, measured on this machine now (or recorded when it ran) [s].
+    workers : int
+        Parallel workers assumed (linear scaling; measured efficiency is 0.7-0.9 on 2 cores).
+    cached : bool
+        The sweep itself is stored (nothing to compute).
+    """
+
+    points: int
+    searches: int
+    runs: int
+    runs_per_search: float
+    recorded: int
+    seconds_per_run: float
+    workers: int
+    cached: bool = False
+
+    @property
+    def seconds(self) -> float:
+        """Estimated wall time [s] (0 for a stored sweep)."""
+        if self.cached:
+            return 0.0
+        return max(self.runs - self.recorded, 0) * self.seconds_per_run / self.workers
+
+    def describe(self) -> dict[str, Any]:
+        """JSON form (``--dry-run --json``)."""
+        return {"points": self.points, "searches": self.searches, "runs": self.runs,
+                "runs_per_search": self.runs_per_search, "recorded_runs": self.recorded,
+                "seconds_per_run": self.seconds_per_run, "workers": self.workers,
+                "cached": self.cached, "estimated_seconds": self.seconds}
+
+
+def runs_per_search(grid: DeltaBarGrid) -> float:
+    """Expected runs of one (point, seed) search (see :class:`SweepEstimate`)."""
+    n = grid.n
+    if grid.search == "bisect":
+        k = math.ceil(math.log2(n + 1)) if n > 0 else 0
+        on_path = grid.sr_delta is None or _on_bisect_path(grid, grid.sr_delta)
+        return float(k + (0 if on_path else 1))
+    k = min(n, math.floor(ASSUMED_DELTA_BAR / grid.resolution + 1e-9) + 1)
+    extra = 0 if grid.sr_delta is None or grid.sr_delta <= ASSUMED_DELTA_BAR else 1
+    return float(k + extra)
+
+
+def _on_bisect_path(grid: DeltaBarGrid, delta: float) -> bool:
+    """Whether bisection always simulates ``delta`` (it does when it is a first midpoint)."""
+    lo, hi = 0, grid.n + 1
+    mid = (lo + hi) // 2
+    return any(grid.delta(m) == delta for m in (mid, mid // 2))
+
+
+def estimate_sweep(base: Any, grid: DeltaBarGrid, library: Library,
+                   executor: ExecutorSpec | None = None, force: bool = False
+                   ) -> SweepEstimate:
+    """Estimate a sweep's cost from one measured flat run (simulated now unless recorded).
+
+    The flat run of the first grid point is a run the sweep needs anyway: it is recorded
+    (:mod:`bipedcli.analysis.outcomes`) and read back by the sweep, so the estimate costs
+    nothing in the end.
+
+    Parameters
+    ----------
+    base : RunRequest
+        As for :func:`delta_bar_sweep`.
+    grid : DeltaBarGrid
+        Axes and search.
+    library : Library
+        Where the gait, the sweep and the recorded runs are looked up.
+    executor : ExecutorSpec, optional
+        Its worker count divides the estimate.
+    force : bool
+        The sweep will recompute everything: nothing counts as recorded.
+
+    Returns
+    -------
+    SweepEstimate
+    """
+    from bipedcli.analysis.outcomes import read_outcome
+    from bipedcli.store import entry_id
+
+    executor = executor or executor_spec("serial")
+    spec = sweep_key(base, grid, library)
+    n_pts = len(grid.r) * len(grid.kappa_bar)
+    n_search = n_pts * len(grid.seeds)
+    per = runs_per_search(grid)
+    runs = n_pts + round(n_search * per)
+    workers = executor.workers if executor.kind != "serial" else 1
+    if not force and library.find("sweep", "delta-bar", spec) is not None:
+        return SweepEstimate(n_pts, n_search, runs, per, 0, 0.0, workers, cached=True)
+    known = []  # flat run of every point stored or recorded
+    for r in grid.r if not force else ():
+        for kb in grid.kappa_bar:
+            kind, subkind, rspec = base_key(replace(base, terrain="flat", springs=(r, kb)),
+                                            library)
+            known.append(library.find(kind, subkind, rspec) is not None
+                         or read_outcome(library.path, entry_id(kind, subkind, rspec))
+                         is not None)
+    first = replace(base, terrain="flat", springs=(grid.r[0], grid.kappa_bar[0]))
+    kind, subkind, rspec = base_key(first, library)
+    rec = read_outcome(library.path, entry_id(kind, subkind, rspec))
+    seconds = rec.meta.get("wall_s") if rec is not None else None
+    if not seconds:  # time one run now (force: a stored run would come back at once)
+        t0 = time.perf_counter()
+        _flat_task((str(library.path), base, first.springs, True, False))
+        seconds = time.perf_counter() - t0
+        known[:1] = [True]
+    recorded = 0 if force else sum(known)
+    return SweepEstimate(n_pts, n_search, runs, per, recorded, float(seconds), workers)
+
+
 # ------------------------------------------------------------------ the sweep
 @dataclass
 class SweepResult:
@@ -558,6 +692,7 @@ def make_entry(spec: dict[str, Any], grid: DeltaBarGrid,
                  meta=meta, arrays=arrays)
 
 
-__all__ = ["FAILED", "FELL", "MAX_POINTS", "SEARCHES", "SR_DELTA", "WALKED", "DeltaBarGrid",
-           "SweepResult", "bisect_search", "delta_bar_sweep", "make_entry", "make_grid",
-           "step_search", "sweep_key"]
+__all__ = ["ASSUMED_DELTA_BAR", "FAILED", "FELL", "MAX_POINTS", "NOTICE_SECONDS", "SEARCHES",
+           "SR_DELTA", "WALKED", "DeltaBarGrid", "SweepEstimate", "SweepResult",
+           "bisect_search", "delta_bar_sweep", "estimate_sweep", "make_entry", "make_grid",
+           "runs_per_search", "step_search", "sweep_key"]

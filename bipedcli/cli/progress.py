@@ -37,7 +37,7 @@ class _LiveDisplay:
         self._live = Progress(TextColumn("{task.description}"), BarColumn(), *columns,
                               TimeElapsedColumn(), console=err_console, transient=True)
         self._live.start()
-        self._task = self._live.add_task(self.label, total=total)
+        self._task = self._live.add_task(self.label, total=total, eta="")
 
 
 class IpoptProgress(_LiveDisplay):
@@ -114,8 +114,22 @@ class SimProgress(_LiveDisplay):
         self._live.update(self._task, completed=min(t, duration))
 
 
+def format_duration(seconds: float) -> str:
+    """A duration for people: ``42 s``, ``3.5 min``, ``2.1 h``."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
 class GridProgress(_LiveDisplay):
     """Progress of a grid of runs on stderr: a bar on a terminal, a line per ~10 % otherwise.
+
+    Both show ``done/total`` and an ETA from the measured throughput of this call: the
+    units finished since the first report over the wall time since then (units read back
+    from the library finish at once and make the first estimates optimistic; it settles as
+    the computed ones arrive).
 
     Parameters
     ----------
@@ -132,19 +146,29 @@ class GridProgress(_LiveDisplay):
         self.terminal = err_console.is_terminal
         self._last_pct = -1
 
+    def eta(self, done: int, total: int) -> float | None:
+        """Seconds left at the throughput measured so far (None before the first unit)."""
+        elapsed = time.perf_counter() - self._t0
+        if done <= 0 or elapsed <= 0:
+            return None
+        return (total - done) * elapsed / done
+
     def __call__(self, done: int, total: int) -> None:
         """``done`` of ``total`` units finished."""
         if self.quiet:
             return
+        left = self.eta(done, total)
+        eta = "ETA ?" if left is None else f"ETA {format_duration(left)}"
         if self.terminal:
             if self._live is None:
-                from rich.progress import MofNCompleteColumn
+                from rich.progress import MofNCompleteColumn, TextColumn
 
-                self._bar(total, MofNCompleteColumn())
-            self._live.update(self._task, completed=done, total=total)  # may change
+                self._bar(total, MofNCompleteColumn(), TextColumn("{task.fields[eta]}"))
+            self._live.update(self._task, completed=done, total=total, eta=eta)  # may change
             return
         pct = (100 * done) // total
         if pct // 10 > self._last_pct // 10 or done == total:
             self._last_pct = pct
             info(f"{self.label}: {done}/{total} {self.unit} "
-                 f"({time.perf_counter() - self._t0:.1f} s)")
+                 f"({time.perf_counter() - self._t0:.1f} s"
+                 + ("" if done == total else f", {eta}") + ")")

@@ -90,12 +90,16 @@ def render(res: Any) -> None:
 @app.command("delta-bar")
 def delta_bar(
     gait: Annotated[str, typer.Argument(help="Chapter 6 gait id (prefix) or name, e.g. ch6-ba.")],
-    r: Annotated[str, typer.Option(
+    r: Annotated[str | None, typer.Option(
         "--r", help="Lever-arm ratios r = r_h/r_k [-], START:STOP:STEP or a list; each in "
-                    "0.01..5.")] = "1:5:0.2",
-    kappa: Annotated[str, typer.Option(
+                    "0.01..5.")] = None,
+    kappa: Annotated[str | None, typer.Option(
         "--kappa", help="Spring constants kappa_bar = kappa r_k^2 [Nm], START:STOP:STEP or a "
-                        "list; each in 0..2000.")] = "0:200:5",
+                        "list; each in 0..2000.")] = None,
+    grid_name: Annotated[str | None, typer.Option(
+        "--grid", help="thesis: the whole Fig. 6.10 grid, --r 1:5:0.2 --kappa 0:200:5 (861 "
+                       "points; hours here). Needed when --r and --kappa are not given.")
+    ] = None,
     seeds: Annotated[str, typer.Option(
         help="Rough-terrain seeds, START:STOP[:STEP] or a list (the thesis: 10 terrains).")
     ] = "0:9",
@@ -121,6 +125,9 @@ def delta_bar(
     ] = None,
     force: Annotated[bool, typer.Option(help="Re-simulate and recompute even if stored.")
                      ] = False,
+    dry_run: Annotated[bool, typer.Option(
+        "--dry-run", help="Print the cost estimate (runs, measured s per run, wall time) and "
+                          "stop; times one flat run unless it is recorded.")] = False,
 ) -> None:
     """Largest rough-terrain amplitude walked, per biarticular spring combination (Fig. 6.10).
 
@@ -130,21 +137,34 @@ def delta_bar(
     per seed and averaged over the seeds. The flat-ground run (delta = 0) of each point also
     gives SR (eq. 6.18) and speed; a run at --sr-delta per seed the SR of Fig. 6.12.
     Stored as a sweep entry; asking again reads it back.
-    The thesis grid is the default: 861 points x 10 seeds (hours on 2 cores).
+    Give the axes (--r, --kappa) or --grid thesis for the thesis's 861 points x 10 seeds
+    (hours on 2 cores). Every finished run is recorded in the library as it completes, so
+    an interrupted sweep (Ctrl-C, kill) resumes where it stopped; a sweep estimated to take
+    more than 2 minutes prints the estimate first, --dry-run prints only the estimate.
 
     Examples:
 
     \b
       bipedcli sweep delta-bar ch6-ba --r 1,1.8,2.2,3 --kappa 0,30,105,150 --seeds 0:3
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa 0:200:25 --seeds 0:9 --search step
-      bipedcli --json sweep delta-bar ch6-ba --executor dask --workers 2
+      bipedcli sweep delta-bar ch6-ba --grid thesis --dry-run
+      bipedcli --json sweep delta-bar ch6-ba --r 1,2.2 --kappa 0,105 --executor dask --workers 2
       bipedcli sweep delta-bar ch6-ba --r 2,3 --kappa 0,100 --seeds 0 --plot fig6-11.png
     """
     from bipedcli.analysis.executors import executor_spec
-    from bipedcli.analysis.sweep import delta_bar_sweep, make_grid, sweep_key
+    from bipedcli.analysis.sweep import (
+        NOTICE_SECONDS,
+        delta_bar_sweep,
+        estimate_sweep,
+        make_grid,
+        sweep_key,
+    )
+    from bipedcli.cli.progress import format_duration
     from bipedcli.simulate.runs import RunRequest
     from bipedcli.store import open_library
 
+    given_r, given_kappa = r, kappa
+    r, kappa = _axes(r, kappa, grid_name)
     grid = make_grid(r, kappa, seeds, delta_max, resolution, search,
                      None if sr_delta == 0 else sr_delta)
     ex = executor_spec(executor, workers, scheduler)
@@ -155,10 +175,32 @@ def delta_bar(
     base = RunRequest(gait=gait, controller="phase", duration=duration)
     lib = open_library(STATE.library)
     sweep_key(base, grid, lib)  # gait, controller, duration: refused before the first message
+    if grid_name is None and (given_r is None or given_kappa is None):  # never by default
+        missing = " and ".join(o for o, v in (("--r", given_r), ("--kappa", given_kappa))
+                               if v is None)
+        raise InputError(f"{missing} not given; give both axes (e.g. --r 1,2.2 --kappa "
+                         "0,105) or --grid thesis for the whole Fig. 6.10 grid (861 points; "
+                         "--dry-run prints its cost)")
     n_pts = len(grid.r) * len(grid.kappa_bar)
     info(f"delta-bar sweep of {gait}: {len(grid.r)} r x {len(grid.kappa_bar)} kappa_bar = "
          f"{n_pts} points x {len(grid.seeds)} seed(s), delta 0..{grid.delta_max:g} m by "
          f"{grid.resolution:g} m ({grid.search}), {ex.kind} x {ex.workers}")
+    est = estimate_sweep(base, grid, lib, ex, force=force)
+    if est.cached:
+        text = "stored in the library: read back, nothing to simulate"
+    else:
+        text = (f"estimate: {est.runs} runs ({est.points} flat + {est.searches} searches x "
+                f"~{est.runs_per_search:g}; {est.recorded} flat run(s) already recorded) x "
+                f"{est.seconds_per_run:.2f} s per run (measured) / {est.workers} worker(s) = "
+                f"about {format_duration(est.seconds)}")
+    if dry_run:
+        if STATE.json:
+            emit({"dry_run": True, "estimate": est.describe()}, None)
+        else:
+            info(text)
+        return
+    if est.seconds > NOTICE_SECONDS:
+        info(text + "; finished runs are recorded as they complete (a rerun resumes)")
     with GridProgress(f"delta-bar {gait}", "flat runs + (point, seed) searches") as progress:
         res = delta_bar_sweep(base, grid, lib, executor=ex, force=force, keep_runs=keep_runs,
                               progress=progress)
@@ -173,6 +215,22 @@ def delta_bar(
     if res.entry.status != "ok":
         raise JobFailedError(f"sweep {res.entry.id[:12]}: {res.entry.metrics['n_failed_runs']} "
                              "run(s) failed (integrator); stored with status 'partial'")
+
+
+#: The thesis's Fig. 6.10 axes (``--grid thesis``): r = 1:0.2:5, kappa_bar = 0:5:200 Nm.
+THESIS_AXES = ("1:5:0.2", "0:200:5")
+
+
+def _axes(r: str | None, kappa: str | None, grid_name: str | None) -> tuple[str, str]:
+    """``--r`` and ``--kappa`` (the thesis's where not given, for validation only: a sweep
+    without both axes needs ``--grid thesis``, checked after the other options)."""
+    if grid_name is not None:
+        if grid_name != "thesis":
+            raise InputError(f"--grid {grid_name!r} unknown; allowed: thesis")
+        if r is not None or kappa is not None:
+            raise InputError("--grid thesis sets --r and --kappa; give either --grid or the "
+                             "axes")
+    return r or THESIS_AXES[0], kappa or THESIS_AXES[1]
 
 
 @app.command("push")
