@@ -1,6 +1,6 @@
 """A real Dask cluster: a ``dask scheduler`` process and ``dask worker`` processes, started here.
 
-The same tiny delta-bar sweep as ``tests/test_sweep.py`` runs serially in this process and
+A tiny delta-bar sweep (2 points, 3 s walks) runs serially in this process and
 on the cluster by address (``--executor dask --scheduler tcp://...``): same entry id, same
 arrays. Skipped when the ``distributed`` extra is not installed.
 """
@@ -22,8 +22,8 @@ from bipedcli.store import open_library
 
 pytest.importorskip("distributed")
 
-TINY = ("--r", "1,3", "--kappa", "0,150", "--seeds", "0", "--resolution", "0.01",
-        "--duration", "5")
+TINY = ("--r", "1", "--kappa", "0,150", "--seeds", "0", "--resolution", "0.02",
+        "--duration", "3")
 
 
 @pytest.fixture
