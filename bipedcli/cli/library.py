@@ -52,8 +52,10 @@ def _metric_text(metrics: dict[str, Any], limit: int = 3) -> str:
 
 
 def _warn_bad(bad: list[tuple[Path, str]]) -> None:
+    from bipedcli.store.library import warn_unreadable
+
     for path, problem in bad:
-        warn(f"skipped unreadable entry {path}: {problem}")
+        warn_unreadable(path, problem)
 
 
 @library_app.command("ls")
@@ -81,8 +83,7 @@ def ls_command(
       bipedcli --json library ls --tag family:speed
     """
     lib = _lib()
-    rows = lib.list(kind=kind, subkind=subkind, status=status, tag=tag)
-    _warn_bad(lib.bad_files)
+    rows = lib.list(kind=kind, subkind=subkind, status=status, tag=tag)  # warns on bad files
     data = [r.to_dict() for r in rows]
     render = table(
         f"{len(rows)} entries ({lib.path})",

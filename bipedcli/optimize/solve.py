@@ -23,6 +23,7 @@ from bipedcli.optimize.guess import Guess, build_initial
 from bipedcli.optimize.problem import Problem
 from bipedcli.optimize.result import PhaseResult, Result
 from bipedcli.optimize.transcribe import NLP, transcribe
+from bipedcli.store.interrupts import Held, held_interrupt
 
 #: IPOPT linear solvers available in the casadi wheels.
 LINEAR_SOLVERS = ("mumps", "spral")
@@ -156,6 +157,7 @@ class _Iteration(ca.Callback):
         self.target: ProgressCallback | None = None
         self.solver: ca.Function | None = None
         self.error: BaseException | None = None
+        self.held: Held | None = None
         self.construct("iteration", {})
 
     def get_n_in(self) -> int:
@@ -177,6 +179,8 @@ class _Iteration(ca.Callback):
         return ca.Sparsity.dense(self._sizes.get(name, 0), 1)
 
     def eval(self, arg: list[Any]) -> list[Any]:
+        if self.held is not None and self.held.pending:
+            return [1]  # Ctrl-C: stop IPOPT now; Solver.solve raises KeyboardInterrupt
         if self.target is None or self.solver is None:
             return [0]
         try:
@@ -323,9 +327,16 @@ class Solver:
         self._cb.error = None
         t0 = time.perf_counter()
         try:
-            sol = solver(**args)
+            # Ctrl-C only sets a flag inside IPOPT (a KeyboardInterrupt raised in its
+            # callback came back as a solver status, and a "failed" gait was stored); the
+            # callback stops IPOPT and held_interrupt raises KeyboardInterrupt after it, before
+            # any result exists (the CLI exits 130).
+            with held_interrupt() as held:
+                self._cb.held = held
+                sol = solver(**args)
         finally:
             self._cb.target = None
+            self._cb.held = None
         t_solve = time.perf_counter() - t0
         if self._cb.error is not None:
             err, self._cb.error = self._cb.error, None

@@ -33,7 +33,7 @@ import numpy as np
 from bipedcli.control import CONTROLLERS, FFPD, PhaseController
 from bipedcli.control.base import Controller
 from bipedcli.control.reference import INTERPOLATIONS
-from bipedcli.errors import InputError, NotFoundError
+from bipedcli.errors import InputError
 from bipedcli.models import five_link
 from bipedcli.models.biped import JOINT_NAMES, FiveLinkModel
 from bipedcli.simulate import terrain as terrain_mod
@@ -199,11 +199,10 @@ def find_gait(library: Library, name: str) -> Entry:
         hits.sort(key=lambda h: (h.status != "ok", h.layer != "user", h.created), reverse=False)
         best = [h for h in hits if (h.status, h.layer) == (hits[0].status, hits[0].layer)]
         return library.get(max(best, key=lambda h: h.created).id)
-    if all(c in "0123456789abcdef" for c in name.lower()) and len(name) >= 4:
-        entry = library.get(name.lower())
-    else:
-        raise NotFoundError(f"gait {name!r} not found: not a reference name in the library "
-                            "nor an id prefix (see 'bipedcli library ls')")
+    # an id prefix, or a name whose tag only another layer's copy carries, or an unknown
+    # name (the error lists the names and any unreadable entry file that may hold it)
+    entry = library.get(name.lower() if all(c in "0123456789abcdef" for c in name.lower())
+                        else name)
     if entry.kind != "gait":
         raise InputError(f"entry {entry.id[:12]} is a {entry.kind}, not a gait")
     return entry

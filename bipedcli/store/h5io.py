@@ -110,10 +110,15 @@ def build_metadata(entry: Entry, eid: str) -> dict[str, Any]:
 
 
 def write_entry_file(path: Path, entry: Entry, doc: dict[str, Any]) -> None:
-    """Write ``entry`` with metadata ``doc`` to a *new* file ``path`` and fsync it."""
+    """Write ``entry`` with metadata ``doc`` to the new, empty file ``path`` and fsync it.
+
+    ``path`` is the writer's own temporary file, on which it holds an ``flock``
+    (:func:`bipedcli.store.layer.locked_temp`); HDF5's own file locking is off, as it would
+    conflict with that lock.
+    """
     delay = float(os.environ.get(WRITE_DELAY_ENV, "0") or 0)
     text = json.dumps(doc, sort_keys=True, allow_nan=False)
-    with h5py.File(path, "w-") as fh:
+    with h5py.File(path, "w", locking=False) as fh:
         fh.attrs["schema_version"] = doc["schema_version"]
         grp = fh.create_group(ARRAYS_GROUP)
         for name in sorted(entry.arrays):
@@ -153,6 +158,21 @@ def _attr_str(fh: h5py.File, key: str, path: Path) -> str:
     return value.decode("utf-8") if isinstance(value, bytes) else str(value)
 
 
+def damaged(path: Path, exc: BaseException) -> LibraryError:
+    """The one error for an entry file whose content makes a reader fail unexpectedly.
+
+    A damaged byte or crafted metadata can make h5py, ``json`` or the validator raise
+    anything (``UnicodeEncodeError``, ``RecursionError``, ``ValueError`` for a 5000-digit
+    integer, ``KeyError`` ...); every reader turns that into a :class:`LibraryError` naming
+    the file, so one bad entry never takes the rest of the library down.
+    """
+    if isinstance(exc, LibraryError):
+        return exc
+    detail = str(exc).splitlines()[0][:120] if str(exc) else ""
+    return LibraryError(f"entry file {path} is damaged ({type(exc).__name__}"
+                        f"{': ' + detail if detail else ''})")
+
+
 def read_doc(fh: h5py.File, path: Path) -> tuple[dict[str, Any], list[str]]:
     """Read, check and (if older) migrate the metadata document of an open entry file.
 
@@ -162,7 +182,19 @@ def read_doc(fh: h5py.File, path: Path) -> tuple[dict[str, Any], list[str]]:
         Metadata document in the current schema version.
     problems : list of str
         Schema problems (empty when valid); callers decide whether they are fatal.
+
+    Raises
+    ------
+    LibraryError
+        For any content that cannot be read (see :func:`damaged`).
     """
+    try:
+        return _read_doc(fh, path)
+    except Exception as exc:  # damaged or crafted content: name the file, never crash
+        raise damaged(path, exc) from exc
+
+
+def _read_doc(fh: h5py.File, path: Path) -> tuple[dict[str, Any], list[str]]:
     version = _attr_str(fh, "schema_version", path)
     label = _decode(fh.attrs["id"]) if "id" in fh.attrs else path.stem
     what = f"entry {str(label)[:12]}"
@@ -198,8 +230,11 @@ def read_metadata(path: Path) -> dict[str, Any]:
     LibraryError
         If the file is unreadable, not an entry, too new, or fails the schema.
     """
-    with _open(path) as fh:
-        doc, problems = read_doc(fh, path)
+    try:
+        with _open(path) as fh:
+            doc, problems = read_doc(fh, path)
+    except Exception as exc:
+        raise damaged(path, exc) from exc
     if problems:
         raise LibraryError(f"entry file {path} is invalid: {problems[0]}")
     return doc
@@ -213,13 +248,16 @@ def read_entry_file(path: Path, *, layer: str | None = None) -> Entry:
     LibraryError
         If the file is unreadable, invalid or corrupt (naming the first problem).
     """
-    with _open(path) as fh:
-        doc, problems = read_doc(fh, path)
-        arrays, more = _read_arrays(fh, doc, path)
-    problems += more
-    if problems:
-        raise LibraryError(f"entry file {path} is invalid: {problems[0]}")
-    return entry_from_doc(doc, arrays, path, layer)
+    try:
+        with _open(path) as fh:
+            doc, problems = read_doc(fh, path)
+            arrays, more = _read_arrays(fh, doc, path)
+        problems += more
+        if problems:
+            raise LibraryError(f"entry file {path} is invalid: {problems[0]}")
+        return entry_from_doc(doc, arrays, path, layer)
+    except Exception as exc:
+        raise damaged(path, exc) from exc
 
 
 def _read_arrays(
@@ -269,12 +307,15 @@ def check_file(path: Path) -> list[str]:
             for key in _MIRRORS:
                 if key in fh.attrs and _decode(fh.attrs[key]) != doc.get(key):
                     problems.append(f"root attribute {key!r} differs from metadata")
-    except LibraryError as exc:
-        return [str(exc)]
+    except Exception as exc:  # damaged or crafted content is a problem, not a crash
+        return [str(damaged(path, exc))]
     if not problems:
         from bipedcli.store.canonical import entry_id
 
-        eid = entry_id(doc["kind"], doc["subkind"], doc["spec"], doc["algorithm_version"])
+        try:
+            eid = entry_id(doc["kind"], doc["subkind"], doc["spec"], doc["algorithm_version"])
+        except Exception as exc:
+            return [f"entry file {path}: its spec cannot be hashed ({type(exc).__name__})"]
         if eid != doc["id"]:
             problems.append(f"id {doc['id'][:12]} does not match the hash of its spec ({eid[:12]})")
         elif path.suffix == ".h5" and path.stem != eid and path.parent.name == "entries":

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import errno
 import hashlib
 import json
 import os
@@ -17,12 +16,16 @@ from typing import Any
 
 from bipedcli.errors import LibraryError
 from bipedcli.store.entry import Entry, EntrySummary
-from bipedcli.store.h5io import build_metadata, read_entry_file, read_metadata, write_entry_file
+from bipedcli.store.h5io import (
+    build_metadata,
+    damaged,
+    read_entry_file,
+    read_metadata,
+    write_entry_file,
+)
+from bipedcli.store.interrupts import held_interrupt
 from bipedcli.store.paths import ENTRIES_DIR, INDEX_FILE, LOCKS_DIR, ROOT_FILE, TMP_PREFIX
 from bipedcli.store.schema import SCHEMA_VERSION, check_readable, validate_library_root
-
-#: Temporary files older than this are removed by ``gc`` even if their writer looks alive (s).
-STALE_TMP_AGE = 24 * 3600.0
 
 
 def _host_tag() -> str:
@@ -40,6 +43,100 @@ def _fsync_dir(path: Path) -> None:
 
 def _os_reason(exc: OSError) -> str:
     return exc.strerror or type(exc).__name__
+
+
+@contextlib.contextmanager
+def locked_temp(folder: Path, suffix: str) -> Iterator[Path]:
+    """Create a new temporary file in ``folder`` and hold an ``flock`` on it in the block.
+
+    The lock is what tells ``gc`` the writer is alive: the OS drops it when the writer
+    exits or is killed, and it is seen from every process sharing the folder, whatever its
+    PID namespace (containers) or host name. The file is left in place (the caller renames
+    it into place or removes it).
+
+    Yields
+    ------
+    Path
+        ``folder/.tmp.<host>.<pid>.<random><suffix>``, empty, exclusively locked.
+    """
+    import fcntl
+
+    while True:
+        path = folder / f"{TMP_PREFIX}{_host_tag()}.{os.getpid()}.{secrets.token_hex(4)}{suffix}"
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # gc got in between create and lock: it removes the file
+            os.close(fd)
+            continue
+        if os.fstat(fd).st_nlink == 0:  # gc removed it before we locked it: a new name
+            os.close(fd)
+            continue
+        break
+    try:
+        yield path
+    finally:
+        os.close(fd)  # releases the lock
+
+
+#: Seconds between the "still waiting" messages of a process waiting on a key lock.
+WAIT_NOTICE_EVERY = 60.0
+
+
+def _wait_for_lock(fd: int, path: Path, eid: str) -> None:
+    """Take the ``flock`` of ``fd``; while another process holds it, say so on stderr.
+
+    The first message comes at once and names the entry, the lock file and its holder (as
+    the holder wrote it), then one every :data:`WAIT_NOTICE_EVERY` s; a stopped holder
+    (``kill -STOP``) is thus visible instead of a silent wait.
+    """
+    import fcntl
+
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return
+    except BlockingIOError:
+        pass
+    t0 = next_notice = time.monotonic()
+    while True:
+        now = time.monotonic()
+        if now >= next_notice:
+            try:
+                holder = path.read_text(encoding="utf-8", errors="replace").strip()[:200]
+            except OSError:
+                holder = ""
+            _notice(f"waiting for another process computing entry {eid[:12]} "
+                    f"({holder or 'holder unknown'}; lock {path}; waited {now - t0:.0f} s)")
+            next_notice = now + WAIT_NOTICE_EVERY
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            time.sleep(0.05)
+
+
+def _notice(message: str) -> None:
+    """An informational message on stderr (silenced by ``--quiet``)."""
+    from bipedcli.cli.output import info
+
+    info(message)
+
+
+def _held_by_someone(path: Path) -> bool:
+    """Whether a live process holds the ``flock`` of ``path`` (its writer)."""
+    import fcntl
+
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return True  # cannot tell: leave it alone
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:  # BlockingIOError: held; anything else: cannot tell, leave it alone
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 class LibraryLayer:
@@ -121,13 +218,11 @@ class LibraryLayer:
                     .replace("+00:00", "Z"),
                     "description": "bipedcli gait library; one HDF5 file per entry in entries/",
                 }
-                tmp = self.root / f"{TMP_PREFIX}{_host_tag()}.{os.getpid()}."
-                tmp = tmp.with_name(tmp.name + secrets.token_hex(4) + ".json")
-                tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-                os.replace(tmp, marker)
-            probe = self.entries_dir / f"{TMP_PREFIX}probe.{os.getpid()}.{secrets.token_hex(4)}"
-            probe.touch()
-            probe.unlink()
+                with locked_temp(self.root, ".json") as tmp:
+                    tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+                    os.replace(tmp, marker)
+            with locked_temp(self.entries_dir, ".probe") as probe:
+                probe.unlink()
         except OSError as exc:
             raise LibraryError(
                 f"cannot write library {self.root}: {_os_reason(exc)}"
@@ -149,8 +244,13 @@ class LibraryLayer:
         return self.entry_path(eid).is_file()
 
     def read(self, eid: str) -> Entry:
-        """Read entry ``eid`` with its arrays (raises LibraryError if corrupt)."""
-        return read_entry_file(self.entry_path(eid), layer=self.name)
+        """Read entry ``eid`` with its arrays (raises LibraryError if corrupt or misnamed)."""
+        path = self.entry_path(eid)
+        entry = read_entry_file(path, layer=self.name)
+        if entry.id != eid:
+            raise LibraryError(f"entry file {path} holds entry {str(entry.id)[:12]}: its file "
+                               "name does not match its id")
+        return entry
 
     def summaries(self) -> Iterator[tuple[str, EntrySummary | None, str | None]]:
         """Yield ``(id, summary, error)`` for every entry file, using the index cache."""
@@ -165,26 +265,34 @@ class LibraryLayer:
                 continue
             stamp = [st.st_size, st.st_mtime_ns, st.st_ino]
             cached = index.get(eid)
-            if cached and cached.get("stamp") == stamp:
-                doc = cached["doc"]
-            else:
+            summary = None
+            if isinstance(cached, dict) and cached.get("stamp") == stamp:
+                doc = cached.get("doc")
+                with contextlib.suppress(Exception):  # a damaged cache is re-read
+                    summary = EntrySummary.from_doc(doc, self.name, path)
+            if summary is None or summary.id != eid:
                 try:
-                    doc = read_metadata(path)
-                except LibraryError as exc:
-                    yield eid, None, str(exc)
+                    full = read_metadata(path)
+                    doc = {k: full[k] for k in ("id", "kind", "subkind", "status", "created",
+                                                "schema_version", "tags", "metrics", "spec")}
+                    summary = EntrySummary.from_doc(doc, self.name, path)
+                except Exception as exc:  # damaged or crafted: skip it, name the file
+                    yield eid, None, str(damaged(path, exc))
                     continue
-                doc = {k: doc[k] for k in ("id", "kind", "subkind", "status", "created",
-                                           "schema_version", "tags", "metrics", "spec")}
                 changed = True
+            if summary.id != eid:  # a copied or renamed file must not shadow the real entry
+                yield eid, None, (f"entry file {path} holds entry {summary.id[:12]}: its file "
+                                  "name does not match its id")
+                continue
             fresh[eid] = {"stamp": stamp, "doc": doc}
-            yield eid, EntrySummary.from_doc(doc, self.name, path), None
+            yield eid, summary, None
         if changed or set(fresh) != set(index):
             self._save_index(fresh)
 
     def _load_index(self) -> dict[str, Any]:
         try:
             data = json.loads((self.root / INDEX_FILE).read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+        except Exception:  # missing, damaged or crafted cache: rebuild it
             return {}
         if not isinstance(data, dict) or data.get("schema_version") != SCHEMA_VERSION:
             return {}
@@ -195,21 +303,18 @@ class LibraryLayer:
         """Atomically replace the index cache; silently skipped where not writable."""
         if not self.writable or not (self.root / ROOT_FILE).exists():
             return
-        tmp = self.root / f"{TMP_PREFIX}{_host_tag()}.{os.getpid()}.{secrets.token_hex(4)}.idx"
+        tmp = None
         try:
-            tmp.write_text(json.dumps({"schema_version": SCHEMA_VERSION, "entries": entries}),
-                           encoding="utf-8")
-            os.replace(tmp, self.root / INDEX_FILE)
+            with locked_temp(self.root, ".idx") as tmp:
+                tmp.write_text(json.dumps({"schema_version": SCHEMA_VERSION,
+                                           "entries": entries}), encoding="utf-8")
+                os.replace(tmp, self.root / INDEX_FILE)
         except OSError:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
 
     # -- writing --------------------------------------------------------------------------
-    def _tmp_path(self, eid: str) -> Path:
-        return self.entries_dir / (
-            f"{TMP_PREFIX}{_host_tag()}.{os.getpid()}.{secrets.token_hex(4)}.{eid[:16]}.h5"
-        )
-
     def write(self, entry: Entry, eid: str, *, overwrite: bool = False) -> bool:
         """Write ``entry`` atomically as ``entries/<eid>.h5``.
 
@@ -229,13 +334,19 @@ class LibraryLayer:
         if problems:
             raise LibraryError(f"entry {eid[:12]} does not match schema {SCHEMA_VERSION}: "
                                f"{problems[0]}")
-        tmp = self._tmp_path(eid)
+        tmp = None
         try:
-            write_entry_file(tmp, entry, doc)
-            os.replace(tmp, final)
+            # Ctrl-C: the whole entry or nothing, then exit; the lock tells gc we are alive
+            with held_interrupt() as held, locked_temp(self.entries_dir,
+                                                       f".{eid[:16]}.h5") as tmp:
+                write_entry_file(tmp, entry, doc)
+                if held.pending:
+                    raise KeyboardInterrupt
+                os.replace(tmp, final)
         except BaseException as exc:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
             if isinstance(exc, OSError):
                 raise LibraryError(
                     f"cannot write entry to {self.entries_dir}: {_os_reason(exc)}"
@@ -250,17 +361,22 @@ class LibraryLayer:
         final = self.entry_path(eid)
         if final.exists():
             return False
-        tmp = self._tmp_path(eid)
+        tmp = None
         try:
-            with open(source, "rb") as src, open(tmp, "xb") as dst:
+            with held_interrupt() as held, locked_temp(self.entries_dir, f".{eid[:16]}.h5"
+                                                       ) as tmp, \
+                    open(source, "rb") as src, open(tmp, "r+b") as dst:
                 while chunk := src.read(1 << 20):
                     dst.write(chunk)
+                    if held.pending:
+                        raise KeyboardInterrupt
                 dst.flush()
                 os.fsync(dst.fileno())
             os.replace(tmp, final)
         except BaseException as exc:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
             if isinstance(exc, OSError):
                 raise LibraryError(f"cannot import into {self.entries_dir}: {_os_reason(exc)}"
                                    ) from exc
@@ -271,7 +387,6 @@ class LibraryLayer:
     @contextlib.contextmanager
     def key_lock(self, eid: str) -> Iterator[None]:
         """Hold the advisory lock ``locks/<eid>.lock`` (blocks while another process has it)."""
-        import fcntl
 
         self.ensure()
         folder = self.root / LOCKS_DIR
@@ -281,7 +396,11 @@ class LibraryLayer:
         except OSError as exc:
             raise LibraryError(f"cannot write library {self.root}: {_os_reason(exc)}") from exc
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            _wait_for_lock(fd, folder / f"{eid}.lock", eid)
+            with contextlib.suppress(OSError):  # who holds it, for a waiter's message only
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()} since "
+                              f"{datetime.now(UTC).isoformat(timespec='seconds')}\n".encode(), 0)
             yield
         finally:
             os.close(fd)  # closing releases the lock
@@ -326,34 +445,12 @@ class LibraryLayer:
                 out += [p for p in folder.iterdir() if p.name.startswith(TMP_PREFIX)]
         return sorted(out)
 
-    def stale_temp_files(self, now: float | None = None) -> list[Path]:
-        """Temporary files whose writer is gone (same host, dead pid) or that are > 24 h old."""
-        now = time.time() if now is None else now
-        mine = _host_tag()
-        stale = []
-        for path in self.temp_files():
-            parts = path.name[len(TMP_PREFIX):].split(".")
-            try:
-                age = now - path.stat().st_mtime
-            except FileNotFoundError:
-                continue
-            dead = False
-            if len(parts) >= 2 and parts[0] == mine and parts[1].isdigit():
-                dead = not _pid_alive(int(parts[1]))
-            if dead or age > STALE_TMP_AGE:
-                stale.append(path)
-        return stale
+    def stale_temp_files(self) -> list[Path]:
+        """Temporary files whose writer is gone: nobody holds their ``flock``.
 
-
-def _pid_alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    except OSError as exc:  # pragma: no cover
-        return exc.errno != errno.ESRCH
-    return True
+        Every writer holds an ``flock`` on its temporary file until it is renamed into place
+        or removed (:func:`locked_temp`); the OS releases it when the writer exits or is
+        killed. So a live writer is recognised from any process sharing the folder, in any
+        PID namespace (containers), whatever its host name or PID.
+        """
+        return [p for p in self.temp_files() if p.is_file() and not _held_by_someone(p)]

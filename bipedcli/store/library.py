@@ -13,7 +13,7 @@ from bipedcli import ALGORITHM_VERSION
 from bipedcli.errors import InputError, LibraryError, NotFoundError
 from bipedcli.store.canonical import entry_id, normalize
 from bipedcli.store.entry import Entry, EntrySummary
-from bipedcli.store.h5io import check_file
+from bipedcli.store.h5io import check_file, read_metadata
 from bipedcli.store.layer import LibraryLayer
 from bipedcli.store.paths import shipped_library_path, user_library_path
 from bipedcli.store.verify import VerifyReport
@@ -40,6 +40,19 @@ class GcReport:
     removed_temp: list[Path] = field(default_factory=list)
     bad_files: list[tuple[Path, str]] = field(default_factory=list)
     entries: int = 0
+
+
+_WARNED: set[Path] = set()
+
+
+def warn_unreadable(path: Path, problem: str) -> None:
+    """Warn once per process on stderr that an unreadable entry file is skipped."""
+    if path in _WARNED:
+        return
+    _WARNED.add(path)
+    from bipedcli.cli.output import warn
+
+    warn(f"skipped unreadable entry {path}: {problem.replace(f'entry file {path} ', '')}")
 
 
 def _same_folder(a: Path, b: Path) -> bool:
@@ -118,20 +131,35 @@ class Library:
         return next(iter(found.items()))
 
     def _resolve_name(self, name: str) -> tuple[str, LibraryLayer]:
+        """Resolve a reference name layer by layer (tags are looked up in each layer's own
+        files, so a user entry with the same id cannot hide a shipped entry's name)."""
         tag = f"{REFERENCE_TAG}{name}"
-        tagged = self.list(tag=tag)
+        names: set[str] = set()
+        bad: list[tuple[Path, str]] = []
         for layer in self.layers:
-            ids = sorted(s.id for s in tagged if s.layer == layer.name)
-            if len(ids) == 1:
-                return ids[0], layer
+            ids = []
+            for eid, summary, error in layer.summaries():
+                if summary is None:
+                    bad.append((layer.entry_path(eid), str(error)))
+                    warn_unreadable(layer.entry_path(eid), str(error))
+                    continue
+                names |= {t[len(REFERENCE_TAG):] for t in summary.tags
+                          if t.startswith(REFERENCE_TAG)}
+                if tag in summary.tags:
+                    ids.append(eid)
+            ids.sort()
+            if len(ids) == 1:  # the user layer's copy of that id wins, as for ids
+                return ids[0], next((la for la in self.layers if la.has(ids[0])), layer)
             if ids:
                 cands = ", ".join(e[:12] for e in ids[:8])
                 raise InputError(f"name {name!r} is ambiguous in {layer.root}: {cands}")
-        names = sorted({t[len(REFERENCE_TAG):] for s in self.list() for t in s.tags
-                        if t.startswith(REFERENCE_TAG)})
-        allowed = ", ".join(names) if names else "none in this library"
-        raise InputError(f"entry {name!r} is neither an id (at least {MIN_PREFIX} hex digits) "
-                         f"nor a reference gait name; names: {allowed}")
+        allowed = ", ".join(sorted(names)) if names else "none in this library"
+        unreadable = ""
+        if bad:
+            unreadable = (f"; {len(bad)} entry file(s) could not be read and may hold it: "
+                          + ", ".join(f"{p} ({m})" for p, m in bad[:3]))
+        raise InputError(f"entry {name!r} is neither an id (at least {MIN_PREFIX} hex "
+                            f"digits) nor a reference gait name; names: {allowed}{unreadable}")
 
     # -- API ------------------------------------------------------------------------------
     def put(self, entry: Entry, *, overwrite: bool = False) -> str:
@@ -215,8 +243,20 @@ class Library:
                     "compute() returned an entry whose kind/subkind/spec differ from the "
                     "requested key"
                 )
+            if force:  # a re-solve keeps the reference names of the entry it replaces
+                entry.tags += [t for t in self._stored_tags(want)
+                               if t.startswith(REFERENCE_TAG) and t not in entry.tags]
             self.put(entry, overwrite=force)
         return entry, False
+
+    def _stored_tags(self, eid: str) -> list[str]:
+        """Tags of every stored copy of ``eid`` (unreadable copies contribute none)."""
+        tags: list[str] = []
+        for layer in self.layers:
+            if layer.has(eid):
+                with contextlib.suppress(LibraryError):
+                    tags += read_metadata(layer.entry_path(eid)).get("tags", [])
+        return tags
 
     def list(
         self, kind: str | None = None, subkind: str | None = None, status: str | None = None,
@@ -242,6 +282,7 @@ class Library:
             for eid, summary, error in layer.summaries():
                 if summary is None:
                     self.bad_files.append((layer.entry_path(eid), str(error)))
+                    warn_unreadable(layer.entry_path(eid), str(error))
                     continue
                 if eid in seen:
                     continue

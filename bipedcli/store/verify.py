@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from bipedcli.errors import LibraryError
 from bipedcli.store.entry import Entry
 from bipedcli.store.h5io import check_file, read_entry_file
 
@@ -137,7 +138,11 @@ def verify_library(lib: Library, physics: bool = False) -> VerifyReport:
                 if chk.physics and not physics:
                     continue
                 if entry is None:
-                    entry = read_entry_file(path, layer=layer.name)
+                    try:
+                        entry = read_entry_file(path, layer=layer.name)
+                    except LibraryError as exc:
+                        report.problems.append(Problem(path, str(exc), layer.name))
+                        break
                 if chk.kind not in (entry.kind, "*"):
                     continue
                 ran_physics = ran_physics or chk.physics

@@ -1,0 +1,62 @@
+"""Ctrl-C (SIGINT) held back while native code runs or an entry is written.
+
+A ``KeyboardInterrupt`` raised by Python's default handler while C code calls back into
+Python (IPOPT's iteration callback, h5py's object cleanup in a ``WeakValueDictionary``) is
+either turned into a solver status (``User_Requested_Stop``, ``NonIpopt_Exception_Thrown``:
+a ``failed`` gait stored) or printed as "Exception ignored" and lost (the command finishes
+and exits 0). Inside :func:`held_interrupt` SIGINT only sets a flag; the block polls it where
+it can stop cleanly, and the interrupt is raised as ``KeyboardInterrupt`` when the block ends,
+i.e. at a point where nothing partial is stored. The CLI maps it to exit code 130.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass
+class Held:
+    """State of a :func:`held_interrupt` block."""
+
+    #: A SIGINT arrived while the block ran.
+    pending: bool = False
+    #: SIGINT could be held (main thread with Python's handler installed).
+    active: bool = False
+
+
+@contextlib.contextmanager
+def held_interrupt() -> Iterator[Held]:
+    """Hold SIGINT in the block; raise ``KeyboardInterrupt`` at its end if one arrived.
+
+    Only in the main thread and only when SIGINT has Python's default handler (a test or an
+    embedding program with its own handler keeps it). Nested blocks share the outer one's
+    flag. The block may check ``held.pending`` to stop early (and must then leave nothing
+    partial behind); an exception raised in the block propagates instead of the interrupt.
+    """
+    held = Held()
+    if threading.current_thread() is not threading.main_thread():
+        yield held
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is not signal.default_int_handler:
+        outer = getattr(previous, "held", None)
+        yield outer if isinstance(outer, Held) else held
+        return
+
+    def _note(signum: int, frame: Any) -> None:
+        held.pending = True
+
+    _note.held = held  # type: ignore[attr-defined]
+    signal.signal(signal.SIGINT, _note)
+    held.active = True
+    try:
+        yield held
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if held.pending:
+        raise KeyboardInterrupt
