@@ -76,7 +76,11 @@ def parse_values(rhs: str, option: str, text: str,
             raise InputError(f"{option} {text!r}: STEP must be > 0")
         if stop < start:
             raise InputError(f"{option} {text!r} is an empty range (START > STOP)")
-        n = math.floor((stop - start) / step + 1e-9) + 1
+        span = (stop - start) / step
+        if not span < MAX_VALUES:  # also inf (0:1e308:1e-300), before any list is built
+            raise InputError(f"{option} {text!r} gives more than {MAX_VALUES} values; "
+                             f"allowed 1-{MAX_VALUES}")
+        n = math.floor(span + 1e-9) + 1
         values = [float(f"{start + i * step:.10g}") for i in range(n)]
     else:
         values = parts

@@ -249,7 +249,7 @@ BAD_WALK = [
     (("--set", "grf_y_min=inf"), ["grf_y_min", "inf"]),
     (("--set", "scheme=gauss"), ["'gauss'"]),
     (("--set", "torque_bounds=soft"), ["torque_bounds", "'soft'", "constraint, variable"]),
-    (("--nodes", "1"), ["N=1"]),
+    (("--nodes", "1"), ["--nodes 1 is out of range"]),
     (("--degree", "12"), ["12"]),
     (("--wobbling-mass", "heavy"), ["'heavy'"]),
     (("--wobbling-mass", "active"), ["--chapter 5"]),

@@ -73,8 +73,8 @@ def test_basin_probe_runs_in_processes(shipped_library, run_cli, lib):
     (["ch6-ba", "--section", "apex"], "allowed: touchdown, vlo"),
     (["ch6-ba", "--steps", "1"], "at least 2 steps"),
     (["ch6-ba", "--section", "alpha=2"], "alpha must be a number in (-1, 1) rad"),
-    (["ch6-ba", "--h", "0"], "--h 0.0 out of range"),
-    (["ch6-ba", "--perturb", "3", "--scale", "2"], "--scale 2.0 out of range"),
+    (["ch6-ba", "--h", "0"], "--h 0.0 is out of range"),
+    (["ch6-ba", "--perturb", "3", "--scale", "2"], "--scale 2.0 is out of range"),
     (["ch6-ba", "--plot", "x.bmp"], "unknown format"),
     (["no-such-gait"], "neither an id"),
 ])

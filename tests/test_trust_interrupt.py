@@ -24,7 +24,8 @@ from bipedcli.store import open_library
 #: Runs the CLI and touches a marker file at IPOPT's first iteration (a test-only hook).
 MARKED_CLI = """
 import sys, pathlib
-import bipedcli.optimize.solve as s
+import importlib
+s = importlib.import_module("bipedcli.optimize.solve")
 marker = pathlib.Path(sys.argv[1])
 _eval = s._Iteration.eval
 def _marked(self, arg):

@@ -28,7 +28,24 @@ _PASS_THROUGH = (*_PASS_THROUGH, _ClickException)
 
 
 class BipedGroup(TyperGroup):
-    """Root command group that turns exceptions into one-line errors and exit codes."""
+    """Root command group that turns exceptions into one-line errors and exit codes.
+
+    It also range-checks every numeric option of every subcommand
+    (:func:`bipedcli.cli.limits.install_limits`) and accepts the global options after the
+    subcommand too (:func:`bipedcli.cli.limits.hoist_global_options`).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        from bipedcli.cli.limits import install_limits
+
+        install_limits(self)
+
+    def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
+        """Move ``--json``, ``--quiet``, ``--debug`` and ``--library PATH`` to the front."""
+        from bipedcli.cli.limits import hoist_global_options
+
+        return super().parse_args(ctx, hoist_global_options(args))
 
     def invoke(self, ctx: Any) -> Any:
         """Run the command; map anticipated errors to their exit code (see ``errors``)."""
@@ -109,7 +126,7 @@ def main_callback(
         ),
     ] = False,
 ) -> None:
-    """Global options; they go before the subcommand."""
+    """Global options (before or after the subcommand)."""
     new = CliState(library=library or env_library(), json=json_output, quiet=quiet, debug=debug)
     for field in ("library", "json", "quiet", "debug"):
         setattr(STATE, field, getattr(new, field))

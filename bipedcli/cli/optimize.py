@@ -45,11 +45,12 @@ def _parse_sets(items: list[str]) -> dict[str, str]:
 
 
 def _read_spec_file(path: Path) -> dict[str, Any]:
+    from bipedcli.limits import read_text_file
+
+    text = read_text_file(path, "spec file")  # not a directory, device or huge file
     try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"spec file {str(path)!r} does not exist") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        data = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise InputError(f"spec file {str(path)!r} is not valid TOML: {exc}") from None
     table_ = data.get("walk", data)
     if not isinstance(table_, dict):

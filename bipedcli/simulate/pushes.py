@@ -7,7 +7,6 @@ active inside it, so the right-hand side is smooth within every integration segm
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -38,14 +37,15 @@ class Push:
     fy: float
 
     def __post_init__(self) -> None:
+        from bipedcli.limits import PUSH_LIMITS
+
         for name in ("t0", "t1", "fx", "fy"):
             v = getattr(self, name)
             try:
                 fv = float(v)
             except (TypeError, ValueError):
                 raise InputError(f"push {name}={v!r} is not a number") from None
-            if not math.isfinite(fv):
-                raise InputError(f"push {name}={v!r} must be finite")
+            PUSH_LIMITS[name].check(f"--push {name}", fv)  # finite and in range
             object.__setattr__(self, name, fv)
         if self.t0 < 0:
             raise InputError(f"push start t0={self.t0!r} s must be >= 0")

@@ -158,8 +158,9 @@ class Library:
         if bad:
             unreadable = (f"; {len(bad)} entry file(s) could not be read and may hold it: "
                           + ", ".join(f"{p} ({m})" for p, m in bad[:3]))
-        raise InputError(f"entry {name!r} is neither an id (at least {MIN_PREFIX} hex "
-                            f"digits) nor a reference gait name; names: {allowed}{unreadable}")
+        raise NotFoundError(f"entry {name!r} not found: neither an id (at least {MIN_PREFIX} "
+                            f"hex digits) nor a reference gait name; names: {allowed}"
+                            f"{unreadable}")
 
     # -- API ------------------------------------------------------------------------------
     def put(self, entry: Entry, *, overwrite: bool = False) -> str:

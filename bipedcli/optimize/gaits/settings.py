@@ -224,11 +224,10 @@ def validate_settings(st: GaitSettings) -> GaitSettings:
     if st.scheme not in ("legendre", "radau"):
         raise InputError(f"scheme {st.scheme!r} unknown; allowed: legendre, radau")
     validate_scheme(st.scheme, st.degree)
-    for name, value in st.to_dict().items():
-        values = value if isinstance(value, (list, tuple)) else [value]
-        for v in values:
-            if isinstance(v, float) and not math.isfinite(v):
-                raise InputError(f"setting {name} = {v!r} is not a finite number")
+    from bipedcli.limits import check_setting
+
+    for name, value in st.to_dict().items():  # finite and in range (bipedcli.limits)
+        check_setting(name, value)
     for name in _RANGES:
         rng = getattr(st, name)
         if rng is not None and rng[0] > rng[1]:
