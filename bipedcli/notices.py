@@ -1,8 +1,9 @@
-"""Warnings from the numeric core to whoever presents them.
+"""Warnings and notices from the numeric core to whoever presents them.
 
-The core never imports the CLI: it calls :func:`warn`, which writes a plain ``warning: ...``
-line on stderr until a front end installs its own sink with :func:`set_warning_sink` (the CLI
-installs :func:`bipedcli.cli.output.warn`, which styles the line and honours its console).
+The core never imports the CLI: it calls :func:`warn` or :func:`info`, which write a plain line
+on stderr until a front end installs its own sinks with :func:`set_sinks` (the CLI installs
+:func:`bipedcli.cli.output.warn` and :func:`~bipedcli.cli.output.info`, which style the line
+and honour ``--quiet``).
 """
 
 from __future__ import annotations
@@ -10,32 +11,37 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 
+Sink = Callable[[str], None]
 
-def _stderr_sink(message: str) -> None:
+
+def _stderr_warning(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
 
-_sink: Callable[[str], None] = _stderr_sink
+def _stderr_info(message: str) -> None:
+    print(message, file=sys.stderr)
 
 
-def set_warning_sink(sink: Callable[[str], None] | None) -> None:
-    """Route core warnings to ``sink`` (``None`` restores the plain stderr line).
+_sinks: dict[str, Sink] = {"warn": _stderr_warning, "info": _stderr_info}
+
+
+def set_sinks(warn: Sink | None = None, info: Sink | None = None) -> None:
+    """Route core messages (``None`` restores the plain stderr line for that kind).
 
     Parameters
     ----------
-    sink : callable or None
-        Called with the message text (without the ``warning:`` prefix).
+    warn, info : callable or None
+        Called with the message text (warnings without their ``warning:`` prefix).
     """
-    global _sink
-    _sink = sink or _stderr_sink
+    _sinks["warn"] = warn or _stderr_warning
+    _sinks["info"] = info or _stderr_info
 
 
 def warn(message: str) -> None:
-    """Report ``message`` as a warning through the installed sink.
+    """Report ``message`` (one line, no ``warning:`` prefix) as a warning."""
+    _sinks["warn"](message)
 
-    Parameters
-    ----------
-    message : str
-        One line, without the ``warning:`` prefix.
-    """
-    _sink(message)
+
+def info(message: str) -> None:
+    """Report ``message`` (one line) as an informational notice (a front end may mute it)."""
+    _sinks["info"](message)

@@ -17,12 +17,12 @@ import typer
 from typer.core import TyperGroup
 
 from bipedcli import __version__, notices
-from bipedcli.cli.output import err_console, warn
+from bipedcli.cli.output import err_console, info, warn
 from bipedcli.cli.spec_files import add_spec_options
 from bipedcli.cli.state import STATE, CliState, env_library
 from bipedcli.errors import EXIT_INTERNAL, BipedError, exit_code_for
 
-notices.set_warning_sink(warn)  # core warnings styled like the CLI's own
+notices.set_sinks(warn=warn, info=info)  # core messages styled like the CLI's own
 
 _PASS_THROUGH: tuple[type[BaseException], ...] = (typer.Exit, typer.Abort)
 try:  # typer vendors click from 0.2x on; older versions use click itself

@@ -14,6 +14,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from bipedcli import notices
 from bipedcli.errors import LibraryError
 from bipedcli.store.entry import Entry, EntrySummary
 from bipedcli.store.h5io import (
@@ -117,9 +118,7 @@ def _wait_for_lock(fd: int, path: Path, eid: str) -> None:
 
 def _notice(message: str) -> None:
     """An informational message on stderr (silenced by ``--quiet``)."""
-    from bipedcli.cli.output import info
-
-    info(message)
+    notices.info(message)
 
 
 def _held_by_someone(path: Path) -> bool:

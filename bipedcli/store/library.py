@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bipedcli import ALGORITHM_VERSION
+from bipedcli import ALGORITHM_VERSION, notices
 from bipedcli.errors import InputError, LibraryError, NotFoundError
 from bipedcli.store.canonical import entry_id, normalize
 from bipedcli.store.entry import Entry, EntrySummary
@@ -50,9 +50,7 @@ def warn_unreadable(path: Path, problem: str) -> None:
     if path in _WARNED:
         return
     _WARNED.add(path)
-    from bipedcli.cli.output import warn
-
-    warn(f"skipped unreadable entry {path}: {problem.replace(f'entry file {path} ', '')}")
+    notices.warn(f"skipped unreadable entry {path}: {problem.replace(f'entry file {path} ', '')}")
 
 
 def _same_folder(a: Path, b: Path) -> bool:
