@@ -320,6 +320,7 @@ def poincare_entry(spec: dict[str, Any], status: str, metrics: dict[str, Any],
 def run_request_of(run: Entry) -> Any:
     """The :class:`~bipedcli.simulate.runs.RunRequest` that reproduces a stored run's loop."""
     from bipedcli.simulate.runs import RunRequest
+    from bipedcli.simulate.walker import limits_from_spec
 
     s = run.spec
     c = s["controller"]
@@ -333,5 +334,6 @@ def run_request_of(run: Entry) -> Any:
         stepdown=c.get("stepdown") or "none",
         method=integ.get("method"), rtol=integ.get("rtol"), atol=integ.get("atol"),
         max_step=math.inf if integ.get("max_step", 0) is None else integ.get("max_step"),
-        torque_limit=s.get("torque_limit", 200.0),
+        torque_limit=s.get("torque_limit", 200.0), limits=limits_from_spec(s.get("limits")),
+        velocity_ref=c.get("velocity", "stored"),
     )

@@ -43,6 +43,12 @@ def poincare(
              "(phase controller).")] = False,
     plot: Annotated[Path | None, typer.Option(
         help="Draw the section points and the multipliers (.png, .pdf, .svg).")] = None,
+    fall_rules: Annotated[str, typer.Option(
+        help="Gait target: fall-rule set of its run, strict | thesis (docs/chapter6.md).")
+                          ] = "strict",
+    fall_limit: Annotated[list[str] | None, typer.Option(
+        help="Gait target: override one fall limit, NAME=VALUE or NAME=off; repeatable.")
+                          ] = None,
     force: Annotated[bool, typer.Option(help="Recompute even if stored.")] = False,
 ) -> None:
     """Stability of a closed-loop gait as numbers: section points, fixed point, multipliers.
@@ -67,7 +73,9 @@ def poincare(
     """
     from bipedcli.analysis.poincare_run import PoincareRequest, analyse, run_request_of
     from bipedcli.simulate.runs import RunRequest, simulate_run
+    from bipedcli.simulate.walker import fall_limits
 
+    limits = fall_limits(fall_rules, fall_limit or ())  # validated before any work
     if workers < 1:
         raise InputError(f"--workers {workers!r} must be >= 1")
     if steps < 2:
@@ -105,7 +113,8 @@ def poincare(
         request = run_request_of(run)
     elif entry.kind == "gait":
         request = RunRequest(gait=entry.id, controller=controller, gains=gains,
-                             steps=steps, duration=60.0)
+                             steps=steps, duration=60.0,
+                             limits=limits)
         replace(settings, run=request).validate()
         run, _ = simulate_run(request, lib)
         if run.status != "ok":

@@ -12,7 +12,8 @@ from bipedcli.cli.state import STATE
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.store import Entry, open_library
 
-_SUMMARY_KEYS = ("outcome", "fall_reason", "fall_time", "t_end", "steps", "distance",
+_SUMMARY_KEYS = ("outcome", "fall_reason", "fall_rule", "fall_rules", "fall_time", "t_end",
+                 "steps", "distance",
                  "avg_speed", "sr", "cot", "max_abs_u", "zmp_min", "zmp_max", "tracking_rms",
                  "mean_step_time", "mean_step_length", "reference_switches", "remaps",
                  "saturated_fraction", "max_penetration", "min_ground_force",
@@ -149,6 +150,16 @@ def simulate(
     d: Annotated[float, typer.Option("--d", help="Soft-ground damping [N s/m].")] = 10.0,
     fail_on_fall: Annotated[bool, typer.Option(
         help="Exit with code 1 when the robot falls.")] = False,
+    velocity_ref: Annotated[str, typer.Option(
+        help="phase: velocity reference of eq. 6.16, stored (the gait's theta_dot*(alpha)) "
+             "| consistent ((d theta*/d alpha) alpha_dot; docs/chapter6.md).")] = "stored",
+    fall_rules: Annotated[str, typer.Option(
+        help="5-link: fall-rule set, strict (every rule) | thesis (alpha at lift-off above "
+             "alpha*(T), and hip, torso top or a knee on the ground; docs/chapter6.md).")
+                          ] = "strict",
+    fall_limit: Annotated[list[str] | None, typer.Option(
+        help="5-link: override one limit of the set, NAME=VALUE or NAME=off, e.g. "
+             "knee_min=-0.2 (rad), torso_max=off; repeatable.")] = None,
     weights: Annotated[str | None, typer.Option(
         help="task-fl: diagonal of W in eq. 2.41, five numbers > 0 (default identity).")
                        ] = None,
@@ -264,9 +275,12 @@ def simulate(
       bipedcli simulate slipsl-vsba --controller vs-ba --ds-control pd --no-contact-limits
       bipedcli simulate ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
       bipedcli simulate ch6-ba --springs 2.2,105 --terrain rough --delta 0.05 --seed 3
+      bipedcli simulate ch6-ba --fall-rules thesis --terrain rough --delta 0.05 --seed 3
+      bipedcli simulate ch6-ba --fall-limit knee_min=-0.2 --terrain rough --delta 0.05
     """
     from bipedcli.simulate.runs import RunRequest, simulate_run
     from bipedcli.simulate.springs import parse_springs
+    from bipedcli.simulate.walker import fall_limits
 
     if push is not None and len(push) == 0:
         push = None
@@ -307,7 +321,9 @@ def simulate(
                          "--step-heights": (step_heights, None),
                          "--slope-deg": (slope_deg, 0.0),
                          "--terrain-file": (terrain_file, None), "--k": (k, 90e3),
-                         "--d": (d, 10.0)}, push_map=push_map)
+                         "--d": (d, 10.0), "--fall-rules": (fall_rules, "strict"),
+                         "--fall-limit": (fall_limit or None, None),
+                         "--velocity-ref": (velocity_ref, "stored")}, push_map=push_map)
         return
     req = RunRequest(
         gait=gait, controller=controller, gains=gains, interpolation=interpolation,
@@ -323,7 +339,8 @@ def simulate(
         ss_allocation=ss_allocation, task_weights=task_weights,
         switch_blend=switch_blend, torso_acc=torso_acc, landing_speed=landing_speed,
         ds_control=ds_control, gravity_fade=gravity_fade, contact_limits=contact_limits,
-        springs=parse_springs(springs),
+        springs=parse_springs(springs), limits=fall_limits(fall_rules, fall_limit or ()),
+        velocity_ref=velocity_ref,
     )
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map

@@ -119,6 +119,11 @@ def delta_bar(
     plot: Annotated[Path | None, typer.Option(
         help="Draw delta_bar vs kappa_bar per r (Fig. 6.11) and 1/SR (.png, .pdf, .svg).")
     ] = None,
+    fall_rules: Annotated[str, typer.Option(
+        help="Fall-rule set of every run: strict | thesis (docs/chapter6.md).")] = "strict",
+    fall_limit: Annotated[list[str] | None, typer.Option(
+        help="Override one fall limit, NAME=VALUE or NAME=off (e.g. knee_min=-0.2 rad); "
+             "repeatable.")] = None,
     force: Annotated[bool, typer.Option(help="Re-simulate and recompute even if stored.")
                      ] = False,
 ) -> None:
@@ -139,10 +144,12 @@ def delta_bar(
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa 0:200:25 --seeds 0:9 --search step
       bipedcli --json sweep delta-bar ch6-ba --executor dask --workers 2
       bipedcli sweep delta-bar ch6-ba --r 2,3 --kappa 0,100 --seeds 0 --plot fig6-11.png
+      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa 0,105 --seeds 0:9 --fall-rules thesis
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.analysis.sweep import delta_bar_sweep, make_grid, sweep_key
     from bipedcli.simulate.runs import RunRequest
+    from bipedcli.simulate.walker import fall_limits
     from bipedcli.store import open_library
 
     grid = make_grid(r, kappa, seeds, delta_max, resolution, search,
@@ -152,7 +159,8 @@ def delta_bar(
         from bipedcli.report.plots import check_output
 
         check_output(plot)
-    base = RunRequest(gait=gait, controller="phase", duration=duration)
+    base = RunRequest(gait=gait, controller="phase", duration=duration,
+                      limits=fall_limits(fall_rules, fall_limit or ()))
     lib = open_library(STATE.library)
     sweep_key(base, grid, lib)  # gait, controller, duration: refused before the first message
     n_pts = len(grid.r) * len(grid.kappa_bar)

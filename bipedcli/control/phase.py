@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from bipedcli.control.base import BIG, Controller, ReferenceTable, StepPlan
+from bipedcli.control.base import BIG, Controller, ReferenceTable, StepPlan, lagrange_eval
 from bipedcli.control.reference import alpha_table
 from bipedcli.errors import InputError
 from bipedcli.models.biped import FiveLinkModel
@@ -40,6 +40,13 @@ from bipedcli.store import Entry
 
 DEFAULT_KP = 9700.0
 DEFAULT_KD = 220.0
+#: Readings of the velocity reference in eq. 6.16 (``y_dot``; the thesis writes only
+#: ``theta_dot*(alpha)``, "the reference angular velocity", section 6.3): ``stored`` (default)
+#: the optimized trajectory's joint rates interpolated in alpha, as written; ``consistent``
+#: the rate of the position reference along the motion, (d theta*/d alpha) alpha_hat_dot,
+#: which agrees with ``stored`` on the gait and does not ask for the gait's speed when the
+#: robot moves slower or faster in alpha.
+VELOCITY_REFS = ("stored", "consistent")
 
 
 def parse_gains(text: str | None) -> tuple[str, float, float]:
@@ -85,15 +92,22 @@ class PhaseController(Controller):
         Its stepping-down gait.
     gains : str, optional
         ``"Kp,Kd"`` (default 9700, 220).
+    velocity : {"stored", "consistent"}
+        The velocity reference (:data:`VELOCITY_REFS`).
     """
 
     name = "phase"
 
     def __init__(self, model: FiveLinkModel, p_model: NDArray[np.float64], walk: Entry,
-                 stepdown: Entry | None = None, gains: str | None = None) -> None:
+                 stepdown: Entry | None = None, gains: str | None = None,
+                 velocity: str = "stored") -> None:
         if model.n_u != 4 or model.floating_base:
             raise InputError("the phase controller needs the point-foot robot (chapter 6 "
                              "gaits); use --controller ffpd for fully actuated gaits")
+        if velocity not in VELOCITY_REFS:
+            raise InputError(f"--velocity-ref {velocity!r} unknown; allowed: "
+                             f"{', '.join(VELOCITY_REFS)}")
+        self.velocity = velocity
         self.gains_label, self.kp, self.kd = parse_gains(gains)
         self.table: ReferenceTable = alpha_table(model, p_model, walk, stepdown)
         self.n_gain = 2
@@ -111,8 +125,21 @@ class PhaseController(Controller):
 
     def describe(self) -> dict[str, Any]:
         """Canonical spec."""
-        return {"name": self.name, "gains": self.gains_label, "kp": self.kp, "kd": self.kd,
-                "interpolation": "linear", "stepdown": self.stepdown_id}
+        d = {"name": self.name, "gains": self.gains_label, "kp": self.kp, "kd": self.kd,
+             "interpolation": "linear", "stepdown": self.stepdown_id}
+        if self.velocity != "stored":  # only when not the default: earlier run ids stay
+            d["velocity"] = self.velocity
+        return d
+
+    def consistent_reference(self, s: ca.SX, q: ca.SX, qdot: ca.SX, s_pts: list[ca.SX],
+                             r_pts: list[ca.SX]) -> ca.SX:
+        """``[q*(s); (dq*/ds) s_dot]``: the position reference and its rate along the motion
+        (``velocity="consistent"``; ``s`` is alpha_hat of eq. 6.14, a function of ``q``)."""
+        n = q.shape[0]
+        sig = ca.SX.sym("sig")
+        pos = [r[:n] for r in r_pts]
+        dq = ca.substitute(ca.jacobian(lagrange_eval(sig, s_pts, pos), sig), sig, s)
+        return ca.vertcat(lagrange_eval(s, s_pts, pos), dq * ca.jtimes(s, q, qdot))
 
     def phase_expr(self, model: FiveLinkModel, t: ca.SX, q: ca.SX, p: ca.SX,
                    t_imp: ca.SX, remap: ca.SX) -> ca.SX:

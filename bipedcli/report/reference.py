@@ -96,6 +96,20 @@ def reference_gaits() -> list[Reference]:
         Reference("ch6-robust", WalkRequest(chapter=6, biarticular=True, kappa_bar=105.0, r=2.2),
                   {"sr": ch6["sr_flat"]["robust_ba"]}, stepdown=True),
     ]
+    # the same problems with the step time free (the other reading of section 6.2, see
+    # bipedcli.optimize.gaits.settings.CH6_STEP_TIME_READINGS): the optimum of eq. 6.12 is a
+    # slow gait (T about 0.77 s); these are the chapter 6 references shipped before 2026-12-21
+    free = {"step_time": "none"}
+    refs += [
+        Reference("ch6-default-free-t", WalkRequest(chapter=6, overrides=free),
+                  {"sr": ch6["sr_flat"]["default"]}, stepdown=True),
+        Reference("ch6-ba-free-t", WalkRequest(chapter=6, biarticular=True, overrides=free),
+                  {**ch6["optimized_ba"], "sr": ch6["sr_flat"]["optimized_ba"]}, stepdown=True,
+                  nominal="ch6-default-free-t"),
+        Reference("ch6-robust-free-t", WalkRequest(chapter=6, biarticular=True, kappa_bar=105.0,
+                                                   r=2.2, overrides=free),
+                  {"sr": ch6["sr_flat"]["robust_ba"]}, stepdown=True),
+    ]
     return refs
 
 
@@ -149,12 +163,27 @@ def select(ref: Reference, lib: Library) -> Entry | None:
 
 
 def _retag(ref: Reference, lib: Library, chosen: Entry) -> None:
-    """Make ``chosen`` the only candidate carrying the reference tag."""
-    for e in candidates(ref, lib):
+    """Make ``chosen`` the only entry carrying the reference tag (an entry of an earlier
+    reading of the problem, e.g. another step time, loses it)."""
+    tagged = [lib.get(h.id) for h in lib.list(kind="gait", tag=ref.tag)]
+    for e in candidates(ref, lib) + [e for e in tagged if e.id != chosen.id]:
         want = e.id == chosen.id
         if (ref.tag in e.tags) != want:
             e.tags = [t for t in e.tags if t != ref.tag] + ([ref.tag] if want else [])
             lib.put(e, overwrite=True)
+
+
+def _retag_stepdown(lib: Library, tag: str, chosen: Entry) -> None:
+    """Make the stepping-down gait ``chosen`` the only entry carrying ``tag``."""
+    for hit in lib.list(kind="gait", subkind="stepdown", tag=tag):
+        if hit.id != chosen.id:
+            e = lib.get(hit.id)
+            e.tags = [t for t in e.tags if t != tag]
+            lib.put(e, overwrite=True)
+    e = lib.get(chosen.id)
+    if tag not in e.tags:
+        e.tags = [*e.tags, tag]
+        lib.put(e, overwrite=True)
 
 
 def build(library: Path, names: list[str] | None = None, force: bool = False) -> int:
@@ -181,7 +210,9 @@ def build(library: Path, names: list[str] | None = None, force: bool = False) ->
         _retag(ref, lib, chosen)
         failures += chosen.status != "ok"
         if ref.stepdown and chosen.status == "ok":
-            sd, hit = optimize_stepdown(chosen.id, lib, force=force, tags=[ref.tag + "-stepdown"])
+            sd_tag = ref.tag + "-stepdown"
+            sd, hit = optimize_stepdown(chosen.id, lib, force=force, tags=[sd_tag])
+            _retag_stepdown(lib, sd_tag, sd)
             print(f"{ref.name + '-stepdown':22s} {sd.id[:12]} {sd.status:10s} "
                   f"{'cached' if hit else 'solved'} {sd.solver.get('iterations'):>5} it",
                   flush=True)

@@ -169,6 +169,9 @@ class RunRequest:
     #: vs-ba only: contact-respecting torques in both phases (``--contact-limits``; None:
     #: the default, on).
     contact_limits: bool | None = None
+    #: phase only: velocity reference of eq. 6.16 (``stored`` | ``consistent``,
+    #: :data:`bipedcli.control.phase.VELOCITY_REFS`).
+    velocity_ref: str = "stored"
 
 
 @dataclass
@@ -333,7 +336,7 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
             sd = library.get(req.stepdown)
             if sd.subkind != "stepdown":
                 raise InputError(f"--stepdown {req.stepdown!r} is not a stepping-down gait")
-        ctrl = PhaseController(model, p_model, walk, sd, req.gains)
+        ctrl = PhaseController(model, p_model, walk, sd, req.gains, req.velocity_ref)
     tspec = terrain.describe()
     spec = {
         "gait": walk.id,
@@ -386,6 +389,8 @@ def run_metrics(prep: Prepared, wr: WalkResult, smp: dict[str, np.ndarray]) -> d
     m: dict[str, Any] = {
         "outcome": "walked" if wr.walked else "fell",
         "fall_reason": wr.fall,
+        "fall_rule": wr.info.get("fall_rule"),
+        "fall_rules": prep.request.limits.rule_set,
         "fall_time": t_end if not wr.walked else None,
         "t_end": t_end,
         "steps": len(tds),
@@ -516,6 +521,11 @@ def check_options(req: RunRequest) -> None:
         raise InputError("--switch-blend: only with --controller vslipsl or vs-ba")
     if req.liftoff is not None and req.controller not in ("vslipsl", "vs-ba"):
         raise InputError("--liftoff: only with --controller vslipsl or vs-ba")
+    if req.velocity_ref != "stored" and req.controller != "phase":
+        raise InputError("--velocity-ref: only with --controller phase (eq. 6.16)")
+    if req.limits != FallLimits() and req.controller not in CONTROLLERS:
+        raise InputError(f"--fall-rules/--fall-limit: only with --controller "
+                         f"{' or '.join(CONTROLLERS)} (the 5-link walker's rules)")
     if req.springs is not None and req.controller not in CONTROLLERS:
         raise InputError(f"--springs: only with --controller {' or '.join(CONTROLLERS)} "
                          "(5-link gaits)")

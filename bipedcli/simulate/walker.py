@@ -26,7 +26,10 @@ Touch-down
 Falls (stop events)
     hip or torso top below a height above the terrain, torso angle out of range, a knee
     hyperextended, a knee below the terrain, the phase variable below its range, a step
-    longer than ``max_step_time``, or the controller refusing a step (alpha too large).
+    longer than ``max_step_time``, or the controller refusing a step (alpha too large). Each
+    rule is a field of :class:`FallLimits` (data the guards read; ``None`` switches it off);
+    the named sets are :data:`FALL_RULES`. The rule that ended a run is ``info["fall_rule"]``
+    (the stop event's name, ``liftoff_above_range`` for the controller's refusal).
 
 World coordinates: the pinned model's coordinates are relative to the stance foot, whose
 world position the supervisor tracks (``stance``).
@@ -48,7 +51,7 @@ import copy
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -80,40 +83,141 @@ KNOT_MODES = ("restart", "free")
 
 @dataclass(frozen=True)
 class FallLimits:
-    """Thresholds of the fall and touch-down events (SI units, radians).
+    """Thresholds of the fall and touch-down events (SI units, radians): data the engine's
+    guards read, one field per rule. ``None`` (or ``False``) switches a rule off.
+
+    The named rule sets are :data:`FALL_RULES` (``strict``: the default, ``thesis``: only
+    what section 6.3 states plus the robot touching the ground); see docs/chapter6.md.
 
     Attributes
     ----------
-    hip_min : float
+    hip_min : float or None
         Hip height above the terrain under it below which the robot has fallen [m].
-    torso_top_min : float
+    torso_top_min : float or None
         Same for the top of the torso [m].
-    torso_max : float
+    torso_max : float or None
         Largest |theta_5| (torso from the vertical) [rad].
-    knee_min : float
+    knee_min : float or None
         Smallest knee flexion (below: hyperextended) [rad].
+    knee_ground : bool
+        A knee below the terrain is a fall.
     min_progress : float
         Swing foot ahead of the stance foot before a touch-down counts [m].
     min_step_time : float
         Time into the step before a touch-down counts [s].
     max_step_time : float or None
         Longest step [s]; None: three times the gait's step time, at least 1.5 s.
-    phase_margin : float
+    step_timeout : bool
+        A step longer than ``max_step_time`` is a fall.
+    phase_margin : float or None
         How far the phase variable may fall below the reference's range [rad] (phase only).
     """
 
-    hip_min: float = 0.5
-    torso_top_min: float = 0.8
-    torso_max: float = 1.0
-    knee_min: float = -0.1
+    hip_min: float | None = 0.5
+    torso_top_min: float | None = 0.8
+    torso_max: float | None = 1.0
+    knee_min: float | None = -0.1
     min_progress: float = 0.02
     min_step_time: float = 0.02
     max_step_time: float | None = None
-    phase_margin: float = 0.3
+    phase_margin: float | None = 0.3
+    knee_ground: bool = True
+    step_timeout: bool = True
 
     def describe(self) -> dict[str, Any]:
-        """Canonical JSON-able form."""
-        return dict(self.__dict__)
+        """Canonical JSON-able form (the two switches only when off, so the keys of runs
+        stored before they existed stay valid)."""
+        d = dict(self.__dict__)
+        for name in _SWITCHES:
+            if d[name]:
+                d.pop(name)
+        return d
+
+    @property
+    def rule_set(self) -> str:
+        """The name of the rule set these limits equal, else ``custom``."""
+        return next((k for k, v in FALL_RULES.items() if v == self), "custom")
+
+
+def _g(v: float | None) -> str:
+    return "-" if v is None else f"{v:g}"
+
+
+#: Rule switches of :class:`FallLimits` (booleans).
+_SWITCHES = ("knee_ground", "step_timeout")
+#: Limits that a per-limit override may set to ``off`` (``None``).
+_OPTIONAL = ("hip_min", "torso_top_min", "torso_max", "knee_min", "phase_margin")
+
+#: Named fall-rule sets. ``strict``: every rule (the default; what all runs used before
+#: 2026-12-21). ``thesis``: only the failure section 6.3 states (alpha at lift-off above
+#: alpha*(T), a controller rule, always on) plus the least needed to see that the robot lies
+#: on the ground: the hip, the torso top or a knee reaching the terrain. The thesis gives no
+#: torso, knee-extension, phase or step-time limit.
+FALL_RULES: dict[str, FallLimits] = {
+    "strict": FallLimits(),
+    "thesis": FallLimits(hip_min=0.0, torso_top_min=0.0, torso_max=None, knee_min=None,
+                         phase_margin=None, step_timeout=False),
+}
+
+
+def limits_from_spec(d: dict[str, Any] | None) -> FallLimits:
+    """The :class:`FallLimits` of a stored run spec's ``limits`` (inverse of ``describe``)."""
+    return replace(FallLimits(), **(d or {}))
+
+
+def fall_limits(rules: str = "strict", overrides: Sequence[str] = ()) -> FallLimits:
+    """A named rule set with ``NAME=VALUE`` overrides (``off`` disables a rule).
+
+    Parameters
+    ----------
+    rules : str
+        A key of :data:`FALL_RULES`.
+    overrides : sequence of str
+        ``knee_min=-0.2``, ``torso_max=off``, ``knee_ground=on`` ... (SI units, radians).
+
+    Raises
+    ------
+    InputError
+        An unknown set, limit name or value.
+    """
+    if rules not in FALL_RULES:
+        raise InputError(f"--fall-rules {rules!r} unknown; allowed: {', '.join(FALL_RULES)}")
+    lm = FALL_RULES[rules]
+    names = [f for f in lm.__dict__]
+    changes: dict[str, Any] = {}
+    for item in overrides:
+        name, sep, raw = str(item).partition("=")
+        name, raw = name.strip(), raw.strip().lower()
+        if not sep or name not in names:
+            raise InputError(f"--fall-limit {item!r}: need NAME=VALUE with NAME one of "
+                             f"{', '.join(names)}")
+        if name in _SWITCHES:
+            if raw not in ("on", "off", "true", "false"):
+                raise InputError(f"--fall-limit {item!r}: {name} is on or off")
+            changes[name] = raw in ("on", "true")
+            continue
+        if raw in ("off", "none"):
+            if name == "max_step_time":
+                changes["step_timeout"] = False
+                continue
+            if name not in _OPTIONAL:
+                raise InputError(f"--fall-limit {item!r}: {name} cannot be switched off")
+            changes[name] = None
+            continue
+        try:
+            v = float(raw)
+        except ValueError:
+            raise InputError(f"--fall-limit {item!r}: {raw!r} is not a number or 'off'"
+                             ) from None
+        if not math.isfinite(v) or (name in ("min_progress", "min_step_time",
+                                             "max_step_time", "torso_max",
+                                             "phase_margin") and v < 0):
+            raise InputError(f"--fall-limit {item!r}: need a finite number"
+                             f"{' >= 0' if name != 'knee_min' else ''}")
+        changes[name] = v
+        if name == "max_step_time":
+            changes["step_timeout"] = True
+    return replace(lm, **changes)
 
 
 @dataclass
@@ -360,21 +464,22 @@ class ClosedLoop:
         armed = gl[9] > lm.min_progress and dt > lm.min_step_time
         seg = self.seg
         restart = self.knots == "restart"
+        # a rule switched off (None / False) is a guard that never crosses zero
         out = [
             d[4] if armed else 1.0,
             s - seg.hi if restart else -1.0,
             seg.lo - s if restart else -1.0,
-            d[2] - lm.hip_min,
-            d[5] - lm.torso_top_min,
-            gl[13] - lm.torso_max,
-            -lm.torso_max - gl[13],
-            lm.knee_min - gl[14],
-            lm.knee_min - gl[15],
-            d[1],
-            d[3],
-            dt - self.max_step_time,
+            d[2] - lm.hip_min if lm.hip_min is not None else 1.0,
+            d[5] - lm.torso_top_min if lm.torso_top_min is not None else 1.0,
+            gl[13] - lm.torso_max if lm.torso_max is not None else -1.0,
+            -lm.torso_max - gl[13] if lm.torso_max is not None else -1.0,
+            lm.knee_min - gl[14] if lm.knee_min is not None else -1.0,
+            lm.knee_min - gl[15] if lm.knee_min is not None else -1.0,
+            d[1] if lm.knee_ground else 1.0,
+            d[3] if lm.knee_ground else 1.0,
+            dt - self.max_step_time if lm.step_timeout else -1.0,
             (s - (self.ctrl.table.range[0] - lm.phase_margin)
-             if self.ctrl.name == "phase" else 1.0),
+             if self.ctrl.name == "phase" and lm.phase_margin is not None else 1.0),
         ]
         if self._vlo_run is not None:
             self._vlo_run()
@@ -450,10 +555,10 @@ class ClosedLoop:
     def _system(self) -> HybridSystem:
         lm = self.limits
         stops = [
-            ("hip_low", 3, -1, f"hip below {lm.hip_min:g} m above the terrain"),
-            ("torso_low", 4, -1, f"torso top below {lm.torso_top_min:g} m above the terrain"),
-            ("torso_forward", 5, 1, f"torso angle above {lm.torso_max:g} rad"),
-            ("torso_backward", 6, 1, f"torso angle below {-lm.torso_max:g} rad"),
+            ("hip_low", 3, -1, f"hip below {_g(lm.hip_min)} m above the terrain"),
+            ("torso_low", 4, -1, f"torso top below {_g(lm.torso_top_min)} m above the terrain"),
+            ("torso_forward", 5, 1, f"torso angle above {_g(lm.torso_max)} rad"),
+            ("torso_backward", 6, 1, f"torso angle below -{_g(lm.torso_max)} rad"),
             ("knee_st_hyperextended", 7, 1, "stance knee hyperextended"),
             ("knee_sw_hyperextended", 8, 1, "swing knee hyperextended"),
             ("stance_knee_ground", 9, -1, "stance knee below the terrain"),
@@ -531,14 +636,18 @@ class ClosedLoop:
         res = sim.run(MODE, x_init, duration, pushes=self.pushes)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         fall: str | None = None
+        rule: str | None = None
         if self.pending_fall:
-            fall = self.pending_fall
+            fall, rule = self.pending_fall, "liftoff_above_range"  # section 6.3
         elif res.outcome == "completed" or self.reached_steps:
             fall = None
         else:
             fall = res.reason or res.outcome
+            stops = [ev.name for ev in res.events if ev.kind == "stop"]
+            rule = stops[-1] if stops else res.outcome
         return WalkResult(sim=res, steps=list(self.step_log), fall=fall,
-                          events=self._events(res, fall), wall_time=wall, cpu_time=cpu)
+                          events=self._events(res, fall), wall_time=wall, cpu_time=cpu,
+                          info={"fall_rule": rule, "fall_rules": self.limits.rule_set})
 
     def _events(self, res: SimResult, fall: str | None) -> list[dict[str, Any]]:
         out: list[dict[str, Any]] = []

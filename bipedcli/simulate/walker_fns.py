@@ -67,7 +67,7 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
     """
     K = ctrl.table.K
     key = (repr(model.variant), tuple(sorted(model.params.items())), type(ctrl).__name__, K,
-           ctrl.n_gain, soft)
+           ctrl.n_gain, soft, getattr(ctrl, "velocity", "stored"))
     if key in _CACHE:
         return _CACHE[key]
     n = model.n_q
@@ -86,6 +86,8 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
     r_pts = [P[r0 + j * nr: r0 + (j + 1) * nr] for j in range(K)]
     s = ctrl.phase_expr(model, t, q, p, P[lay["t_imp"]][0], P[lay["remap"]])
     ref = lagrange_eval(s, s_pts, r_pts)
+    if getattr(ctrl, "velocity", "stored") == "consistent":  # PhaseController.VELOCITY_REFS
+        ref = ctrl.consistent_reference(s, q, qd, s_pts, r_pts)
     u_raw, e = ctrl.law(model, q, qd, p, ref, P[lay["u_ff"]], P[lay["gains"]])
     u_max = P[lay["u_max"]][0]
     u = ca.fmin(ca.fmax(u_raw, -u_max), u_max)

@@ -24,6 +24,17 @@ CRITERIA = {
 
 _DEG = math.pi / 180.0
 
+#: Readings of chapter 6's step time T (section 6.2 lists T among the optimization variables
+#: and states no bound on it; section 6.4.1 reports an average flat-ground speed of 0.61 m/s
+#: with the 0.25 m step length of section 6.2, i.e. T = 0.25 / 0.61 = 0.41 s):
+#: ``thesis-speed`` fixes T at that value (default: eq. 6.12's effort falls steadily with T,
+#: so with T free the optimum is a 0.77 s step at the alpha-dot bound, half the thesis's
+#: speed); ``free`` leaves T free within :attr:`GaitSettings.t_bounds`. Select with
+#: ``--set step_time=none`` (free) or any value in seconds.
+CH6_STEP_TIME_READINGS: dict[str, float | None] = {"thesis-speed": 0.41, "free": None}
+#: The default reading of chapter 6's step time.
+CH6_STEP_TIME_READING = "thesis-speed"
+
 
 @dataclass(frozen=True)
 class GaitSettings:
@@ -193,7 +204,9 @@ def settings_for(chapter: int, criterion: str | None = None) -> GaitSettings:
     if chapter == 5:
         s = replace(s, torque_limit=b["torque_limit"])
     else:
-        s = replace(s, torque_bounds="variable")  # see GaitSettings.torque_bounds
+        # see GaitSettings.torque_bounds; T: CH6_STEP_TIME_READINGS
+        s = replace(s, torque_bounds="variable",
+                    step_time=CH6_STEP_TIME_READINGS[CH6_STEP_TIME_READING])
     return s
 
 
