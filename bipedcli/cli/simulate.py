@@ -148,6 +148,13 @@ def simulate(
         help="rigid | soft (floating base on a spring-damper ground, eq. 6.10).")] = "rigid",
     k: Annotated[float, typer.Option("--k", help="Soft-ground stiffness [N/m].")] = 90e3,
     d: Annotated[float, typer.Option("--d", help="Soft-ground damping [N s/m].")] = 10.0,
+    soft_damping: Annotated[str, typer.Option(
+        help="--ground soft: eq. 6.10's damping, contact (only while the foot penetrates) | "
+             "always (also in the air, as printed; docs/chapter6.md).")] = "contact",
+    soft_touchdown: Annotated[str, typer.Option(
+        help="--ground soft: the new stance foot at touch-down, stop (default: stopped in x "
+             "and y) | stop-x (horizontal impulse only; the default before 2026-12-21) | "
+             "keep (no impulse).")] = "stop",
     fail_on_fall: Annotated[bool, typer.Option(
         help="Exit with code 1 when the robot falls.")] = False,
     velocity_ref: Annotated[str, typer.Option(
@@ -263,6 +270,7 @@ def simulate(
       bipedcli simulate ch4-min-sr-ba --controller ffpd --push 5.0:5.1:-100:0
       bipedcli --json simulate 3fa2 --controller phase --duration 20 --fail-on-fall
       bipedcli simulate ch6-ba --ground soft --k 90e3 --d 10 --json
+      bipedcli simulate ch6-ba --ground soft --k 60e3 --d 10 --soft-touchdown stop
       bipedcli simulate slipsl-A --controller task-fl --gains table-2.2 --duration 10
       bipedcli simulate slipsl-A --controller task-fl --ds-allocation pinv --duration 10
       bipedcli simulate slipsl-A --controller task-fl --ss-allocation fl  # eq. 2.31 as printed
@@ -323,7 +331,9 @@ def simulate(
                          "--terrain-file": (terrain_file, None), "--k": (k, 90e3),
                          "--d": (d, 10.0), "--fall-rules": (fall_rules, "strict"),
                          "--fall-limit": (fall_limit or None, None),
-                         "--velocity-ref": (velocity_ref, "stored")}, push_map=push_map)
+                         "--velocity-ref": (velocity_ref, "stored"),
+                         "--soft-damping": (soft_damping, "contact"),
+                         "--soft-touchdown": (soft_touchdown, "stop")}, push_map=push_map)
         return
     req = RunRequest(
         gait=gait, controller=controller, gains=gains, interpolation=interpolation,
@@ -340,7 +350,7 @@ def simulate(
         switch_blend=switch_blend, torso_acc=torso_acc, landing_speed=landing_speed,
         ds_control=ds_control, gravity_fade=gravity_fade, contact_limits=contact_limits,
         springs=parse_springs(springs), limits=fall_limits(fall_rules, fall_limit or ()),
-        velocity_ref=velocity_ref,
+        velocity_ref=velocity_ref, soft_damping=soft_damping, soft_touchdown=soft_touchdown,
     )
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map

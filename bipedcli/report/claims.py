@@ -35,6 +35,7 @@ from bipedcli.errors import InputError
 from bipedcli.report.reference import thesis_results
 from bipedcli.simulate.runs import RunRequest, simulate_run
 from bipedcli.simulate.template import TemplateRequest, simulate_template
+from bipedcli.simulate.walker import FALL_RULES
 from bipedcli.store import open_library
 
 #: Chapters with claims (``--chapter``).
@@ -272,18 +273,34 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
 
     works, fails = c["soft_ground"]["works"], c["soft_ground"]["fails"]
     n_terrains = c["grid"]["terrains"]
-    sweep = SweepAsk(RunRequest("ch6-ba", "phase"),
-                     DeltaBarGrid(r=(best["r"],), kappa_bar=(0.0, best["kappa_bar"]),
-                                  seeds=tuple(range(n_terrains)),
-                                  resolution=c["grid"]["delta_step"]))
+    # delta_bar by the thesis's stepping search (section 6.4.3: up from 0 by 1 mm to the
+    # first fall), under each fall-rule set (bipedcli.simulate.walker.FALL_RULES), and by
+    # bisection under the default set (how often the two disagree: non-monotone outcomes)
+    springs_axis = dict(r=(best["r"],), kappa_bar=(0.0, best["kappa_bar"]),
+                        seeds=tuple(range(n_terrains)), resolution=c["grid"]["delta_step"])
+    sweeps = {name: SweepAsk(RunRequest("ch6-ba", "phase", limits=FALL_RULES[name]),
+                             DeltaBarGrid(**springs_axis, search="step"))
+              for name in FALL_RULES}
+    bisect = SweepAsk(RunRequest("ch6-ba", "phase"), DeltaBarGrid(**springs_axis))
 
-    def delta_bar(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+    def delta_bar(m: dict[str, Metrics], rules: str) -> tuple[str, bool | None]:
         d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
         mean = [float(row.mean()) for row in d]
-        return (f"{100 * mean[0]:.2f} cm / {100 * mean[1]:.2f} cm "
-                f"({100 * (mean[1] / mean[0] - 1):+.0f} %), seeds 0-{n_terrains - 1}, "
-                "bisection on the 1 mm grid", None)
+        gain = mean[1] / mean[0] - 1 if mean[0] > 0 else float("inf")
+        text = (f"{100 * mean[0]:.2f} cm / {100 * mean[1]:.2f} cm ({100 * gain:+.0f} %), "
+                f"seeds 0-{n_terrains - 1}, stepping search by 1 mm, fall rules {rules!r}")
+        if "bisect" in m:
+            b = m["bisect"]["delta_bar"][0]
+            differ = int((abs(b - d) > 1e-9).sum())
+            text += (f"; bisection {100 * float(b[0].mean()):.2f} / "
+                     f"{100 * float(b[1].mean()):.2f} cm, differs on {differ} of {d.size} "
+                     "searches")
+        return text, gain > 0
 
+    thesis_db = (f"{100 * c['delta_bar_default']:.2f} cm / {100 * best['value']:.2f} cm "
+                 f"(+{best['increase_pct']:.0f} %)")
+    db_claim = (f"mean largest rough-terrain amplitude walked 10 s over {n_terrains} terrains "
+                f"(delta_bar): no springs / r {best['r']}, {best['kappa_bar']} Nm")
     return [
         Claim("ch6-flat", 6, "phase controller (eq. 6.15) on the BA gait (ch6-ba), flat, 10 s",
               (("flat", RunRequest("ch6-ba", "phase")),),
@@ -299,11 +316,11 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
               tuple((f"seed {s}", RunRequest("ch6-ba", "phase", terrain="rough",
                                          delta=c["rough_delta"], seed=s)) for s in seeds),
               f"walks at {c['rough_avg_speed']} m/s", rough),
-        Claim("ch6-delta-bar", 6, f"mean largest rough-terrain amplitude walked 10 s over "
-              f"{n_terrains} terrains (delta_bar): no springs / r {best['r']}, "
-              f"{best['kappa_bar']} Nm", (("sweep", sweep),),
-              f"{100 * c['delta_bar_default']:.2f} cm / {100 * best['value']:.2f} cm "
-              f"(+{best['increase_pct']:.0f} %)", delta_bar),
+        Claim("ch6-delta-bar", 6, db_claim + " (fall rules 'strict', the default)",
+              (("sweep", sweeps["strict"]), ("bisect", bisect)), thesis_db,
+              lambda m: delta_bar(m, "strict")),
+        Claim("ch6-delta-bar-thesis-rules", 6, db_claim + " (fall rules 'thesis')",
+              (("sweep", sweeps["thesis"]),), thesis_db, lambda m: delta_bar(m, "thesis")),
         Claim("ch6-soft-works", 6, f"soft ground k = {works['k']:g} N/m, d = {works['d']:g} "
               "N s/m, 10 s",
               (("soft", RunRequest("ch6-ba", "phase", ground="soft", k=works["k"],

@@ -39,7 +39,7 @@ from bipedcli.models.biped import JOINT_NAMES, FiveLinkModel
 from bipedcli.simulate import terrain as terrain_mod
 from bipedcli.simulate.hybrid import SimOptions
 from bipedcli.simulate.pushes import Push, parse_pushes
-from bipedcli.simulate.terrain import DELTA_MAX, Terrain
+from bipedcli.simulate.terrain import DELTA_MAX, SOFT_DAMPING, SOFT_TOUCHDOWN, Terrain
 from bipedcli.simulate.validate import check_run_length, check_torque_limit
 from bipedcli.simulate.walker import (
     DEFAULT_OPTIONS,
@@ -172,6 +172,11 @@ class RunRequest:
     #: phase only: velocity reference of eq. 6.16 (``stored`` | ``consistent``,
     #: :data:`bipedcli.control.phase.VELOCITY_REFS`).
     velocity_ref: str = "stored"
+    #: soft ground only: readings of section 6.1.2 (``bipedcli.simulate.terrain.SOFT_DAMPING``,
+    #: ``SOFT_TOUCHDOWN``): damping ``contact`` | ``always``, touch-down ``stop-x`` | ``stop``
+    #: | ``keep``.
+    soft_damping: str = "contact"
+    soft_touchdown: str = "stop"
 
 
 @dataclass
@@ -306,6 +311,15 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     check_torque_limit(req.torque_limit)
     if req.ground not in ("rigid", "soft"):
         raise InputError(f"--ground {req.ground!r} unknown; allowed: rigid, soft")
+    if req.ground != "soft" and (req.soft_damping, req.soft_touchdown) != ("contact",
+                                                                           "stop"):
+        raise InputError("--soft-damping/--soft-touchdown: only with --ground soft")
+    if req.soft_damping not in SOFT_DAMPING:
+        raise InputError(f"--soft-damping {req.soft_damping!r} unknown; allowed: "
+                         f"{', '.join(SOFT_DAMPING)}")
+    if req.soft_touchdown not in SOFT_TOUCHDOWN:
+        raise InputError(f"--soft-touchdown {req.soft_touchdown!r} unknown; allowed: "
+                         f"{', '.join(SOFT_TOUCHDOWN)}")
     if req.ground == "soft" and not (math.isfinite(req.k) and req.k > 0
                                      and math.isfinite(req.d) and req.d >= 0):
         raise InputError(f"--k {req.k!r} N/m must be > 0 and --d {req.d!r} N s/m >= 0")
@@ -351,6 +365,12 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
         "ground": ({"kind": "soft", "k": float(req.k), "d": float(req.d)}
                    if req.ground == "soft" else {"kind": "rigid"}),
     }
+    # soft-ground readings only when not the behaviour of runs stored before they existed
+    # (contact damping, stop-x), so those runs keep their keys and are never read back as
+    # another reading
+    for name, legacy in (("soft_damping", "contact"), ("soft_touchdown", "stop-x")):
+        if req.ground == "soft" and getattr(req, name) != legacy:
+            spec["ground"][name.removeprefix("soft_")] = getattr(req, name)
     if req.springs is not None:  # only when given: the keys of other runs stay as they were
         spec["springs"] = {"r": float(p_model[1]), "kappa_bar": float(p_model[0])}
     return Prepared(spec, walk, model, p_model, ctrl, terrain, pushes, options, req)
@@ -424,7 +444,8 @@ def simulate_prepared(prep: Prepared, progress: Callable[[float, float], Any] | 
     req = prep.request
     ground = (req.k, req.d) if req.ground == "soft" else None
     cl = ClosedLoop(prep.model, prep.p_model, prep.controller, prep.terrain, prep.pushes,
-                    prep.options, req.limits, req.torque_limit, ground=ground)
+                    prep.options, req.limits, req.torque_limit, ground=ground,
+                    soft_damping=req.soft_damping, soft_touchdown=req.soft_touchdown)
     wr = cl.run(prep.request.duration, prep.request.steps, progress=progress)
     return wr, cl.samples(wr)
 

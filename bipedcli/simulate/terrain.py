@@ -618,6 +618,21 @@ def from_spec(spec: dict[str, Any]) -> Terrain:
     )
 
 
+#: Readings of the soft ground of section 6.1.2 in the closed loop (``simulate --ground
+#: soft``). Damping (eq. 6.10 puts ``- d ydot`` outside the ``max``): ``contact`` (default)
+#: the whole spring-damper acts only while the foot penetrates; ``always`` the damping term
+#: also acts with the stance foot in the air, as printed.
+SOFT_DAMPING = ("contact", "always")
+#: What the touch-down does to the new stance foot's velocity ("for the soft ground model,
+#: impact is modeled as elastic", section 6.1.2): ``stop`` (default since 2026-12-21) an
+#: impulse stops it in both directions (the foot comes to rest on the ground, which then
+#: deforms elastically: no impact of the whole robot as in eq. 6.6); ``stop-x`` (the default
+#: before) a horizontal impulse only (eq. 6.9's no-slip constraint as an impact), the
+#: vertical velocity is kept and the ground spring takes it; ``keep`` no impulse. Only
+#: ``stop`` gives the thesis's "90 N/mm walks, 60 N/mm falls" (docs/chapter6.md).
+SOFT_TOUCHDOWN = ("stop-x", "stop", "keep")
+
+
 #: Variants of the soft-ground law accepted by :func:`soft_ground_force`.
 SOFT_GROUND_LAWS = ("gated", "literal", "clipped")
 

@@ -38,8 +38,9 @@ Soft ground (``ground=(k, d)``)
     The floating-base model (eq. 6.7) with the stance foot on a spring-damper ground
     (eq. 6.10, gated by contact) and ``lambda_x`` holding it from slipping (eqs. 6.8, 6.9);
     the controller is the rigid-ground one and sees only the link angles (blind). At
-    touch-down the legs are relabelled with continuous velocities (the elastic contact of
-    section 6.1.2) and a horizontal impulse stops the new stance foot (our choice). Known
+    touch-down the legs are relabelled (eq. 3.8) and an impulse on the new stance foot stops
+    it (``soft_touchdown="stop"``; ``stop-x``: horizontally only; ``keep``: none; the
+    readings of section 6.1.2's "elastic" impact, :data:`SOFT_TOUCHDOWN`). Known
     limitation, as in eq. 6.9: ``lambda_x`` also acts while the stance foot bounces off the
     lightly damped ground.
 """
@@ -65,7 +66,7 @@ from bipedcli.simulate.hybrid import HybridSystem, Mode, SimOptions, Simulator
 from bipedcli.simulate.pushes import Push
 from bipedcli.simulate.result import SimResult
 from bipedcli.simulate.rk45c import Stepper
-from bipedcli.simulate.terrain import Terrain
+from bipedcli.simulate.terrain import SOFT_DAMPING, SOFT_TOUCHDOWN, Terrain
 from bipedcli.simulate.walker_fns import (
     build_functions,
     floating_twin,
@@ -294,13 +295,17 @@ class ClosedLoop:
     ground : tuple of float, optional
         ``(k [N/m], d [N s/m])``: soft ground (eqs. 6.7-6.10) with the floating-base model;
         None: rigid ground with the pinned model and the inelastic impact (eq. 2.11).
+    soft_damping, soft_touchdown : str
+        Soft-ground readings (:data:`~bipedcli.simulate.terrain.SOFT_DAMPING`,
+        :data:`~bipedcli.simulate.terrain.SOFT_TOUCHDOWN`).
     """
 
     def __init__(self, model: FiveLinkModel, p_model: NDArray[np.float64],
                  controller: Controller, terrain: Terrain, pushes: Sequence[Push] = (),
                  options: SimOptions | None = None, limits: FallLimits | None = None,
                  torque_limit: float = TORQUE_LIMIT, knots: str = "restart",
-                 ground: tuple[float, float] | None = None) -> None:
+                 ground: tuple[float, float] | None = None, soft_damping: str = "contact",
+                 soft_touchdown: str = "stop") -> None:
         if knots not in KNOT_MODES:
             raise InputError(f"knots={knots!r} unknown; allowed: {', '.join(KNOT_MODES)}")
         self.knots = knots
@@ -325,7 +330,14 @@ class ClosedLoop:
             k, d = (float(v) for v in ground)
             if not (k > 0 and d >= 0 and math.isfinite(k) and math.isfinite(d)):
                 raise InputError(f"soft ground k={k!r} N/m must be > 0 and d={d!r} N s/m >= 0")
-            self.P[self.lay["ground"]] = (k, d, 0.0)
+            if soft_damping not in SOFT_DAMPING:
+                raise InputError(f"--soft-damping {soft_damping!r} unknown; allowed: "
+                                 f"{', '.join(SOFT_DAMPING)}")
+            if soft_touchdown not in SOFT_TOUCHDOWN:
+                raise InputError(f"--soft-touchdown {soft_touchdown!r} unknown; allowed: "
+                                 f"{', '.join(SOFT_TOUCHDOWN)}")
+            self.P[self.lay["ground"]] = (k, d, 0.0, float(soft_damping == "always"))
+            self.soft_touchdown = soft_touchdown
             self._fm = floating_twin(model)
         T = getattr(controller, "step_time", 1.0)
         lm = self.limits
@@ -515,18 +527,23 @@ class ClosedLoop:
 
     def _soft_touchdown(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Soft-ground touch-down: relabel (eq. 3.8, the old swing foot becomes the stance
-        foot with its velocity), no impulse vertically (the elastic contact of section
-        6.1.2: the ground spring takes the foot), and a horizontal impulse that stops the new
-        stance foot from slipping (our choice: the no-slip constraint of eq. 6.9 as an
-        impact; without it the foot would keep its horizontal touch-down velocity)."""
+        foot with its velocity), then the impulse of ``soft_touchdown``: ``stop`` zeroes the
+        foot's velocity (it comes to rest on the ground, which then deforms elastically),
+        ``stop-x`` only its horizontal rate (the no-slip constraint of eq. 6.9 as an impact;
+        the ground spring takes the vertical velocity), ``keep`` none."""
         fm = self._fm
         nf = fm.n_q
         qp, qdp = fm.fn.relabel(x[:nf], x[nf:], self.p_model)
         qp = np.asarray(qp, dtype=float).reshape(-1)
         qdp = np.asarray(qdp, dtype=float).reshape(-1)
         M = np.asarray(fm.fn.mass_matrix(qp, self.p_model), dtype=float)
-        mi_ex = np.linalg.solve(M, np.eye(nf)[:, 0])
-        qdp = qdp - mi_ex * (qdp[0] / mi_ex[0])
+        # impulses on the foot coordinates that zero their rates: qdot+ = qdot - M^-1 E mu,
+        # E^T qdot+ = 0 (E: x_st, or x_st and y_st; SOFT_TOUCHDOWN)
+        cols = {"stop-x": [0], "stop": [0, 1], "keep": []}[self.soft_touchdown]
+        if cols:
+            E = np.eye(nf)[:, cols]
+            mi_e = np.linalg.solve(M, E)
+            qdp = qdp - mi_e @ np.linalg.solve(E.T @ mi_e, E.T @ qdp)
         self.P[self.lay["ground"].start + 2] = float(self.terrain.height(float(qp[0])))
         return np.concatenate([qp, qdp])
 

@@ -44,9 +44,9 @@ def p_layout(model: FiveLinkModel, ctrl: Controller, soft: bool = False) -> dict
     off += model.n_u
     lay["gains"] = slice(off, off + ctrl.n_gain)
     off += ctrl.n_gain
-    if soft:
-        lay["ground"] = slice(off, off + 3)
-        off += 3
+    if soft:  # k [N/m], d [N s/m], ground height [m], damping off the ground (0 | 1)
+        lay["ground"] = slice(off, off + 4)
+        off += 4
     lay["n"] = slice(0, off)
     return lay
 
@@ -102,13 +102,16 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
         contact = ca.SX.zeros(3)
     else:
         fm = floating_twin(model)
-        k_g, d_g, y_g = (P[lay["ground"].start + i] for i in range(3))
+        k_g, d_g, y_g, d_air = (P[lay["ground"].start + i] for i in range(4))
         pts_f = fm.fn.points(qf, p)
         J_hip = ca.jacobian(pts_f[:, 2], qf)
         M = fm.fn.mass_matrix(qf, p)
         f0 = (ca.mtimes(fm.fn.input_matrix(qf, p), u) + fm.fn.spring_torque(qf, u, p)
               - fm.fn.bias(qf, qdf, p) + ca.mtimes(J_hip.T, w))
         lam_y = fm.fn.ground_force(qf, qdf, k_g, d_g, y_g, p)  # eq. 6.10 (gated)
+        # d_air = 1: eq. 6.10's damping term also with the foot off the ground (as printed;
+        # bipedcli.simulate.terrain.SOFT_DAMPING)
+        lam_y -= d_air * ca.if_else(y_g - qf[1] > 0, 0, d_g * qdf[1])
         f0[1] += lam_y
         a0 = spd_solve(M, f0)
         ex = spd_solve(M, ca.SX(ca.DM.eye(n + nb)[:, 0]))
