@@ -122,6 +122,10 @@ def resolve(request: WalkRequest) -> tuple[dict[str, Any], GaitSettings]:
         "springs": None if fixed[0] is None else {"kappa_bar": fixed[0], "r": fixed[1]},
         "wobbling_mass": request.wobbling_mass,
     }
+    if request.biarticular and tuple(st.spring_rest) != (0.0, 0.0):
+        # only when set: the model specs (and ids) of the gaits solved before stay valid
+        model_spec["rest"] = {"phi_h0": float(st.spring_rest[0]),
+                              "phi_k0": float(st.spring_rest[1])}
     spec = {
         "problem": "walk",
         "model": model_spec,
@@ -138,6 +142,7 @@ def build_model(model_spec: dict[str, Any]) -> FiveLinkModel:
     ba = None
     if model_spec["biarticular"]:
         ba = dict(model_spec["springs"] or BA_GUESS)
+        ba.update(model_spec.get("rest") or {})  # spring set points (GaitSettings.spring_rest)
     return five_link(preset=model_spec["preset"], actuation=model_spec["actuation"],
                      biarticular=ba, wobbling_mass=model_spec["wobbling_mass"])
 

@@ -97,6 +97,10 @@ class GaitSettings:
         of 77 iterations to the same optimum), chapters 4 and 5 ``constraint`` (``variable``
         made the chapter 4 BA max-speed solve fail and sent chapter 5 model 6 to a slower
         local optimum; measured, see the CHANGELOG).
+    spring_rest : tuple of float
+        Set points ``(phi_h0, phi_k0)`` of the biarticular springs, rad (eq. 6.4; the thesis
+        gives none: 0, springs relaxed with the leg straight in line with the torso,
+        :mod:`bipedcli.models.biarticular`). Only ``r phi_h0 - phi_k0`` matters.
     """
 
     chapter: int
@@ -124,6 +128,7 @@ class GaitSettings:
     r: tuple[float, float] = (0.01, 5.0)
     max_iter: int = 3000
     torque_bounds: str = "constraint"
+    spring_rest: tuple[float, float] = (0.0, 0.0)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -142,7 +147,7 @@ class GaitSettings:
 
 
 #: Settings introduced after schema v1 gaits were stored, with their behaviour-preserving value.
-LEGACY_DEFAULTS: dict[str, Any] = {"torque_bounds": "constraint"}
+LEGACY_DEFAULTS: dict[str, Any] = {"torque_bounds": "constraint", "spring_rest": (0.0, 0.0)}
 #: Allowed values of :attr:`GaitSettings.torque_bounds`.
 TORQUE_BOUNDS = ("constraint", "variable")
 
