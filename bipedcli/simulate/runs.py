@@ -39,7 +39,7 @@ from bipedcli.models.biped import JOINT_NAMES, FiveLinkModel
 from bipedcli.simulate import terrain as terrain_mod
 from bipedcli.simulate.hybrid import SimOptions
 from bipedcli.simulate.pushes import Push, parse_pushes
-from bipedcli.simulate.terrain import DELTA_MAX, Terrain
+from bipedcli.simulate.terrain import DELTA_MAX, SOFT_DAMPING, SOFT_TOUCHDOWN, Terrain
 from bipedcli.simulate.validate import check_run_length, check_torque_limit
 from bipedcli.simulate.walker import (
     DEFAULT_OPTIONS,
@@ -169,6 +169,14 @@ class RunRequest:
     #: vs-ba only: contact-respecting torques in both phases (``--contact-limits``; None:
     #: the default, on).
     contact_limits: bool | None = None
+    #: phase only: velocity reference of eq. 6.16 (``stored`` | ``consistent``,
+    #: :data:`bipedcli.control.phase.VELOCITY_REFS`).
+    velocity_ref: str = "stored"
+    #: soft ground only: readings of section 6.1.2 (``bipedcli.simulate.terrain.SOFT_DAMPING``,
+    #: ``SOFT_TOUCHDOWN``): damping ``contact`` | ``always``, touch-down ``stop-x`` | ``stop``
+    #: | ``keep``.
+    soft_damping: str = "contact"
+    soft_touchdown: str = "stop"
 
 
 @dataclass
@@ -302,6 +310,15 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     check_torque_limit(req.torque_limit)
     if req.ground not in ("rigid", "soft"):
         raise InputError(f"--ground {req.ground!r} unknown; allowed: rigid, soft")
+    if req.ground != "soft" and (req.soft_damping, req.soft_touchdown) != ("contact",
+                                                                           "stop"):
+        raise InputError("--soft-damping/--soft-touchdown: only with --ground soft")
+    if req.soft_damping not in SOFT_DAMPING:
+        raise InputError(f"--soft-damping {req.soft_damping!r} unknown; allowed: "
+                         f"{', '.join(SOFT_DAMPING)}")
+    if req.soft_touchdown not in SOFT_TOUCHDOWN:
+        raise InputError(f"--soft-touchdown {req.soft_touchdown!r} unknown; allowed: "
+                         f"{', '.join(SOFT_TOUCHDOWN)}")
     if req.ground == "soft" and not (math.isfinite(req.k) and req.k > 0
                                      and math.isfinite(req.d) and req.d >= 0):
         raise InputError(f"--k {req.k!r} N/m must be > 0 and --d {req.d!r} N s/m >= 0")
@@ -332,7 +349,7 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
             sd = library.get(req.stepdown)
             if sd.subkind != "stepdown":
                 raise InputError(f"--stepdown {req.stepdown!r} is not a stepping-down gait")
-        ctrl = PhaseController(model, p_model, walk, sd, req.gains)
+        ctrl = PhaseController(model, p_model, walk, sd, req.gains, req.velocity_ref)
     tspec = terrain.describe()
     spec = {
         "gait": walk.id,
@@ -347,6 +364,12 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
         "ground": ({"kind": "soft", "k": float(req.k), "d": float(req.d)}
                    if req.ground == "soft" else {"kind": "rigid"}),
     }
+    # soft-ground readings only when not the behaviour of runs stored before they existed
+    # (contact damping, stop-x), so those runs keep their keys and are never read back as
+    # another reading
+    for name, legacy in (("soft_damping", "contact"), ("soft_touchdown", "stop-x")):
+        if req.ground == "soft" and getattr(req, name) != legacy:
+            spec["ground"][name.removeprefix("soft_")] = getattr(req, name)
     if req.springs is not None:  # only when given: the keys of other runs stay as they were
         spec["springs"] = {"r": float(p_model[1]), "kappa_bar": float(p_model[0])}
     return Prepared(spec, walk, model, p_model, ctrl, terrain, pushes, options, req)
@@ -385,6 +408,8 @@ def run_metrics(prep: Prepared, wr: WalkResult, smp: dict[str, np.ndarray]) -> d
     m: dict[str, Any] = {
         "outcome": "walked" if wr.walked else "fell",
         "fall_reason": wr.fall,
+        "fall_rule": wr.info.get("fall_rule"),
+        "fall_rules": prep.request.limits.rule_set,
         "fall_time": t_end if not wr.walked else None,
         "t_end": t_end,
         "steps": len(tds),
@@ -418,7 +443,8 @@ def simulate_prepared(prep: Prepared, progress: Callable[[float, float], Any] | 
     req = prep.request
     ground = (req.k, req.d) if req.ground == "soft" else None
     cl = ClosedLoop(prep.model, prep.p_model, prep.controller, prep.terrain, prep.pushes,
-                    prep.options, req.limits, req.torque_limit, ground=ground)
+                    prep.options, req.limits, req.torque_limit, ground=ground,
+                    soft_damping=req.soft_damping, soft_touchdown=req.soft_touchdown)
     wr = cl.run(prep.request.duration, prep.request.steps, progress=progress)
     return wr, cl.samples(wr)
 
@@ -515,6 +541,11 @@ def check_options(req: RunRequest) -> None:
         raise InputError("--switch-blend: only with --controller vslipsl or vs-ba")
     if req.liftoff is not None and req.controller not in ("vslipsl", "vs-ba"):
         raise InputError("--liftoff: only with --controller vslipsl or vs-ba")
+    if req.velocity_ref != "stored" and req.controller != "phase":
+        raise InputError("--velocity-ref: only with --controller phase (eq. 6.16)")
+    if req.limits != FallLimits() and req.controller not in CONTROLLERS:
+        raise InputError(f"--fall-rules/--fall-limit: only with --controller "
+                         f"{' or '.join(CONTROLLERS)} (the 5-link walker's rules)")
     if req.springs is not None and req.controller not in CONTROLLERS:
         raise InputError(f"--springs: only with --controller {' or '.join(CONTROLLERS)} "
                          "(5-link gaits)")

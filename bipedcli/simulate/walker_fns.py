@@ -44,9 +44,9 @@ def p_layout(model: FiveLinkModel, ctrl: Controller, soft: bool = False) -> dict
     off += model.n_u
     lay["gains"] = slice(off, off + ctrl.n_gain)
     off += ctrl.n_gain
-    if soft:
-        lay["ground"] = slice(off, off + 3)
-        off += 3
+    if soft:  # k [N/m], d [N s/m], ground height [m], damping off the ground (0 | 1)
+        lay["ground"] = slice(off, off + 4)
+        off += 4
     lay["n"] = slice(0, off)
     return lay
 
@@ -67,7 +67,7 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
     """
     K = ctrl.table.K
     key = (repr(model.variant), tuple(sorted(model.params.items())), type(ctrl).__name__, K,
-           ctrl.n_gain, soft)
+           ctrl.n_gain, soft, getattr(ctrl, "velocity", "stored"))
     if key in _CACHE:
         return _CACHE[key]
     n = model.n_q
@@ -86,6 +86,8 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
     r_pts = [P[r0 + j * nr: r0 + (j + 1) * nr] for j in range(K)]
     s = ctrl.phase_expr(model, t, q, p, P[lay["t_imp"]][0], P[lay["remap"]])
     ref = lagrange_eval(s, s_pts, r_pts)
+    if getattr(ctrl, "velocity", "stored") == "consistent":  # PhaseController.VELOCITY_REFS
+        ref = ctrl.consistent_reference(s, q, qd, s_pts, r_pts)
     u_raw, e = ctrl.law(model, q, qd, p, ref, P[lay["u_ff"]], P[lay["gains"]])
     u_max = P[lay["u_max"]][0]
     u = ca.fmin(ca.fmax(u_raw, -u_max), u_max)
@@ -100,13 +102,16 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
         contact = ca.SX.zeros(3)
     else:
         fm = floating_twin(model)
-        k_g, d_g, y_g = (P[lay["ground"].start + i] for i in range(3))
+        k_g, d_g, y_g, d_air = (P[lay["ground"].start + i] for i in range(4))
         pts_f = fm.fn.points(qf, p)
         J_hip = ca.jacobian(pts_f[:, 2], qf)
         M = fm.fn.mass_matrix(qf, p)
         f0 = (ca.mtimes(fm.fn.input_matrix(qf, p), u) + fm.fn.spring_torque(qf, u, p)
               - fm.fn.bias(qf, qdf, p) + ca.mtimes(J_hip.T, w))
         lam_y = fm.fn.ground_force(qf, qdf, k_g, d_g, y_g, p)  # eq. 6.10 (gated)
+        # d_air = 1: eq. 6.10's damping term also with the foot off the ground (as printed;
+        # bipedcli.simulate.terrain.SOFT_DAMPING)
+        lam_y -= d_air * ca.if_else(y_g - qf[1] > 0, 0, d_g * qdf[1])
         f0[1] += lam_y
         a0 = spd_solve(M, f0)
         ex = spd_solve(M, ca.SX(ca.DM.eye(n + nb)[:, 0]))
