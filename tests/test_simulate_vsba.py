@@ -25,12 +25,30 @@ def slow(slipsl_gait_in_fresh_library) -> dict[str, object]:
                                         "step_length_max=0.3")
 
 
-#: The thesis's controller as written (eq. 7.21's PD in double stance, no contact limits);
-#: the package default is ``ds_control = "fl"`` with ``contact = True``.
+#: The settings the measurements of the tests below were made with (the package defaults
+#: until issue 17): fl double stance with contact limits, physical (unilateral) stance foot,
+#: 0.1 s reference blend, strict decoder, no upper stiffness bound. The package defaults are
+#: now the thesis's controller (eq. 7.21 PD, pinned stance foot, no blend; ``_thesis_loop``).
+LEGACY: dict[str, object] = {"ds_control": "fl", "contact": True, "unilateral": True,
+                             "switch_blend": 0.1, "decoder_tolerance": 0.0,
+                             "stiffness_max": float("inf")}
+#: The thesis's laws (eq. 7.21's PD in double stance, no contact limits) with the LEGACY
+#: feet, blend and decoder.
 AS_WRITTEN: dict[str, object] = {"ds_control": "pd", "contact": False}
 
 
 def _loop(lib: Path, gait: str, **settings: object):
+    from bipedcli.control.vslipsl import NaturalReference
+    from bipedcli.optimize.slipsl.trajectory import result_from_entry
+    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.vsba_robot import VSBALoop, VSBASettings
+
+    ref = NaturalReference(result_from_entry(find_gait(open_library(lib), gait)))
+    return VSBALoop(ref, VSBASettings(**{**LEGACY, **settings}))
+
+
+def _thesis_loop(lib: Path, gait: str, **settings: object):
+    """A loop with the package defaults (the thesis's controller) unless overridden."""
     from bipedcli.control.vslipsl import NaturalReference
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
     from bipedcli.simulate.runs import find_gait
@@ -326,18 +344,25 @@ def test_cli_stores_a_vsba_run(slow: dict[str, object], run_cli) -> None:
     assert off["metrics"]["u_ba_st_max"] == 0.0
     lit = json.loads(run_cli(*args, "--stiffness-law", "literal").stdout)
     assert lit["spec"]["controller"]["stiffness_law"] == "literal"
-    # default: fl double stance with contact limits; every foot on the ground kept loaded
-    assert out["spec"]["controller"]["contact_limits"] is True
-    assert out["spec"]["settings"]["contact"] is True
-    assert out["spec"]["settings"]["ds_control"] == "fl"
-    assert m["min_stance_normal_force"] >= 10.0 - 1e-3
-    explicit = json.loads(run_cli(*args, "--ds-control", "fl", "--contact-limits").stdout)
+    # default: the thesis's controller (eq. 7.21 PD, no contact limits, pinned stance foot,
+    # no blend), stiffness within [0, 2 kappa], the stance foot's force reported
+    st = out["spec"]["settings"]
+    assert "contact_limits" not in out["spec"]["controller"] and "contact" not in st
+    assert st["ds_control"] == "pd" and st["unilateral"] is False and st["switch_blend"] == 0
+    assert st["stiffness_max"] == 150e3 and st["decoder_tolerance"] == 0.01
+    assert out["spec"]["feet"] == "pinned"
+    assert 0.0 <= m["stiffness_min"] <= m["stiffness_max"] <= 150e3
+    assert "stance_pull_time" in m and "min_stance_normal_force" in m
+    explicit = json.loads(run_cli(*args, "--ds-control", "pd", "--no-contact-limits",
+                                  "--bilateral-feet", "--stiffness-max", "150000").stdout)
     assert explicit["cached"] and explicit["id"] == out["id"]
-    # as written: the spec (and so the run id) of the earlier default, without contact keys
-    aw = json.loads(run_cli(*args, "--ds-control", "pd", "--no-contact-limits").stdout)
-    assert aw["id"] != out["id"] and "contact_limits" not in aw["spec"]["controller"]
-    assert "contact" not in aw["spec"]["settings"]
-    assert aw["spec"]["settings"]["ds_control"] == "pd"
+    # the earlier default, a labelled variant: fl with contact limits on physical feet
+    fl = json.loads(run_cli(*args, "--ds-control", "fl", "--contact-limits",
+                            "--unilateral-feet", "--switch-blend", "0.1").stdout)
+    assert fl["id"] != out["id"] and fl["spec"]["controller"]["contact_limits"] is True
+    assert fl["spec"]["feet"] == "unilateral" and fl["spec"]["settings"]["contact"] is True
+    if fl["metrics"]["outcome"] == "walked":
+        assert fl["metrics"]["min_stance_normal_force"] >= 10.0 - 1e-3
     table = run_cli("--library", lib, "simulate", slow["id"][:12], "--controller", "vs-ba",
                     "--duration", "1.2", "--push", "0.2:0.25:-20:0")
     assert table.exit_code == 0
@@ -351,7 +376,11 @@ def test_cli_stores_a_vsba_run(slow: dict[str, object], run_cli) -> None:
     ("--controller", "vs-ba", "--gains", "1,2"),
     ("--controller", "vs-ba", "--no-template-response"),
     ("--controller", "vs-ba", "--duration", "0"),
-    ("--controller", "vs-ba", "--gravity-fade"),  # no effect with the defaults (fl + contact)
+    ("--controller", "vs-ba", "--gravity-fade"),  # no effect with the default pd
+    ("--controller", "vs-ba", "--stiffness-max", "-1"),
+    ("--controller", "vs-ba", "--decoder-tolerance", "-0.01"),
+    ("--controller", "phase", "--stiffness-max", "1e5"),
+    ("--controller", "task-fl", "--decoder-tolerance", "0.01"),
     ("--controller", "vs-ba", "--gravity-fade", "--ds-control", "pd", "--no-contact-limits"),
     ("--controller", "phase", "--no-stiffness-control"),
     ("--controller", "task-fl", "--contact-limits"),

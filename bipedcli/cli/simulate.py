@@ -33,7 +33,9 @@ _VSLIPSL_KEYS = ("max_abs_u_raw", "zmp_ss_min", "zmp_ss_max", "min_stance_normal
 #: Extra rows of a --controller vs-ba run (chapter 7: stiffness inputs, energy ratios).
 _VSBA_KEYS = ("max_abs_u_raw", "u_ba_st_min", "u_ba_st_max", "u_ba_sw_min", "u_ba_sw_max",
               "p_st_min", "p_st_max", "p_sw_min", "p_sw_max", "max_abs_spring_torque",
-              "min_stance_normal_force", "double_stances", "double_stance_fraction",
+              "stiffness_min", "stiffness_max", "min_stance_normal_force",
+              "stance_pull_time", "stance_pull_fraction", "decoder_inexact",
+              "decoder_residual_max", "double_stances", "double_stance_fraction",
               "ds_time_mean", "ds_support_min", "encode_mean_s", "encode_max_s",
               "decode_mean_s", "decode_max_s", "reference_cot", "reference_avg_speed")
 
@@ -179,9 +181,11 @@ def simulate(
     template_response: Annotated[bool, typer.Option(
         "--template-response/--no-template-response",
         help="vslipsl: --no-template-response sets qddot* = 0 (eq. 3.35).")] = True,
-    bilateral_feet: Annotated[bool, typer.Option(
-        help="vslipsl, vs-ba: hold the feet bilaterally (a diagnostic: the default "
-             "unilateral feet make a pulled foot a fall).")] = False,
+    bilateral_feet: Annotated[bool | None, typer.Option(
+        "--bilateral-feet/--unilateral-feet",
+        help="vslipsl, vs-ba: hold the stance foot bilaterally (vs-ba default: pinned, "
+             "section 7.1.2, its force reported; vslipsl default: unilateral, a diagnostic "
+             "there) or make a pulled stance foot a fall.")] = None,
     stiffness_control: Annotated[bool, typer.Option(
         "--stiffness-control/--no-stiffness-control",
         help="vs-ba: --no-stiffness-control sets the biarticular stiffness inputs to 0 "
@@ -196,15 +200,21 @@ def simulate(
              "single stance when the encoded template lifts off) | force (double stance "
              "control until the rear foot's force reaches 0).")] = None,
     ds_control: Annotated[str | None, typer.Option(
-        help="vs-ba double stance: fl (default: eq. 7.18 with the constrained dynamics) | "
-             "pd (eq. 7.21 as written) | pd-gravity (pd plus the torques holding the robot "
+        help="vs-ba double stance: pd (default: eq. 7.21, u = v) | fl (eq. 7.18 with the "
+             "constrained dynamics) | pd-gravity (pd plus the torques holding the robot "
              "against gravity); only pd is in the thesis (docs/vsba.md).")] = None,
     contact_limits: Annotated[bool | None, typer.Option(
         "--contact-limits/--no-contact-limits",
         help="vs-ba: in each phase the law's torques wherever they keep the feet loaded "
              "(>= 10 N) and within the torque limit, else the closest torques that do (a QP "
-             "per evaluation; not in the thesis; default on, --no-contact-limits with "
-             "--ds-control pd is the thesis's controller as written).")] = None,
+             "per evaluation; not in the thesis; default off).")] = None,
+    stiffness_max: Annotated[float | None, typer.Option(
+        help="vs-ba: largest biarticular spring stiffness kappa + u_ba [N/m] a variable-"
+             "stiffness actuator gives (default 150000 = 2 kappa; inf: unbounded; the "
+             "stiffness never goes below 0).")] = None,
+    decoder_tolerance: Annotated[float | None, typer.Option(
+        help="vs-ba: largest decoder residual [m] still used (a template slightly out of "
+             "reach; default 0.01; 0: the decoder must converge).")] = None,
     gravity_fade: Annotated[bool | None, typer.Option(
         "--gravity-fade/--no-gravity-fade",
         help="vs-ba with --ds-control pd-gravity (or fl with --no-contact-limits): fade the "
@@ -261,7 +271,7 @@ def simulate(
       bipedcli simulate slipsl-A --model vslipsl --push-grid fx=-150:150:50,fy=-150:150:50
       bipedcli simulate slipsl-vsba --controller vs-ba --push 10.0:10.1:-100:0 --duration 12
       bipedcli simulate slipsl-vsba --controller vs-ba --no-stiffness-control --duration 12
-      bipedcli simulate slipsl-vsba --controller vs-ba --ds-control pd --no-contact-limits
+      bipedcli simulate slipsl-vsba --controller vs-ba --ds-control fl --contact-limits
       bipedcli simulate ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
       bipedcli simulate ch6-ba --springs 2.2,105 --terrain rough --delta 0.05 --seed 3
     """
@@ -291,7 +301,9 @@ def simulate(
                          "--ss-allocation": (ss_allocation, None),
                          "--task-weights": (task_weights, None),
                          "--no-template-response": (template_response, True),
-                         "--bilateral-feet": (bilateral_feet, False),
+                         "--bilateral-feet": (bilateral_feet, None),
+                         "--stiffness-max": (stiffness_max, None),
+                         "--decoder-tolerance": (decoder_tolerance, None),
                          "--no-stiffness-control": (stiffness_control, True),
                          "--stiffness-law": (stiffness_law, "deviation"),
                          "--liftoff": (liftoff, None),
@@ -323,6 +335,7 @@ def simulate(
         ss_allocation=ss_allocation, task_weights=task_weights,
         switch_blend=switch_blend, torso_acc=torso_acc, landing_speed=landing_speed,
         ds_control=ds_control, gravity_fade=gravity_fade, contact_limits=contact_limits,
+        stiffness_max=stiffness_max, decoder_tolerance=decoder_tolerance,
         springs=parse_springs(springs),
     )
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)

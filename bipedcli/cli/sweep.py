@@ -244,4 +244,92 @@ def push(
     run_push_map(base, opts, force)
 
 
-__all__ = ["app", "delta_bar", "push", "render", "summary"]
+def _numbers(text: str, option: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        vals = ()
+    if not vals:
+        raise InputError(f"{option} {text!r} must be comma-separated numbers")
+    return vals
+
+
+@app.command("vsba-gaits")
+def vsba_gaits(
+    speeds: Annotated[str, typer.Option(
+        help="Template average speeds [m/s], comma-separated (optimize slipsl --avg-speed).")
+    ] = "0.30,0.33,0.36",
+    step_lengths: Annotated[str, typer.Option(
+        help="Step-length bounds [m], comma-separated (--set step_length_max=L).")
+    ] = "0.28,0.30,0.32",
+    push_times: Annotated[str, typer.Option(
+        help="Push start times [s], comma-separated (the claim: 10.0).")] = "10.0",
+    duration: Annotated[float, typer.Option(help="Run duration [s].")] = 12.0,
+    workers: Annotated[int, typer.Option(help=_WORKERS_HELP)] = 1,
+    plot: Annotated[Path | None, typer.Option(
+        help="Draw the map (.png, .pdf, .svg).")] = None,
+    force: Annotated[bool, typer.Option(help="Recompute the map and its runs.")] = False,
+) -> None:
+    """Search for the chapter 7 gait: where the section 7.3 claim holds (docs/vsba.md).
+
+    For every SLIP-SL gait (--speeds x --step-lengths, optimized or read back) and push
+    start, two --controller vs-ba runs with the [-100, 0] N push for 0.1 s: with and without
+    stiffness control. A point agrees when the first walks and the second falls after the
+    push. Stored as a sweep entry (vsba-gait-search); the runs as ordinary run entries.
+
+    Examples:
+
+    \b
+      bipedcli sweep vsba-gaits --speeds 0.30,0.33 --step-lengths 0.3 --workers 2
+      bipedcli sweep vsba-gaits --push-times 10.0,10.3,10.6 --plot vsba-search.png
+    """
+    from bipedcli.analysis.vsba_search import GaitSearchGrid, plot_search, search
+    from bipedcli.store import open_library
+
+    grid = GaitSearchGrid(_numbers(speeds, "--speeds"), _numbers(step_lengths, "--step-lengths"),
+                          _numbers(push_times, "--push-times"), duration=duration)
+    ex = executor_spec_of(workers)
+    if plot is not None:
+        from bipedcli.report.plots import check_output
+
+        check_output(plot)
+    lib = open_library(STATE.library)
+    nv, nl, nt = grid.shape
+    info(f"chapter 7 gait search: {nv} speeds x {nl} step bounds x {nt} push times, "
+         f"2 runs each, {ex.workers} worker(s)")
+    with GridProgress("vsba-gaits", "runs") as progress:
+        res = search(grid, lib, executor=ex, force=force, progress=progress)
+    e = res.entry
+    rows = []
+    for p in e.meta["points"]:
+        on, off = p["on"], p["off"]
+        rows.append([f"{p['speed']:g}", f"{p['step_length_max']:g}", f"{p['push_t0']:g}",
+                     (p["gait"] or "")[:12], p["outcome"],
+                     "walks" if on["outcome"] == "survived" else f"{on['fall_time']:.2f}",
+                     "walks" if off["outcome"] == "survived" else f"{off['fall_time']:.2f}"])
+    for g in e.meta["gaits"]:
+        if g["status"] != "ok":
+            rows.append([f"{g['speed']:g}", f"{g['step_length_max']:g}", "", g["gait"][:12],
+                         f"no gait ({g['status']})", "", ""])
+    tab = table(escape(f"chapter 7 gait search {e.id[:12]}"),
+                ["V [m/s]", "L [m]", "push [s]", "gait", "outcome", "on: fall [s]",
+                 "off: fall [s]"], rows)
+    best = e.meta.get("best")
+    tab.caption = escape(("best: " + f"{best['gait'][:12]} (V {best['speed']:g} m/s, L "
+                          f"{best['step_length_max']:g} m, agrees at {best['n_agrees']} push "
+                          "time(s))") if best else "no gait agrees with the claim")
+    emit({"id": e.id, "kind": e.kind, "subkind": e.subkind, "cached": res.cached,
+          "metrics": e.metrics, "points": e.meta["points"], "gaits": e.meta["gaits"],
+          "best": best, "spec": e.spec}, tab)
+    if plot is not None:
+        info(f"wrote {plot_search(e, plot)}")
+
+
+def executor_spec_of(workers: int) -> Any:
+    """Local processes (the search's runs; the optimizations run in this process)."""
+    from bipedcli.analysis.executors import executor_spec
+
+    return executor_spec("processes", workers)
+
+
+__all__ = ["app", "delta_bar", "push", "render", "summary", "vsba_gaits"]

@@ -130,6 +130,12 @@ class EncoderDecoder:
         upright); later decodings start from the previous solution, which keeps the branch.
     tol : float
         Levenberg-Marquardt residual tolerance, m.
+    decoder_accept : float, optional
+        Decoder failure handling (a reading: the thesis's ``fsolve`` returns its last iterate
+        whether or not it converged and says nothing about failures): a decoding whose
+        residual stays above ``tol`` is still used when the residual is at most this [m]
+        (the least-squares posture closest to a template slightly out of reach); above it
+        the decoder fails. Default None: strict, fail unless ``max(1e3 tol, 1e-9)`` m.
 
     Examples
     --------
@@ -139,7 +145,8 @@ class EncoderDecoder:
     """
 
     def __init__(self, robot: Any = None, template: Any = None, p_template: Any = None,
-                 q_guess: Any = None, tol: float = 1e-12) -> None:
+                 q_guess: Any = None, tol: float = 1e-12,
+                 decoder_accept: float | None = None) -> None:
         from bipedcli.codegen import compile_functions
         from bipedcli.models import five_link, vslipsl
 
@@ -153,6 +160,12 @@ class EncoderDecoder:
                               else self.template.p_default, dtype=float)
         self.p_r = np.asarray(self.robot.p_default, dtype=float)
         self.tol = float(tol)
+        self.decoder_accept = (max(1e3 * self.tol, 1e-9) if decoder_accept is None
+                               else float(decoder_accept))
+        #: largest residual of an accepted decoding (m) and how many were above the strict
+        #: tolerance (``decoder_accept``)
+        self.decoder_residual_max = 0.0
+        self.decoder_inexact = 0
         self.q_guess = np.asarray(q_guess if q_guess is not None
                                   else [0.1, -0.1, 0.1, 0.3, 0.0], dtype=float)
         self._qbar_prev: np.ndarray | None = None
@@ -293,8 +306,12 @@ class EncoderDecoder:
 
         q, it, r = levenberg_marquardt(fun, x0, self.tol)
         if not r < max(1e3 * self.tol, 1e-9):
-            raise JobFailedError(f"decoder did not converge (residual {r:.3g} m): the template's "
-                                 "CoM and swing foot are out of the robot's reach")
+            if not r <= self.decoder_accept:
+                raise JobFailedError(f"decoder did not converge (residual {r:.3g} m): the "
+                                     "template's CoM and swing foot are out of the robot's "
+                                     "reach")
+            self.decoder_inexact += 1
+        self.decoder_residual_max = max(self.decoder_residual_max, float(r))
         _, _, J_r, _ = self._robot(q, np.zeros(5))
         A = np.vstack([J_r, np.eye(5)[4]])
         qd = np.linalg.solve(A, np.concatenate([vel, [0.0]]))  # eq. 3.32
@@ -457,8 +474,9 @@ class EncoderDecoder:
         return {"encode": self.enc_timer.stats(), "decode": self.dec_timer.stats()}
 
     def reset(self) -> None:
-        """Forget the warm starts and the timings."""
+        """Forget the warm starts, the timings and the residual statistics."""
         self._qbar_prev = self._q_prev = None
+        self.decoder_residual_max, self.decoder_inexact = 0.0, 0
         self.enc_timer, self.dec_timer = _Timer(), _Timer()
 
 

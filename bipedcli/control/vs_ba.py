@@ -62,6 +62,13 @@ LEVER_RATIO = 2.0
 #: Readings of eq. 7.36 (docs/vsba.md): ``deviation``: ``u = C (p - 1) kappa`` (no change
 #: at p = 1); ``literal``: ``u = C p kappa`` as printed.
 STIFFNESS_LAWS = ("deviation", "literal")
+#: Physical stiffness range of each variable-stiffness spring (docs/vsba.md, "Physical
+#: stiffness"): ``0 <= kappa + u_ba <= STIFFNESS_MAX_RATIO * kappa``. Not in the thesis
+#: (eq. 7.36 is unbounded); a stiffness is never negative, and the upper bound is the range
+#: symmetric about the nominal spring (room for the same stiffening as softening), a modest
+#: range for a variable-ratio-lever actuator (AwAS-II, Jafari et al., IEEE/ASME Trans.
+#: Mechatronics 19(1), 2014: from zero up to a maximum set by its spring and lever).
+STIFFNESS_MAX_RATIO = 2.0
 #: Default regularization of the energy ratio, J: ``p = (PE_var + eps) / (PE_nom + eps)``.
 PE_EPS = 1e-3
 #: Double stance tracking laws (docs/vsba.md, "Double stance control"; only ``pd`` is in the
@@ -431,7 +438,8 @@ def energy_ratios_ds(template: Any, p_t: NDArray[np.float64], com: NDArray[np.fl
 
 
 def stiffness_inputs(p_st: float, p_sw: float, law: str = "deviation",
-                     c: float = C_REDUCTION, kappa: float = KAPPA) -> NDArray[np.float64]:
+                     c: float = C_REDUCTION, kappa: float = KAPPA,
+                     k_max: float | None = None) -> NDArray[np.float64]:
     """Biarticular stiffness inputs ``u_ba = [u_st, u_sw]`` [N/m] (eq. 7.36).
 
     Parameters
@@ -445,20 +453,25 @@ def stiffness_inputs(p_st: float, p_sw: float, law: str = "deviation",
         Reduction constant C.
     kappa : float
         Nominal spring stiffness, N/m.
+    k_max : float, optional
+        Largest stiffness ``kappa + u_i`` the actuator can give, N/m (default
+        ``STIFFNESS_MAX_RATIO * kappa``; ``inf``: unbounded above).
 
     Returns
     -------
     numpy.ndarray, shape (2,)
-        Clipped to ``u_i >= -kappa`` (a spring's stiffness ``kappa + u_i`` cannot be
-        negative).
+        Clipped so that the spring stiffness stays physical, ``0 <= kappa + u_i <= k_max``.
     """
     if law not in STIFFNESS_LAWS:
         raise InputError(f"stiffness law {law!r} unknown; allowed: {', '.join(STIFFNESS_LAWS)}")
     p = np.array([p_st, p_sw], dtype=float)
     u = c * (p - 1.0) * kappa if law == "deviation" else c * p * kappa
-    return np.maximum(u, -kappa)
+    k_hi = STIFFNESS_MAX_RATIO * kappa if k_max is None else float(k_max)
+    if not k_hi >= 0:
+        raise InputError(f"largest spring stiffness {k_max!r} N/m must be >= 0")
+    return np.clip(u, -kappa, k_hi - kappa)
 
 
 __all__ = ["C_REDUCTION", "DS_CONTROLS", "KAPPA", "KD", "KP", "LEVER_RATIO", "N_P", "PE_EPS",
-           "P_LAYOUT", "STIFFNESS_LAWS", "build_vsba", "check_model", "energy_ratios_ds",
-           "energy_ratios_ss", "pack_p", "robot", "stiffness_inputs"]
+           "P_LAYOUT", "STIFFNESS_LAWS", "STIFFNESS_MAX_RATIO", "build_vsba", "check_model",
+           "energy_ratios_ds", "energy_ratios_ss", "pack_p", "robot", "stiffness_inputs"]

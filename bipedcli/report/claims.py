@@ -319,23 +319,34 @@ def _ch7(t: dict[str, Any]) -> list[Claim]:
     # "an impulse at the 10 second mark": 0.1 s long, as the section 3.3.2 push (issue #7)
     kw = {"duration": 12.0, "pushes": (_push(p["t0"], p["t0"] + 0.1, p["force"]),)}
 
+    def feet(m: Metrics) -> str:
+        """The pinned stance foot's force (section 7.1.2), reported apart from the outcome."""
+        f = m.get("min_stance_normal_force")
+        if f is None:
+            return ""
+        if m.get("stance_pull_time") is None:
+            return f"; stance foot loaded (>= {f:.0f} N)"
+        return (f"; pinned stance foot pulled from {m['stance_pull_time']:.2f} s "
+                f"(down to {f:.0f} N, {100 * m.get('stance_pull_fraction', 0):.1f} % of samples)")
+
+    def stiff(m: Metrics) -> str:
+        lo, hi = m.get("stiffness_min"), m.get("stiffness_max")
+        return "" if lo is None else f"; stiffness {lo / 1e3:.0f} … {hi / 1e3:.0f} N/mm"
+
     def walks(label: str, want_walk: bool) -> Callable[[dict[str, Metrics]],
                                                        tuple[str, bool | None]]:
-        return lambda m: (_outcome(m[label]), _walked(m[label]) == want_walk)
+        return lambda m: (_outcome(m[label]) + stiff(m[label]) + feet(m[label]),
+                          _walked(m[label]) == want_walk)
 
+    laws = ("vs-ba defaults = the thesis's controller (eq. 7.18 single stance, eq. 7.21 PD "
+            "double stance, Kp 1000, Kd 75, C 0.5, stance foot pinned)")
     return [
-        Claim("ch7-push", 7, f"Table 7.1 robot, vs-ba defaults (fl double stance, contact "
-              f"limits; not in the thesis) on slipsl-vsba, push {p['force']} N at {p['t0']} s, "
-              "12 s", (("on", RunRequest("slipsl-vsba", "vs-ba", **kw)),),
+        Claim("ch7-push", 7, f"Table 7.1 robot, {laws}, on slipsl-vsba, push {p['force']} N "
+              f"at {p['t0']} s, 12 s", (("on", RunRequest("slipsl-vsba", "vs-ba", **kw)),),
               p["with_vs_controller"], walks("on", True)),
         Claim("ch7-no-stiffness", 7, "the same without the stiffness controller",
               (("off", RunRequest("slipsl-vsba", "vs-ba", stiffness_control=False, **kw)),),
               p["without"], walks("off", False)),
-        Claim("ch7-as-written", 7, "the thesis's laws as written (eq. 7.21 PD double stance, "
-              "no contact limits), the same push",
-              (("pd", RunRequest("slipsl-vsba", "vs-ba", ds_control="pd", contact_limits=False,
-                             **kw)),),
-              p["with_vs_controller"], walks("pd", True)),
     ]
 
 

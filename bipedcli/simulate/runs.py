@@ -131,9 +131,10 @@ class RunRequest:
     #: vslipsl only (``bipedcli.simulate.vslipsl_robot``): False disables the template's
     #: responses (eq. 3.35, ``--no-template-response``).
     template_response: bool = True
-    #: vslipsl only: hold the feet with bilateral constraints (a diagnostic; the default
-    #: unilateral feet make a pulled foot a fall).
-    bilateral_feet: bool = False
+    #: vslipsl and vs-ba: True holds the feet with bilateral constraints (vslipsl: a
+    #: diagnostic), False makes a pulled stance foot a fall; None: the controller's default
+    #: (vslipsl unilateral, vs-ba pinned as section 7.1.2).
+    bilateral_feet: bool | None = None
     #: vs-ba only (``bipedcli.simulate.vsba_robot``, chapter 7): False sets the biarticular
     #: stiffness inputs to zero (``--no-stiffness-control``); the reading of eq. 7.36
     #: (``--stiffness-law``).
@@ -167,8 +168,11 @@ class RunRequest:
     ss_allocation: str | None = None
     task_weights: str | None = None
     #: vs-ba only: contact-respecting torques in both phases (``--contact-limits``; None:
-    #: the default, on).
+    #: the default, off), the largest spring stiffness [N/m] and the decoder's accepted
+    #: residual [m] (``VSBASettings``; None: the defaults).
     contact_limits: bool | None = None
+    stiffness_max: float | None = None
+    decoder_tolerance: float | None = None
 
 
 @dataclass
@@ -489,8 +493,9 @@ def check_options(req: RunRequest) -> None:
     """
     if not req.template_response and req.controller != "vslipsl":
         raise InputError("--no-template-response: only with --controller vslipsl (eq. 3.35)")
-    if req.bilateral_feet and req.controller not in ("vslipsl", "vs-ba"):
-        raise InputError("--bilateral-feet: only with --controller vslipsl or vs-ba")
+    if req.bilateral_feet is not None and req.controller not in ("vslipsl", "vs-ba"):
+        raise InputError("--bilateral-feet/--unilateral-feet: only with --controller vslipsl "
+                         "or vs-ba")
     if req.controller != "task-fl":
         for flag, value in (("--ds-allocation", req.ds_allocation),
                             ("--weighting", req.weighting), ("--ds-ankle", req.ds_ankle),
@@ -504,6 +509,8 @@ def check_options(req: RunRequest) -> None:
                           ("--stiffness-law", req.stiffness_law != "deviation"),
                           ("--ds-control", req.ds_control is not None),
                           ("--contact-limits", req.contact_limits is not None),
+                          ("--stiffness-max", req.stiffness_max is not None),
+                          ("--decoder-tolerance", req.decoder_tolerance is not None),
                           ("--gravity-fade", req.gravity_fade is not None)):
             if bad:
                 raise InputError(f"{flag}: only with --controller vs-ba (chapter 7)")

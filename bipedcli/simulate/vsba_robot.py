@@ -195,13 +195,15 @@ class VSBASettings:
     arm_fraction: float = 0.3
     min_progress: float = 0.02
     max_phase_factor: float = 3.0
-    unilateral: bool = True
+    unilateral: bool = False
     liftoff: str = "template"
-    switch_blend: float = 0.1
-    ds_control: str = "fl"
+    switch_blend: float = 0.0
+    ds_control: str = "pd"
     gravity_fade: bool = False
-    contact: bool = True
+    contact: bool = False
     min_normal_force: float = 10.0
+    stiffness_max: float = vs_ba.STIFFNESS_MAX_RATIO * vs_ba.KAPPA
+    decoder_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
         if self.ds_control not in vs_ba.DS_CONTROLS:
@@ -209,6 +211,12 @@ class VSBASettings:
                              f"{', '.join(vs_ba.DS_CONTROLS)}")
         if not (math.isfinite(self.switch_blend) and self.switch_blend >= 0):
             raise InputError(f"switch_blend {self.switch_blend!r} must be a number >= 0 (s)")
+        if not self.stiffness_max >= 0:  # inf allowed: unbounded above
+            raise InputError(f"stiffness_max {self.stiffness_max!r} must be a number >= 0 "
+                             "(N/m; inf: no upper bound)")
+        if not (math.isfinite(self.decoder_tolerance) and self.decoder_tolerance >= 0):
+            raise InputError(f"decoder_tolerance {self.decoder_tolerance!r} must be a number "
+                             ">= 0 (m)")
 
     def describe(self) -> dict[str, Any]:
         """Canonical JSON-able form."""
@@ -333,7 +341,8 @@ class VSBALoop(SampledLoop):
         self.p_t = np.asarray(reference.p, dtype=float)
         self.L0_ds = float(self.p_t[list(self.template.p_names).index("L0_ds")])
         self.ctrl = VSLIPSLController(self.template, reference)
-        self.ed = EncoderDecoder(self.model, self.template, p_template=reference.p)
+        self.ed = EncoderDecoder(self.model, self.template, p_template=reference.p,
+                                 decoder_accept=self.s.decoder_tolerance)
         fns = _compiled(self.model, self.s.ds_control, self.s.contact)
         self._rhs, self._aux, self._lam, self._kin = (dict(fns["rhs"]), dict(fns["aux"]),
                                                       dict(fns["lam"]), fns["kin"])
@@ -411,7 +420,7 @@ class VSBALoop(SampledLoop):
         self.ratios = np.array([p_st, p_sw])
         if self.s.stiffness_control:
             self._u_ba = vs_ba.stiffness_inputs(p_st, p_sw, self.s.law, self.s.c,
-                                                self.s.kappa)  # eq. 7.36
+                                                self.s.kappa, self.s.stiffness_max)  # 7.36
         else:
             self._u_ba = np.zeros(2)
         self._ref_k = np.concatenate([q_s, qd_s])
@@ -528,6 +537,8 @@ class VSBALoop(SampledLoop):
             R_y = float(np.asarray(self._aux[phase()].fast(x, self._set_P(tc, w))[4]
                                    ).reshape(-1)[1])
             self.min_normal_force = min(self.min_normal_force, R_y)
+            if R_y < 0 and self.first_pull_time is None:
+                self.first_pull_time = tc  # a pinned stance foot pulled (reported)
             if s.unilateral and R_y < 0:
                 return (f"stance-foot normal force below zero at {tc:.4f} s (the foot would "
                         "lift)")
@@ -551,6 +562,8 @@ class VSBALoop(SampledLoop):
                 return f"hip below {s.hip_min:g} m"
             if abs(guard[2]) > s.torso_max:
                 return f"|theta5| above {s.torso_max:g} rad"
+            if R[1] < 0 and self.first_pull_time is None:
+                self.first_pull_time = tc  # a pinned stance foot pulled (reported)
             if s.unilateral and R[1] < 0:
                 return "stance-foot normal force below zero (the foot would lift)"
             if mode == SS and guard[0] < -0.02:
@@ -572,6 +585,8 @@ class VSBALoop(SampledLoop):
         fall: str | None = None
         self._blend = None
         self.min_normal_force = math.inf
+        #: first time the stance foot's normal force was below zero (s; None: never)
+        self.first_pull_time: float | None = None
         for k in range(n_ticks):
             t = k * dt
             fall = control(t)
@@ -698,6 +713,14 @@ def vsba_metrics(loop: VSBALoop, run: VSBARun) -> dict[str, Any]:
         "min_stance_normal_force": (min(float(smp["R_st"][:, 1].min()),
                                         getattr(loop, "min_normal_force", math.inf))
                                     if n else float("nan")),
+        # the stance foot's force, reported and checked apart from the outcome: with the
+        # stance foot pinned (section 7.1.2, the default) a pull is not a fall
+        "stance_pull_time": getattr(loop, "first_pull_time", None),
+        "stance_pull_fraction": float(np.mean(smp["R_st"][:, 1] < 0)) if n else 0.0,
+        "stiffness_min": (float((loop.s.kappa + smp["u_ba"]).min()) if n else None),
+        "stiffness_max": (float((loop.s.kappa + smp["u_ba"]).max()) if n else None),
+        "decoder_inexact": int(getattr(loop.ed, "decoder_inexact", 0)),
+        "decoder_residual_max": float(getattr(loop.ed, "decoder_residual_max", 0.0)),
         "double_stance_fraction": float(np.mean(ds)) if n else 0.0,
         "double_stances": sum(1 for e in los if e.get("double_stance")),
         "ds_support_min": (float(((smp["R_st"][ds, 1] + smp["lam"][ds, 1]) / weight).min())
@@ -750,9 +773,14 @@ def prepare_vsba(req: Any, library: Any) -> Prepared:
         extra["gravity_fade"] = bool(req.gravity_fade)
     if getattr(req, "contact_limits", None) is not None:
         extra["contact"] = bool(req.contact_limits)
+    bilateral = getattr(req, "bilateral_feet", None)  # None: pinned (section 7.1.2)
+    if bilateral is not None:
+        extra["unilateral"] = not bool(bilateral)
+    for name in ("stiffness_max", "decoder_tolerance"):
+        if getattr(req, name, None) is not None:
+            extra[name] = float(getattr(req, name))
     settings = VSBASettings(stiffness_control=bool(getattr(req, "stiffness_control", True)),
                             law=law, torque_limit=float(req.torque_limit), liftoff=liftoff,
-                            unilateral=not bool(getattr(req, "bilateral_feet", False)),
                             **extra)
     if settings.gravity_fade and (settings.ds_control == "pd"
                                   or (settings.ds_control == "fl" and settings.contact)):
@@ -764,7 +792,7 @@ def prepare_vsba(req: Any, library: Any) -> Prepared:
         "robot": {"preset": "table_2_3", "actuation": "under",
                   "biarticular": {"kappa": settings.kappa, "r": settings.r},
                   "variable_stiffness": True},
-        "feet": "unilateral" if settings.unilateral else "bilateral",
+        "feet": "unilateral" if settings.unilateral else "pinned",
         "controller": {"name": "vs-ba", "gains": "eq-7.37",
                        "stiffness_control": settings.stiffness_control,
                        "stiffness_law": settings.law, "C": settings.c,
