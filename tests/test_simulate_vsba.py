@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bipedcli.errors import InputError
 from bipedcli.store import open_library
 
 
@@ -184,7 +185,83 @@ def test_energy_ratios_and_stiffness_law() -> None:
         vs_ba.stiffness_inputs(1.0, 1.0, "bogus")
 
 
+def test_defaults_are_the_thesis_controller() -> None:
+    """Chapter 7's stated laws are the defaults (eqs. 7.18, 7.21, 7.36, 7.37; section 7.1.2's
+    pinned stance foot; references not blended); the readings of what it leaves open are
+    named settings."""
+    from bipedcli.simulate.vsba_robot import VSBASettings
+
+    s = VSBASettings()
+    assert (s.ds_control, s.contact, s.unilateral, s.switch_blend) == ("pd", False, False, 0.0)
+    assert (s.kp, s.kd, s.c, s.kappa, s.r) == (1000.0, 75.0, 0.5, 75e3, 2.0)
+    assert s.stiffness_max == 150e3 and s.decoder_tolerance == 0.01
+    assert s.torque_limit == 200.0 and s.liftoff == "template"
+    for bad in ({"stiffness_max": -1.0}, {"decoder_tolerance": float("nan")}):
+        with pytest.raises(InputError):
+            VSBASettings(**bad)
+
+
+def test_stiffness_stays_in_the_physical_range() -> None:
+    """kappa + u_ba in [0, k_max] whatever the energy ratio (eq. 7.36 itself is unbounded)."""
+    from bipedcli.control import vs_ba
+
+    for law in vs_ba.STIFFNESS_LAWS:
+        for p in (-1e6, -3.0, 0.0, 1.0, 1.7, 40.0, 1e6):
+            u = vs_ba.stiffness_inputs(p, p, law)
+            assert np.all(75e3 + u >= 0.0) and np.all(75e3 + u <= 150e3 + 1e-9)
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(40.0, -40.0), [75e3, -75e3])
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(1.5, 0.8), [0.25 * 75e3, -0.1 * 75e3])
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(40.0, 1.0, k_max=float("inf")),
+                               [19.5 * 75e3, 0.0])
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(40.0, 1.0, k_max=100e3), [25e3, 0.0])
+    with pytest.raises(InputError):
+        vs_ba.stiffness_inputs(1.0, 1.0, k_max=-1.0)
+
+
+def test_decoder_failure_handling() -> None:
+    """``decoder_accept``: an unreachable target fails the strict decoder; with a tolerance
+    above its least-squares residual it is used (and counted), below it it still fails."""
+    from bipedcli.control import vs_ba
+    from bipedcli.control.encdec import EncoderDecoder
+    from bipedcli.errors import JobFailedError
+
+    m = vs_ba.robot()
+    z, zd, feet = np.array([0.1, 0.93]), np.zeros(2), np.array([0.0, -0.3])
+    far = np.array([-1.9, 0.0])  # rear foot beyond the legs' reach (0.96 m each)
+    with pytest.raises(JobFailedError, match="decoder did not converge"):
+        EncoderDecoder(m).decode_ds(z, zd, feet, far)
+    loose = EncoderDecoder(m, decoder_accept=10.0)
+    q, _, _ = loose.decode_ds(z, zd, feet, far)
+    r = loose.decoder_residual_max
+    assert loose.decoder_inexact == 1 and 1e-3 < r < 10.0 and np.all(np.isfinite(q))
+    with pytest.raises(JobFailedError):
+        EncoderDecoder(m, decoder_accept=0.5 * r).decode_ds(z, zd, feet, far)
+    ok = EncoderDecoder(m, decoder_accept=10.0)
+    ok.decode_ds(z, zd, feet, np.array([-0.3, 0.0]))  # reachable: exact, not counted
+    assert ok.decoder_inexact == 0 and ok.decoder_residual_max < 1e-9
+
+
 # ------------------------------------------------------------------ closed loop
+def test_pinned_stance_foot_force_is_reported(slow: dict[str, object]) -> None:
+    """With the defaults (the thesis's controller, stance foot pinned) the pull of the landed
+    foot right after the first impact (0.519 s; the references jump to eq. 7.21's PD) is not
+    a fall but is reported: ``stance_pull_time``, ``min_stance_normal_force`` < 0, while the
+    same run on unilateral feet falls there."""
+    from bipedcli.simulate.vsba_robot import vsba_metrics
+
+    loop = _thesis_loop(slow["lib"], slow["id"])
+    run = loop.run(0.6)
+    m = vsba_metrics(loop, run)
+    assert m["outcome"] == "walked" and m["steps"] == 1
+    assert m["stance_pull_time"] == pytest.approx(0.519, abs=2e-3)
+    assert m["min_stance_normal_force"] < 0.0 and 0 <= m["stance_pull_fraction"] < 0.05
+    assert 0.0 <= m["stiffness_min"] <= m["stiffness_max"] <= 150e3
+    loop = _thesis_loop(slow["lib"], slow["id"], unilateral=True)
+    m = vsba_metrics(loop, loop.run(0.6))
+    assert m["outcome"] == "fell" and "stance-foot normal force below zero at 0.519" in (
+        m["fall_reason"])
+
+
 def test_first_single_stance_does_not_depend_on_stiffness(slow: dict[str, object]) -> None:
     """Consequence of eq. 7.18: before the first touch-down (0.52 s on this gait) the motion
     is identical with and without the stiffness controller; only the torques differ."""

@@ -206,7 +206,12 @@ def search(grid: GaitSearchGrid, library: Library, *, workers: int = 1, force: b
                                   "T_ss": g.metrics.get("T_ss"),
                                   "T_ds": g.metrics.get("T_ds")})
         tasks, where = [], []
-        for (i, j), gid in gaits.items():
+        # from the middle of the grid outwards (the middle gaits first: an interrupted search
+        # has stored the runs most likely to matter; the map is assembled by index)
+        ci, cj = (nv - 1) / 2, (nl - 1) / 2
+        order = sorted(gaits, key=lambda ij: (abs(ij[0] - ci) + abs(ij[1] - cj), ij))
+        for i, j in order:
+            gid = gaits[i, j]
             if gid is None:
                 continue
             for k, t0 in enumerate(grid.push_times):

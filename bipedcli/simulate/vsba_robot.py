@@ -26,16 +26,14 @@ Tracking
     joints with the spring torques compensated (eq. 7.18), double stance PD ``u = v``
     (eq. 7.21), ``Kp = 1000``, ``Kd = 75`` (eq. 7.37). References held to first order between
     control instants (``q*(t) = q*_k + qdot*_k (t - t_k)``), ``u_ba`` held.
-Choices where the thesis is open (``VSBASettings``; thesis-as-written values in brackets)
-    ``ds_control = "fl"`` ["pd"], ``contact = True`` [False], ``gravity_fade = False``
-        Double stance law: ``fl`` (default; eq. 7.18 with the constrained dynamics), eq.
-        7.21's PD (``pd``, as written) or ``pd-gravity`` (PD plus the static holding torques
-        of gravity); ``contact``: in both phases the law's torques wherever they keep every
-        foot on the ground loaded, else the closest torques that do. Neither is in the
-        thesis; with the thesis's laws as written (``pd``, no contact limits) the robot falls
-        at 7.15 s on ``slipsl-vsba``, with the defaults it walks and survives the section 7.3
-        push (docs/vsba.md, "Defaults").
-    ``switch_blend = 0.1`` s [0]
+Defaults: the thesis's controller (``VSBASettings``; docs/vsba.md)
+    ``ds_control = "pd"`` (eq. 7.21), ``contact = False``, ``unilateral = False`` (stance foot
+    pinned, section 7.1.2; its force reported), ``switch_blend = 0``; readings of what the
+    thesis leaves open: ``decoder_tolerance = 0.01`` m, ``stiffness_max = 2 kappa``, torque
+    limit 200 Nm, push 0.1 s. Variants (not in the thesis): ``fl`` / ``pd-gravity`` double
+    stance, ``contact`` (in both phases the law's torques wherever they keep every foot on
+    the ground loaded, else the closest torques that do), unilateral feet, a reference blend:
+    ``switch_blend = T`` [0]
         At every phase switch (touch-down, the controller's lift-off, the rear foot's
         lift-off) the references jump to the new phase's (at the first touch-down of the slow
         gait 0.30 rad/s in the joint velocities, a 22 Nm kick of the double stance PD): right
@@ -147,21 +145,23 @@ class VSBASettings:
         controller stays in double stance until the rear foot's force reaches zero
         (docs/vsba.md, "Lift-off").
     unilateral : bool
-        True (default, physical): the stance foot's normal force below zero is a fall (the
-        foot would lift). False (``--bilateral-feet``, a diagnostic, the thesis's pinned
-        stance foot): the force is only recorded (``min_stance_normal_force``).
+        False (default, ``--bilateral-feet``): the stance foot is pinned, as section 7.1.2
+        models it (eq. 7.1 has no contact condition for it); its normal force is recorded and
+        checked separately (``min_stance_normal_force``, ``stance_pull_time``,
+        ``stance_pull_fraction``), so a pulling foot is visible, not a fall. True
+        (``--unilateral-feet``, physical): a stance-foot normal force below zero is a fall.
     switch_blend : float
         Reference blend after every phase switch (touch-down, controller lift-off, lift-off),
         s: the robot-minus-reference error at the switch is added to ``q*, qdot*`` and faded
         out by a quintic over this time (as ``RobotSettings.switch_blend`` of the chapter 3
-        loop). 0 (as written): the references jump. Default 0.1 s.
+        loop; not in chapter 7). Default 0 (as written): the references jump.
     ds_control : str
-        Double stance tracking law (:data:`bipedcli.control.vs_ba.DS_CONTROLS`): ``fl``
-        (default; eq. 7.18's feedback linearization with the double stance constrained
-        dynamics, eqs. 7.15-7.17), ``pd`` (eq. 7.21 as written), ``pd-gravity`` (eq. 7.21
-        plus the static holding torques of gravity in the closed chain). docs/vsba.md. Only
-        ``pd`` is in the thesis; without ``contact`` the other two lose the landed foot at
-        the first touch-down.
+        Double stance tracking law (:data:`bipedcli.control.vs_ba.DS_CONTROLS`): ``pd``
+        (default, eq. 7.21 as written), ``fl`` (eq. 7.18's feedback linearization with the
+        double stance constrained dynamics, eqs. 7.15-7.17; it cancels the spring torques, so
+        the stiffness inputs cannot change the motion), ``pd-gravity`` (eq. 7.21 plus the
+        static holding torques of gravity in the closed chain). docs/vsba.md. Only ``pd`` is
+        in the thesis.
     gravity_fade : bool
         False (default): the ``pd-gravity`` compensation (``fl``: the feedback linearization)
         acts in full from the touch-down. True: it is faded in from eq. 7.21's PD by the
@@ -174,9 +174,18 @@ class VSBASettings:
         ``min_normal_force`` and within ``torque_limit``, otherwise the closest torques that
         do (:func:`bipedcli.control.vs_ba.contact_torques`; single stance and ``fl``: the
         feedback linearization's least squares, ``pd``/``pd-gravity``: least ``|u -
-        u_law|``). Default True; False: the thesis's laws as written.
+        u_law|``). Default False (the thesis's laws as written).
     min_normal_force : float
         With ``contact``, the least vertical force on a foot on the ground [N].
+    stiffness_max : float
+        Largest spring stiffness ``kappa + u_ba`` [N/m] (``--stiffness-max``; default 2
+        kappa, :data:`bipedcli.control.vs_ba.STIFFNESS_MAX_RATIO`; ``inf``: unbounded). The
+        stiffness never goes below 0. Not in the thesis (eq. 7.36 is unbounded).
+    decoder_tolerance : float
+        Decoder failure handling [m] (not in the thesis, whose ``fsolve`` returns its last
+        iterate): a decoding whose residual stays above the solver tolerance is used when the
+        residual is at most this (a template slightly out of the robot's reach); above it the
+        run ends as a fall ("decoder/encoder failed"). Default 0.01 m; 0: strict.
     """
 
     stiffness_control: bool = True
