@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bipedcli.errors import InputError
 from bipedcli.store import open_library
 
 
@@ -25,12 +26,30 @@ def slow(slipsl_gait_in_fresh_library) -> dict[str, object]:
                                         "step_length_max=0.3")
 
 
-#: The thesis's controller as written (eq. 7.21's PD in double stance, no contact limits);
-#: the package default is ``ds_control = "fl"`` with ``contact = True``.
+#: The settings the measurements of the tests below were made with (the package defaults
+#: until issue 17): fl double stance with contact limits, physical (unilateral) stance foot,
+#: 0.1 s reference blend, strict decoder, no upper stiffness bound. The package defaults are
+#: now the thesis's controller (eq. 7.21 PD, pinned stance foot, no blend; ``_thesis_loop``).
+LEGACY: dict[str, object] = {"ds_control": "fl", "contact": True, "unilateral": True,
+                             "switch_blend": 0.1, "decoder_tolerance": 0.0,
+                             "stiffness_max": float("inf")}
+#: The thesis's laws (eq. 7.21's PD in double stance, no contact limits) with the LEGACY
+#: feet, blend and decoder.
 AS_WRITTEN: dict[str, object] = {"ds_control": "pd", "contact": False}
 
 
 def _loop(lib: Path, gait: str, **settings: object):
+    from bipedcli.control.vslipsl import NaturalReference
+    from bipedcli.optimize.slipsl.trajectory import result_from_entry
+    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.vsba_robot import VSBALoop, VSBASettings
+
+    ref = NaturalReference(result_from_entry(find_gait(open_library(lib), gait)))
+    return VSBALoop(ref, VSBASettings(**{**LEGACY, **settings}))
+
+
+def _thesis_loop(lib: Path, gait: str, **settings: object):
+    """A loop with the package defaults (the thesis's controller) unless overridden."""
     from bipedcli.control.vslipsl import NaturalReference
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
     from bipedcli.simulate.runs import find_gait
@@ -166,7 +185,83 @@ def test_energy_ratios_and_stiffness_law() -> None:
         vs_ba.stiffness_inputs(1.0, 1.0, "bogus")
 
 
+def test_defaults_are_the_thesis_controller() -> None:
+    """Chapter 7's stated laws are the defaults (eqs. 7.18, 7.21, 7.36, 7.37; section 7.1.2's
+    pinned stance foot; references not blended); the readings of what it leaves open are
+    named settings."""
+    from bipedcli.simulate.vsba_robot import VSBASettings
+
+    s = VSBASettings()
+    assert (s.ds_control, s.contact, s.unilateral, s.switch_blend) == ("pd", False, False, 0.0)
+    assert (s.kp, s.kd, s.c, s.kappa, s.r) == (1000.0, 75.0, 0.5, 75e3, 2.0)
+    assert s.stiffness_max == 150e3 and s.decoder_tolerance == 0.01
+    assert s.torque_limit == 200.0 and s.liftoff == "template"
+    for bad in ({"stiffness_max": -1.0}, {"decoder_tolerance": float("nan")}):
+        with pytest.raises(InputError):
+            VSBASettings(**bad)
+
+
+def test_stiffness_stays_in_the_physical_range() -> None:
+    """kappa + u_ba in [0, k_max] whatever the energy ratio (eq. 7.36 itself is unbounded)."""
+    from bipedcli.control import vs_ba
+
+    for law in vs_ba.STIFFNESS_LAWS:
+        for p in (-1e6, -3.0, 0.0, 1.0, 1.7, 40.0, 1e6):
+            u = vs_ba.stiffness_inputs(p, p, law)
+            assert np.all(75e3 + u >= 0.0) and np.all(75e3 + u <= 150e3 + 1e-9)
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(40.0, -40.0), [75e3, -75e3])
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(1.5, 0.8), [0.25 * 75e3, -0.1 * 75e3])
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(40.0, 1.0, k_max=float("inf")),
+                               [19.5 * 75e3, 0.0])
+    np.testing.assert_allclose(vs_ba.stiffness_inputs(40.0, 1.0, k_max=100e3), [25e3, 0.0])
+    with pytest.raises(InputError):
+        vs_ba.stiffness_inputs(1.0, 1.0, k_max=-1.0)
+
+
+def test_decoder_failure_handling() -> None:
+    """``decoder_accept``: an unreachable target fails the strict decoder; with a tolerance
+    above its least-squares residual it is used (and counted), below it it still fails."""
+    from bipedcli.control import vs_ba
+    from bipedcli.control.encdec import EncoderDecoder
+    from bipedcli.errors import JobFailedError
+
+    m = vs_ba.robot()
+    z, zd, feet = np.array([0.1, 0.93]), np.zeros(2), np.array([0.0, -0.3])
+    far = np.array([-1.9, 0.0])  # rear foot beyond the legs' reach (0.96 m each)
+    with pytest.raises(JobFailedError, match="decoder did not converge"):
+        EncoderDecoder(m).decode_ds(z, zd, feet, far)
+    loose = EncoderDecoder(m, decoder_accept=10.0)
+    q, _, _ = loose.decode_ds(z, zd, feet, far)
+    r = loose.decoder_residual_max
+    assert loose.decoder_inexact == 1 and 1e-3 < r < 10.0 and np.all(np.isfinite(q))
+    with pytest.raises(JobFailedError):
+        EncoderDecoder(m, decoder_accept=0.5 * r).decode_ds(z, zd, feet, far)
+    ok = EncoderDecoder(m, decoder_accept=10.0)
+    ok.decode_ds(z, zd, feet, np.array([-0.3, 0.0]))  # reachable: exact, not counted
+    assert ok.decoder_inexact == 0 and ok.decoder_residual_max < 1e-9
+
+
 # ------------------------------------------------------------------ closed loop
+def test_pinned_stance_foot_force_is_reported(slow: dict[str, object]) -> None:
+    """With the defaults (the thesis's controller, stance foot pinned) the pull of the landed
+    foot right after the first impact (0.519 s; the references jump to eq. 7.21's PD) is not
+    a fall but is reported: ``stance_pull_time``, ``min_stance_normal_force`` < 0, while the
+    same run on unilateral feet falls there."""
+    from bipedcli.simulate.vsba_robot import vsba_metrics
+
+    loop = _thesis_loop(slow["lib"], slow["id"])
+    run = loop.run(0.6)
+    m = vsba_metrics(loop, run)
+    assert m["outcome"] == "walked" and m["steps"] == 1
+    assert m["stance_pull_time"] == pytest.approx(0.519, abs=2e-3)
+    assert m["min_stance_normal_force"] < 0.0 and 0 <= m["stance_pull_fraction"] < 0.05
+    assert 0.0 <= m["stiffness_min"] <= m["stiffness_max"] <= 150e3
+    loop = _thesis_loop(slow["lib"], slow["id"], unilateral=True)
+    m = vsba_metrics(loop, loop.run(0.6))
+    assert m["outcome"] == "fell" and "stance-foot normal force below zero at 0.519" in (
+        m["fall_reason"])
+
+
 def test_first_single_stance_does_not_depend_on_stiffness(slow: dict[str, object]) -> None:
     """Consequence of eq. 7.18: before the first touch-down (0.52 s on this gait) the motion
     is identical with and without the stiffness controller; only the torques differ."""
@@ -326,18 +421,25 @@ def test_cli_stores_a_vsba_run(slow: dict[str, object], run_cli) -> None:
     assert off["metrics"]["u_ba_st_max"] == 0.0
     lit = json.loads(run_cli(*args, "--stiffness-law", "literal").stdout)
     assert lit["spec"]["controller"]["stiffness_law"] == "literal"
-    # default: fl double stance with contact limits; every foot on the ground kept loaded
-    assert out["spec"]["controller"]["contact_limits"] is True
-    assert out["spec"]["settings"]["contact"] is True
-    assert out["spec"]["settings"]["ds_control"] == "fl"
-    assert m["min_stance_normal_force"] >= 10.0 - 1e-3
-    explicit = json.loads(run_cli(*args, "--ds-control", "fl", "--contact-limits").stdout)
+    # default: the thesis's controller (eq. 7.21 PD, no contact limits, pinned stance foot,
+    # no blend), stiffness within [0, 2 kappa], the stance foot's force reported
+    st = out["spec"]["settings"]
+    assert "contact_limits" not in out["spec"]["controller"] and "contact" not in st
+    assert st["ds_control"] == "pd" and st["unilateral"] is False and st["switch_blend"] == 0
+    assert st["stiffness_max"] == 150e3 and st["decoder_tolerance"] == 0.01
+    assert out["spec"]["feet"] == "pinned"
+    assert 0.0 <= m["stiffness_min"] <= m["stiffness_max"] <= 150e3
+    assert "stance_pull_time" in m and "min_stance_normal_force" in m
+    explicit = json.loads(run_cli(*args, "--ds-control", "pd", "--no-contact-limits",
+                                  "--bilateral-feet", "--stiffness-max", "150000").stdout)
     assert explicit["cached"] and explicit["id"] == out["id"]
-    # as written: the spec (and so the run id) of the earlier default, without contact keys
-    aw = json.loads(run_cli(*args, "--ds-control", "pd", "--no-contact-limits").stdout)
-    assert aw["id"] != out["id"] and "contact_limits" not in aw["spec"]["controller"]
-    assert "contact" not in aw["spec"]["settings"]
-    assert aw["spec"]["settings"]["ds_control"] == "pd"
+    # the earlier default, a labelled variant: fl with contact limits on physical feet
+    fl = json.loads(run_cli(*args, "--ds-control", "fl", "--contact-limits",
+                            "--unilateral-feet", "--switch-blend", "0.1").stdout)
+    assert fl["id"] != out["id"] and fl["spec"]["controller"]["contact_limits"] is True
+    assert fl["spec"]["feet"] == "unilateral" and fl["spec"]["settings"]["contact"] is True
+    if fl["metrics"]["outcome"] == "walked":
+        assert fl["metrics"]["min_stance_normal_force"] >= 10.0 - 1e-3
     table = run_cli("--library", lib, "simulate", slow["id"][:12], "--controller", "vs-ba",
                     "--duration", "1.2", "--push", "0.2:0.25:-20:0")
     assert table.exit_code == 0
@@ -351,7 +453,11 @@ def test_cli_stores_a_vsba_run(slow: dict[str, object], run_cli) -> None:
     ("--controller", "vs-ba", "--gains", "1,2"),
     ("--controller", "vs-ba", "--no-template-response"),
     ("--controller", "vs-ba", "--duration", "0"),
-    ("--controller", "vs-ba", "--gravity-fade"),  # no effect with the defaults (fl + contact)
+    ("--controller", "vs-ba", "--gravity-fade"),  # no effect with the default pd
+    ("--controller", "vs-ba", "--stiffness-max", "-1"),
+    ("--controller", "vs-ba", "--decoder-tolerance", "-0.01"),
+    ("--controller", "phase", "--stiffness-max", "1e5"),
+    ("--controller", "task-fl", "--decoder-tolerance", "0.01"),
     ("--controller", "vs-ba", "--gravity-fade", "--ds-control", "pd", "--no-contact-limits"),
     ("--controller", "phase", "--no-stiffness-control"),
     ("--controller", "task-fl", "--contact-limits"),

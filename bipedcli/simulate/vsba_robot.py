@@ -26,16 +26,14 @@ Tracking
     joints with the spring torques compensated (eq. 7.18), double stance PD ``u = v``
     (eq. 7.21), ``Kp = 1000``, ``Kd = 75`` (eq. 7.37). References held to first order between
     control instants (``q*(t) = q*_k + qdot*_k (t - t_k)``), ``u_ba`` held.
-Choices where the thesis is open (``VSBASettings``; thesis-as-written values in brackets)
-    ``ds_control = "fl"`` ["pd"], ``contact = True`` [False], ``gravity_fade = False``
-        Double stance law: ``fl`` (default; eq. 7.18 with the constrained dynamics), eq.
-        7.21's PD (``pd``, as written) or ``pd-gravity`` (PD plus the static holding torques
-        of gravity); ``contact``: in both phases the law's torques wherever they keep every
-        foot on the ground loaded, else the closest torques that do. Neither is in the
-        thesis; with the thesis's laws as written (``pd``, no contact limits) the robot falls
-        at 7.15 s on ``slipsl-vsba``, with the defaults it walks and survives the section 7.3
-        push (docs/vsba.md, "Defaults").
-    ``switch_blend = 0.1`` s [0]
+Defaults: the thesis's controller (``VSBASettings``; docs/vsba.md)
+    ``ds_control = "pd"`` (eq. 7.21), ``contact = False``, ``unilateral = False`` (stance foot
+    pinned, section 7.1.2; its force reported), ``switch_blend = 0``; readings of what the
+    thesis leaves open: ``decoder_tolerance = 0.01`` m, ``stiffness_max = 2 kappa``, torque
+    limit 200 Nm, push 0.1 s. Variants (not in the thesis): ``fl`` / ``pd-gravity`` double
+    stance, ``contact`` (in both phases the law's torques wherever they keep every foot on
+    the ground loaded, else the closest torques that do), unilateral feet, a reference blend:
+    ``switch_blend = T`` [0]
         At every phase switch (touch-down, the controller's lift-off, the rear foot's
         lift-off) the references jump to the new phase's (at the first touch-down of the slow
         gait 0.30 rad/s in the joint velocities, a 22 Nm kick of the double stance PD): right
@@ -147,21 +145,23 @@ class VSBASettings:
         controller stays in double stance until the rear foot's force reaches zero
         (docs/vsba.md, "Lift-off").
     unilateral : bool
-        True (default, physical): the stance foot's normal force below zero is a fall (the
-        foot would lift). False (``--bilateral-feet``, a diagnostic, the thesis's pinned
-        stance foot): the force is only recorded (``min_stance_normal_force``).
+        False (default, ``--bilateral-feet``): the stance foot is pinned, as section 7.1.2
+        models it (eq. 7.1 has no contact condition for it); its normal force is recorded and
+        checked separately (``min_stance_normal_force``, ``stance_pull_time``,
+        ``stance_pull_fraction``), so a pulling foot is visible, not a fall. True
+        (``--unilateral-feet``, physical): a stance-foot normal force below zero is a fall.
     switch_blend : float
         Reference blend after every phase switch (touch-down, controller lift-off, lift-off),
         s: the robot-minus-reference error at the switch is added to ``q*, qdot*`` and faded
         out by a quintic over this time (as ``RobotSettings.switch_blend`` of the chapter 3
-        loop). 0 (as written): the references jump. Default 0.1 s.
+        loop; not in chapter 7). Default 0 (as written): the references jump.
     ds_control : str
-        Double stance tracking law (:data:`bipedcli.control.vs_ba.DS_CONTROLS`): ``fl``
-        (default; eq. 7.18's feedback linearization with the double stance constrained
-        dynamics, eqs. 7.15-7.17), ``pd`` (eq. 7.21 as written), ``pd-gravity`` (eq. 7.21
-        plus the static holding torques of gravity in the closed chain). docs/vsba.md. Only
-        ``pd`` is in the thesis; without ``contact`` the other two lose the landed foot at
-        the first touch-down.
+        Double stance tracking law (:data:`bipedcli.control.vs_ba.DS_CONTROLS`): ``pd``
+        (default, eq. 7.21 as written), ``fl`` (eq. 7.18's feedback linearization with the
+        double stance constrained dynamics, eqs. 7.15-7.17; it cancels the spring torques, so
+        the stiffness inputs cannot change the motion), ``pd-gravity`` (eq. 7.21 plus the
+        static holding torques of gravity in the closed chain). docs/vsba.md. Only ``pd`` is
+        in the thesis.
     gravity_fade : bool
         False (default): the ``pd-gravity`` compensation (``fl``: the feedback linearization)
         acts in full from the touch-down. True: it is faded in from eq. 7.21's PD by the
@@ -174,9 +174,18 @@ class VSBASettings:
         ``min_normal_force`` and within ``torque_limit``, otherwise the closest torques that
         do (:func:`bipedcli.control.vs_ba.contact_torques`; single stance and ``fl``: the
         feedback linearization's least squares, ``pd``/``pd-gravity``: least ``|u -
-        u_law|``). Default True; False: the thesis's laws as written.
+        u_law|``). Default False (the thesis's laws as written).
     min_normal_force : float
         With ``contact``, the least vertical force on a foot on the ground [N].
+    stiffness_max : float
+        Largest spring stiffness ``kappa + u_ba`` [N/m] (``--stiffness-max``; default 2
+        kappa, :data:`bipedcli.control.vs_ba.STIFFNESS_MAX_RATIO`; ``inf``: unbounded). The
+        stiffness never goes below 0. Not in the thesis (eq. 7.36 is unbounded).
+    decoder_tolerance : float
+        Decoder failure handling [m] (not in the thesis, whose ``fsolve`` returns its last
+        iterate): a decoding whose residual stays above the solver tolerance is used when the
+        residual is at most this (a template slightly out of the robot's reach); above it the
+        run ends as a fall ("decoder/encoder failed"). Default 0.01 m; 0: strict.
     """
 
     stiffness_control: bool = True
@@ -195,13 +204,15 @@ class VSBASettings:
     arm_fraction: float = 0.3
     min_progress: float = 0.02
     max_phase_factor: float = 3.0
-    unilateral: bool = True
+    unilateral: bool = False
     liftoff: str = "template"
-    switch_blend: float = 0.1
-    ds_control: str = "fl"
+    switch_blend: float = 0.0
+    ds_control: str = "pd"
     gravity_fade: bool = False
-    contact: bool = True
+    contact: bool = False
     min_normal_force: float = 10.0
+    stiffness_max: float = vs_ba.STIFFNESS_MAX_RATIO * vs_ba.KAPPA
+    decoder_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
         if self.ds_control not in vs_ba.DS_CONTROLS:
@@ -209,6 +220,12 @@ class VSBASettings:
                              f"{', '.join(vs_ba.DS_CONTROLS)}")
         if not (math.isfinite(self.switch_blend) and self.switch_blend >= 0):
             raise InputError(f"switch_blend {self.switch_blend!r} must be a number >= 0 (s)")
+        if not self.stiffness_max >= 0:  # inf allowed: unbounded above
+            raise InputError(f"stiffness_max {self.stiffness_max!r} must be a number >= 0 "
+                             "(N/m; inf: no upper bound)")
+        if not (math.isfinite(self.decoder_tolerance) and self.decoder_tolerance >= 0):
+            raise InputError(f"decoder_tolerance {self.decoder_tolerance!r} must be a number "
+                             ">= 0 (m)")
 
     def describe(self) -> dict[str, Any]:
         """Canonical JSON-able form."""
@@ -333,7 +350,8 @@ class VSBALoop(SampledLoop):
         self.p_t = np.asarray(reference.p, dtype=float)
         self.L0_ds = float(self.p_t[list(self.template.p_names).index("L0_ds")])
         self.ctrl = VSLIPSLController(self.template, reference)
-        self.ed = EncoderDecoder(self.model, self.template, p_template=reference.p)
+        self.ed = EncoderDecoder(self.model, self.template, p_template=reference.p,
+                                 decoder_accept=self.s.decoder_tolerance)
         fns = _compiled(self.model, self.s.ds_control, self.s.contact)
         self._rhs, self._aux, self._lam, self._kin = (dict(fns["rhs"]), dict(fns["aux"]),
                                                       dict(fns["lam"]), fns["kin"])
@@ -411,7 +429,7 @@ class VSBALoop(SampledLoop):
         self.ratios = np.array([p_st, p_sw])
         if self.s.stiffness_control:
             self._u_ba = vs_ba.stiffness_inputs(p_st, p_sw, self.s.law, self.s.c,
-                                                self.s.kappa)  # eq. 7.36
+                                                self.s.kappa, self.s.stiffness_max)  # 7.36
         else:
             self._u_ba = np.zeros(2)
         self._ref_k = np.concatenate([q_s, qd_s])
@@ -528,6 +546,8 @@ class VSBALoop(SampledLoop):
             R_y = float(np.asarray(self._aux[phase()].fast(x, self._set_P(tc, w))[4]
                                    ).reshape(-1)[1])
             self.min_normal_force = min(self.min_normal_force, R_y)
+            if R_y < 0 and self.first_pull_time is None:
+                self.first_pull_time = tc  # a pinned stance foot pulled (reported)
             if s.unilateral and R_y < 0:
                 return (f"stance-foot normal force below zero at {tc:.4f} s (the foot would "
                         "lift)")
@@ -551,6 +571,8 @@ class VSBALoop(SampledLoop):
                 return f"hip below {s.hip_min:g} m"
             if abs(guard[2]) > s.torso_max:
                 return f"|theta5| above {s.torso_max:g} rad"
+            if R[1] < 0 and self.first_pull_time is None:
+                self.first_pull_time = tc  # a pinned stance foot pulled (reported)
             if s.unilateral and R[1] < 0:
                 return "stance-foot normal force below zero (the foot would lift)"
             if mode == SS and guard[0] < -0.02:
@@ -572,6 +594,8 @@ class VSBALoop(SampledLoop):
         fall: str | None = None
         self._blend = None
         self.min_normal_force = math.inf
+        #: first time the stance foot's normal force was below zero (s; None: never)
+        self.first_pull_time: float | None = None
         for k in range(n_ticks):
             t = k * dt
             fall = control(t)
@@ -698,6 +722,14 @@ def vsba_metrics(loop: VSBALoop, run: VSBARun) -> dict[str, Any]:
         "min_stance_normal_force": (min(float(smp["R_st"][:, 1].min()),
                                         getattr(loop, "min_normal_force", math.inf))
                                     if n else float("nan")),
+        # the stance foot's force, reported and checked apart from the outcome: with the
+        # stance foot pinned (section 7.1.2, the default) a pull is not a fall
+        "stance_pull_time": getattr(loop, "first_pull_time", None),
+        "stance_pull_fraction": float(np.mean(smp["R_st"][:, 1] < 0)) if n else 0.0,
+        "stiffness_min": (float((loop.s.kappa + smp["u_ba"]).min()) if n else None),
+        "stiffness_max": (float((loop.s.kappa + smp["u_ba"]).max()) if n else None),
+        "decoder_inexact": int(getattr(loop.ed, "decoder_inexact", 0)),
+        "decoder_residual_max": float(getattr(loop.ed, "decoder_residual_max", 0.0)),
         "double_stance_fraction": float(np.mean(ds)) if n else 0.0,
         "double_stances": sum(1 for e in los if e.get("double_stance")),
         "ds_support_min": (float(((smp["R_st"][ds, 1] + smp["lam"][ds, 1]) / weight).min())
@@ -750,9 +782,14 @@ def prepare_vsba(req: Any, library: Any) -> Prepared:
         extra["gravity_fade"] = bool(req.gravity_fade)
     if getattr(req, "contact_limits", None) is not None:
         extra["contact"] = bool(req.contact_limits)
+    bilateral = getattr(req, "bilateral_feet", None)  # None: pinned (section 7.1.2)
+    if bilateral is not None:
+        extra["unilateral"] = not bool(bilateral)
+    for name in ("stiffness_max", "decoder_tolerance"):
+        if getattr(req, name, None) is not None:
+            extra[name] = float(getattr(req, name))
     settings = VSBASettings(stiffness_control=bool(getattr(req, "stiffness_control", True)),
                             law=law, torque_limit=float(req.torque_limit), liftoff=liftoff,
-                            unilateral=not bool(getattr(req, "bilateral_feet", False)),
                             **extra)
     if settings.gravity_fade and (settings.ds_control == "pd"
                                   or (settings.ds_control == "fl" and settings.contact)):
@@ -764,7 +801,7 @@ def prepare_vsba(req: Any, library: Any) -> Prepared:
         "robot": {"preset": "table_2_3", "actuation": "under",
                   "biarticular": {"kappa": settings.kappa, "r": settings.r},
                   "variable_stiffness": True},
-        "feet": "unilateral" if settings.unilateral else "bilateral",
+        "feet": "unilateral" if settings.unilateral else "pinned",
         "controller": {"name": "vs-ba", "gains": "eq-7.37",
                        "stiffness_control": settings.stiffness_control,
                        "stiffness_law": settings.law, "C": settings.c,
