@@ -75,3 +75,9 @@ def test_command_summaries_are_whole() -> None:
 def test_long_summary_ends_at_a_clause_outside_parentheses() -> None:
     text = "Draw a thing (a, b; c) with care; then much more text " + "x" * 120 + "."
     assert command_summary(text) == "Draw a thing (a, b; c) with care."
+
+
+def test_completion_options_only_on_the_root(run_cli) -> None:
+    assert "--install-completion" in run_cli("--help").output
+    for command in (["simulate"], ["poincare"], ["sweep", "push"], ["library", "ls"]):
+        assert "--install-completion" not in run_cli(*command, "--help").output, command

@@ -154,7 +154,7 @@ def _printing(callback: Callable[..., Any]) -> Callable[..., Any]:
 
 def _spec_params() -> list[Any]:
     """Fresh ``--spec`` and ``--print-spec`` parameters, built by Typer itself."""
-    holder = typer.Typer()
+    holder = typer.Typer(add_completion=False)
 
     @holder.command()
     def _options(
