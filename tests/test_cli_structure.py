@@ -81,3 +81,18 @@ def test_completion_options_only_on_the_root(run_cli) -> None:
     assert "--install-completion" in run_cli("--help").output
     for command in (["simulate"], ["poincare"], ["sweep", "push"], ["library", "ls"]):
         assert "--install-completion" not in run_cli(*command, "--help").output, command
+
+
+def test_every_simulate_option_has_a_section(run_cli) -> None:
+    from bipedcli.cli.help_sections import SIMULATE_SECTIONS
+
+    root = typer.main.get_command(app)
+    simulate = root.get_command(None, "simulate")
+    listed = {n for names in SIMULATE_SECTIONS.values() for n in names} - {"help"}
+    options = {p.name for p in simulate.params if p.param_type_name == "option"} - {"help"}
+    assert options - listed == set(), "add these simulate options to SIMULATE_SECTIONS"
+    assert listed - options == set(), "SIMULATE_SECTIONS names options simulate does not have"
+    text = run_cli("simulate", "--help").output
+    for title in SIMULATE_SECTIONS:
+        assert f"{title}:" in text
+    assert "Other options:" not in text

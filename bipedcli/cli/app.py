@@ -17,6 +17,7 @@ import typer
 from typer.core import TyperGroup
 
 from bipedcli import __version__, notices
+from bipedcli.cli.help_sections import SimulateCommand
 from bipedcli.cli.output import err_console, info, warn
 from bipedcli.cli.spec_files import add_spec_options
 from bipedcli.cli.state import STATE, CliState, env_library
@@ -200,7 +201,7 @@ def register_subcommands() -> None:
     app.add_typer(optimize_app, name="optimize", cls=SummaryGroup)
     app.add_typer(report_app, name="report", cls=SummaryGroup)
     app.command("poincare")(poincare)
-    app.command("simulate")(simulate)
+    app.command("simulate", cls=SimulateCommand)(simulate)
     app.add_typer(sweep_app, name="sweep", cls=SummaryGroup)
     app.command("tune")(tune)
 
