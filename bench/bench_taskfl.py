@@ -26,7 +26,7 @@ def run(gait: str = "slipsl-A", repeat: int = 2, duration: float = 10.0
         ) -> list[dict[str, float | str]]:
     """Simulate each variant ``repeat`` times; rows with the best CPU time [s]."""
     from bipedcli.models import five_link
-    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.gaits import find_gait
     from bipedcli.simulate.tracking import SlipslReference, TrackingLoop, TrackingSettings
     from bipedcli.store import open_library
 

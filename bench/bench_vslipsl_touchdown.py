@@ -30,7 +30,7 @@ def first_switch(lib: str, gait: str, settings: dict[str, Any]) -> None:
     from bipedcli.control import joint_fl
     from bipedcli.control.vslipsl import NaturalReference
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
-    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.gaits import find_gait
     from bipedcli.simulate.vslipsl_robot import DS, RobotLoop, RobotSettings
     from bipedcli.store import open_library
 

@@ -96,3 +96,41 @@ def test_every_simulate_option_has_a_section(run_cli) -> None:
     for title in SIMULATE_SECTIONS:
         assert f"{title}:" in text
     assert "Other options:" not in text
+
+
+def _runtime_imports(path: Path) -> set[str]:
+    """Modules imported by ``path`` at run time (``if TYPE_CHECKING:`` blocks left out)."""
+    tree = ast.parse(path.read_text())
+    skipped = {id(n) for node in ast.walk(tree) if isinstance(node, ast.If)
+               and getattr(node.test, "id", getattr(node.test, "attr", "")) == "TYPE_CHECKING"
+               for n in ast.walk(node)}
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if id(node) in skipped:
+            continue
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            found.add(node.module)
+            found.update(f"{node.module}.{a.name}" for a in node.names)
+    return found
+
+
+def test_no_import_circles() -> None:
+    """No module reaches itself through imports (top level or inside functions)."""
+    modules = {".".join(p.relative_to(PKG.parent).with_suffix("").parts).removesuffix(
+        ".__init__"): p for p in PKG.rglob("*.py")}
+    graph = {m: {d for d in _runtime_imports(p) if d in modules and d != m
+                 and modules[d].name != "__init__.py"} for m, p in modules.items()}
+    circles = []
+    for start in graph:
+        stack, seen = [(start, [start])], set()
+        while stack:
+            node, path = stack.pop()
+            for nxt in graph[node]:
+                if nxt == start:
+                    circles.append(" -> ".join([*path, start]))
+                elif nxt not in seen:
+                    seen.add(nxt)
+                    stack.append((nxt, [*path, nxt]))
+    assert not circles, "import circles: " + "; ".join(sorted(set(circles))[:5])

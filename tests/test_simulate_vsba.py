@@ -41,7 +41,7 @@ AS_WRITTEN: dict[str, object] = {"ds_control": "pd", "contact": False}
 def _loop(lib: Path, gait: str, **settings: object):
     from bipedcli.control.vslipsl import NaturalReference
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
-    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.gaits import find_gait
     from bipedcli.simulate.vsba_robot import VSBALoop, VSBASettings
 
     ref = NaturalReference(result_from_entry(find_gait(open_library(lib), gait)))
@@ -52,7 +52,7 @@ def _thesis_loop(lib: Path, gait: str, **settings: object):
     """A loop with the package defaults (the thesis's controller) unless overridden."""
     from bipedcli.control.vslipsl import NaturalReference
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
-    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.gaits import find_gait
     from bipedcli.simulate.vsba_robot import VSBALoop, VSBASettings
 
     ref = NaturalReference(result_from_entry(find_gait(open_library(lib), gait)))

@@ -27,7 +27,7 @@ def slow(slipsl_gait_in_fresh_library) -> dict[str, object]:
 def _loop(lib: Path, gait: str, **settings: object):
     from bipedcli.control.vslipsl import NaturalReference
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
-    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.gaits import find_gait
     from bipedcli.simulate.vslipsl_robot import RobotLoop, RobotSettings
 
     ref = NaturalReference(result_from_entry(find_gait(open_library(lib), gait)))

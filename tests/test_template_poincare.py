@@ -15,7 +15,7 @@ from bipedcli.store import open_library
 def step_maps():
     """The lift-off maps of the shipped trajectory A under both templates."""
     from bipedcli.analysis.template_poincare import TemplateStepMap
-    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.gaits import find_gait
     from bipedcli.store import open_library as _open
 
     root = Path(__file__).resolve().parents[1] / "library"

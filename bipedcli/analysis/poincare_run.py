@@ -20,14 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from bipedcli.analysis.gait_map import (
-    SECTIONS,
-    MapSpec,
-    alpha_points,
-    parse_alpha_section,
-    vlo_points,
-    vlo_points_from_events,
-)
+from bipedcli.analysis.gait_map import MapSpec
 from bipedcli.analysis.poincare import (
     basin_probe,
     convergence,
@@ -35,6 +28,13 @@ from bipedcli.analysis.poincare import (
     iterate,
     restricted_multiplier,
     stability,
+)
+from bipedcli.analysis.sections import (
+    SECTIONS,
+    alpha_points,
+    parse_alpha_section,
+    vlo_points,
+    vlo_points_from_events,
 )
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.store import Entry, Library

@@ -168,7 +168,7 @@ def analyse_template(req: TemplatePoincareRequest, library: Library, force: bool
     tuple of (Entry, bool)
         The ``poincare/template-liftoff`` entry and whether it came from the cache.
     """
-    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.gaits import find_gait
 
     req.validate()
     gait = find_gait(library, req.gait)

@@ -6,10 +6,11 @@ from typing import Annotated, Any
 
 import typer
 
-from bipedcli.cli.output import emit, info, table
+from bipedcli.cli.output import emit, table
 from bipedcli.cli.progress import SimProgress
+from bipedcli.cli.run_report import finish_run
 from bipedcli.cli.state import STATE
-from bipedcli.errors import InputError, JobFailedError
+from bipedcli.errors import InputError
 from bipedcli.store import Entry, open_library
 
 _SUMMARY_KEYS = ("outcome", "fall_reason", "fall_rule", "fall_rules", "fall_time", "t_end",
@@ -378,29 +379,3 @@ def simulate(
     with SimProgress(f"simulate {gait}") as progress:
         entry, cached = simulate_run(req, lib, force=force, progress=progress)
     finish_run(entry, cached, _render, fail_on_fall, "robot")
-
-
-def finish_run(entry: Entry, cached: bool, render: Any, fail_on_fall: bool, who: str) -> None:
-    """Report a run (cache note, rendering) and turn a failed run or a fall into exit 1.
-
-    Parameters
-    ----------
-    entry : Entry
-        The run entry.
-    cached : bool
-        Whether it came from the library.
-    render : callable
-        ``render(entry, cached)`` prints it (table or ``--json``).
-    fail_on_fall : bool
-        ``--fail-on-fall``: a fall exits 1.
-    who : str
-        What fell, for the message (``robot``, ``vslipsl``...).
-    """
-    if cached:
-        info(f"run {entry.id[:12]} found in the library (not simulated again; --force re-runs)")
-    render(entry, cached)
-    if entry.status == "failed":
-        raise JobFailedError(f"run {entry.id[:12]} failed: {entry.solver.get('reason')}")
-    if fail_on_fall and entry.status != "ok":
-        raise JobFailedError(f"{who} fell at t={entry.metrics.get('fall_time'):.3f} s: "
-                             f"{entry.metrics.get('fall_reason')} (run {entry.id[:12]})")

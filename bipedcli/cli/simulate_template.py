@@ -10,6 +10,7 @@ from typing import Any
 
 from bipedcli.cli.output import emit, table
 from bipedcli.cli.progress import SimProgress
+from bipedcli.cli.run_report import finish_run
 from bipedcli.cli.state import STATE
 from bipedcli.errors import InputError
 from bipedcli.store import Entry, open_library
@@ -125,6 +126,4 @@ def run_template(gait: str, model: str, *, duration: float, steps: int | None,
     lib = open_library(STATE.library)
     with SimProgress(f"simulate {gait} ({model})") as progress:
         entry, cached = simulate_template(req, lib, force=force, progress=progress)
-    from bipedcli.cli.simulate import finish_run
-
     finish_run(entry, cached, render, fail_on_fall, model)

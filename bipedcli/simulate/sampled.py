@@ -60,7 +60,7 @@ def check_request(req: Any, library: Any, controller: str, what: str,
     NotFoundError
         Unknown gait.
     """
-    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.gaits import find_gait
 
     check_run_length(req.duration)
     check_torque_limit(req.torque_limit)

@@ -656,7 +656,7 @@ def prepare_template(req: TemplateRequest, library: Library) -> TemplatePrepared
         Unknown gait.
     """
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
-    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.gaits import find_gait
 
     if req.model not in TEMPLATE_MODELS:
         raise InputError(f"--model {req.model!r} unknown for a SLIP-SL gait; allowed: "

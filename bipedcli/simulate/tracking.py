@@ -939,7 +939,7 @@ def vlo_section(model: FiveLinkModel, smp: dict[str, NDArray[np.float64]]
 
     VLO: the CoM above the stance foot (``x_CoM = x_stance``, crossed upwards in single
     stance), located between output samples by
-    :func:`bipedcli.analysis.gait_map.vlo_points`. Coordinates
+    :func:`bipedcli.analysis.sections.vlo_points`. Coordinates
     ``theta_P = atan2(ydot_CoM, xdot_CoM)``, ``y_CoM`` and the robot's total energy.
 
     Returns
@@ -947,7 +947,7 @@ def vlo_section(model: FiveLinkModel, smp: dict[str, NDArray[np.float64]]
     numpy.ndarray, shape (n, 4)
         ``[t (s), theta_P (rad), y_CoM (m), E (J)]`` per crossing.
     """
-    from bipedcli.analysis.gait_map import vlo_points
+    from bipedcli.analysis.sections import vlo_points
 
     ss = smp["mode"] == 0  # in double stance x is relative to the rear foot: not a section
     t, x = smp["t"], smp["x"]
@@ -1007,7 +1007,7 @@ def prepare_taskfl(req: Any, library: Any) -> tuple[dict[str, Any], Entry, Track
     """
     from dataclasses import replace
 
-    from bipedcli.simulate.runs import find_gait
+    from bipedcli.simulate.gaits import find_gait
 
     check_run_length(req.duration)
     check_torque_limit(req.torque_limit)
