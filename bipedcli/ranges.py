@@ -1,6 +1,6 @@
 """One grammar for value lists on the command line: ``START:STOP:STEP`` or ``v1,v2,...``.
 
-Used by ``optimize walk --continuation KEY=...``, ``optimize slipsl --family KEY=...`` and the
+Used by ``optimize walk --family KEY=...``, ``optimize slipsl --family KEY=...`` and the
 axes of ``sweep delta-bar`` (``--r``, ``--kappa``, ``--seeds``); :func:`grid_value` is the
 rounding of the push-map and delta-bar grids.
 """

@@ -121,7 +121,7 @@ def test_typer_exit_passes_through(run_cli, failing_command) -> None:
 
 def test_error_messages_are_printed_verbatim(run_cli, tmp_path):
     """User input in an error is not interpreted as rich markup or emoji codes."""
-    res = run_cli("--library", str(tmp_path / "lib"), "optimize", "walk", "--continuation",
+    res = run_cli("--library", str(tmp_path / "lib"), "optimize", "walk", "--family",
                   "step_length=0.7:abc:0.1")
     assert res.exit_code == 2
     assert "'step_length=0.7:abc:0.1'" in res.stderr

@@ -70,7 +70,7 @@ def test_ls_json_is_valid_and_filters(run_cli, filled):
     res = run_cli("--library", str(root), "--json", "library", "ls", "--kind", "gait",
                   "--status", "ok")
     assert [r["id"] for r in json.loads(res.stdout)] == [ids[0]]
-    res = run_cli("--library", str(root), "--json", "library", "ls", "--model", "hzd")
+    res = run_cli("--library", str(root), "--json", "library", "ls", "--subkind", "hzd")
     assert [r["id"] for r in json.loads(res.stdout)] == [ids[2]]
     res = run_cli("--library", str(root), "--json", "library", "ls", "--tag", "push")
     assert [r["id"] for r in json.loads(res.stdout)] == [ids[2]]

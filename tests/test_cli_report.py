@@ -79,7 +79,7 @@ def test_plot_a_run_draws_its_stored_series(shipped_library, tmp_library, run_cl
     for rid, window in ((robot, "0.2:1.0"), (template, None)):
         out = tmp_path / f"{rid[:8]}.png"
         args = ["--library", str(tmp_library), "report", "plot", rid[:10], "-o", str(out)]
-        res = run_cli(*args, *(["--window", window] if window else []))
+        res = run_cli(*args, *(["--time-window", window] if window else []))
         assert res.exit_code == 0, res.output
         assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
 
@@ -91,7 +91,7 @@ def test_plot_run_bad_window(shipped_library, tmp_library, run_cli, tmp_path, wi
                   "1.5")
     out = tmp_path / "run.png"
     res = run_cli("--library", str(tmp_library), "report", "plot", rid[:10], "-o", str(out),
-                  "--window", window)
+                  "--time-window", window)
     assert res.exit_code == 2 and message in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and not out.exists()
 
@@ -102,7 +102,8 @@ def test_plot_run_bad_window(shipped_library, tmp_library, run_cli, tmp_path, wi
     (["report", "plot", "ch6-ba", "-o", "x.png", "--snapshots", "1"], "allowed 2-30"),
     (["report", "plot", "no-such-gait", "-o", "x.png"], "neither an id"),
     (["report", "table", "--chapter", "3"], "allowed: 2, 4, 5, 6"),
-    (["report", "plot", "ch6-ba", "-o", "x.png", "--window", "0:1"], "--window applies to runs"),
+    (["report", "plot", "ch6-ba", "-o", "x.png", "--time-window", "0:1"],
+     "--time-window applies to runs"),
 ])
 def test_bad_report_input_is_one_line_exit_2(shipped_library, run_cli, tmp_path, monkeypatch,
                                              args, message):

@@ -22,7 +22,7 @@ from bipedcli.store import open_library
 
 pytest.importorskip("distributed")
 
-TINY = ("--r", "1", "--kappa", "0,150", "--seeds", "0", "--resolution", "0.02",
+TINY = ("--r", "1", "--kappa-bar", "0,150", "--seeds", "0", "--resolution", "0.02",
         "--duration", "3")
 
 

@@ -22,7 +22,7 @@ def family(tmp_path_factory):
 
     lib = tmp_path_factory.mktemp("family")
     res = CliRunner().invoke(app, ["--json", "--library", str(lib), "optimize", "walk", *COARSE,
-                                   "--continuation", "step_length=0.22:0.26:0.02"])
+                                   "--family", "step_length=0.22:0.26:0.02"])
     assert res.exit_code == 0, res.output
     return lib, json.loads(res.stdout)
 
@@ -71,7 +71,7 @@ def test_warm_start_nearest_records_the_source(run_cli, family, tmp_path):
                                  "no_such_key=1,2", "step_length=0.2:0.3:0"])
 def test_bad_family_is_rejected_before_any_solve(run_cli, tmp_path, bad):
     lib = tmp_path / "lib"
-    res = run_cli("--library", str(lib), "optimize", "walk", *COARSE, "--continuation", bad)
+    res = run_cli("--library", str(lib), "optimize", "walk", *COARSE, "--family", bad)
     assert res.exit_code == 2
     assert res.stderr.startswith("error:") and len(res.stderr.strip().splitlines()) == 1
     assert "Traceback" not in res.output

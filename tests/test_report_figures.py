@@ -211,7 +211,7 @@ def test_animation_frames_from_the_stored_series(shipped_library, runs, run_cli,
     assert len(frame_indices(t, 0.0, 1.0, 2.0, 10.0)) == 6  # --speed 2: half the frames
     out = tmp_path / "walk.gif"
     res = run_cli("--library", str(runs["lib"]), "--json", "report", "animate",
-                  runs["ffpd"][:10], "-o", str(out), "--window", "0.4:0.64", "--fps", "25",
+                  runs["ffpd"][:10], "-o", str(out), "--time-window", "0.4:0.64", "--fps", "25",
                   "--dpi", "40")
     assert res.exit_code == 0, res.output
     info = json.loads(res.stdout)

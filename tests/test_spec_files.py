@@ -15,8 +15,8 @@ LINES = {
     "simulate": ["simulate", "ch6-ba", "--terrain", "rough", "--delta", "0.02", "--seed", "3",
                  "--push", "5:5.1:-100:0"],
     "poincare": ["poincare", "ch6-ba", "--section", "touchdown"],
-    "sweep delta-bar": ["sweep", "delta-bar", "ch6-ba", "--r", "1,2.2", "--kappa", "0,105"],
-    "sweep push": ["sweep", "push", "ch6-ba", "--grid", "fx=-300:300:100,fy=-300:300:100"],
+    "sweep delta-bar": ["sweep", "delta-bar", "ch6-ba", "--r", "1,2.2", "--kappa-bar", "0,105"],
+    "sweep push": ["sweep", "push", "ch6-ba", "--push-grid", "fx=-300:300:100,fy=-300:300:100"],
     "optimize stepdown": ["optimize", "stepdown", "--from", "8c4c", "--drop", "0.1"],
     "optimize slipsl": ["optimize", "slipsl", "--trajectory", "C"],
 }

@@ -21,7 +21,7 @@ from typer.testing import CliRunner
 from bipedcli.analysis.sweep import bisect_search, step_search
 from bipedcli.store import open_library
 
-TINY = ("--r", "1,3", "--kappa", "0,150", "--seeds", "0", "--resolution", "0.01",
+TINY = ("--r", "1,3", "--kappa-bar", "0,150", "--seeds", "0", "--resolution", "0.01",
         "--duration", "5")
 
 
@@ -222,14 +222,15 @@ def test_push_front_end_is_the_simulate_push_grid_entry(cli, shipped_library, tm
     assert res.exit_code == 0, res.output
     simulated = json.loads(res.stdout)
     assert simulated["simulated"] == 2
-    res = cli("--library", str(lib), "--json", "sweep", "push", *args, "--grid", "fx=-300:0:300",
-              "--window", "1.0:1.1")
+    res = cli("--library", str(lib), "--json", "sweep", "push", *args,
+              "--push-grid", "fx=-300:0:300",
+              "--push-window", "1.0:1.1")
     assert res.exit_code == 0, res.output
     again = json.loads(res.stdout)
     assert again["cached"] and again["id"] == simulated["id"]
     # a fresh library on a Dask LocalCluster computes the same map
-    res = cli("--library", str(tmp_path / "b"), "--json", "sweep", "push", *args, "--grid",
-              "fx=-300:0:300", "--window", "1.0:1.1", "--executor", "dask", "--workers", "2")
+    res = cli("--library", str(tmp_path / "b"), "--json", "sweep", "push", *args, "--push-grid",
+              "fx=-300:0:300", "--push-window", "1.0:1.1", "--executor", "dask", "--workers", "2")
     assert res.exit_code == 0, res.output
     dask = json.loads(res.stdout)
     assert not dask["cached"] and dask["id"] == simulated["id"]
@@ -244,8 +245,9 @@ _DB = ("sweep", "delta-bar", "ch6-ba")
     ((*_DB, "--r", "1:5"), "START:STOP:STEP"),
     ((*_DB, "--r", "6"), "--r value 6 is out of range; allowed: 0.01 to 5"),
     ((*_DB, "--r", "0"), "allowed: 0.01 to 5"),
-    ((*_DB, "--kappa", "0,2500"), "--kappa value 2500 Nm is out of range; allowed: 0 to 2000 Nm"),
-    ((*_DB, "--kappa", "0:10:0"), "STEP must be > 0"),
+    ((*_DB, "--kappa-bar", "0,2500"),
+     "--kappa-bar value 2500 Nm is out of range; allowed: 0 to 2000 Nm"),
+    ((*_DB, "--kappa-bar", "0:10:0"), "STEP must be > 0"),
     ((*_DB, "--r", "2,2"), "repeated"),
     ((*_DB, "--seeds", "1.5"), "integers >= 0"),
     ((*_DB, "--seeds", "3:1"), "empty range"),
@@ -259,8 +261,9 @@ _DB = ("sweep", "delta-bar", "ch6-ba")
     ((*_DB, "--duration", "0"), "duration"),
     ((*_DB, "--plot", "fig.gif"), "unknown format '.gif'"),
     (("sweep", "delta-bar", "no-such-gait"), "'no-such-gait' not found"),
-    (("sweep", "push", "ch6-ba", "--grid", "fx=0:10:0"), "--grid 'fx=0:10:0': fx step 0"),
-    (("sweep", "push", "ch6-ba", "--grid", "fx=0:10:5", "--window", "2:1"), "--window '2:1'"),
+    (("sweep", "push", "ch6-ba", "--push-grid", "fx=0:10:0"), "--push-grid 'fx=0:10:0': fx step 0"),
+    (("sweep", "push", "ch6-ba", "--push-grid", "fx=0:10:5", "--push-window", "2:1"),
+     "--push-window '2:1'"),
     (("sweep", "push", "slipsl-A", "--model", "slipsl", "--grid", "fx=0", "--springs", "1,1"),
      "--springs do(es) not apply"),
     (("sweep", "push", "ch6-ba", "--grid", "fx=0", "--executor", "threads"), "allowed: serial"),

@@ -22,7 +22,7 @@ from bipedcli.analysis.outcomes import OUTCOMES_DIR, read_outcome, record_path, 
 from bipedcli.store import Entry
 
 #: A tiny grid: 2 points, 1 seed, 2 cm resolution, 3 s walks (about 10 runs).
-TINY = ("--r", "1", "--kappa", "0,150", "--seeds", "0", "--resolution", "0.02",
+TINY = ("--r", "1", "--kappa-bar", "0,150", "--seeds", "0", "--resolution", "0.02",
         "--duration", "3")
 
 

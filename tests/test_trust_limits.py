@@ -3,7 +3,7 @@
 Every numeric option of every command (found by walking the command tree, so an option added
 later is covered too) gets 1e308, -1e308, nan (floats) or 10^11 (integers): exit 2, one error
 line naming the option and its allowed range, no traceback. The cases of the issue run as real
-processes, including the compound values (``--push``, ``--set``, ``--continuation``) and
+processes, including the compound values (``--push``, ``--set``, ``--family``) and
 ``--spec`` pointing at a directory or ``/dev/zero``.
 """
 
@@ -85,7 +85,7 @@ ISSUE_CASES = [
     (["simulate", "ch6-ba", "--max-step", "1e-12"], "--max-step"),
     (["optimize", "walk", "--nodes", "100000000000"], "--nodes"),
     (["optimize", "walk", "--set", "step_length=1e308"], "setting step_length"),
-    (["optimize", "walk", "--continuation", "step_length=0:1e308:1e-300"], "--continuation"),
+    (["optimize", "walk", "--family", "step_length=0:1e308:1e-300"], "--family"),
     (["optimize", "walk", "--spec", "/dev/zero"], "spec file"),
 ]
 

@@ -157,10 +157,10 @@ def make_grid(r: str, kappa: str, seeds: str, delta_max: float = DELTA_MAX,
         Malformed ranges, values out of range, too many points, a bad search or resolution.
     """
     rv = parse_values(str(r), "--r", str(r))
-    kv = parse_values(str(kappa), "--kappa", str(kappa))
+    kv = parse_values(str(kappa), "--kappa-bar", str(kappa))
     sv = parse_values(str(seeds), "--seeds", str(seeds), default_step=1.0)
     for option, vals, (lo, hi), unit in (("--r", rv, R_BOUNDS, ""),
-                                         ("--kappa", kv, KAPPA_BAR_BOUNDS, " Nm")):
+                                         ("--kappa-bar", kv, KAPPA_BAR_BOUNDS, " Nm")):
         for v in vals:
             if not lo <= v <= hi:
                 raise InputError(f"{option} value {v:g}{unit} is out of range; allowed: "

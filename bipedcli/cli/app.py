@@ -96,10 +96,11 @@ class BipedGroup(SummaryGroup):
         install_limits(self)
 
     def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
-        """Move ``--json``, ``--quiet``, ``--debug`` and ``--library PATH`` to the front."""
+        """Global options to the front, deprecated option names to their new ones (``aliases``)."""
+        from bipedcli.cli.aliases import rewrite_deprecated
         from bipedcli.cli.limits import hoist_global_options
 
-        return super().parse_args(ctx, hoist_global_options(args))
+        return super().parse_args(ctx, rewrite_deprecated(hoist_global_options(args), warn))
 
     def invoke(self, ctx: Any) -> Any:
         """Run the command; map anticipated errors to their exit code (see ``errors``)."""
@@ -134,7 +135,7 @@ Examples:
   bipedcli optimize walk --chapter 6 --biarticular
   bipedcli simulate ch6-ba --terrain rough --delta 0.02 --seed 3
   bipedcli poincare ch6-ba --plot ch6-ba.png
-  bipedcli sweep delta-bar ch6-ba --r 1.0,2.2 --kappa 0,105 --seeds 0:3 --workers 2
+  bipedcli sweep delta-bar ch6-ba --r 1.0,2.2 --kappa-bar 0,105 --seeds 0:3 --workers 2
   bipedcli --json report table
   bipedcli report claims --chapter 7
 """

@@ -64,7 +64,7 @@ def ls_command(
                     ] = None,
     subkind: Annotated[
         str | None,
-        typer.Option("--subkind", "--model", help="Subkind, e.g. walk, stepdown, slipsl."),
+        typer.Option("--subkind", help="Subkind, e.g. walk, stepdown, slipsl."),
     ] = None,
     status: Annotated[str | None, typer.Option("--status", help="e.g. ok, infeasible, fell.")
                       ] = None,
@@ -79,7 +79,7 @@ def ls_command(
 
     \b
       bipedcli library ls
-      bipedcli library ls --kind gait --model walk --status ok
+      bipedcli library ls --kind gait --subkind walk --status ok
       bipedcli --json library ls --tag family:speed
     """
     lib = _lib()

@@ -123,8 +123,8 @@ def _finish(entry: Entry, cached: bool) -> None:
 
 def _parse_family(text: str) -> tuple[str, list[str]]:
     """``KEY=START:STOP:STEP`` (inclusive of STOP within rounding) or ``KEY=v1,v2,...``."""
-    key, rhs = split_key(text, "--continuation", "KEY=START:STOP:STEP or KEY=v1,v2,...")
-    return key, [f"{v:.10g}" for v in parse_values(rhs, "--continuation", text)]
+    key, rhs = split_key(text, "--family", "KEY=START:STOP:STEP or KEY=v1,v2,...")
+    return key, [f"{v:.10g}" for v in parse_values(rhs, "--family", text)]
 
 
 def resolve_request(request: Any, key: str, values: list[str]) -> None:
@@ -178,7 +178,7 @@ def walk(
              "(the stored gait of the same problem family with the closest settings).")
     ] = None,
     continuation: Annotated[str | None, typer.Option(
-        "--continuation", metavar="KEY=START:STOP:STEP",
+        "--family", metavar="KEY=START:STOP:STEP",
         help="Solve a family along one --set key (or KEY=v1,v2,...), each member "
              "warm-started from the previous one; all are stored.")] = None,
     linear_solver: Annotated[str, typer.Option(help="IPOPT linear solver: mumps | spral.")
@@ -199,7 +199,7 @@ def walk(
       bipedcli optimize walk --chapter 4 --biarticular --criterion min-sr
       bipedcli optimize walk --chapter 5 --wobbling-mass active --biarticular
       bipedcli --json optimize walk --chapter 6 --set knee_st_max_deg=30 --nodes 24 --force
-      bipedcli optimize walk --chapter 4 --criterion min-sr --continuation step_length=0.2:0.3:0.05
+      bipedcli optimize walk --chapter 4 --criterion min-sr --family step_length=0.2:0.3:0.05
       bipedcli optimize walk --chapter 6 --set step_length=0.3 --warm-start nearest
     """
     from bipedcli.optimize.gaits.runner import WalkRequest, optimize_walk

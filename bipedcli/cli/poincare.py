@@ -37,7 +37,7 @@ def poincare(
     scale: Annotated[float, typer.Option(help="Basin probe: relative perturbation size.")
                      ] = 0.01,
     workers: Annotated[int, typer.Option(help="Basin probe: local processes.")] = 1,
-    seed: Annotated[int, typer.Option(help="Basin probe: random seed.")] = 0,
+    seed: Annotated[int, typer.Option("--probe-seed", help="Basin probe: random seed.")] = 0,
     zero_dynamics: Annotated[bool, typer.Option(
         help="Also the multiplier of the map restricted to the hybrid zero dynamics "
              "(phase controller).")] = False,

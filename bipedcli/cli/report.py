@@ -129,7 +129,7 @@ def plot_command(
     snapshots: Annotated[int, typer.Option(help="Gaits: stick figures drawn over the step.")
                          ] = 7,
     window: Annotated[str | None, typer.Option(
-        help="Runs: only the part t0:t1 [s] (default: the whole run).")] = None,
+        "--time-window", help="Runs: only the part t0:t1 [s] (default: the whole run).")] = None,
     channels: Annotated[str | None, typer.Option(help=_CHANNELS_HELP)] = None,
     dpi: Annotated[int, typer.Option(help="Raster resolution [dots per inch], 50-1200.")
                    ] = 150,
@@ -149,7 +149,7 @@ def plot_command(
       bipedcli report plot ch6-ba -o ch6-ba.png
       bipedcli report plot ch6-ba-stepdown -o stepdown.pdf --snapshots 9
       bipedcli report plot slipsl-A -o fig2-7.png
-      bipedcli report plot 7843a75 -o fig7-8.png --window 9.5:12 --channels x,u_ba
+      bipedcli report plot 7843a75 -o fig7-8.png --time-window 9.5:12 --channels x,u_ba
       bipedcli report plot 5e3a9c -o fig6-11.png --style paper --dpi 300
     """
     from bipedcli.report.plots import PlotOptions, parse_channels
@@ -158,7 +158,7 @@ def plot_command(
     lib = open_library(STATE.library)
     entry = lib.get(entry_id)
     if window is not None and entry.kind != "run":
-        raise InputError(f"--window applies to runs; {entry.id[:12]} is a "
+        raise InputError(f"--time-window applies to runs; {entry.id[:12]} is a "
                          f"{entry.kind}/{entry.subkind}")
     if entry.kind == "sweep" and entry.subkind == "delta-bar":
         from bipedcli.report.sweep_plots import plot_delta_bar
@@ -200,7 +200,7 @@ def animate_command(
                      ] = 1.0,
     fps: Annotated[float, typer.Option(help="Frames per second of the file (1-60).")] = 25.0,
     window: Annotated[str | None, typer.Option(
-        help="Only the part t0:t1 [s] (default: the whole run).")] = None,
+        "--time-window", help="Only the part t0:t1 [s] (default: the whole run).")] = None,
     dpi: Annotated[int, typer.Option(help="Frame resolution [dots per inch], 30-300.")] = 90,
     style: Annotated[str, typer.Option(help=_STYLE_HELP)] = "default",
 ) -> None:
@@ -211,7 +211,7 @@ def animate_command(
 
     \b
       bipedcli report animate 7843a75 -o walk.gif
-      bipedcli report animate 7843a75 -o push.gif --window 9:12 --speed 0.5
+      bipedcli report animate 7843a75 -o push.gif --time-window 9:12 --speed 0.5
       bipedcli report animate 7843a75 -o walk.mp4 --fps 30
     """
     from bipedcli.cli.progress import GridProgress

@@ -94,11 +94,11 @@ def delta_bar(
         "--r", help="Lever-arm ratios r = r_h/r_k [-], START:STOP:STEP or a list; each in "
                     "0.01..5.")] = None,
     kappa: Annotated[str | None, typer.Option(
-        "--kappa", help="Spring constants kappa_bar = kappa r_k^2 [Nm], START:STOP:STEP or a "
+        "--kappa-bar", help="Spring constants kappa_bar = kappa r_k^2 [Nm], START:STOP:STEP or a "
                         "list; each in 0..2000.")] = None,
     grid_name: Annotated[str | None, typer.Option(
-        "--grid", help="thesis: the whole Fig. 6.10 grid, --r 1:5:0.2 --kappa 0:200:5 (861 "
-                       "points; hours here). Needed when --r and --kappa are not given.")
+        "--grid", help="thesis: the whole Fig. 6.10 grid, --r 1:5:0.2 --kappa-bar 0:200:5 (861 "
+                       "points; hours here). Needed when --r and --kappa-bar are not given.")
     ] = None,
     seeds: Annotated[str, typer.Option(
         help="Rough-terrain seeds, START:STOP[:STEP] or a list (the thesis: 10 terrains).")
@@ -150,12 +150,12 @@ def delta_bar(
     Examples:
 
     \b
-      bipedcli sweep delta-bar ch6-ba --r 1,1.8,2.2,3 --kappa 0,30,105,150 --seeds 0:3
-      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa 0:200:25 --seeds 0:9 --search step
+      bipedcli sweep delta-bar ch6-ba --r 1,1.8,2.2,3 --kappa-bar 0,30,105,150 --seeds 0:3
+      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0:200:25 --seeds 0:9 --search step
       bipedcli sweep delta-bar ch6-ba --grid thesis --dry-run
-      bipedcli --json sweep delta-bar ch6-ba --r 1,2.2 --kappa 0,105 --executor dask --workers 2
-      bipedcli sweep delta-bar ch6-ba --r 2,3 --kappa 0,100 --seeds 0 --plot fig6-11.png
-      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa 0,105 --seeds 0:9 --fall-rules thesis
+      bipedcli --json sweep delta-bar ch6-ba --r 1,2.2 --kappa-bar 0,105 --executor dask --workers 2
+      bipedcli sweep delta-bar ch6-ba --r 2,3 --kappa-bar 0,100 --seeds 0 --plot fig6-11.png
+      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --seeds 0:9 --fall-rules thesis
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.analysis.sweep import (
@@ -184,9 +184,9 @@ def delta_bar(
     lib = open_library(STATE.library)
     sweep_key(base, grid, lib)  # gait, controller, duration: refused before the first message
     if grid_name is None and (given_r is None or given_kappa is None):  # never by default
-        missing = " and ".join(o for o, v in (("--r", given_r), ("--kappa", given_kappa))
+        missing = " and ".join(o for o, v in (("--r", given_r), ("--kappa-bar", given_kappa))
                                if v is None)
-        raise InputError(f"{missing} not given; give both axes (e.g. --r 1,2.2 --kappa "
+        raise InputError(f"{missing} not given; give both axes (e.g. --r 1,2.2 --kappa-bar "
                          "0,105) or --grid thesis for the whole Fig. 6.10 grid (861 points; "
                          "--dry-run prints its cost)")
     n_pts = len(grid.r) * len(grid.kappa_bar)
@@ -245,9 +245,10 @@ def _axes(r: str | None, kappa: str | None, grid_name: str | None) -> tuple[str,
 def push(
     gait: Annotated[str, typer.Argument(help="Gait id (prefix) or reference name.")],
     grid: Annotated[str, typer.Option(
-        help="Push forces fx=A:B:S,fy=C:D:S [N] (an axis left out is 0 N; at most 2000 "
-             "points).")],
+        "--push-grid", help="Push forces fx=A:B:S,fy=C:D:S [N] (an axis left out is 0 N; "
+        "at most 2000 points).")],
     window: Annotated[str | None, typer.Option(
+        "--push-window",
         help="Push window t0:t1 [s] (default 10.0:10.1 5-link, 2.0:2.1 template).")] = None,
     model: Annotated[str, typer.Option(
         help="5link | slipsl | vslipsl (a SLIP-SL gait's template itself).")] = "5link",
@@ -276,9 +277,9 @@ def push(
     Examples:
 
     \b
-      bipedcli sweep push ch6-ba --grid fx=-300:300:100,fy=-300:300:100 --workers 2
-      bipedcli sweep push slipsl-A --model vslipsl --grid fx=-150:150:25,fy=-150:150:25
-      bipedcli --json sweep push ch6-ba --grid fx=-300:0:100 --executor dask --workers 2
+      bipedcli sweep push ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
+      bipedcli sweep push slipsl-A --model vslipsl --push-grid fx=-150:150:25,fy=-150:150:25
+      bipedcli --json sweep push ch6-ba --push-grid fx=-300:0:100 --executor dask --workers 2
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.analysis.pushmap import parse_push_grid, parse_push_window
@@ -286,8 +287,8 @@ def push(
     from bipedcli.cli.simulate_template import check_model
 
     check_model(model)
-    pgrid = parse_push_grid(grid, option="--grid")
-    pwindow = parse_push_window(window, option="--window") if window is not None else None
+    pgrid = parse_push_grid(grid, option="--push-grid")
+    pwindow = parse_push_window(window, option="--push-window") if window is not None else None
     ex = executor_spec(executor, workers, scheduler)
     base: Any
     if model == "5link":
