@@ -70,6 +70,11 @@ def ls_command(
                       ] = None,
     tag: Annotated[str | None, typer.Option("--tag", help="Only entries with this tag.")
                    ] = None,
+    where: Annotated[list[str] | None, typer.Option(
+        "--where", metavar="KEY=VALUE",
+        help="Only entries whose spec or metric field equals VALUE, e.g. spec.settings.chapter=6, "
+        "metrics.avg_speed=0.61 (dotted path into the JSON of 'library show'; numbers "
+        "compared to 11 digits); repeatable.")] = None,
 ) -> None:
     """List the entries of the user and shipped libraries, newest first.
 
@@ -80,10 +85,12 @@ def ls_command(
     \b
       bipedcli library ls
       bipedcli library ls --kind gait --subkind walk --status ok
+      bipedcli library ls --kind run --where spec.terrain.kind=rough --where status=fell
       bipedcli --json library ls --tag family:speed
     """
     lib = _lib()
-    rows = lib.list(kind=kind, subkind=subkind, status=status, tag=tag)  # warns on bad files
+    rows = lib.list(kind=kind, subkind=subkind, status=status, tag=tag,  # warns on bad files
+                    where=parse_where(where or []) or None)
     data = [r.to_dict() for r in rows]
     render = table(
         f"{len(rows)} entries ({lib.path})",
@@ -95,6 +102,46 @@ def ls_command(
         col.no_wrap = True
     render.columns[4].min_width = 10
     emit(data, render)
+
+
+def parse_where(items: list[str]) -> dict[str, Any]:
+    """``["spec.settings.chapter=6", "status=ok"]`` -> ``{"spec.settings.chapter": 6, ...}``.
+
+    Values are read as JSON where they parse (numbers, ``true``, ``null``, lists), else kept
+    as strings.
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"--where {item!r}: expected KEY=VALUE, e.g. spec.settings.chapter=6")
+        try:
+            out[key.strip()] = json.loads(value)
+        except ValueError:
+            out[key.strip()] = value
+    return out
+
+
+@library_app.command("tag")
+def tag_command(
+    entry_id: Annotated[str, typer.Argument(metavar="ID", help="Entry id, prefix or name.")],
+    name: Annotated[str, typer.Argument(metavar="NAME", help="The new name, e.g. my-fast-gait.")],
+) -> None:
+    """Name an entry: the name then works wherever an id does (simulate, show, plot ...).
+
+    Names are unique across the user and shipped libraries (reference names included); a
+    shipped entry gets a named copy in the user library.
+
+    Examples:
+
+    \b
+      bipedcli library tag 8c4c ch6-fast
+      bipedcli simulate ch6-fast --terrain rough --delta 0.02
+      bipedcli library ls --tag name:ch6-fast
+    """
+    entry = _lib().name_entry(entry_id, name)
+    emit({"id": entry.id, "name": name, "tags": entry.tags},
+         f"entry {entry.id[:12]} is now also '{name}'")
 
 
 @library_app.command("show")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,6 +63,12 @@ def _same_folder(a: Path, b: Path) -> bool:
 
 #: Tag prefix of the shipped reference gaits; ``reference:<name>`` makes ``<name>`` an id.
 REFERENCE_TAG = "reference:"
+#: Tag prefix of a user's own name for an entry (``bipedcli library tag ID NAME``).
+NAME_TAG = "name:"
+#: Tags that name an entry; a name resolves like an id wherever an id is accepted.
+NAMING_TAGS = (REFERENCE_TAG, NAME_TAG)
+#: A name: lower-case letters, digits, ``.``, ``_``, ``-``; not all hex (that reads as an id).
+NAME_RE = re.compile(r"^[a-z0-9][a-z0-9._-]{0,63}$")
 
 
 class Library:
@@ -131,7 +138,7 @@ class Library:
     def _resolve_name(self, name: str) -> tuple[str, LibraryLayer]:
         """Resolve a reference name layer by layer (tags are looked up in each layer's own
         files, so a user entry with the same id cannot hide a shipped entry's name)."""
-        tag = f"{REFERENCE_TAG}{name}"
+        tags = {f"{prefix}{name}" for prefix in NAMING_TAGS}
         names: set[str] = set()
         bad: list[tuple[Path, str]] = []
         for layer in self.layers:
@@ -141,9 +148,9 @@ class Library:
                     bad.append((layer.entry_path(eid), str(error)))
                     warn_unreadable(layer.entry_path(eid), str(error))
                     continue
-                names |= {t[len(REFERENCE_TAG):] for t in summary.tags
-                          if t.startswith(REFERENCE_TAG)}
-                if tag in summary.tags:
+                names |= {t.split(":", 1)[1] for t in summary.tags
+                          if t.startswith(NAMING_TAGS)}
+                if tags & set(summary.tags):
                     ids.append(eid)
             ids.sort()
             if len(ids) == 1:  # the user layer's copy of that id wins, as for ids
@@ -242,9 +249,9 @@ class Library:
                     "compute() returned an entry whose kind/subkind/spec differ from the "
                     "requested key"
                 )
-            if force:  # a re-solve keeps the reference names of the entry it replaces
+            if force:  # a re-solve keeps the names of the entry it replaces
                 entry.tags += [t for t in self._stored_tags(want)
-                               if t.startswith(REFERENCE_TAG) and t not in entry.tags]
+                               if t.startswith(NAMING_TAGS) and t not in entry.tags]
             self.put(entry, overwrite=force)
         return entry, False
 
@@ -299,6 +306,35 @@ class Library:
                 rows.append(summary)
         rows.sort(key=lambda s: (s.created, s.id), reverse=True)
         return rows
+
+    def name_entry(self, id_or_prefix: str, name: str) -> Entry:
+        """Give an entry a name (tag ``name:<name>``) that resolves like its id.
+
+        The entry is rewritten in the user library with the tag added (a shipped entry gets a
+        user copy, which wins over the shipped one as for ids). Names are unique across both
+        layers, reference names included.
+
+        Raises
+        ------
+        InputError
+            A malformed name, one that reads as an id prefix, or one already naming another
+            entry.
+        """
+        name = name.strip()
+        if not NAME_RE.match(name) or all(c in "0123456789abcdef" for c in name):
+            raise InputError(f"name {name!r} is not allowed: use 1-64 lower-case letters, "
+                             "digits, '.', '_' or '-', starting with a letter or digit and not "
+                             "only hex digits (that reads as an id)")
+        entry = self.get(id_or_prefix)
+        for summary in self.list():
+            named = {t.split(":", 1)[1] for t in summary.tags if t.startswith(NAMING_TAGS)}
+            if name in named and summary.id != entry.id:
+                raise InputError(f"name {name!r} already names entry {summary.id[:12]}; "
+                                 "choose another")
+        if f"{NAME_TAG}{name}" not in entry.tags:
+            entry.tags = [*entry.tags, f"{NAME_TAG}{name}"]
+            self.put(entry, overwrite=True)
+        return entry
 
     def rm(self, id_or_prefix: str) -> str:
         """Delete an entry of the user library; return its full id.
