@@ -133,10 +133,12 @@ def test_report_plot_draws_the_convergence(cli, serial, shipped_library, tmp_pat
 def test_same_seed_same_history_on_every_executor(cli, serial, shipped_library, tmp_path):
     lib, out = serial
     a = open_library(lib).get(out["id"])
-    for extra in (("--workers", "2"), ("--executor", "dask", "--workers", "2")):
-        other = _tune(cli, tmp_path / extra[-3], *PHASE, *extra)
+    for name, extra in (("procs", ("--workers", "2")),
+                        ("dask", ("--executor", "dask", "--workers", "2"))):
+        other = _tune(cli, tmp_path / name, *PHASE, *extra)
         assert not other["cached"] and other["id"] == out["id"]
-        b = open_library(tmp_path / extra[-3]).get(other["id"])
+        b = open_library(tmp_path / name).get(other["id"])
+        assert b.solver["executor"] == ("dask" if name == "dask" else "processes")
         for name in a.arrays:
             np.testing.assert_array_equal(a.array(name), b.array(name), err_msg=name)
     c = _tune(cli, tmp_path / "seed1", *PHASE, "--executor", "serial", "--seed", "1")

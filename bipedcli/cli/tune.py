@@ -110,12 +110,14 @@ def tune(
     Examples:
 
     \b
-      bipedcli tune ch4-min-sr-ba --controller ffpd --criterion sr --method pso --budget 100
-      bipedcli tune ch4-min-sr-ba --method cma --budget 100 --workers 2
-      bipedcli tune slipsl-A --controller task-fl --criterion tracking --budget 60 --pop 6
-      bipedcli tune ch6-ba --controller phase --criterion delta-bar --budget 20 --pop 4
-      bipedcli tune ch4-min-sr-ba --bounds Kp=0:800,Kd5=0:50 --seed 3
-      bipedcli simulate ch4-min-sr-ba --controller ffpd --gains tune:3fa2
+      bipedcli tune ch4-min-sr-ba --criterion sr --method pso --budget 200 --workers 2
+      bipedcli tune ch4-min-sr-ba --criterion sr --method cma --budget 200 --workers 2
+      bipedcli tune slipsl-A --controller task-fl --criterion tracking --budget 12 --pop 6
+      bipedcli tune ch6-ba --controller phase --bounds Kp=5000:15000,Kd=100:400 \
+          --duration 1.5 --budget 6 --pop 3
+      bipedcli tune ch6-ba --controller phase --criterion delta-bar --duration 1.5 \
+          --budget 2 --pop 2 --delta-max 0.02 --resolution 0.01
+      bipedcli simulate ch4-min-sr-ba --controller ffpd --gains tune:806fa16e43f8
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.simulate.runs import RunRequest
