@@ -70,10 +70,10 @@ def test_plot_a_run_draws_its_stored_series(shipped_library, tmp_library, run_cl
     lib = open_library(tmp_library)
     robot = _run_id(run_cli, tmp_library, "ch4-min-sr-ba", "--controller", "ffpd",
                     "--duration", "1.5", "--push", "0.5:0.6:-50:0")
-    panels = [(name, unit) for name, _, unit, _ in run_panels(lib.get(robot))]
+    panels = [(p.key, p.unit) for p in run_panels(lib.get(robot))]
     assert panels[:2] == [("x", "rad"), ("u", "Nm")]
     template = _run_id(run_cli, tmp_library, "slipsl-A", "--model", "vslipsl", "--duration", "1")
-    panels = [(name, unit) for name, _, unit, _ in run_panels(lib.get(template))]
+    panels = [(p.key, p.unit) for p in run_panels(lib.get(template))]
     assert ("u", "N/m") in panels and ("u", "N*m/rad") in panels
     assert all(name != "x" for name, _ in panels)
     for rid, window in ((robot, "0.2:1.0"), (template, None)):
@@ -98,6 +98,7 @@ def test_plot_run_bad_window(shipped_library, tmp_library, run_cli, tmp_path, wi
 
 @pytest.mark.parametrize(("args", "message"), [
     (["report", "plot", "ch6-ba", "-o", "x.gif"], "unknown format '.gif'"),
+    (["report", "html", "-o", "x.png"], "expected a .html file"),
     (["report", "plot", "ch6-ba", "-o", "/no/such/folder/x.png"], "does not exist"),
     (["report", "plot", "ch6-ba", "-o", "x.png", "--snapshots", "1"], "allowed 2-30"),
     (["report", "plot", "no-such-gait", "-o", "x.png"], "neither an id"),

@@ -192,11 +192,11 @@ def check_channels(opts: PlotOptions, known: list[str], what: str) -> None:
                          f"{', '.join(dict.fromkeys(known))}")
 
 
-def robust_limits(values: np.ndarray, lo_q: float = 1.0, hi_q: float = 99.0,
+def robust_limits(values: np.ndarray, lo_q: float = 2.0, hi_q: float = 98.0,
                   spread: float = 4.0) -> tuple[float, float] | None:
     """Axis limits that keep short spikes from flattening a curve, or None (no clipping).
 
-    The limits are the ``lo_q``-``hi_q`` percentile band widened by half its width; they
+    The limits are the ``lo_q``-``hi_q`` percentile band widened by its width; they
     are used only when the full range is more than ``spread`` times that band (e.g. the
     2e6 N/m stiffness spikes of a landing), and the figure then says what was cut.
     """
@@ -210,7 +210,7 @@ def robust_limits(values: np.ndarray, lo_q: float = 1.0, hi_q: float = 99.0,
         band = max(abs(hi), 1e-12)
     if (v.max() - v.min()) <= spread * band:
         return None
-    return float(lo - 0.5 * band), float(hi + 0.5 * band)
+    return float(lo - band), float(hi + band)
 
 
 def clip_note(ax: Any, values: np.ndarray, unit: str) -> None:
@@ -221,7 +221,7 @@ def clip_note(ax: Any, values: np.ndarray, unit: str) -> None:
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     ax.set_ylim(*lim)
-    ax.text(0.99, 0.03, f"axis clipped to 1-99 % band; peaks {v.min():.3g} … {v.max():.3g} "
+    ax.text(0.99, 0.03, f"axis clipped (spikes); range {v.min():.3g} … {v.max():.3g} "
             f"{unit}", transform=ax.transAxes, ha="right", va="bottom", fontsize=6,
             color="0.3", bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1})
 

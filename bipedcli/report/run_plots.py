@@ -96,6 +96,10 @@ def _names(entry: Entry, name: str, n: int) -> list[str]:
         names = list(_ERRORS.get(entry.subkind, ()))
         if entry.subkind == "ffpd":
             names = [f"e_{q}" for q in entry.meta.get("q_names", [])]
+        elif entry.subkind == "vs-ba":  # eq. 7.20: the actuated joints, in u_names order
+            names = [f"e_{u[2:]}" for u in entry.meta.get("u_names", [])]
+    elif name == "tau_spring" and n == len(entry.meta.get("q_names", [])):
+        names = [f"on {q}" for q in entry.meta["q_names"]]
     elif meta and entry.meta.get(meta):
         names = list(entry.meta[meta])
     else:
@@ -278,7 +282,7 @@ def run_title(entry: Entry, library: Any = None) -> str:
     if m.get("fall_time") is not None:
         outcome = f"fell at {m['fall_time']:.2f} s ({m.get('fall_reason', '')})"
     elif outcome == "walked":
-        outcome = f"walked {float(entry.array('t')[-1]):g} s"
+        outcome = f"walked {float(m.get('t_end') or entry.array('t')[-1]):.3g} s"
     settings = run_settings(entry)
     extra = f" ({'; '.join(settings)})" if settings else ""
     return f"{gait_name(entry, library)} under {entry.subkind}{extra}: {outcome}"
