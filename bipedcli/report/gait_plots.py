@@ -115,6 +115,10 @@ def plot_gait(entry: Entry, path: Path, opts: PlotOptions | None = None) -> Path
         panels.append("knees")
     if any(wanted(opts, n, "u") for n in u_names):
         panels.append("u")
+    if "x_wm" in q_names and wanted(opts, "x_wm", "q"):
+        panels.append("x_wm")  # the wobbling mass (chapter 5): its own units, its own panels
+    if "u_wm" in u_names and wanted(opts, "u_wm", "u"):
+        panels.append("u_wm")
     if springs and wanted(opts, "spring"):
         panels.append("spring")
     strip = wanted(opts, "snapshots")
@@ -134,12 +138,6 @@ def plot_gait(entry: Entry, path: Path, opts: PlotOptions | None = None) -> Path
             if wanted(opts, "theta5", "q") and st.get("torso"):
                 draw_limit(ax, tuple(st["torso"]), "torso bounds")
             ax.set_ylabel("link angle [rad]")
-            if "x_wm" in q_names and wanted(opts, "x_wm", "q"):
-                tw = ax.twinx()
-                i = q_names.index("x_wm")
-                tw.plot(t, x[:, i], color="C9", ls=":", label=channel_label("x_wm"))
-                tw.set_ylabel("x_wm [m]")
-                tw.legend(loc="lower left", bbox_to_anchor=(1.06, 0.0), fontsize=6)
             ax.set_title("absolute link angles from the vertical (docs/conventions.md)",
                          fontsize=8, loc="left")
         elif kind == "knees":
@@ -164,12 +162,12 @@ def plot_gait(entry: Entry, path: Path, opts: PlotOptions | None = None) -> Path
             if data:
                 torque_limit(ax, np.concatenate(data), limit)
             ax.set_ylabel("joint torque [Nm]")
-            if "u_wm" in u_names and wanted(opts, "u_wm", "u"):
-                tw = ax.twinx()
-                i = u_names.index("u_wm")
-                tw.step(t, u[:, i], where="post", color="C9", ls=":", label="u_wm")
-                tw.set_ylabel("u_wm [N]")
-                tw.legend(loc="lower left", bbox_to_anchor=(1.06, 0.0), fontsize=6)
+        elif kind == "x_wm":
+            ax.plot(t, x[:, q_names.index("x_wm")], color="C9", label=channel_label("x_wm"))
+            ax.set_ylabel("x_wm [m]")
+        elif kind == "u_wm":
+            ax.step(t, u[:, u_names.index("u_wm")], where="post", color="C9", label="u_wm")
+            ax.set_ylabel("u_wm [N]")
         elif kind == "spring":
             tau = np.atleast_2d(model.spring_torque(x[:, :n_q], p=p))
             for i, name in enumerate(q_names[:5]):
@@ -271,7 +269,7 @@ def plot_slipsl(entries: list[Entry], path: Path, opts: PlotOptions | None = Non
     plt = pyplot(opts.style)
     n = len(entries)
     fig, axes = plt.subplots(n, 2, figsize=(7.5, 2.0 * n + 0.5), squeeze=False,
-                             gridspec_kw={"width_ratios": [1, 2.2]})
+                             gridspec_kw={"width_ratios": [0.7, 2.2]})
     for row, e in zip(axes, entries, strict=True):
         _slipsl_row(row[0], row[1], e, opts)
     axes[-1, 1].set_xlabel("time [s]")
