@@ -105,6 +105,9 @@ def plot_poincare(entry: Entry, path: Path, opts: PlotOptions | None = None,
         ok = d > 0
         ax_d.semilogy(steps[:len(d)][ok], d[ok], "-o", ms=3, color="C0")
         ax_d.set_xlabel("step k")
+        from matplotlib.ticker import MaxNLocator
+
+        ax_d.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax_d.set_ylabel("relative distance to the last point [-]")
         ax_d.set_title("convergence (log scale)", fontsize=8, loc="left")
     else:
@@ -133,6 +136,9 @@ def _coordinate(ax: Any, k: np.ndarray, z: np.ndarray, name: str, unit: str) -> 
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3), useOffset=False)
         ax.yaxis.get_offset_text().set_fontsize(6)
     ax.set_ylabel(f"Δ{name} [{unit}]", fontsize=7)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
 def _multipliers(ax: Any, entry: Entry) -> None:

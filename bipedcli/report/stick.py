@@ -111,10 +111,11 @@ def draw_terrain(ax: Any, x: np.ndarray, y: np.ndarray, x_range: tuple[float, fl
                  ) -> None:
     """The ground profile [m], filled below (linear interpolation between the points)."""
     x, y = np.asarray(x, float), np.asarray(y, float)
-    if x_range is not None:
-        keep = (x >= x_range[0] - 0.5) & (x <= x_range[1] + 0.5)
-        if keep.sum() >= 2:
-            x, y = x[keep], y[keep]
+    if x_range is not None:  # the profile cut to the range: its interior points, ends interpolated
+        lo, hi = x_range[0] - 0.5, x_range[1] + 0.5
+        keep = (x > lo) & (x < hi)
+        x, y = (np.concatenate([[lo], x[keep], [hi]]),
+                np.concatenate([[np.interp(lo, x, y)], y[keep], [np.interp(hi, x, y)]]))
     bottom = float(np.min(y)) - 0.15
     ax.fill_between(x, y, bottom, color="0.88", zorder=0, lw=0)
     ax.plot(x, y, color="0.35", lw=0.9, zorder=1)
