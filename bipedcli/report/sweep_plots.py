@@ -8,7 +8,7 @@ sweep's ``sr_delta`` (mean over the seeds that walked) when the sweep measured i
 flat ground; a point with no SR (every run fell) is listed, so an empty panel says why.
 
 Push map (``sweep/push-map``): survived (filled) and fell (cross) over (fx, fy) [N], as
-Fig. 3.11, with the survived region shaded.
+Fig. 3.11, each point's grid cell coloured (green survived, red fell): the survived area.
 """
 
 from __future__ import annotations
@@ -112,16 +112,18 @@ def plot_delta_bar(entry: Entry, path: Path, opts: PlotOptions | None = None,
     return _save(fig, path, opts.dpi)
 
 
+def edges(v: np.ndarray, width: float = 1.0) -> np.ndarray:
+    """Cell edges around grid values (a single value: a cell of ``width``)."""
+    v = np.asarray(v, float)
+    if len(v) == 1:
+        return np.array([v[0] - 0.5 * width, v[0] + 0.5 * width])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+
 def _heatmap(ax: Any, fig: Any, r: np.ndarray, kb: np.ndarray, cm: np.ndarray,
              wf: np.ndarray) -> None:
     """Fig. 6.10 from above: delta_bar [cm] over kappa_bar (x) and r (y)."""
-    def edges(v: np.ndarray) -> np.ndarray:
-        v = np.asarray(v, float)
-        if len(v) == 1:
-            return np.array([v[0] - 0.5, v[0] + 0.5])
-        mid = 0.5 * (v[1:] + v[:-1])
-        return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
-
     mesh = ax.pcolormesh(edges(kb), edges(r), cm, cmap="viridis", shading="flat")
     fig.colorbar(mesh, ax=ax, label="δ̄ mean [cm]", pad=0.01)
     ii, jj = np.nonzero(~wf)
@@ -170,10 +172,12 @@ def plot_push_map(entry: Entry, path: Path, opts: PlotOptions | None = None,
     plt = pyplot(opts.style)
     fx, fy, out = entry.array("fx"), entry.array("fy"), entry.array("outcome")
     X, Y = np.meshgrid(fx, fy)
-    fig, ax = plt.subplots(figsize=(5.8, 5.0))
-    if len(fx) > 1 and len(fy) > 1:
-        ax.contourf(X, Y, (out == 1).astype(float), levels=[0.5, 1.5], colors=["#b9dcb0"],
-                    zorder=0)
+    fig, ax = plt.subplots(figsize=(6.6, 5.0))
+    from matplotlib.colors import ListedColormap
+
+    # each grid point owns its cell: green survived, red fell, grey failed (the "area")
+    ax.pcolormesh(edges(fx, 50.0), edges(fy, 50.0), out, shading="flat", vmin=-1, vmax=1,
+                  cmap=ListedColormap(["0.85", "#f4c7c3", "#b9dcb0"]), zorder=0)
     for code, mk, color, label in ((1, "o", "C2", "survived"), (0, "x", "C3", "fell"),
                                    (-1, "s", "0.4", "failed (integrator)")):
         sel = out == code
@@ -191,7 +195,7 @@ def plot_push_map(entry: Entry, path: Path, opts: PlotOptions | None = None,
                  f"\npush {w.get('t0', 0):g}-{w.get('t1', 0):g} s: {m.get('n_survived')}/"
                  f"{m.get('n_points')} survived, area {m.get('survived_area', 0):.3g} N²",
                  fontsize=8)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
     return _save(fig, path, opts.dpi)
 
