@@ -108,8 +108,8 @@ def plot_poincare(entry: Entry, path: Path, opts: PlotOptions | None = None,
         from matplotlib.ticker import MaxNLocator
 
         ax_d.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax_d.set_ylabel("relative distance to the last point [-]")
-        ax_d.set_title("convergence (log scale)", fontsize=8, loc="left")
+        ax_d.set_ylabel("distance to last [-]")
+        ax_d.set_title("convergence: relative distance to the last point", fontsize=8, loc="left")
     else:
         ax_d.axis("off")
     ax_m = fig.add_subplot(grid[half:, ncol + 1])
