@@ -159,12 +159,12 @@ def run_panels(entry: Entry) -> list[Panel]:
     if sub == "task-fl" and "com" in arrays and "reference" in arrays:
         com, ref = entry.array("com"), entry.array("reference")
         sw = entry.array("swing_foot") if "swing_foot" in arrays else None
-        curves = [Curve("com_y", "CoM y", com[:, 1], ref[:, 1])]
+        panels.append(Panel("com", "CoM height", "m",
+                            [Curve("com_y", "CoM y", com[:, 1], ref[:, 1])]))
         if sw is not None:  # the template has a swing foot in its single stance only
             ss = entry.array("template_phase") < 0.5 if "template_phase" in arrays else True
-            curves.append(Curve("swing_y", "swing foot y", sw[:, 1],
-                                np.where(ss, ref[:, 3], np.nan)))
-        panels.append(Panel("com", "CoM and swing foot vs the template", "m", curves))
+            panels.append(Panel("swing", "swing-foot height", "m", [
+                Curve("swing_y", "swing foot y", sw[:, 1], np.where(ss, ref[:, 3], np.nan))]))
     if sub in _TEMPLATES and "com" in arrays:
         com = entry.array("com")
         panels.append(Panel("com", "template CoM height", "m", [Curve("com_y", "CoM y",
