@@ -89,8 +89,11 @@ def plot_delta_bar(entry: Entry, path: Path, opts: PlotOptions | None = None,
             ax_s.plot(kb, y, label=f"r = {ri:g}", zorder=3 + len(r) - i, **style)
     ax_d.set_xlabel("κ̄ (kappa_bar) [Nm]")
     ax_d.set_ylabel("δ̄ mean [cm]")
+    capped = int(entry.metrics.get("n_capped") or 0)
+    cap = (f"; {capped} of {int(np.size(entry.array('capped')))} searches walked at δ_max: "
+           "lower bounds" if capped and "capped" in entry.arrays else "")
     ax_d.set_title(f"Fig. 6.11: mean over {n_seeds} terrain(s) ({entry.spec.get('search')} "
-                   "search; ×: falls on flat ground)", fontsize=8, loc="left")
+                   f"search; ×: falls on flat ground{cap})", fontsize=8, loc="left")
     ax_d.legend(fontsize=7)
     ax_s.set_xlabel("κ̄ (kappa_bar) [Nm]")
     ax_s.set_ylabel(f"1 / SR, {where} [-]")
