@@ -96,6 +96,10 @@ def _names(entry: Entry, name: str, n: int) -> list[str]:
         names = list(_ERRORS.get(entry.subkind, ()))
         if entry.subkind == "ffpd":
             names = [f"e_{q}" for q in entry.meta.get("q_names", [])]
+        elif entry.subkind == "vs-ba":  # eq. 7.20: the actuated joints, in u_names order
+            names = [f"e_{u[2:]}" for u in entry.meta.get("u_names", [])]
+    elif name == "tau_spring" and n == len(entry.meta.get("q_names", [])):
+        names = [f"on {q}" for q in entry.meta["q_names"]]
     elif meta and entry.meta.get(meta):
         names = list(entry.meta[meta])
     else:
@@ -155,12 +159,12 @@ def run_panels(entry: Entry) -> list[Panel]:
     if sub == "task-fl" and "com" in arrays and "reference" in arrays:
         com, ref = entry.array("com"), entry.array("reference")
         sw = entry.array("swing_foot") if "swing_foot" in arrays else None
-        curves = [Curve("com_y", "CoM y", com[:, 1], ref[:, 1])]
+        panels.append(Panel("com", "CoM height", "m",
+                            [Curve("com_y", "CoM y", com[:, 1], ref[:, 1])]))
         if sw is not None:  # the template has a swing foot in its single stance only
             ss = entry.array("template_phase") < 0.5 if "template_phase" in arrays else True
-            curves.append(Curve("swing_y", "swing foot y", sw[:, 1],
-                                np.where(ss, ref[:, 3], np.nan)))
-        panels.append(Panel("com", "CoM and swing foot vs the template", "m", curves))
+            panels.append(Panel("swing", "swing-foot height", "m", [
+                Curve("swing_y", "swing foot y", sw[:, 1], np.where(ss, ref[:, 3], np.nan))]))
     if sub in _TEMPLATES and "com" in arrays:
         com = entry.array("com")
         panels.append(Panel("com", "template CoM height", "m", [Curve("com_y", "CoM y",
@@ -278,7 +282,7 @@ def run_title(entry: Entry, library: Any = None) -> str:
     if m.get("fall_time") is not None:
         outcome = f"fell at {m['fall_time']:.2f} s ({m.get('fall_reason', '')})"
     elif outcome == "walked":
-        outcome = f"walked {float(entry.array('t')[-1]):g} s"
+        outcome = f"walked {float(m.get('t_end') or entry.array('t')[-1]):.3g} s"
     settings = run_settings(entry)
     extra = f" ({'; '.join(settings)})" if settings else ""
     return f"{gait_name(entry, library)} under {entry.subkind}{extra}: {outcome}"
