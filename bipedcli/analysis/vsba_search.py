@@ -203,8 +203,8 @@ def search(grid: GaitSearchGrid, library: Library, *, workers: int = 1, force: b
                 gait_rows.append({"speed": v, "step_length_max": L, "gait": g.id,
                                   "status": g.status,
                                   "step_length": g.metrics.get("step_length"),
-                                  "T_ss": g.metrics.get("T_ss"),
-                                  "T_ds": g.metrics.get("T_ds")})
+                                  "t_ss": g.metrics.get("t_ss"),
+                                  "t_ds": g.metrics.get("t_ds")})
         tasks, where = [], []
         # from the middle of the grid outwards (the middle gaits first: an interrupted search
         # has stored the runs most likely to matter; the map is assembled by index)
@@ -285,28 +285,35 @@ def _best(points: list[dict[str, Any]]) -> dict[str, Any] | None:
 
 
 def plot_search(entry: Entry, path: Path) -> Path:
-    """One panel per push time: speed x step-length bound, coloured by outcome.
+    """One panel per push time: speed x step-length bound.
 
-    Each cell gives the fall times of the run with stiffness control (``on``) and without
-    (``off``), s, or ``walks``.
+    The colour is how long the run with stiffness control walked (the duration: it walked);
+    each cell names the outcome (:data:`CODES`) and the fall times of the runs with (``on``)
+    and without (``off``) stiffness control, s, or ``walks``.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
-    from matplotlib.patches import Patch
 
     v, L, t0 = entry.array("speed"), entry.array("step_length_max"), entry.array("push_t0")
     out, fon, foff = entry.array("outcome"), entry.array("fall_time_on"), entry.array(
         "fall_time_off")
-    colors = ["#bbbbbb", "#d7301f", "#fdae61", "#abd9e9", "#1a9850"]  # codes -1..3
-    cmap = ListedColormap(colors)
+    g = entry.spec["grid"]
+    dur = float(g["duration"])
+    walked_on = np.where(np.isnan(fon), dur, fon)
+    walked_on = np.where(out == NO_GAIT, np.nan, walked_on)
+    label = {c: {"on fell": "falls with SC", "both walk": "both walk",
+                 "off fell before the push": "off falls before push"}.get(n, n)
+             for n, c in CODES.items()}
     nt = len(t0)
-    fig, axes = plt.subplots(1, nt, figsize=(1.6 + 2.2 * len(L) * nt, 1.4 + 0.75 * len(v)),
+    fig, axes = plt.subplots(1, nt, figsize=(2.2 + 2.3 * len(L) * nt, 1.6 + 0.8 * len(v)),
                              squeeze=False)
+    im = None
     for k, ax in enumerate(axes[0]):
-        ax.imshow(out[:, :, k], cmap=cmap, vmin=-1.5, vmax=3.5, origin="lower", aspect="auto")
+        im = ax.imshow(walked_on[:, :, k], cmap="RdYlGn", vmin=0.0, vmax=dur, origin="lower",
+                       aspect="auto")
+        ax.axvline(-0.5, color="k", lw=0.5)
         for i in range(len(v)):
             for j in range(len(L)):
                 if out[i, j, k] == NO_GAIT:
@@ -314,7 +321,7 @@ def plot_search(entry: Entry, path: Path) -> Path:
                 else:
                     a = "walks" if np.isnan(fon[i, j, k]) else f"{fon[i, j, k]:.2f}"
                     b = "walks" if np.isnan(foff[i, j, k]) else f"{foff[i, j, k]:.2f}"
-                    txt = f"on {a}\noff {b}"
+                    txt = f"{label[int(out[i, j, k])]}\non {a}\noff {b}"
                 ax.text(j, i, txt, ha="center", va="center", fontsize=7)
         ax.set_xticks(range(len(L)), [f"{x:g}" for x in L])
         ax.set_yticks(range(len(v)), [f"{x:g}" for x in v])
@@ -322,14 +329,11 @@ def plot_search(entry: Entry, path: Path) -> Path:
         if k == 0:
             ax.set_ylabel("template speed V [m/s]")
         ax.set_title(f"push at {t0[k]:g} s")
-    g = entry.spec["grid"]
     fig.suptitle(f"Chapter 7 gait search: push {g['force']} N for {g['push_length']:g} s, "
-                 f"{g['duration']:g} s runs (fall times in s)", fontsize=9)
-    names = ["no gait", "falls with stiffness control", "both walk",
-             "off falls before the push", "agrees (on walks, off falls)"]
-    fig.legend(handles=[Patch(color=c, label=n) for c, n in zip(colors, names, strict=True)],
-               loc="lower center", ncol=5, fontsize=7, frameon=False)
-    fig.tight_layout(rect=(0, 0.08, 1, 0.93))
+                 f"{g['duration']:g} s runs; on / off: fall time with / without stiffness "
+                 "control [s]", fontsize=9)
+    fig.colorbar(im, ax=axes[0].tolist(), label="walked with stiffness control [s]",
+                 shrink=0.9)
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
