@@ -333,10 +333,14 @@ def _ch7(t: dict[str, Any]) -> list[Claim]:
         lo, hi = m.get("stiffness_min"), m.get("stiffness_max")
         return "" if lo is None else f"; stiffness {lo / 1e3:.0f} … {hi / 1e3:.0f} N/mm"
 
+    def early(m: Metrics) -> str:
+        ft = m.get("fall_time")
+        return f" (before the push at {p['t0']} s)" if ft is not None and ft < p["t0"] else ""
+
     def walks(label: str, want_walk: bool) -> Callable[[dict[str, Metrics]],
                                                        tuple[str, bool | None]]:
-        return lambda m: (_outcome(m[label]) + stiff(m[label]) + feet(m[label]),
-                          _walked(m[label]) == want_walk)
+        return lambda m: (_outcome(m[label]) + early(m[label]) + stiff(m[label])
+                          + feet(m[label]), _walked(m[label]) == want_walk)
 
     laws = ("vs-ba defaults = the thesis's controller (eq. 7.18 single stance, eq. 7.21 PD "
             "double stance, Kp 1000, Kd 75, C 0.5, stance foot pinned)")

@@ -235,6 +235,8 @@ class VSBASettings:
                 continue  # only contact reads them (and older run ids stay valid)
             if isinstance(v, (bool, str)):
                 out[k] = v
+            elif k == "stiffness_max" and math.isinf(v):
+                out[k] = None  # no upper bound (spec numbers must be finite)
             elif isinstance(v, int):
                 out[k] = int(v)
             else:
