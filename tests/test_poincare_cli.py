@@ -64,7 +64,9 @@ def test_gain_sets_give_different_verdicts_on_the_ch4_gait(shipped_library, run_
 
 
 def test_basin_probe_runs_in_processes(shipped_library, run_cli, lib):
-    out = _poincare(run_cli, lib, "ch6-ba", "--perturb", "2", "--scale", "0.002",
+    # ch6-ba (T = 0.41 s) contracts by its largest multiplier 0.83 per step, so a sample
+    # returns within the probe's 1e-3 after its 10 steps from perturbations below about 0.006
+    out = _poincare(run_cli, lib, "ch6-ba", "--perturb", "2", "--scale", "0.0005",
                     "--workers", "2")
     assert out["metrics"]["basin_fraction"] == 1.0
 

@@ -273,28 +273,35 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
 
     works, fails = c["soft_ground"]["works"], c["soft_ground"]["fails"]
     n_terrains = c["grid"]["terrains"]
-    # delta_bar by the thesis's stepping search (section 6.4.3: up from 0 by 1 mm to the
-    # first fall), under each fall-rule set (bipedcli.simulate.walker.FALL_RULES), and by
-    # bisection under the default set (how often the two disagree: non-monotone outcomes)
+    # delta_bar on the thesis's 10 terrains by bisection on its 1 mm grid, under each
+    # fall-rule set (bipedcli.simulate.walker.FALL_RULES), and by the thesis's stepping
+    # search (up from 0 by 1 mm to the first fall) on seeds 0-3 under the default set: how
+    # often the two disagree (non-monotone outcomes). Stepping on all 10 terrains costs
+    # about 10 times the runs (docs/chapter6.md).
     springs_axis = dict(r=(best["r"],), kappa_bar=(0.0, best["kappa_bar"]),
-                        seeds=tuple(range(n_terrains)), resolution=c["grid"]["delta_step"])
+                        resolution=c["grid"]["delta_step"])
+    all_seeds = tuple(range(n_terrains))
     sweeps = {name: SweepAsk(RunRequest("ch6-ba", "phase", limits=FALL_RULES[name]),
-                             DeltaBarGrid(**springs_axis, search="step"))
+                             DeltaBarGrid(**springs_axis, seeds=all_seeds))
               for name in FALL_RULES}
-    bisect = SweepAsk(RunRequest("ch6-ba", "phase"), DeltaBarGrid(**springs_axis))
+    stepping = SweepAsk(RunRequest("ch6-ba", "phase"),
+                        DeltaBarGrid(**springs_axis, seeds=seeds, search="step"))
 
     def delta_bar(m: dict[str, Metrics], rules: str) -> tuple[str, bool | None]:
         d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
         mean = [float(row.mean()) for row in d]
         gain = mean[1] / mean[0] - 1 if mean[0] > 0 else float("inf")
         text = (f"{100 * mean[0]:.2f} cm / {100 * mean[1]:.2f} cm ({100 * gain:+.0f} %), "
-                f"seeds 0-{n_terrains - 1}, stepping search by 1 mm, fall rules {rules!r}")
-        if "bisect" in m:
-            b = m["bisect"]["delta_bar"][0]
-            differ = int((abs(b - d) > 1e-9).sum())
-            text += (f"; bisection {100 * float(b[0].mean()):.2f} / "
-                     f"{100 * float(b[1].mean()):.2f} cm, differs on {differ} of {d.size} "
-                     "searches")
+                f"seeds 0-{n_terrains - 1}, bisection on the 1 mm grid, fall rules {rules!r}")
+        if "step" in m:
+            st = m["step"]["delta_bar"][0]
+            b = d[:, :st.shape[1]]
+            differ = int((abs(b - st) > 1e-9).sum())
+            text += (f"; the thesis's stepping search on seeds 0-{seeds[-1]}: "
+                     f"{100 * float(st[0].mean()):.2f} / {100 * float(st[1].mean()):.2f} cm "
+                     f"(bisection there {100 * float(b[0].mean()):.2f} / "
+                     f"{100 * float(b[1].mean()):.2f} cm, differs on {differ} of {st.size} "
+                     "searches)")
         return text, gain > 0
 
     thesis_db = (f"{100 * c['delta_bar_default']:.2f} cm / {100 * best['value']:.2f} cm "
@@ -317,7 +324,7 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
                                          delta=c["rough_delta"], seed=s)) for s in seeds),
               f"walks at {c['rough_avg_speed']} m/s", rough),
         Claim("ch6-delta-bar", 6, db_claim + " (fall rules 'strict', the default)",
-              (("sweep", sweeps["strict"]), ("bisect", bisect)), thesis_db,
+              (("sweep", sweeps["strict"]), ("step", stepping)), thesis_db,
               lambda m: delta_bar(m, "strict")),
         Claim("ch6-delta-bar-thesis-rules", 6, db_claim + " (fall rules 'thesis')",
               (("sweep", sweeps["thesis"]),), thesis_db, lambda m: delta_bar(m, "thesis")),
