@@ -103,7 +103,7 @@ def test_soft_damping_always_acts_in_the_air(lib, sim_gaits):
 
 def test_soft_readings_refused_on_rigid_ground(run_cli, sim_gaits, monkeypatch):
     monkeypatch.setenv("BIPEDCLI_SHIPPED_LIBRARY", "")
-    for extra, needle in ((("--soft-touchdown", "stop"), "only with --ground soft"),
+    for extra, needle in ((("--soft-touchdown", "keep"), "only with --ground soft"),
                           (("--ground", "soft", "--soft-damping", "x"), "--soft-damping 'x'")):
         res = run_cli("--library", str(sim_gaits["library"]), "simulate", sim_gaits["ch6"][:10],
                       *extra)
