@@ -275,9 +275,9 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
     n_terrains = c["grid"]["terrains"]
     # delta_bar on the thesis's 10 terrains by bisection on its 1 mm grid, under each
     # fall-rule set (bipedcli.simulate.walker.FALL_RULES), and by the thesis's stepping
-    # search (up from 0 by 1 mm to the first fall) on seeds 0-3 under the default set: how
-    # often the two disagree (non-monotone outcomes). Stepping on all 10 terrains costs
-    # about 10 times the runs (docs/chapter6.md).
+    # search (up from 0 by 1 mm to the first fall) on seed 0 under the default set: whether
+    # the two disagree (non-monotone outcomes). Stepping costs about 10 times the runs of
+    # bisection (docs/chapter6.md); `sweep delta-bar --search step` runs it on any seeds.
     springs_axis = dict(r=(best["r"],), kappa_bar=(0.0, best["kappa_bar"]),
                         resolution=c["grid"]["delta_step"])
     all_seeds = tuple(range(n_terrains))
@@ -285,7 +285,7 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
                              DeltaBarGrid(**springs_axis, seeds=all_seeds))
               for name in FALL_RULES}
     stepping = SweepAsk(RunRequest("ch6-ba", "phase"),
-                        DeltaBarGrid(**springs_axis, seeds=seeds, search="step"))
+                        DeltaBarGrid(**springs_axis, seeds=(0,), search="step"))
 
     def delta_bar(m: dict[str, Metrics], rules: str) -> tuple[str, bool | None]:
         d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
@@ -297,7 +297,7 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
             st = m["step"]["delta_bar"][0]
             b = d[:, :st.shape[1]]
             differ = int((abs(b - st) > 1e-9).sum())
-            text += (f"; the thesis's stepping search on seeds 0-{seeds[-1]}: "
+            text += (f"; the thesis's stepping search on seed 0: "
                      f"{100 * float(st[0].mean()):.2f} / {100 * float(st[1].mean()):.2f} cm "
                      f"(bisection there {100 * float(b[0].mean()):.2f} / "
                      f"{100 * float(b[1].mean()):.2f} cm, differs on {differ} of {st.size} "
