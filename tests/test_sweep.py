@@ -105,7 +105,9 @@ def test_tiny_sweep_bisection_equals_stepping_and_is_cached(cli, serial, shipped
     assert step["id"] != out["id"] and not step["cached"]
     assert step["delta_bar"] == out["delta_bar"] and step["walks_flat"] == out["walks_flat"]
     walked = np.array(step["runs_per_search"])[walks_flat]
-    assert (walked[:, 0] == np.rint(db[walks_flat][:, 0] / 0.01) + 1).all()  # up to 1st fall
+    # up to the first fall, or the whole grid (10 runs) where it walks at delta_max (capped)
+    n_grid = 10
+    assert (walked[:, 0] == np.minimum(np.rint(db[walks_flat][:, 0] / 0.01) + 1, n_grid)).all()
     # every search result agrees with single runs: walks at delta_bar, falls one step above
     for delta, status in ((db[0, 0, 0], "ok"), (db[0, 0, 0] + 0.01, "fell")):
         res = cli("--library", str(tmp_path / "single"), "--json", "simulate", "ch6-ba",
