@@ -49,7 +49,9 @@ def _wait_for(predicate, proc: subprocess.Popen, timeout: float, what: str) -> N
 
 def _interrupted(proc: subprocess.Popen) -> str:
     proc.send_signal(signal.SIGINT)
-    _out, err = proc.communicate(timeout=60)
+    # generous: a signal that lands in a native compile of the walker's functions (first
+    # run with an empty cache) is acted on when the compile returns
+    _out, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Exception ignored" not in err and "Traceback" not in err
     return err

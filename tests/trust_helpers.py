@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -13,9 +16,24 @@ import numpy as np
 from bipedcli.store import Entry, open_library
 
 
+def _shared_cache() -> str:
+    """One compiled-function cache for every child of the session (it is content addressed;
+    a cache per test would recompile the walker's functions in every process)."""
+    if os.environ.get("BIPEDCLI_TEST_CACHE"):
+        return os.environ["BIPEDCLI_TEST_CACHE"]
+    path = tempfile.mkdtemp(prefix="bipedcli-trust-cache-")
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    return path
+
+
+SHARED_CACHE = _shared_cache()
+
+
 def env(library: Path | None, shipped: bool = False, **extra: str) -> dict[str, str]:
-    """Environment of a child ``bipedcli``: its own library, the shipped one if asked."""
+    """Environment of a child ``bipedcli``: its own library, the shipped one if asked, the
+    session's compiled-function cache."""
     out = dict(os.environ)
+    out["BIPEDCLI_CACHE"] = SHARED_CACHE
     out.pop("BIPEDCLI_LIBRARY", None)
     if library is not None:
         out["BIPEDCLI_LIBRARY"] = str(library)

@@ -66,6 +66,7 @@ def _render(entry: Entry, cached: bool) -> None:
         ("terrain", ", ".join(f"{k}={v}" for k, v in sp.get("terrain", {}).items())),
         ("pushes", len(sp.get("pushes", []))),
         ("ground", ", ".join(f"{k_}={v}" for k_, v in sp.get("ground", {}).items())),
+        ("torque limit [Nm]", sp.get("torque_limit")),
         ("integrator", f"{ig['method']} rtol={ig['rtol']:g} atol={ig['atol']:g} "
                        f"max_step={ig['max_step']}"),
         ("status", f"{entry.status} ({'cached' if cached else 'simulated'})"),
@@ -138,7 +139,9 @@ def simulate(
     atol: Annotated[float | None, typer.Option(help="Absolute tolerance (default 1e-5).")] = None,
     max_step: Annotated[float | None, typer.Option(
         help="Largest integrator step [s] (default: none).")] = None,
-    torque_limit: Annotated[float, typer.Option(help="Actuator saturation [Nm].")] = 200.0,
+    torque_limit: Annotated[float | None, typer.Option(
+        help="Actuator saturation [Nm] (default: the limit the gait was optimized with, "
+             "200 Nm for the reference gaits; recorded in the run).")] = None,
     springs: Annotated[str | None, typer.Option(
         help="phase, ffpd: replace the gait's biarticular springs by R,KAPPA_BAR (lever-arm "
              "ratio r in 0.01..5, kappa_bar in 0..2000 Nm; same reference trajectory; "
@@ -301,7 +304,7 @@ def simulate(
                          "--contact-limits": (contact_limits, None),
                          "--torso-acc": (torso_acc, None),
                          "--landing-speed": (landing_speed, None),
-                         "--torque-limit": (torque_limit, 200.0), "--seed": (seed, 0),
+                         "--torque-limit": (torque_limit, None), "--seed": (seed, 0),
                          "--springs": (springs, None),
                          "--step-edges": (step_edges, None),
                          "--step-heights": (step_heights, None),
@@ -333,6 +336,11 @@ def simulate(
     lib = open_library(STATE.library)
     with SimProgress(f"simulate {gait}") as progress:
         entry, cached = simulate_run(req, lib, force=force, progress=progress)
+    ctrl = entry.spec.get("controller", {})
+    if stepdown == "auto" and ctrl.get("name") == "phase" and ctrl.get("stepdown") is None:
+        info(f"--stepdown auto: no stored stepping-down gait continues gait "
+             f"{entry.spec['gait'][:12]}; walked without one ('bipedcli optimize stepdown "
+             f"--from {entry.spec['gait'][:12]}' makes one)")
     finish_run(entry, cached, _render, fail_on_fall, "robot")
 
 

@@ -92,8 +92,10 @@ class RunRequest:
         ``t0:t1:fx:fy`` windows [s, s, N, N].
     method, rtol, atol, max_step : optional
         Integrator settings (defaults: :data:`bipedcli.simulate.walker.DEFAULT_OPTIONS`).
-    torque_limit : float
-        Actuator saturation [Nm].
+    torque_limit : float, optional
+        Actuator saturation [Nm]; ``None`` (default): the gait's own limit
+        (``spec.settings.torque_limit``, the one it was optimized with), else
+        :data:`TORQUE_LIMIT`. The value used is recorded in the run's spec.
     ground : str
         ``rigid`` (pinned model, inelastic impact) or ``soft`` (floating base, eq. 6.10).
     k, d : float
@@ -119,7 +121,7 @@ class RunRequest:
     rtol: float | None = None
     atol: float | None = None
     max_step: float | None = None
-    torque_limit: float = TORQUE_LIMIT
+    torque_limit: float | None = None
     ground: str = "rigid"
     k: float = 90e3
     d: float = 10.0
@@ -245,6 +247,12 @@ def gait_model(walk: Entry, springs: tuple[float, float] | None = None
     return model, p_model
 
 
+def gait_torque_limit(walk: Entry) -> float:
+    """The torque limit a gait was optimized with [Nm] (:data:`TORQUE_LIMIT` if unrecorded)."""
+    value = (walk.spec.get("settings") or {}).get("torque_limit")
+    return float(value) if isinstance(value, (int, float)) and value > 0 else TORQUE_LIMIT
+
+
 def make_terrain(req: RunRequest) -> Terrain:
     """The terrain of a request (validated; level ground at 0 m as flat, see
     :func:`bipedcli.simulate.terrain.canonical`)."""
@@ -299,7 +307,8 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     if req.interpolation not in INTERPOLATIONS:
         raise InputError(f"--interpolation {req.interpolation!r} unknown; allowed: "
                          f"{', '.join(INTERPOLATIONS)}")
-    check_torque_limit(req.torque_limit)
+    if req.torque_limit is not None:
+        check_torque_limit(req.torque_limit)
     if req.ground not in ("rigid", "soft"):
         raise InputError(f"--ground {req.ground!r} unknown; allowed: rigid, soft")
     if req.ground == "soft" and not (math.isfinite(req.k) and req.k > 0
@@ -317,6 +326,8 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
         raise InputError(f"gait {walk.id[:12]} is a {walk.subkind} gait; simulate a walking gait")
     if walk.status != "ok":
         raise InputError(f"gait {walk.id[:12]} has status {walk.status!r}; need 'ok'")
+    if req.torque_limit is None:  # the limit the gait was optimized with (issue 15)
+        req = replace(req, torque_limit=gait_torque_limit(walk))
     model, p_model = gait_model(walk, req.springs)
     ctrl: Controller
     if req.controller == "ffpd":
@@ -518,6 +529,22 @@ def check_options(req: RunRequest) -> None:
     if req.springs is not None and req.controller not in CONTROLLERS:
         raise InputError(f"--springs: only with --controller {' or '.join(CONTROLLERS)} "
                          "(5-link gaits)")
+    # options of one terrain, ground or controller: elsewhere they would be silently ignored
+    defaults = RunRequest(gait="")
+    for flag, name, where, applies in (
+            ("--delta", "delta", "--terrain rough", req.terrain == "rough"),
+            ("--seed", "seed", "--terrain rough", req.terrain == "rough"),
+            ("--step-edges", "step_edges", "--terrain steps", req.terrain == "steps"),
+            ("--step-heights", "step_heights", "--terrain steps", req.terrain == "steps"),
+            ("--slope-deg", "slope_deg", "--terrain slope", req.terrain == "slope"),
+            ("--terrain-file", "terrain_file", "--terrain csv", req.terrain == "csv"),
+            ("--k", "k", "--ground soft", req.ground == "soft"),
+            ("--d", "d", "--ground soft", req.ground == "soft"),
+            ("--stepdown", "stepdown", "--controller phase",  # SLIP-SL robots refuse it
+             req.controller != "ffpd")):
+        if not applies and getattr(req, name) != getattr(defaults, name):
+            raise InputError(f"{flag} {getattr(req, name)!r} has no effect without {where}; "
+                             "leave it out")
 
 
 def simulate_run(req: RunRequest, library: Library, force: bool = False,
@@ -541,6 +568,8 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
         The run entry and whether it came from the cache.
     """
     check_options(req)
+    if req.torque_limit is None and req.controller not in CONTROLLERS:  # SLIP-SL robots
+        req = replace(req, torque_limit=TORQUE_LIMIT)
     if req.controller == "vs-ba":  # chapter 7: variable-stiffness biarticular springs
         from bipedcli.simulate.vsba_robot import simulate_vsba
 
