@@ -51,28 +51,60 @@ def time_series_columns(entry: Entry) -> list[tuple[str, str, np.ndarray]]:
 
     The series is the root-level dataset ``t`` plus every other dataset whose first
     dimension equals ``len(t)`` (1-D or 2-D; 2-D ones give one column per component,
-    ``name[j]``).
+    ``name[j]``). An entry without a root ``t`` but with phases (a gait:
+    ``phases/<k>/t``, ``phases/<k>/x``, ...) gives the phases one after the other: a ``phase``
+    column, the phase's ``t`` and every dataset of the phase with as many rows, present in
+    every phase with the same components (named without the ``phases/<k>/`` prefix).
 
     Raises
     ------
     InputError
-        If the entry has no 1-D dataset ``t``.
+        If the entry has neither a 1-D dataset ``t`` nor phases with one.
     """
-    if "t" not in entry.arrays or entry.arrays["t"][0].ndim != 1:
+    if "t" in entry.arrays and entry.arrays["t"][0].ndim == 1:
+        return _columns(entry.arrays, "")
+    phases = sorted({int(n.split("/")[1]) for n in entry.arrays
+                     if n.startswith("phases/") and n.split("/")[1].isdigit()
+                     and n.endswith("/t") and n.count("/") == 2})
+    if not phases:
         raise InputError(
-            f"entry {(entry.id or '?')[:12]} has no 1-D time dataset 't' to export as CSV; "
-            "use --format json or h5"
+            f"entry {(entry.id or '?')[:12]} has no 1-D time dataset 't' (nor phases with "
+            "one) to export as CSV; use --format json or h5"
         )
-    t, unit = entry.arrays["t"]
+    per_phase = [_columns(entry.arrays, f"phases/{k}/") for k in phases]
+    shared = [h for h, _, _ in per_phase[0] if all(h in {c[0] for c in cols}
+                                                   for cols in per_phase)]
+    out: list[tuple[str, str, np.ndarray]] = [
+        ("phase", "1", np.concatenate([np.full(cols[0][2].shape[0], k, dtype=float)
+                                        for k, cols in zip(phases, per_phase, strict=True)]))]
+    for header in shared:
+        found = [next(c for c in cols if c[0] == header) for cols in per_phase]
+        out.append((header, found[0][1], np.concatenate([c[2] for c in found])))
+    return out
+
+
+def _columns(arrays: dict[str, tuple[np.ndarray, str]], prefix: str
+             ) -> list[tuple[str, str, np.ndarray]]:
+    """Columns of the series whose time base is ``{prefix}t`` (datasets in that group)."""
+    t, unit = arrays[f"{prefix}t"]
+    if t.ndim != 1:
+        return []
     cols = [("t", unit, t)]
-    for name in sorted(entry.arrays):
-        arr, u = entry.arrays[name]
-        if name == "t" or arr.ndim not in (1, 2) or arr.shape[0] != t.shape[0]:
+    for name in sorted(arrays):
+        if not name.startswith(prefix) or name == f"{prefix}t":
+            continue
+        short = name[len(prefix):]
+        if prefix and "/" in short:
+            continue
+        arr, u = arrays[name]
+        if arr.ndim not in (1, 2) or arr.shape[0] != t.shape[0]:
             continue
         if arr.ndim == 1:
-            cols.append((name, u, arr))
-        else:
-            cols += [(f"{name}[{j}]", u, arr[:, j]) for j in range(arr.shape[1])]
+            cols.append((short, u, arr))
+        else:  # a unit per component ("rad,rad,...,rad/s") is split over the columns
+            parts = [p.strip() for p in u.split(",")]
+            units = parts if len(parts) == arr.shape[1] else [u] * arr.shape[1]
+            cols += [(f"{short}[{j}]", units[j], arr[:, j]) for j in range(arr.shape[1])]
     return cols
 
 
