@@ -115,3 +115,19 @@ def test_forced_resolve_keeps_the_reference_name(tmp_path, monkeypatch):
     monkeypatch.setenv("BIPEDCLI_SHIPPED_LIBRARY", str(shipped))
     lib = open_library(old)
     assert lib.resolve("mygait") == (eid, lib.user)
+
+
+def test_a_closed_stdout_pipe_ends_the_output_quietly(tmp_library):
+    import subprocess
+    import sys
+
+    from trust_helpers import env
+
+    eid = open_library(tmp_library).put(small_entry(0, rows=20_000))  # 2 MB of CSV > a pipe buffer
+    proc = subprocess.Popen([sys.executable, "-m", "bipedcli", "library", "export", eid[:8],
+                             "--format", "csv"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env(tmp_library))
+    assert proc.stdout.readline().startswith(b"t [s],q[0] [rad]")
+    proc.stdout.close()  # like `| head -1`
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0 and err == ""

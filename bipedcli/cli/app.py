@@ -51,7 +51,7 @@ class BipedGroup(TyperGroup):
         """Run the command; map anticipated errors to their exit code (see ``errors``)."""
         try:
             return super().invoke(ctx)
-        except _PASS_THROUGH:
+        except (*_PASS_THROUGH, BrokenPipeError):  # a closed stdout pipe: main() ends quietly
             raise
         except (Exception, KeyboardInterrupt) as exc:
             code = exit_code_for(exc)

@@ -66,9 +66,11 @@ def locked_temp(folder: Path, suffix: str) -> Iterator[Path]:
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:  # gc got in between create and lock: it removes the file
+        except BlockingIOError:  # gc got in between create and lock: it removes the file
             os.close(fd)
             continue
+        except OSError:  # no locks on this file system: gc then leaves every temp file alone
+            pass
         if os.fstat(fd).st_nlink == 0:  # gc removed it before we locked it: a new name
             os.close(fd)
             continue
