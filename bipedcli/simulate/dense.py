@@ -41,12 +41,19 @@ class RkDense:
                    solver.K.T.dot(solver.P))  # type: ignore[attr-defined]
 
     def __call__(self, t: float | NDArray[np.float64]) -> NDArray[np.float64]:
-        x = (t - self.t_old) / self.h
-        if np.ndim(t) == 0:
+        # bit for bit the arithmetic of SciPy's RkDenseOutput (same products, same order):
+        # event times on a graze depend on the last digit
+        if type(t) is float or np.ndim(t) == 0:  # the root finder's scalar calls: hot path
+            x = (t - self.t_old) / self.h
+            if self.n == 4:  # RK45: p = (x, x^2, x^3, x^4), each the previous times x
+                x2 = x * x
+                x3 = x2 * x
+                return self.y_old + self.h * self.Q.dot(np.array((x, x2, x3, x3 * x)))
             p = [x]
             for _ in range(self.n - 1):
                 p.append(p[-1] * x)
             return self.y_old + self.h * self.Q.dot(p)
+        x = (t - self.t_old) / self.h
         p2 = np.cumprod(np.broadcast_to(x, (self.n, x.size)), axis=0)
         return self.y_old[:, None] + self.h * self.Q.dot(p2)
 
