@@ -65,12 +65,14 @@ def read_outcome(root: Path, eid: str) -> Entry | None:
         return None
     entry = Entry(kind=doc["kind"], subkind=doc["subkind"], spec={}, status=doc["status"],
                   metrics=dict(doc.get("metrics") or {}), solver=dict(doc.get("solver") or {}),
-                  meta={"outcome_record": str(path), "wall_s": doc.get("wall_s")})
+                  meta={"outcome_record": str(path), "wall_s": doc.get("wall_s"),
+                        "cpu_s": doc.get("cpu_s")})
     entry.id = eid
     return entry
 
 
-def write_outcome(root: Path, entry: Entry, wall_s: float | None = None) -> Path | None:
+def write_outcome(root: Path, entry: Entry, wall_s: float | None = None,
+                  cpu_s: float | None = None) -> Path | None:
     """Record a finished run's outcome (atomically); failures to write are not errors.
 
     Parameters
@@ -81,6 +83,8 @@ def write_outcome(root: Path, entry: Entry, wall_s: float | None = None) -> Path
         The computed run (its ``id`` filled in).
     wall_s : float, optional
         Wall time the run took [s] (used for cost estimates of later sweeps).
+    cpu_s : float, optional
+        CPU time of the process during the run [s] (robust to other load).
 
     Returns
     -------
@@ -91,7 +95,7 @@ def write_outcome(root: Path, entry: Entry, wall_s: float | None = None) -> Path
     path = record_path(root, eid)
     doc = {"format": RECORD_FORMAT, "id": eid, "kind": entry.kind, "subkind": entry.subkind,
            "status": entry.status, "metrics": json_safe(entry.metrics),
-           "solver": json_safe(entry.solver), "wall_s": wall_s}
+           "solver": json_safe(entry.solver), "wall_s": wall_s, "cpu_s": cpu_s}
     tmp = path.with_name(f"{TMP_PREFIX}{os.getpid()}.{secrets.token_hex(4)}.json")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

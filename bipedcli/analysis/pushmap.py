@@ -301,13 +301,13 @@ class _NoStore:
             recorded = read_outcome(root, eid)
             if recorded is not None:
                 return recorded, True
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         entry = compute()
         entry.id = entry.compute_id()
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         with contextlib.suppress(LibraryError):  # a read-only library: nothing recorded
             self._library.user.ensure()
-            write_outcome(root, entry, wall)
+            write_outcome(root, entry, wall, cpu)
         return entry, False
 
 

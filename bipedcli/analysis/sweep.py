@@ -326,6 +326,8 @@ class SweepEstimate:
         searches' runs are read back when met, not counted here).
     seconds_per_run : float
         Wall time of one run, measured on this machine now (or recorded when it ran) [s].
+    cpu_per_run : float or None
+        CPU time of that run [s] (what it costs on an idle core).
     workers : int
         Parallel workers assumed (linear scaling; measured efficiency is 0.7-0.9 on 2 cores).
     cached : bool
@@ -340,6 +342,7 @@ class SweepEstimate:
     seconds_per_run: float
     workers: int
     cached: bool = False
+    cpu_per_run: float | None = None
 
     @property
     def seconds(self) -> float:
@@ -352,7 +355,8 @@ class SweepEstimate:
         """JSON form (``--dry-run --json``)."""
         return {"points": self.points, "searches": self.searches, "runs": self.runs,
                 "runs_per_search": self.runs_per_search, "recorded_runs": self.recorded,
-                "seconds_per_run": self.seconds_per_run, "workers": self.workers,
+                "seconds_per_run": self.seconds_per_run, "cpu_per_run": self.cpu_per_run,
+                "workers": self.workers,
                 "cached": self.cached, "estimated_seconds": self.seconds}
 
 
@@ -380,9 +384,10 @@ def estimate_sweep(base: Any, grid: DeltaBarGrid, library: Library,
                    ) -> SweepEstimate:
     """Estimate a sweep's cost from one measured flat run (simulated now unless recorded).
 
-    The flat run of the first grid point is a run the sweep needs anyway: it is recorded
-    (:mod:`bipedcli.analysis.outcomes`) and read back by the sweep, so the estimate costs
-    nothing in the end.
+    The flat run of the first grid point is a run the sweep needs anyway: it is run twice
+    (the first run of a process also builds the compiled functions; the second, warm one
+    is timed), recorded (:mod:`bipedcli.analysis.outcomes`) and read back by the sweep, so
+    the estimate costs one run. A recorded run's time is reused.
 
     Parameters
     ----------
@@ -413,25 +418,53 @@ def estimate_sweep(base: Any, grid: DeltaBarGrid, library: Library,
     workers = executor.workers if executor.kind != "serial" else 1
     if not force and library.find("sweep", "delta-bar", spec) is not None:
         return SweepEstimate(n_pts, n_search, runs, per, 0, 0.0, workers, cached=True)
-    known = []  # flat run of every point stored or recorded
-    for r in grid.r if not force else ():
-        for kb in grid.kappa_bar:
-            kind, subkind, rspec = base_key(replace(base, terrain="flat", springs=(r, kb)),
-                                            library)
-            known.append(library.find(kind, subkind, rspec) is not None
-                         or read_outcome(library.path, entry_id(kind, subkind, rspec))
-                         is not None)
     first = replace(base, terrain="flat", springs=(grid.r[0], grid.kappa_bar[0]))
     kind, subkind, rspec = base_key(first, library)
+    known = [] if force else _flat_runs_known(base, grid, library, (kind, subkind, rspec))
     rec = read_outcome(library.path, entry_id(kind, subkind, rspec))
     seconds = rec.meta.get("wall_s") if rec is not None else None
+    cpu = rec.meta.get("cpu_s") if rec is not None else None
     if not seconds:  # time one run now (force: a stored run would come back at once)
-        t0 = time.perf_counter()
-        _flat_task((str(library.path), base, first.springs, True, False))
-        seconds = time.perf_counter() - t0
+        task = (str(library.path), base, first.springs, True, False)
+        _flat_task(task)  # the first run of a process also builds the compiled functions
+        t0, c0 = time.perf_counter(), time.process_time()
+        _flat_task(task)  # warm: what each run of the sweep costs (its record is kept)
+        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
         known[:1] = [True]
     recorded = 0 if force else sum(known)
-    return SweepEstimate(n_pts, n_search, runs, per, recorded, float(seconds), workers)
+    return SweepEstimate(n_pts, n_search, runs, per, recorded, float(seconds), workers,
+                         cpu_per_run=None if cpu is None else float(cpu))
+
+
+def _flat_runs_known(base: Any, grid: DeltaBarGrid, library: Library,
+                     key0: tuple[str, str, dict[str, Any]]) -> list[bool]:
+    """Whether the flat run of each point is stored or recorded (row-major points).
+
+    The flat runs' keys differ only in ``springs``; building each by the run function costs
+    about 0.07 s (861 points: a minute), so the first point's key is reused with its
+    ``springs`` replaced, after checking that this gives the run function's key for the
+    last point (else every key is built).
+    """
+    from bipedcli.analysis.outcomes import OUTCOMES_DIR, read_outcome
+    from bipedcli.store import entry_id
+
+    kind, subkind, spec0 = key0
+    pts = [(r, kb) for r in grid.r for kb in grid.kappa_bar]
+    if not (library.path / OUTCOMES_DIR).is_dir() and not library.list(kind="run"):
+        return [False] * len(pts)  # nothing recorded or stored: a fresh sweep
+
+    def substituted(r: float, kb: float) -> dict[str, Any]:
+        return {**spec0, "springs": {"r": r, "kappa_bar": kb}}
+
+    last = base_key(replace(base, terrain="flat", springs=pts[-1]), library)[2]
+    exact = entry_id(kind, subkind, last) == entry_id(kind, subkind, substituted(*pts[-1]))
+    out = []
+    for r, kb in pts:
+        spec = substituted(r, kb) if exact else base_key(
+            replace(base, terrain="flat", springs=(r, kb)), library)[2]
+        out.append(library.find(kind, subkind, spec) is not None
+                   or read_outcome(library.path, entry_id(kind, subkind, spec)) is not None)
+    return out
 
 
 # ------------------------------------------------------------------ the sweep

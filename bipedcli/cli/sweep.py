@@ -191,8 +191,9 @@ def delta_bar(
     else:
         text = (f"estimate: {est.runs} runs ({est.points} flat + {est.searches} searches x "
                 f"~{est.runs_per_search:g}; {est.recorded} flat run(s) already recorded) x "
-                f"{est.seconds_per_run:.2f} s per run (measured) / {est.workers} worker(s) = "
-                f"about {format_duration(est.seconds)}")
+                f"{est.seconds_per_run:.2f} s per run (measured"
+                + ("" if est.cpu_per_run is None else f", {est.cpu_per_run:.2f} s CPU")
+                + f") / {est.workers} worker(s) = about {format_duration(est.seconds)}")
     if dry_run:
         if STATE.json:
             emit({"dry_run": True, "estimate": est.describe()}, None)
