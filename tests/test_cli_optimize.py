@@ -34,6 +34,10 @@ def cli(tmp_path_factory):
         mp.setenv("BIPEDCLI_SHIPPED_LIBRARY", "")
         mp.setenv("BIPEDCLI_CACHE", os.environ.get("BIPEDCLI_TEST_CACHE", str(home / "cache")))
         mp.delenv("BIPEDCLI_LIBRARY", raising=False)
+        # N = 6 re-integrates to ~1e-2: above verify --physics's tolerance, so it would be
+        # stored "inaccurate". These tests are about the CLI and the cache, not accuracy
+        # (tests/test_solve_verification.py), so the coarse grid is accepted here.
+        mp.setattr("bipedcli.optimize.gaits.reintegrate.TOLERANCE", 1.0)
 
         def _run(*args):
             return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)

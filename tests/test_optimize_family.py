@@ -13,6 +13,16 @@ from bipedcli.store import open_library
 COARSE = ("--chapter", "6", "--nodes", "6")
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _coarse_grid_accepted():
+    """N = 6 re-integrates to ~1e-2, above verify --physics's tolerance (it would be stored
+    "inaccurate"); these tests are about families and warm starts, not accuracy
+    (tests/test_solve_verification.py), so the coarse grid is accepted here."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("bipedcli.optimize.gaits.reintegrate.TOLERANCE", 1.0)
+        yield
+
+
 @pytest.fixture(scope="module")
 def family(tmp_path_factory):
     """A three-member step-length family solved once through the real CLI."""

@@ -10,7 +10,9 @@ forward dynamics), the stored metrics are recomputed, and the stored inputs are 
 Grids: chapter 6 at its thesis grid N = 24, because ``verify --physics`` checks the
 element-wise re-integration error against ``reintegrate.TOLERANCE`` and that error is the
 collocation's discretisation error (measured on the chapter 6 BA gait: about 5e-2 / 5e-4 /
-6e-6 for N = 6 / 12 / 24); chapters 4 and 5 coarse (N = 6), checked for everything else.
+6e-6 for N = 6 / 12 / 24); chapters 4 and 5 coarse (N = 6) with d = 4, which keeps their
+re-integration error below the tolerance (at d = 3 it is 1.05e-3 and 1.65e-3: solves are
+re-integrated before they are stored, and would be stored ``inaccurate``).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from typer.testing import CliRunner
 from bipedcli.models import five_link
 from bipedcli.models.conventions import chapter_bounds
 from bipedcli.optimize.gaits.reintegrate import TOLERANCE, reintegration_errors
+from bipedcli.optimize.gaits.settings import CH4_KNEE_ST_READING, CH4_KNEE_ST_READINGS
 from bipedcli.store import open_library
 
 DEG = math.pi / 180.0
@@ -76,19 +79,20 @@ def cli(env):
     return _run
 
 
-def _solve(cli, root: Path, *args: str) -> SimpleNamespace:
+def _solve(cli, root: Path, *args: str, inaccurate_ok: bool = False) -> SimpleNamespace:
     res = cli("--library", root, "--json", "optimize", *args)
-    assert res.exit_code == 0, (res.stdout, res.stderr)
-    out = json.loads(res.stdout)
+    out = json.loads(res.stdout[: res.stdout.rindex("}") + 1])
+    if not (inaccurate_ok and out["status"] == "inaccurate" and res.exit_code == 1):
+        assert res.exit_code == 0, (res.stdout, res.stderr)
     entry = open_library(root).get(out["id"])
     return SimpleNamespace(root=root, out=out, entry=entry)
 
 
 @pytest.fixture(scope="module")
 def walk6(cli, tmp_path_factory):
-    """Chapter 6 BA walking gait on the thesis grid (N = 24, d = 3)."""
+    """Chapter 6 BA walking gait on the thesis grid (N = 24, d = 3), one start."""
     return _solve(cli, tmp_path_factory.mktemp("ch6") / "lib", "walk", "--chapter", "6",
-                  "--biarticular")
+                  "--biarticular", "--starts", "default")
 
 
 @pytest.fixture(scope="module")
@@ -98,23 +102,30 @@ def stepdown6(cli, walk6):
 
 @pytest.fixture(scope="module")
 def walk4(cli, tmp_path_factory):
-    """Chapter 4 BA min-sr gait, coarse grid (N = 6)."""
+    """Chapter 4 BA min-sr gait, coarse grid (N = 6, d = 4: at d = 3 its re-integration
+    error is 1.05e-3, just above the tolerance), solved from both starts of its family."""
     return _solve(cli, tmp_path_factory.mktemp("ch4") / "lib", "walk", "--chapter", "4",
-                  "--biarticular", "--criterion", "min-sr", "--nodes", "6")
+                  "--biarticular", "--criterion", "min-sr", "--nodes", "6", "--degree", "4")
 
 
 @pytest.fixture(scope="module")
 def walk5(cli, tmp_path_factory):
-    """Chapter 5 model 6 (active wobbling mass, BA springs), max speed, coarse (N = 6)."""
+    """Chapter 5 model 6 (active wobbling mass, BA springs), max speed, coarse (N = 6, d = 4)."""
     return _solve(cli, tmp_path_factory.mktemp("ch5") / "lib", "walk", "--chapter", "5",
-                  "--wobbling-mass", "active", "--biarticular", "--nodes", "6")
+                  "--wobbling-mass", "active", "--biarticular", "--nodes", "6",
+                  "--degree", "4", "--starts", "default")
 
 
 @pytest.fixture(scope="module")
 def torque4(cli, tmp_path_factory):
-    """Chapter 4 BA min-torque (bisection of the torque bound), coarse (N = 6)."""
+    """Chapter 4 BA min-torque (bisection of the torque bound), coarse (N = 6, d = 4).
+
+    The gait at the smallest feasible bound re-integrates worst of all (1.2e-2 here, 1.9e-3
+    on the thesis grid N = 12, d = 3): it may be stored ``inaccurate``; the bisection is what
+    is tested here."""
     return _solve(cli, tmp_path_factory.mktemp("ch4t") / "lib", "walk", "--chapter", "4",
-                  "--biarticular", "--criterion", "min-torque", "--nodes", "6")
+                  "--biarticular", "--criterion", "min-torque", "--nodes", "6",
+                  "--degree", "4", "--starts", "default", inaccurate_ok=True)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -234,7 +245,9 @@ def _check_common(g: Gait, knee_st, knee_sw, tol=1e-6) -> None:
         note("knee_st", max(knee_st[0] - k_st, k_st - knee_st[1]))
         note("knee_sw", max(knee_sw[0] - k_sw, k_sw - knee_sw[1]))
         note("torso", max(st["torso"][0] - torso, torso - st["torso"][1]))
-        note("joint speed", np.max(np.abs(g.joint_rates(x))) - st["joint_speed"])
+        rates = (x[g.nq:g.nq + 5] if st.get("rate_bound") == "absolute"  # eq. 4.17 readings
+                 else g.joint_rates(x))
+        note("joint speed", np.max(np.abs(rates)) - st["joint_speed"])
         note("torque", np.max(np.abs(u[g.joint])) - ulim)
         sw = g.model.swing_foot(q, p=g.p)
         note("obstacle", 1.0 - (((sw[0] - d_ob) / w_ob) ** 2 + (sw[1] / h_ob) ** 2))
@@ -418,7 +431,11 @@ def test_ch4_min_sr_defects_periodicity_zmp_and_constraints(walk4):
     b = chapter_bounds(4)
     st = g.st
     assert st["zmp"] == pytest.approx(list(b["zmp"]))
-    _check_common(g, b["knee_flexion_st"], b["knee_flexion_sw"])
+    # chapter 4's default readings: stance knee down to 0 deg, eq. 4.17 on absolute rates
+    lo, hi = CH4_KNEE_ST_READINGS[CH4_KNEE_ST_READING]
+    assert st["knee_st"] == pytest.approx([lo * DEG, hi * DEG])
+    assert st["rate_bound"] == "absolute"
+    _check_common(g, st["knee_st"], b["knee_flexion_sw"])
     zmps = [float(g.model.zmp(x[: g.nq], x[g.nq:], u, p=g.p)) for x, u in g.colloc()]
     assert min(zmps) >= b["zmp"][0] - 1e-6 and max(zmps) <= b["zmp"][1] + 1e-6, zmps
     # ZMP from the ankle torque and the vertical GRF (independent of model.zmp)
@@ -447,10 +464,31 @@ def test_ch4_min_sr_metrics_match_the_stored_trajectory(walk4):
     assert walk4.entry.solver["objective"] == pytest.approx(sr, rel=0.1)
 
 
-def test_ch4_coarse_reintegration_error_is_reported_and_converges(walk4):
-    """N = 6 is coarse (about 1e-3 here); the error is still that of a sane collocation."""
+def test_ch4_reintegration_ran_at_solve_time_and_matches_verify(walk4):
+    """The solve-time check is verify --physics's: same errors, recorded in the entry."""
     err = reintegration_errors(walk4.entry)
-    assert np.isfinite(err["element_error"]) and err["element_error"] < 1e-2, err
+    ver = walk4.entry.solver["verification"]
+    assert ver["passed"] and ver["problems"] == []
+    assert err["element_error"] < TOLERANCE
+    assert ver["errors"]["element_error"] == pytest.approx(err["element_error"], rel=1e-6)
+
+
+def test_ch4_ba_is_solved_from_the_nominal_optimum_too_and_keeps_the_best(walk4):
+    """BA contains the nominal problem (kappa_bar = 0): both starts are recorded, the kept
+    one is the better, and it is no worse than the nominal optimum it contains."""
+    sol = walk4.entry.solver
+    starts = {s["start"]: s for s in sol["starts"]}
+    assert set(starts) == {"default", "contained"}
+    ok = [s for s in starts.values() if s.get("status") == "ok"]
+    assert sol["start"] == min(ok, key=lambda s: s["quality"])["start"]
+    assert sol["objective"] == pytest.approx(min(s["quality"] for s in ok))
+    nominal = open_library(walk4.root).get(starts["contained"]["from"])
+    # (on this coarse grid the nominal optimum re-integrates badly: stored inaccurate, still
+    # an optimum of its NLP and so a start)
+    assert nominal.spec["model"]["biarticular"] is False and nominal.solver["success"]
+    assert (nominal.spec["settings"]["nodes"], nominal.spec["settings"]["degree"]) == (6, 4)
+    # the nominal optimum embedded at kappa_bar = 1 Nm is almost feasible: BA can only improve
+    assert sol["objective"] <= nominal.solver["objective"] * (1 + 1e-3)
 
 
 # --------------------------------------------------------------------------- verify --physics
@@ -536,7 +574,7 @@ def test_ch5_model6_defects_periodicity_and_constraints(walk5):
 def test_ch4_min_torque_reports_the_bisected_bound(torque4):
     g = Gait(torque4.entry)
     m = torque4.entry.metrics
-    assert torque4.entry.status == "ok"
+    assert torque4.entry.status in ("ok", "inaccurate") and torque4.entry.solver["success"]
     assert abs(g.T - 0.8) < 1e-12  # fixed step time (section 4.2.3)
     bound = m["torque_limit"]
     assert 0.0 < bound < 50.0

@@ -91,7 +91,8 @@ def _summary(entry: Entry, cached: bool) -> dict[str, Any]:
         "metrics": entry.metrics,
         "solver": {k: entry.solver.get(k) for k in
                    ("status", "iterations", "objective", "max_violation", "t_build_s",
-                    "t_solve_s", "t_total_s")},
+                    "t_solve_s", "t_total_s", "verification", "start", "starts")
+                   if k in entry.solver or k not in ("verification", "start", "starts")},
         "thesis": thesis_for_spec(entry.spec) if entry.subkind == "walk" else None,
     }
 
@@ -114,9 +115,11 @@ def _render(entry: Entry, cached: bool) -> None:
 def _finish(entry: Entry, cached: bool) -> None:
     _render(entry, cached)
     if entry.status != "ok":
+        from bipedcli.optimize.verified import why_not_ok
+
         raise JobFailedError(
             f"{entry.subkind} gait {entry.id[:12]} {entry.status} "
-            f"(IPOPT: {entry.solver.get('status')}); stored for inspection, rerun with --force"
+            f"({why_not_ok(entry)}); stored for inspection, rerun with --force"
         )
 
 
@@ -176,6 +179,10 @@ def walk(
         help="Gait id (prefix) or name whose solution is the initial guess, or 'nearest' "
              "(the stored gait of the same problem family with the closest settings).")
     ] = None,
+    starts: Annotated[str | None, typer.Option(
+        "--starts", metavar="LIST",
+        help="Starts to solve from, best kept (comma list of default, contained, nearest; "
+             "default: default,contained with optimized springs, else default).")] = None,
     continuation: Annotated[str | None, typer.Option(
         "--continuation", metavar="KEY=START:STOP:STEP",
         help="Solve a family along one --set key (or KEY=v1,v2,...), each member "
@@ -189,7 +196,11 @@ def walk(
     """Optimize a periodic walking gait (one step, impact + relabelling, eqs. 4.14-4.24).
 
     A gait already in the library is returned without solving (use --force to re-solve).
-    Failed or infeasible solves are stored too and exit with code 1.
+    A problem with optimized springs is solved from the default guess and from the optimum
+    of the nominal problem it contains, and the better gait is kept (--starts changes that;
+    every start is recorded in the entry). Each solved gait is re-integrated (verify
+    --physics's check) before it is stored. Failed, infeasible or inaccurate (re-integration
+    fails) solves are stored too and exit with code 1.
 
     Examples:
 
@@ -200,6 +211,7 @@ def walk(
       bipedcli --json optimize walk --chapter 6 --set knee_st_max_deg=30 --nodes 24 --force
       bipedcli optimize walk --chapter 4 --criterion min-sr --continuation step_length=0.2:0.3:0.05
       bipedcli optimize walk --chapter 6 --set step_length=0.3 --warm-start nearest
+      bipedcli optimize walk --chapter 4 --biarticular --starts default,contained,nearest
     """
     from bipedcli.optimize.gaits.runner import WalkRequest, optimize_walk
     from bipedcli.optimize.gaits.runner import continuation as solve_family
@@ -209,7 +221,8 @@ def walk(
              if ctx.get_parameter_source(k).name not in ("DEFAULT", "DEFAULT_MAP")}
     flags = {"chapter": chapter, "criterion": criterion, "biarticular": biarticular,
              "kappa_bar": kappa_bar, "r": r, "wobbling_mass": wobbling_mass, "nodes": nodes,
-             "degree": degree, "linear_solver": linear_solver, "warm_start": warm_start}
+             "degree": degree, "linear_solver": linear_solver, "warm_start": warm_start,
+             "starts": starts}
     for k, v in flags.items():
         if k in given or k not in values:
             values[k] = v
@@ -224,6 +237,8 @@ def walk(
         wobbling_mass=None if wm in ("none", None) else wm, overrides=sets,
         nodes=values["nodes"], degree=values["degree"],
         linear_solver=values["linear_solver"], warm_start=values["warm_start"],
+        starts=None if values["starts"] is None else tuple(
+            x for x in str(values["starts"]).split(",") if x.strip()) or ("",),
     )
     lib = open_library(STATE.library)
     label = f"walk ch{request.chapter}{' BA' if request.biarticular else ''}"

@@ -39,7 +39,8 @@ def _summary(entry: Entry, cached: bool, trajectory: str | None = None) -> dict[
         "tags": list(entry.tags), "metrics": entry.metrics,
         "solver": {k: entry.solver.get(k) for k in
                    ("status", "iterations", "objective", "max_violation", "t_build_s",
-                    "t_solve_s", "t_total_s")},
+                    "t_solve_s", "t_total_s", "verification")
+                   if k in entry.solver or k != "verification"},
         "thesis": _thesis(trajectory),
     }
 
@@ -163,9 +164,10 @@ def slipsl(
         info(f"gait {entry.id[:12]} found in the library (no solve; --force re-solves)")
     _render(entry, cached, name)
     if entry.status != "ok":
-        raise JobFailedError(f"slipsl gait {entry.id[:12]} {entry.status} (IPOPT: "
-                             f"{entry.solver.get('status')}); stored for inspection, rerun "
-                             "with --force")
+        from bipedcli.optimize.verified import why_not_ok
+
+        raise JobFailedError(f"slipsl gait {entry.id[:12]} {entry.status} "
+                             f"({why_not_ok(entry)}); stored for inspection, rerun with --force")
 
 
 def _finish_family(target: str, values: list[float], members: list[tuple[Entry, bool]]

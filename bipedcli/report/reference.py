@@ -12,15 +12,12 @@ The SLIP-SL trajectories A-D of Figure 2.7 (:data:`SLIPSL_REFERENCES`) have thei
 from __future__ import annotations
 
 import argparse
-import functools
 import sys
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from bipedcli.optimize.gaits.runner import WalkRequest, resolve
 from bipedcli.store import Entry, Library, canonical_json, open_library
@@ -41,11 +38,10 @@ class Reference:
     stepdown : bool
         Also build the stepping-down gait from it (chapter 6).
     nominal : str or None
-        For a problem with optimized biarticular springs, the reference of the same problem
-        without springs. The BA model contains the nominal one (kappa_bar = 0), so the BA
-        problem is solved twice, from the default guess and from the nominal optimum
-        (:data:`~bipedcli.optimize.gaits.runner.NOMINAL_EMBED_KAPPA`), and the better
-        optimum is the reference; both solves stay in the library.
+        For a problem with optimized biarticular springs, the reference of the problem it
+        contains (the same one without springs, kappa_bar = 0). The plain command solves it
+        from the default guess and from that problem's optimum and keeps the better one
+        (:data:`~bipedcli.optimize.gaits.runner.STARTS`).
     """
 
     name: str
@@ -58,6 +54,16 @@ class Reference:
     def tag(self) -> str:
         """The library tag marking the chosen entry."""
         return f"reference:{self.name}"
+
+
+#: Chapter 4 references solved under the alternative reading of a bound (docs/chapter4.md):
+#: (criterion, thesis key, name suffix, ``--set`` overrides). ``knee5``: eq. 4.15 with the
+#: 90 deg offset (5 deg minimum stance-knee flexion, :data:`~bipedcli.optimize.gaits.settings.
+#: CH4_KNEE_ST_READINGS`); ``relrate``: eq. 4.17 on the actuators' relative joint rates.
+CH4_READING_VARIANTS: tuple[tuple[str, str, str, tuple[tuple[str, str], ...]], ...] = (
+    ("min-torque", "min_torque", "knee5", (("knee_st_min_deg", "5"),)),
+    ("max-speed", "max_speed", "relrate", (("rate_bound", "relative"),)),
+)
 
 
 def thesis_results() -> dict[str, Any]:
@@ -78,6 +84,14 @@ def reference_gaits() -> list[Reference]:
                                   WalkRequest(chapter=4, criterion=crit, biarticular=ba),
                                   dict(ch4[key][model]),
                                   nominal=f"ch4-{crit}-nominal" if ba else None))
+    # the alternative readings where they matter, beside the same thesis numbers
+    for crit, key, suffix, sets in CH4_READING_VARIANTS:
+        for model, ba in (("nominal", False), ("ba", True)):
+            refs.append(Reference(f"ch4-{crit}-{model}-{suffix}",
+                                  WalkRequest(chapter=4, criterion=crit, biarticular=ba,
+                                              overrides=dict(sets)),
+                                  dict(ch4[key][model]),
+                                  nominal=f"ch4-{crit}-nominal-{suffix}" if ba else None))
     models = th["ch5"]["models"]
     for m in models:
         wm = None if m["wm"] == "no" else m["wm"]
@@ -100,13 +114,13 @@ def reference_gaits() -> list[Reference]:
 
 
 def thesis_for_spec(spec: dict[str, Any]) -> dict[str, Any] | None:
-    """The thesis's numbers for the reference problem a gait spec solves (any warm start).
+    """The thesis's numbers for the reference problem a gait spec solves (any start).
 
     Returns ``{"reference": name, **numbers}`` or ``None`` when the spec is not one of the
     reference problems (another grid, other settings...).
     """
     def key(s: dict[str, Any]) -> str:
-        return canonical_json({k: v for k, v in s.items() if k != "warm_start"})
+        return canonical_json({k: v for k, v in s.items() if k not in ("warm_start", "starts")})
 
     want = key(spec)
     for ref in reference_gaits():
@@ -115,42 +129,19 @@ def thesis_for_spec(spec: dict[str, Any]) -> dict[str, Any] | None:
     return None
 
 
-@functools.cache
-def _by_name() -> dict[str, Reference]:
-    return {ref.name: ref for ref in reference_gaits()}
-
-
-def _quality(entry: Entry) -> float:
-    """Lower is better: the torque bound for min-torque gaits, else the objective."""
-    if entry.spec["settings"].get("criterion") == "min-torque":
-        return float(entry.metrics.get("torque_limit", np.inf))
-    return float(entry.solver.get("objective", np.inf))
-
-
-def candidates(ref: Reference, lib: Library) -> list[Entry]:
-    """The stored solves of a reference problem (default guess, and from its nominal twin)."""
-    spec, _ = resolve(ref.request)
-    found = [lib.find("gait", "walk", spec)]
-    if ref.nominal is not None:
-        twin = select(_by_name()[ref.nominal], lib)
-        if twin is not None:
-            warm = replace(ref.request, warm_start=twin.id)
-            found.append(lib.find("gait", "walk", resolve(warm)[0]))
-    return [e for e in found if e is not None]
-
-
 def select(ref: Reference, lib: Library) -> Entry | None:
-    """The reference entry: the best successful candidate (or the first one if none is ok)."""
-    found = candidates(ref, lib)
-    ok = [e for e in found if e.status == "ok"]
-    if ok:
-        return min(ok, key=_quality)
-    return found[0] if found else None
+    """The reference entry: the stored solve of the reference problem, exactly what the
+    plain command (``optimize walk`` with the reference's options) returns. A problem with
+    optimized springs is solved from every start its family defines (default guess and the
+    nominal optimum, :func:`~bipedcli.optimize.gaits.runner.solve_starts`), so the best of
+    them is that one entry."""
+    return lib.find("gait", "walk", resolve(ref.request)[0])
 
 
 def _retag(ref: Reference, lib: Library, chosen: Entry) -> None:
-    """Make ``chosen`` the only candidate carrying the reference tag."""
-    for e in candidates(ref, lib):
+    """Make ``chosen`` the only entry of ``lib`` carrying the reference tag."""
+    for s in lib.list(kind="gait"):
+        e = lib.get(s.id) if s.id != chosen.id else chosen
         want = e.id == chosen.id
         if (ref.tag in e.tags) != want:
             e.tags = [t for t in e.tags if t != ref.tag] + ([ref.tag] if want else [])
@@ -159,25 +150,20 @@ def _retag(ref: Reference, lib: Library, chosen: Entry) -> None:
 
 def build(library: Path, names: list[str] | None = None, force: bool = False) -> int:
     """Solve (or find) every reference gait in ``library``; returns the number of failures."""
-    from bipedcli.optimize.gaits.runner import optimize_stepdown, optimize_walk
+    from bipedcli.optimize.gaits.runner import optimize_stepdown, optimize_walk, quality
 
     lib = open_library(library)
     failures = 0
     for ref in reference_gaits():
         if names and ref.name not in names:
             continue
-        requests = [("default", ref.request)]
-        if ref.nominal is not None:
-            twin = select(_by_name()[ref.nominal], lib)
-            if twin is not None and twin.status == "ok":
-                requests.append(("from " + ref.nominal, replace(ref.request, warm_start=twin.id)))
-        for label, req in requests:
-            entry, hit = optimize_walk(req, lib, force=force)
-            print(f"{ref.name:22s} {entry.id[:12]} {entry.status:10s} "
-                  f"{'cached' if hit else 'solved'} {entry.solver.get('iterations'):>5} it "
-                  f"quality {_quality(entry):.4g} ({label})", flush=True)
-        chosen = select(ref, lib)
-        assert chosen is not None
+        chosen, hit = optimize_walk(ref.request, lib, force=force)
+        starts = ", ".join(f"{s['start']} {s['status']} {fmt_value(s['quality'])}"
+                           for s in chosen.solver.get("starts", []))
+        print(f"{ref.name:22s} {chosen.id[:12]} {chosen.status:10s} "
+              f"{'cached' if hit else 'solved'} {chosen.solver.get('iterations'):>5} it "
+              f"quality {quality(chosen, ref.request.criterion or ''):.4g}"
+              + (f" (starts: {starts})" if starts else ""), flush=True)
         _retag(ref, lib, chosen)
         failures += chosen.status != "ok"
         if ref.stepdown and chosen.status == "ok":
@@ -191,7 +177,11 @@ def build(library: Path, names: list[str] | None = None, force: bool = False) ->
 
 #: Compared quantities: (metric key, column header).
 COLUMNS = (("avg_speed", "speed [m/s]"), ("sr", "SR"), ("max_abs_u", "max abs(u) [Nm]"),
-           ("torque_limit", "torque bound [Nm]"), ("kappa_bar", "kappa_bar [Nm]"), ("r", "r"))
+           ("torque_limit", "torque bound [Nm]"), ("kappa_bar", "kappa_bar [Nm]"), ("r", "r"),
+           ("max_abs_link_rate", "max link rate [rad/s]"), ("zmp_max", "max ZMP [m]"))
+#: Chapter 4's bounds shown in the thesis column of the quantities it bounds and does not
+#: report (eq. 4.17 on the absolute link rates, eq. 4.18; ours: over dense samples).
+_CH4_BOUNDS = {"max_abs_link_rate": "<= 10", "zmp_max": "<= 0.25"}
 _THESIS_KEYS = {"max_abs_u": "max_torque", "torque_limit": "torque_bound"}
 
 
@@ -220,6 +210,8 @@ def comparison_rows(lib: Library, chapter: int | None = None) -> list[dict[str, 
         theirs: dict[str, Any] = {}
         for key, _ in COLUMNS:
             theirs[key] = ref.thesis.get(_THESIS_KEYS.get(key, key))
+            if ref.request.chapter == 4 and key in _CH4_BOUNDS:
+                theirs[key] = _CH4_BOUNDS[key]
             value = None if entry is None else entry.metrics.get(key)
             if key == "torque_limit" and ref.request.criterion != "min-torque":
                 value = None

@@ -127,8 +127,9 @@ def _common_path(s: GaitSymbols, st: GaitSettings, e: dict[str, ca.SX],
                        args=("x", "p"), name="knee flexion"),
         PathConstraint(_fn("torso", s, ("x", "p"), e["q"][4]), lb=st.torso[0],
                        ub=st.torso[1], args=("x", "p"), name="torso angle"),
-        PathConstraint(_fn("joint_rates", s, ("x", "p"), e["phidot"]), lb=-st.joint_speed,
-                       ub=st.joint_speed, args=("x", "p"), name="joint speed"),
+        PathConstraint(_fn("joint_rates", s, ("x", "p"), _bounded_rates(st, e)),
+                       lb=-st.joint_speed, ub=st.joint_speed, args=("x", "p"),
+                       name="joint speed"),
     ]
     if st.torque_bounds == "constraint":  # else Phase.u_limits (see _torque_limits)
         joint_tau = s.u[s.joint_u]
@@ -169,6 +170,12 @@ def _common_path(s: GaitSymbols, st: GaitSettings, e: dict[str, ca.SX],
                                    lb=st.zmp[0], ub=st.zmp[1], args=("x", "xdot", "u", "p"),
                                    name="ZMP in foot"))
     return path
+
+
+def _bounded_rates(st: GaitSettings, e: dict[str, ca.SX]) -> ca.SX:
+    """The rates eq. 4.17 bounds: absolute link rates theta1..theta5 dot, or the actuators'
+    joint rates (:attr:`GaitSettings.rate_bound`), rad/s."""
+    return e["qdot"][:5] if st.rate_bound == "absolute" else e["phidot"]
 
 
 def _zmp_expr(s: GaitSymbols, q: ca.SX, qdot: ca.SX, qddot: ca.SX) -> ca.SX:

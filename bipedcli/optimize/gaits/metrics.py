@@ -12,7 +12,10 @@ Definitions (all per step, SI units):
 * ``cot`` (mechanical cost of transport) = ∫ Σ_i max(u_i w_i, 0) dt / (M g L): positive work
   only, the usual definition for the SLIP-SL comparison of chapter 2;
 * ``effort`` = ∫ u'u dt [N²m²s] (eq. 6.12), ``max_abs_u`` [Nm] over the joint torques;
-* ``zmp_min`` / ``zmp_max`` [m] for the fully actuated robot (eq. 4.18).
+* ``max_abs_link_rate`` / ``max_abs_joint_rate`` [rad/s]: largest absolute link rate
+  (theta1..theta5 dot) and actuator joint rate (the two readings of eq. 4.17);
+* ``zmp_min`` / ``zmp_max`` [m] for the fully actuated robot (eq. 4.18), over the dense
+  samples (the NLP bounds the ZMP at the collocation points only, as eq. 4.14 states).
 
 Integrals are evaluated on a dense time grid (the collocation polynomial for the state, the
 element-wise constant input), not with the solver's own quadrature, so they are a check as well.
@@ -80,6 +83,8 @@ def gait_metrics(model: FiveLinkModel, t: np.ndarray, x: np.ndarray, u: np.ndarr
         "cot": pos_work / (weight * L) if L > 0 else float("nan"),
         "effort": float(np.trapezoid((u[:, joint_u] ** 2).sum(axis=1), t)),
         "max_abs_u": float(np.max(np.abs(u[:, joint_u]))) if joint_u else 0.0,
+        "max_abs_link_rate": float(np.max(np.abs(qdot[:, :5]))),
+        "max_abs_joint_rate": float(np.max(np.abs(rates))),
     }
     if model.actuation == "full":
         zmp = np.asarray(model.zmp(q, qdot, u, p=p_model)).reshape(-1)

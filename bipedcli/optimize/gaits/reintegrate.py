@@ -82,7 +82,12 @@ def check_reintegration(entry: Entry) -> list[str]:
         return []
     if "phases/0/u" not in entry.arrays:
         return ["gait has no stored inputs to re-integrate"]
-    err = reintegration_errors(entry)["element_error"]
+    return problems_of(reintegration_errors(entry))
+
+
+def problems_of(errors: dict[str, float]) -> list[str]:
+    """The verdict on :func:`reintegration_errors`: one message per failed tolerance."""
+    err = errors["element_error"]
     if not err < TOLERANCE:
         return [f"re-integration error {err:.3g} exceeds {TOLERANCE:g} (rad, rad/s) "
                 "in at least one element"]

@@ -33,6 +33,7 @@ from bipedcli.optimize.gaits.settings import (
     validate_settings,
 )
 from bipedcli.optimize.gaits.trajectory import dense, result_from_entry
+from bipedcli.optimize.verified import INACCURATE
 from bipedcli.store import Entry, Library
 
 ProgressFn = Callable[[int, float, float, float], Any]
@@ -88,6 +89,45 @@ class WalkRequest:
     degree: int | None = None
     linear_solver: str = "mumps"
     warm_start: str | None = None
+    starts: tuple[str, ...] | None = None
+
+
+#: Starts a walking problem is solved from (the best successful solve is kept, issue 16):
+#: ``default`` the default guess; ``contained`` the optimum of the problem this one contains
+#: (the same problem without springs: at kappa_bar -> 0 the BA model is the nominal one, so
+#: its optimum, embedded with :data:`NOMINAL_EMBED_KAPPA`, is an almost feasible point of the
+#: BA problem); ``nearest`` the stored gait of the same family with the closest settings
+#: (resolved to its id, which goes into the spec).
+STARTS = ("default", "contained", "nearest")
+
+
+def default_starts(optimize_ba: bool) -> tuple[str, ...]:
+    """The starts a problem family defines: a problem with optimized springs contains the
+    nominal one, so it is solved from the default guess and from the nominal optimum."""
+    return ("default", "contained") if optimize_ba else ("default",)
+
+
+def _resolve_starts(request: WalkRequest, optimize_ba: bool) -> list[str] | None:
+    """Validated start names of a request (``None``: one start, the spec's ``warm_start``
+    or the default guess)."""
+    if request.starts is None:
+        if request.warm_start:
+            return None
+        starts = default_starts(optimize_ba)
+    else:
+        starts = tuple(str(x).strip().lower() for x in request.starts)
+        bad = [x for x in starts if x not in STARTS]
+        if bad or not starts:
+            raise InputError(f"--starts {','.join(request.starts)!r}: unknown start "
+                             f"{(bad or [''])[0]!r}; allowed: a comma list of "
+                             f"{', '.join(STARTS)}")
+        if "contained" in starts and not optimize_ba:
+            raise InputError("start 'contained' needs a problem that contains another "
+                             "(--biarticular with optimized springs)")
+        if request.warm_start:
+            raise InputError("give --warm-start or --starts, not both")
+        starts = tuple(dict.fromkeys(starts))
+    return None if starts == ("default",) else list(starts)
 
 
 def actuation_of(chapter: int) -> str:
@@ -130,6 +170,9 @@ def resolve(request: WalkRequest) -> tuple[dict[str, Any], GaitSettings]:
         "ipopt": {"linear_solver": request.linear_solver, "tol": 1e-8},
         "warm_start": request.warm_start,
     }
+    starts = _resolve_starts(request, spec["optimize_ba"])
+    if starts is not None:  # a single default start keeps the key out (and old ids valid)
+        spec["starts"] = starts
     return spec, st
 
 
@@ -181,8 +224,26 @@ def _model_p(model: FiveLinkModel, result: Result, optimize_ba: bool) -> np.ndar
 
 
 def solve_walk(spec: dict[str, Any], library: Library | None = None,
-               progress: ProgressFn | None = None) -> tuple[Result, FiveLinkModel, np.ndarray]:
-    """Solve a walking-gait spec (no caching); returns the result, model and model ``p``."""
+               progress: ProgressFn | None = None, warm_start: str | None = None
+               ) -> tuple[Result, FiveLinkModel, np.ndarray]:
+    """Solve a walking-gait spec from one start (no caching).
+
+    Parameters
+    ----------
+    spec : dict
+        Canonical spec.
+    library : Library, optional
+        Where warm-start gaits are read.
+    progress : callable, optional
+        IPOPT iteration callback.
+    warm_start : str, optional
+        Gait id to start from (default: the spec's ``warm_start``; none: the default guess).
+
+    Returns
+    -------
+    tuple
+        The result, the model and the model parameter vector.
+    """
     st = _settings_from_dict(spec["settings"])
     model = build_model(spec["model"])
     solver = walking_solver(spec)
@@ -190,10 +251,11 @@ def solve_walk(spec: dict[str, Any], library: Library | None = None,
     warm = None
     guess: Guess | None = None
     close = False
-    if spec.get("warm_start"):
+    source = warm_start or spec.get("warm_start")
+    if source:
         if library is None:
             raise InputError("a warm start needs a library")
-        warm = result_from_entry(library.get(spec["warm_start"]))
+        warm = result_from_entry(library.get(source))
         if spec["optimize_ba"] and np.size(warm.p) != 2:
             # a gait without optimized springs: embed it with (almost) zero stiffness
             guess = Guess(phases=Guess.from_result(warm).phases,
@@ -212,6 +274,62 @@ def solve_walk(spec: dict[str, Any], library: Library | None = None,
         result = solver.solve(guess=guess, constants=constants, warm_start=warm,
                               progress=progress, close_start=close)
     return result, model, _model_p(model, result, spec["optimize_ba"])
+
+
+def quality(entry_or_metrics: Entry | dict[str, Any], criterion: str) -> float:
+    """Lower is better: the torque bound of a min-torque gait, else the objective."""
+    if isinstance(entry_or_metrics, Entry):
+        m, obj = entry_or_metrics.metrics, entry_or_metrics.solver.get("objective")
+    else:
+        m, obj = entry_or_metrics, entry_or_metrics.get("objective")
+    value = m.get("torque_limit") if criterion == "min-torque" else obj
+    return float(np.inf if value is None else value)
+
+
+def solve_starts(spec: dict[str, Any], starts: dict[str, str | None], library: Library,
+                 progress: ProgressFn | None = None, tags: list[str] | None = None) -> Entry:
+    """Solve a spec from every start, verify each, keep the best ``ok`` one (issue 16).
+
+    Parameters
+    ----------
+    spec : dict
+        Canonical spec (its ``starts`` name the starts).
+    starts : dict of str to (str or None)
+        Start name -> warm-start gait id (``None``: the default guess).
+    library : Library
+        Where start gaits are read.
+    progress : callable, optional
+        IPOPT iteration callback.
+    tags : list of str, optional
+        Tags of the entry.
+
+    Returns
+    -------
+    Entry
+        The best successful and verified solve (lowest :func:`quality`), else the first
+        start's; ``solver["starts"]`` records every start's outcome and ``solver["start"]``
+        the one kept.
+    """
+    crit = spec["settings"]["criterion"]
+    solved: list[tuple[str, Entry]] = []
+    for name, source in starts.items():
+        t0 = time.perf_counter()
+        result, model, p_model = solve_walk(spec, library, progress, warm_start=source)
+        entry = verify_gait(make_entry("walk", spec, result, model, p_model, tags=tags))
+        entry.solver["t_total_s"] = time.perf_counter() - t0
+        solved.append((name, entry))
+    ok = [(n, e) for n, e in solved if e.status == "ok"]
+    name, best = min(ok, key=lambda ne: quality(ne[1], crit)) if ok else solved[0]
+    best.solver["start"] = name
+    best.solver["starts"] = [
+        {"start": n, "from": starts[n], "status": e.status, "ipopt": e.solver.get("status"),
+         "quality": quality(e, crit) if e.status == "ok" else None,
+         "objective": e.solver.get("objective"), "iterations": e.solver.get("iterations"),
+         "iterations_total": e.solver.get("iterations_total"),
+         "t_total_s": e.solver.get("t_total_s")}
+        for n, e in solved]
+    best.solver["t_total_s"] = sum(e.solver["t_total_s"] for _, e in solved)
+    return best
 
 
 def _bisect_torque(solver: Solver, st: GaitSettings, guess: Guess | None,
@@ -256,6 +374,16 @@ def status_of(result: Result) -> str:
     if "Infeasible" in result.status:
         return "infeasible"
     return "failed"
+
+
+def verify_gait(entry: Entry) -> Entry:
+    """Re-integrate a freshly solved gait (``verify --physics``'s check) before it is stored;
+    a successful solve that fails it gets status ``inaccurate``
+    (:func:`bipedcli.optimize.verified.verify_solved`)."""
+    from bipedcli.optimize.gaits.reintegrate import problems_of, reintegration_errors
+    from bipedcli.optimize.verified import verify_solved
+
+    return verify_solved(entry, reintegration_errors, problems_of)
 
 
 UNITS_NOTE = "q: rad (x_wm: m), qdot: rad/s (x_wm: m/s); u: Nm (u_wm: N)"
@@ -364,15 +492,45 @@ def optimize_walk(request: WalkRequest, library: Library, force: bool = False,
         source = library.get(spec["warm_start"])
         _check_warm_source(spec, source)
         spec["warm_start"] = source.id  # full id in the spec
+    if "starts" in spec and NEAREST in spec["starts"]:
+        near = nearest_gait(spec, library)  # resolved now: the id is part of the spec
+        spec["starts"] = [s for s in spec["starts"] if s != NEAREST] + (
+            [f"{NEAREST}:{near.id}"] if near is not None else [])
 
     def compute() -> Entry:
-        t0 = time.perf_counter()
-        result, model, p_model = solve_walk(spec, library, progress)
-        entry = make_entry("walk", spec, result, model, p_model, tags=tags)
-        entry.solver["t_total_s"] = time.perf_counter() - t0
+        if "starts" not in spec:
+            t0 = time.perf_counter()
+            result, model, p_model = solve_walk(spec, library, progress)
+            entry = verify_gait(make_entry("walk", spec, result, model, p_model, tags=tags))
+            entry.solver["t_total_s"] = time.perf_counter() - t0
+            return entry
+        starts: dict[str, str | None] = {}
+        skipped: dict[str, str] = {}
+        for name in spec["starts"]:
+            if name == "default":
+                starts[name] = None
+            elif name == "contained":
+                twin, _ = optimize_walk(contained_request(request), library, progress=progress)
+                # an inaccurate twin (re-integration) is still a solution of its NLP, so
+                # still an almost feasible point of this one
+                if twin.status in ("ok", INACCURATE):
+                    starts[name] = twin.id
+                else:
+                    skipped[name] = f"contained problem {twin.id[:12]} is {twin.status}"
+            else:  # nearest:<id>
+                starts[NEAREST] = name.split(":", 1)[1]
+        entry = solve_starts(spec, starts, library, progress, tags)
+        entry.solver["starts"] += [{"start": n, "skipped": why} for n, why in skipped.items()]
         return entry
 
     return library.get_or_compute("gait", "walk", spec, compute, force=force)
+
+
+def contained_request(request: WalkRequest) -> WalkRequest:
+    """The problem a request with optimized springs contains: the same one without springs
+    (solved from its default start)."""
+    return replace(request, biarticular=False, kappa_bar=None, r=None, warm_start=None,
+                   starts=None)
 
 
 def _check_warm_source(spec: dict[str, Any], source: Entry) -> None:
@@ -554,8 +712,8 @@ def optimize_stepdown(from_id: str, library: Library, drop: float = 0.10,
         result = solver.solve(guess=guess, constants={"torque_limit": st.torque_limit,
                                                       "step_length": st.step_length},
                               progress=progress)
-        entry = make_entry("stepdown", spec, result, model, np.asarray(model.p_default),
-                           tags=tags)
+        entry = verify_gait(make_entry("stepdown", spec, result, model,
+                                       np.asarray(model.p_default), tags=tags))
         entry.solver["t_total_s"] = time.perf_counter() - t0
         return entry
 
@@ -564,14 +722,19 @@ def optimize_stepdown(from_id: str, library: Library, drop: float = 0.10,
 
 __all__ = [
     "NEAREST",
+    "STARTS",
     "WalkRequest",
     "build_model",
+    "contained_request",
     "continuation",
+    "default_starts",
     "make_entry",
     "nearest_gait",
     "optimize_stepdown",
     "optimize_walk",
+    "quality",
     "resolve",
+    "solve_starts",
     "solve_walk",
     "walking_solver",
 ]

@@ -86,6 +86,12 @@ class GaitSettings:
         of 77 iterations to the same optimum), chapters 4 and 5 ``constraint`` (``variable``
         made the chapter 4 BA max-speed solve fail and sent chapter 5 model 6 to a slower
         local optimum; measured, see the CHANGELOG).
+    rate_bound : str
+        What eq. 4.17's ``|theta_i dot| < joint_speed`` bounds (:data:`RATE_BOUNDS`):
+        ``"absolute"``, the absolute link rates theta1..theta5 dot (chapter 4's generalized
+        coordinates are absolute angles, so this is eq. 4.17 as written; chapter 4's default),
+        or ``"relative"``, the actuators' joint rates (ankle, knee and hip flexion rates: what
+        the motors turn at; chapters 5 and 6, whose coordinates are relative angles).
     """
 
     chapter: int
@@ -113,6 +119,7 @@ class GaitSettings:
     r: tuple[float, float] = (0.01, 5.0)
     max_iter: int = 3000
     torque_bounds: str = "constraint"
+    rate_bound: str = "relative"
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -131,9 +138,25 @@ class GaitSettings:
 
 
 #: Settings introduced after schema v1 gaits were stored, with their behaviour-preserving value.
-LEGACY_DEFAULTS: dict[str, Any] = {"torque_bounds": "constraint"}
+LEGACY_DEFAULTS: dict[str, Any] = {"torque_bounds": "constraint", "rate_bound": "relative"}
 #: Allowed values of :attr:`GaitSettings.torque_bounds`.
 TORQUE_BOUNDS = ("constraint", "variable")
+#: Allowed values of :attr:`GaitSettings.rate_bound` (readings of eq. 4.17).
+RATE_BOUNDS = ("absolute", "relative")
+
+#: Readings of eq. 4.15's stance-knee bound "95 deg < theta2 - theta1 < 112.5 deg", stated
+#: "so that they don't bend backwards and gaits are human-like", as knee flexion in our
+#: convention (straight knee = 0), deg. ``offset-90``: the thesis's angles with chapter 4's 90
+#: deg offset, so a 5 deg minimum flexion. ``no-hyperextension``: the upper bound as written,
+#: the lower one read as its stated purpose (the knee does not bend backwards), 0 deg.
+#: Measured (docs/chapter4.md): only the second reproduces Table 4.1's min-torque figures, so
+#: it is chapter 4's default; the first is ``--set knee_st_min_deg=5``.
+CH4_KNEE_ST_READINGS: dict[str, tuple[float, float]] = {
+    "no-hyperextension": (0.0, 22.5),
+    "offset-90": (5.0, 22.5),
+}
+#: The chapter 4 default reading of eq. 4.15 (see :data:`CH4_KNEE_ST_READINGS`).
+CH4_KNEE_ST_READING = "no-hyperextension"
 
 
 def settings_for(chapter: int, criterion: str | None = None) -> GaitSettings:
@@ -175,7 +198,9 @@ def settings_for(chapter: int, criterion: str | None = None) -> GaitSettings:
         r=tuple(b["r"]),
     )
     if chapter == 4:
-        s = GaitSettings(nodes=12, zmp=tuple(b["zmp"]), **common)
+        lo, hi = CH4_KNEE_ST_READINGS[CH4_KNEE_ST_READING]
+        common["knee_st"] = (lo * _DEG, hi * _DEG)
+        s = GaitSettings(nodes=12, zmp=tuple(b["zmp"]), rate_bound="absolute", **common)
         if criterion == "max-speed":
             s = replace(s, torque_limit=50.0)  # section 4.2.2
         elif criterion == "min-torque":
@@ -240,6 +265,9 @@ def validate_settings(st: GaitSettings) -> GaitSettings:
     if st.torque_bounds not in TORQUE_BOUNDS:
         raise InputError(f"setting torque_bounds = {st.torque_bounds!r} unknown; allowed: "
                          f"{', '.join(TORQUE_BOUNDS)}")
+    if st.rate_bound not in RATE_BOUNDS:
+        raise InputError(f"setting rate_bound = {st.rate_bound!r} unknown; allowed: "
+                         f"{', '.join(RATE_BOUNDS)}")
     if st.max_iter < 1:
         raise InputError(f"setting max_iter = {st.max_iter!r} out of range; need >= 1")
     if not (st.obstacle[1] > 0 and st.obstacle[2] > 0):

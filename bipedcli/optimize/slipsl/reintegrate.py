@@ -115,7 +115,11 @@ def check_reintegration(entry: Entry) -> list[str]:
         return []
     if "phases/1/x" not in entry.arrays:
         return ["slipsl gait has no stored double stance phase to re-integrate"]
-    err = reintegration_errors(entry)
+    return problems_of(reintegration_errors(entry))
+
+
+def problems_of(err: dict[str, float]) -> list[str]:
+    """The verdict on :func:`reintegration_errors`: one message per failed tolerance."""
     problems = []
     if not err["element_error"] < TOLERANCE:
         problems.append(f"re-integration error {err['element_error']:.3g} exceeds "

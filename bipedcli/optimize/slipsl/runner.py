@@ -168,6 +168,16 @@ def status_of(result: Result) -> str:
     return "failed"
 
 
+def verify_gait(entry: Entry) -> Entry:
+    """Re-integrate a freshly solved gait (``verify --physics``'s check) before it is stored;
+    a successful solve that fails it gets status ``inaccurate``
+    (:func:`bipedcli.optimize.verified.verify_solved`)."""
+    from bipedcli.optimize.slipsl.reintegrate import problems_of, reintegration_errors
+    from bipedcli.optimize.verified import verify_solved
+
+    return verify_solved(entry, reintegration_errors, problems_of)
+
+
 UNITS_NOTE = ("phases/0 (single stance): x = [x_M, y_M, theta, r, rates] in m, rad, m/s, "
               "rad/s; phases/1 (double stance): x = [x_CoM, y_CoM, xdot, ydot] in m, m/s; "
               "z: spring power slacks in W; frame: single stance foot at x = 0")
@@ -273,7 +283,7 @@ def optimize_slipsl(request: SlipslRequest, library: Library, force: bool = Fals
     def compute() -> Entry:
         t0 = time.perf_counter()
         result, model = solve_slipsl(spec, library, progress)
-        entry = make_entry(spec, result, model, tags=tags)
+        entry = verify_gait(make_entry(spec, result, model, tags=tags))
         entry.solver["t_total_s"] = time.perf_counter() - t0
         return entry
 
