@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 import typer
 
-from bipedcli.cli.output import emit, table
+from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import SimProgress
 from bipedcli.cli.run_report import finish_run
 from bipedcli.cli.state import STATE
