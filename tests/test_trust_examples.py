@@ -35,7 +35,7 @@ PARSE_ONLY: list[tuple[str, str]] = [
     (r"\bsweep (delta-bar|push)\b", "a grid of closed-loop simulations (minutes)"),
     (r"--push-grid|--perturb", "a grid of simulations or a basin probe (minutes)"),
     (r"report claims", "runs the claims' simulations (about a minute per chapter)"),
-    (r"--force|--continuation|--family|--warm-start|--spec |--criterion min-torque|"
+    (r"--force|--family|--warm-start|--spec |--criterion min-torque|"
      r"--chapter 5|--set |optimize slipsl|optimize stepdown|--biarticular --criterion",
      "an IPOPT solve (tens of seconds to minutes)"),
     (r"--controller (task-fl|vslipsl|vs-ba)|--model (slipsl|vslipsl)",
