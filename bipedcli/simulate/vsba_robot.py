@@ -57,11 +57,14 @@ Phases (section 7.1)
       (the ground cannot pull). If it is not positive right after the impact the rear foot
       leaves at once (no double stance).
 Falls
-    hip below ``hip_min``; ``|theta5| > torso_max``; the stance foot's normal force below zero
-    (checked at the control instants, after every integration step and right after every
-    event: a pull right after an impact lasts less than 1 ms);
-    swing foot 2 cm below the ground; a swing foot landing behind the stance foot; a phase
-    longer than ``max_phase_factor`` times the gait's step time; the encoder or decoder failing.
+    hip below ``hip_min``; ``|theta5| > torso_max``; swing foot 2 cm below the ground; a swing
+    foot landing behind the stance foot; a phase longer than ``max_phase_factor`` times the
+    gait's step time; the encoder or decoder failing (decoder residual above
+    ``decoder_tolerance``); with ``unilateral`` the stance foot's normal force below zero. The
+    force is computed at the control instants, after every integration step and right after
+    every event (a pull right after an impact lasts less than 1 ms) and, with the pinned
+    default, reported (``stance_pull_time``, ``stance_pull_fraction``,
+    ``min_stance_normal_force``).
 Frames
     The robot state is relative to its stance foot (the front foot in double stance); world
     positions add the stance foot's ``x``.
