@@ -222,8 +222,8 @@ def simulate(
              "no effect).")] = None,
     switch_blend: Annotated[float | None, typer.Option(
         help="vslipsl, vs-ba: blend the references into the robot's state over this time "
-             "after every touch-down and lift-off [s] (default 0.1; 0: they jump, as "
-             "written).")
+             "after every touch-down and lift-off [s] (vslipsl default 0.1, vs-ba default 0; "
+             "0: they jump, as written).")
                             ] = None,
     torso_acc: Annotated[str | None, typer.Option(
         help="vslipsl: consistent (default: qddot* with thetaddot5* = 0, as eqs. 3.31-3.32 "
