@@ -280,8 +280,8 @@ def vsba_gaits(
     Examples:
 
     \b
-      bipedcli sweep vsba-gaits --speeds 0.30,0.33 --step-lengths 0.3 --workers 2
-      bipedcli sweep vsba-gaits --push-times 10.0,10.3,10.6 --plot vsba-search.png
+      bipedcli sweep vsba-gaits --workers 2 --plot vsba-search.png   # 3 x 3 gaits, push 10 s
+      bipedcli --json sweep vsba-gaits --speeds 0.33 --step-lengths 0.3
     """
     from bipedcli.analysis.vsba_search import GaitSearchGrid, plot_search, search
     from bipedcli.store import open_library
