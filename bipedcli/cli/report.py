@@ -1,4 +1,4 @@
-"""``bipedcli report``: our results beside the thesis's, and figures of stored gaits."""
+"""``bipedcli report``: our results beside the thesis's; figures, animations and an HTML report."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ from bipedcli.cli.sweep import _EXECUTOR_HELP, _SCHEDULER_HELP, _WORKERS_HELP
 from bipedcli.errors import InputError
 from bipedcli.store import open_library
 
-app = typer.Typer(help="Tables of our results beside the thesis's, and figures of stored gaits.",
+app = typer.Typer(help="Tables of our results beside the thesis's; figures, animations and an HTML "
+                  "report of stored entries.",
                   no_args_is_help=True)
 
 
