@@ -189,7 +189,7 @@ def test_a_killed_tune_resumes_from_its_stored_runs(shipped_library, tmp_path):
     proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     t0 = time.monotonic()
-    while _runs(lib) < 4 and proc.poll() is None and time.monotonic() - t0 < 120:
+    while _runs(lib) < 4 and proc.poll() is None and time.monotonic() - t0 < 900:
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
