@@ -29,7 +29,8 @@ PHASE = ("tune", "ch6-ba", "--controller", "phase", "--duration", "1.5", "--budg
 
 def _runs(path: Path) -> int:
     d = path / "entries"
-    return sum(1 for p in d.iterdir() if p.suffix == ".h5") if d.is_dir() else 0
+    return (sum(1 for p in d.iterdir() if p.suffix == ".h5" and not p.name.startswith("."))
+            if d.is_dir() else 0)  # not the ".tmp." files of a write in progress
 
 
 @pytest.fixture(scope="module")
