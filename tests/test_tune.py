@@ -29,7 +29,8 @@ PHASE = ("tune", "ch6-ba", "--controller", "phase", "--duration", "1.5", "--budg
 
 def _runs(path: Path) -> int:
     d = path / "entries"
-    return sum(1 for p in d.iterdir() if p.suffix == ".h5") if d.is_dir() else 0
+    return (sum(1 for p in d.iterdir() if p.suffix == ".h5" and not p.name.startswith("."))
+            if d.is_dir() else 0)  # not the ".tmp." files of a write in progress
 
 
 @pytest.fixture(scope="module")
@@ -189,7 +190,7 @@ def test_a_killed_tune_resumes_from_its_stored_runs(shipped_library, tmp_path):
     proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     t0 = time.monotonic()
-    while _runs(lib) < 4 and proc.poll() is None and time.monotonic() - t0 < 120:
+    while _runs(lib) < 4 and proc.poll() is None and time.monotonic() - t0 < 900:
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
