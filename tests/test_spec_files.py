@@ -19,12 +19,14 @@ LINES = {
     "sweep push": ["sweep", "push", "ch6-ba", "--push-grid", "fx=-300:300:100,fy=-300:300:100"],
     "optimize stepdown": ["optimize", "stepdown", "--from", "8c4c", "--drop", "0.1"],
     "optimize slipsl": ["optimize", "slipsl", "--trajectory", "C"],
+    "sweep vsba-gaits": ["sweep", "vsba-gaits", "--speeds", "0.33", "--step-lengths", "0.3"],
+    "tune": ["tune", "ch4-min-sr-ba", "--criterion", "sr", "--method", "pso", "--budget", "20"],
 }
 
 
 def test_every_listed_command_exists() -> None:
     assert set(LINES) <= SPEC_COMMANDS
-    assert SPEC_COMMANDS - set(LINES) <= {"tune"}  # not (yet) a command everywhere
+    assert set(LINES) == SPEC_COMMANDS
 
 
 @pytest.mark.parametrize("path", sorted(LINES))

@@ -31,8 +31,8 @@ except ImportError:  # pragma: no cover - depends on the installed typer
 #: Commands (by path below ``bipedcli``) that take a spec file; ``optimize walk`` keeps its
 #: own ``--spec`` (a problem file, see docs/optimize.md) and so is not listed.
 SPEC_COMMANDS = frozenset({
-    "simulate", "poincare", "sweep delta-bar", "sweep push", "optimize stepdown",
-    "optimize slipsl", "tune",
+    "simulate", "poincare", "sweep delta-bar", "sweep push", "sweep vsba-gaits",
+    "optimize stepdown", "optimize slipsl", "tune",
 })
 #: Largest spec file read [bytes]: a spec is a few lines; this refuses /dev/zero and the like.
 MAX_SPEC_BYTES = 1 << 20
