@@ -163,9 +163,9 @@ def test_task_fl_double_stance_options_reach_the_run(run_cli, shipped_library, t
 @pytest.mark.parametrize(("controller", "extra", "needle"), [
     ("vslipsl", ("--liftoff", "bogus"), "liftoff 'bogus' unknown; allowed: first, template"),
     ("vslipsl", ("--torso-acc", "free"), "torso_acc 'free' unknown"),
-    ("vslipsl", ("--switch-blend", "-1"), "switch_blend -1.0"),
+    ("vslipsl", ("--switch-blend", "-1"), "--switch-blend -1.0 s is out of range"),
     ("vs-ba", ("--liftoff", "first"), "--liftoff 'first' unknown; allowed: template, force"),
-    ("vs-ba", ("--switch-blend", "-0.1"), "switch_blend"),
+    ("vs-ba", ("--switch-blend", "-0.1"), "--switch-blend -0.1 s is out of range"),
     ("vs-ba", ("--ds-control", "pid"), "'pid'"),
     ("vs-ba", ("--torso-acc", "consistent"), "--torso-acc: only with --controller vslipsl"),
 ])
