@@ -79,11 +79,13 @@ def test_sigint_during_ipopt_exits_130_and_stores_nothing(tmp_path, tmp_library)
 
 
 @pytest.mark.slow
-def test_sigint_during_simulation_exits_130_and_stores_nothing(tmp_library):
+@pytest.mark.parametrize("delay", [0.3, 0.8])  # 0.3-0.8 s in: lazy imports, whose weakref
+def test_sigint_during_simulation_exits_130_and_stores_nothing(tmp_library, delay):
+    # callbacks swallowed the KeyboardInterrupt ("Exception ignored in _get_module_lock")
     proc = spawn("simulate", "ch6-ba", "--duration", "60", library=tmp_library, shipped=True)
     locks = tmp_library / "locks"  # get_or_compute takes the key lock right before computing
     _wait_for(lambda: locks.is_dir() and any(locks.iterdir()), proc, 120, "the simulation")
-    time.sleep(0.5)
+    time.sleep(delay)
     _interrupted(proc)
     _nothing_stored(tmp_library)
 

@@ -49,8 +49,14 @@ class BipedGroup(TyperGroup):
 
     def invoke(self, ctx: Any) -> Any:
         """Run the command; map anticipated errors to their exit code (see ``errors``)."""
+        from bipedcli.store.interrupts import interrupt_recorded, record_interrupts
+
+        record_interrupts()
         try:
-            return super().invoke(ctx)
+            result = super().invoke(ctx)
+            if interrupt_recorded():  # a Ctrl-C whose KeyboardInterrupt was swallowed
+                raise KeyboardInterrupt
+            return result
         except (*_PASS_THROUGH, BrokenPipeError):  # a closed stdout pipe: main() ends quietly
             raise
         except (Exception, KeyboardInterrupt) as exc:
@@ -60,6 +66,7 @@ class BipedGroup(TyperGroup):
             if isinstance(exc, BipedError):
                 err_console.print(f"error: {exc}", markup=False, style="red")
             elif isinstance(exc, KeyboardInterrupt):
+                _ignore_further_interrupts()
                 err_console.print("interrupted", markup=False)
             else:
                 err_console.print(
@@ -69,6 +76,16 @@ class BipedGroup(TyperGroup):
                     style="red",
                 )
             raise typer.Exit(code if code else EXIT_INTERNAL) from exc
+
+
+def _ignore_further_interrupts() -> None:
+    """After a Ctrl-C the command only exits (130): a second one must not turn the exit into
+    a traceback or a death by signal."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 HELP = """Optimize, simulate and analyse planar biped gaits with a shared HDF5 gait library.

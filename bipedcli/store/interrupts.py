@@ -29,6 +29,35 @@ class Held:
     active: bool = False
 
 
+#: Whether a SIGINT arrived since :func:`record_interrupts` (even one whose
+#: ``KeyboardInterrupt`` was swallowed, e.g. "Exception ignored in ... _get_module_lock").
+_RECORDED = Held()
+
+
+def _recording_handler(signum: int, frame: Any) -> None:
+    _RECORDED.pending = True
+    signal.default_int_handler(signum, frame)  # raises KeyboardInterrupt
+
+
+def record_interrupts() -> None:
+    """Make SIGINT raise ``KeyboardInterrupt`` as usual and also remember that it came.
+
+    A ``KeyboardInterrupt`` raised inside a weakref callback or ``__del__`` is printed as
+    "Exception ignored" and lost, and the command would go on and store its result;
+    :func:`interrupt_recorded` lets the writer and the CLI see it anyway. Main thread only,
+    and only when SIGINT has Python's default handler.
+    """
+    if threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        _RECORDED.pending = False
+        signal.signal(signal.SIGINT, _recording_handler)
+
+
+def interrupt_recorded() -> bool:
+    """Whether a SIGINT arrived since :func:`record_interrupts` (swallowed or not)."""
+    return _RECORDED.pending
+
+
 @contextlib.contextmanager
 def held_interrupt() -> Iterator[Held]:
     """Hold SIGINT in the block; raise ``KeyboardInterrupt`` at its end if one arrived.
@@ -43,13 +72,14 @@ def held_interrupt() -> Iterator[Held]:
         yield held
         return
     previous = signal.getsignal(signal.SIGINT)
-    if previous is not signal.default_int_handler:
+    if previous not in (signal.default_int_handler, _recording_handler):
         outer = getattr(previous, "held", None)
         yield outer if isinstance(outer, Held) else held
         return
 
     def _note(signum: int, frame: Any) -> None:
         held.pending = True
+        _RECORDED.pending = True
 
     _note.held = held  # type: ignore[attr-defined]
     signal.signal(signal.SIGINT, _note)

@@ -23,7 +23,7 @@ from bipedcli.store.h5io import (
     read_metadata,
     write_entry_file,
 )
-from bipedcli.store.interrupts import held_interrupt
+from bipedcli.store.interrupts import held_interrupt, interrupt_recorded
 from bipedcli.store.paths import ENTRIES_DIR, INDEX_FILE, LOCKS_DIR, ROOT_FILE, TMP_PREFIX
 from bipedcli.store.schema import SCHEMA_VERSION, check_readable, validate_library_root
 
@@ -342,7 +342,7 @@ class LibraryLayer:
             with held_interrupt() as held, locked_temp(self.entries_dir,
                                                        f".{eid[:16]}.h5") as tmp:
                 write_entry_file(tmp, entry, doc)
-                if held.pending:
+                if held.pending or interrupt_recorded():  # also one swallowed earlier
                     raise KeyboardInterrupt
                 os.replace(tmp, final)
         except BaseException as exc:
