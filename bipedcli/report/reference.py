@@ -265,6 +265,10 @@ SLIPSL_EXTRA: dict[str, tuple[str, float, dict[str, str], str]] = {
             "slow gait the Table 3.2 robot walks on (--controller vslipsl)"),
     "vsba": ("avg_speed", 0.33, {"step_length_max": "0.3"},
              "slow gait the chapter 7 robot walks on (--controller vs-ba)"),
+    **{f"{n}-speed-only": ("avg_speed", v, {},
+                           f"trajectory {n} under section 2.4's literal reading (speed only, "
+                           "no step cap): a long-step optimum")
+       for n, v in (("B", 1.0), ("C", 1.25), ("D", 1.5))},
 }
 
 
@@ -298,9 +302,13 @@ def build_slipsl(library: Path, names: list[str] | None = None, force: bool = Fa
         tag = f"reference:slipsl-{name}"
         tags = [tag, f"trajectory:{name}"] if name in SLIPSL_REFERENCES else [tag]
         entry, hit = optimize_slipsl(slipsl_request(name), lib, force=force, tags=tags)
-        if tag not in entry.tags:
-            entry.tags = [*entry.tags, tag]
-            lib.put(entry, overwrite=True)
+        for s in lib.list(kind="gait", subkind="slipsl"):  # the tags on this entry only
+            e = entry if s.id == entry.id else lib.get(s.id)
+            want = set(tags) if e.id == entry.id else set()
+            have = {t for t in e.tags if t in tags}
+            if have != want:
+                e.tags = [t for t in e.tags if t not in tags] + sorted(want)
+                lib.put(e, overwrite=True)
         print(f"slipsl-{name:16s} {entry.id[:12]} {entry.status:10s} "
               f"{'cached' if hit else 'solved'} {entry.solver.get('iterations'):>5} it",
               flush=True)
@@ -328,7 +336,7 @@ def slipsl_rows(lib: Library) -> list[dict[str, Any]]:
     rows = []
     for name in (*SLIPSL_REFERENCES, *SLIPSL_EXTRA):
         entry = lib.find("gait", "slipsl", resolve_slipsl(slipsl_request(name))[0])
-        th = slipsl_thesis(name)
+        th = slipsl_thesis(name.removesuffix("-speed-only"))
         theirs = {**th, **th.get("params", {})}
         rows.append({
             "name": f"slipsl-{name}", "chapter": 2,

@@ -41,11 +41,13 @@ ProgressFn = Callable[[int, float, float, float], Any]
 #: Initial biarticular parameters for optimized springs (mid-range of what the thesis found).
 BA_GUESS = {"kappa_bar": 50.0, "r": 2.0}
 
-#: Spring stiffness [Nm] given to a biarticular problem warm-started from a gait without
-#: optimized springs: with kappa_bar -> 0 the BA model is the nominal one, so the nominal
-#: optimum is (almost) a feasible point of the BA problem and the BA solve can only improve
-#: on it. This is how the reference builds make "BA >= nominal" hold despite local optima.
-NOMINAL_EMBED_KAPPA = 1.0
+#: Spring stiffness [Nm] given to a biarticular problem started from a gait without
+#: optimized springs: at kappa_bar = 0 (the lower bound of eq. 4.22) the BA model is the
+#: nominal one, so the nominal optimum is a feasible point of the BA problem and the BA solve
+#: (a close start: no push into the interior) starts from it. With 1 Nm (earlier) the point
+#: was only almost feasible, and on chapter 4's min-SR problem with the absolute rate bound
+#: IPOPT left it for a worse optimum (SR 0.0312 against the nominal 0.0290).
+NOMINAL_EMBED_KAPPA = 0.0
 
 
 @dataclass(frozen=True)
@@ -95,8 +97,8 @@ class WalkRequest:
 #: Starts a walking problem is solved from (the best successful solve is kept, issue 16):
 #: ``default`` the default guess; ``contained`` the optimum of the problem this one contains
 #: (the same problem without springs: at kappa_bar -> 0 the BA model is the nominal one, so
-#: its optimum, embedded with :data:`NOMINAL_EMBED_KAPPA`, is an almost feasible point of the
-#: BA problem); ``nearest`` the stored gait of the same family with the closest settings
+#: its optimum, embedded with :data:`NOMINAL_EMBED_KAPPA`, is a feasible point of the BA
+#: problem); ``nearest`` the stored gait of the same family with the closest settings
 #: (resolved to its id, which goes into the spec).
 STARTS = ("default", "contained", "nearest")
 

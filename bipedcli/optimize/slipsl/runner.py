@@ -87,12 +87,30 @@ class SlipslRequest:
     warm_start: str | None = None
 
 
+#: Reading of trajectories B-D (``fig-2.7-steps``, the default): section 2.4 names only their
+#: average speeds, but Figure 2.7 draws them with steps of 0.39 / 0.48 / 0.54 m; speed alone
+#: lets C and D slide to long-step local optima (0.90 / 0.93 m, docs/slipsl.md). The figure's
+#: step lengths are therefore upper bounds (``step_length_max``) of the reference problems.
+#: The literal ``speed-only`` reading is ``--set step_length_max=1.0`` (the default range)
+#: and ships as ``slipsl-B-speed-only`` etc.
+FIG_2_7_STEP_CAPS: dict[str, float] = {"B": 0.39, "C": 0.48, "D": 0.54}
+
+
 def trajectory_request(name: str, **kwargs: Any) -> SlipslRequest:
-    """The request of a named Figure 2.7 trajectory (``A``-``D``, case-insensitive)."""
+    """The request of a named Figure 2.7 trajectory (``A``-``D``, case-insensitive).
+
+    B-D carry Figure 2.7's step length as ``step_length_max`` (:data:`FIG_2_7_STEP_CAPS`)
+    unless ``overrides`` set it.
+    """
     key = str(name).strip().upper()
     if key not in TRAJECTORIES:
         raise InputError(f"unknown trajectory {name!r}; allowed: {', '.join(TRAJECTORIES)}")
     target, value = TRAJECTORIES[key]
+    if key in FIG_2_7_STEP_CAPS:
+        overrides = dict(kwargs.pop("overrides", None) or {})
+        if not {"step_length", "step_length_max"} & set(overrides):
+            overrides["step_length_max"] = f"{FIG_2_7_STEP_CAPS[key]:g}"
+        kwargs["overrides"] = overrides
     return SlipslRequest(target=target, value=value, **kwargs)
 
 
