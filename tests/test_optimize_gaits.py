@@ -474,8 +474,8 @@ def test_ch4_reintegration_ran_at_solve_time_and_matches_verify(walk4):
 
 
 def test_ch4_ba_is_solved_from_the_nominal_optimum_too_and_keeps_the_best(walk4):
-    """BA contains the nominal problem (kappa_bar = 0): both starts are recorded, the kept
-    one is the better, and it is no worse than the nominal optimum it contains."""
+    """BA contains the nominal problem (kappa_bar = 0): both starts are recorded and the kept
+    one is the better."""
     sol = walk4.entry.solver
     starts = {s["start"]: s for s in sol["starts"]}
     assert set(starts) == {"default", "contained"}
@@ -487,8 +487,8 @@ def test_ch4_ba_is_solved_from_the_nominal_optimum_too_and_keeps_the_best(walk4)
     # an optimum of its NLP and so a start)
     assert nominal.spec["model"]["biarticular"] is False and nominal.solver["success"]
     assert (nominal.spec["settings"]["nodes"], nominal.spec["settings"]["degree"]) == (6, 4)
-    # the nominal optimum embedded at kappa_bar = 1 Nm is almost feasible: BA can only improve
-    assert sol["objective"] <= nominal.solver["objective"] * (1 + 1e-3)
+    # (IPOPT is not bound to improve on the embedded nominal optimum: on the thesis grid it
+    # leaves it for a worse BA optimum, docs/chapter4.md; so no "BA <= nominal" here)
 
 
 # --------------------------------------------------------------------------- verify --physics

@@ -56,16 +56,6 @@ class Reference:
         return f"reference:{self.name}"
 
 
-#: Chapter 4 references solved under the alternative reading of a bound (docs/chapter4.md):
-#: (criterion, thesis key, name suffix, ``--set`` overrides). ``knee5``: eq. 4.15 with the
-#: 90 deg offset (5 deg minimum stance-knee flexion, :data:`~bipedcli.optimize.gaits.settings.
-#: CH4_KNEE_ST_READINGS`); ``relrate``: eq. 4.17 on the actuators' relative joint rates.
-CH4_READING_VARIANTS: tuple[tuple[str, str, str, tuple[tuple[str, str], ...]], ...] = (
-    ("min-torque", "min_torque", "knee5", (("knee_st_min_deg", "5"),)),
-    ("max-speed", "max_speed", "relrate", (("rate_bound", "relative"),)),
-)
-
-
 def thesis_results() -> dict[str, Any]:
     """The thesis's headline numbers (copied from ``shared/reference``)."""
     text = resources.files("bipedcli.data").joinpath("thesis_results.toml").read_text()
@@ -84,14 +74,6 @@ def reference_gaits() -> list[Reference]:
                                   WalkRequest(chapter=4, criterion=crit, biarticular=ba),
                                   dict(ch4[key][model]),
                                   nominal=f"ch4-{crit}-nominal" if ba else None))
-    # the alternative readings where they matter, beside the same thesis numbers
-    for crit, key, suffix, sets in CH4_READING_VARIANTS:
-        for model, ba in (("nominal", False), ("ba", True)):
-            refs.append(Reference(f"ch4-{crit}-{model}-{suffix}",
-                                  WalkRequest(chapter=4, criterion=crit, biarticular=ba,
-                                              overrides=dict(sets)),
-                                  dict(ch4[key][model]),
-                                  nominal=f"ch4-{crit}-nominal-{suffix}" if ba else None))
     models = th["ch5"]["models"]
     for m in models:
         wm = None if m["wm"] == "no" else m["wm"]
@@ -138,13 +120,13 @@ def select(ref: Reference, lib: Library) -> Entry | None:
     return lib.find("gait", "walk", resolve(ref.request)[0])
 
 
-def _retag(ref: Reference, lib: Library, chosen: Entry) -> None:
-    """Make ``chosen`` the only entry of ``lib`` carrying the reference tag."""
+def _retag(tag: str, lib: Library, chosen: Entry) -> None:
+    """Make ``chosen`` the only entry of ``lib`` carrying ``tag``."""
     for s in lib.list(kind="gait"):
         e = lib.get(s.id) if s.id != chosen.id else chosen
         want = e.id == chosen.id
-        if (ref.tag in e.tags) != want:
-            e.tags = [t for t in e.tags if t != ref.tag] + ([ref.tag] if want else [])
+        if (tag in e.tags) != want:
+            e.tags = [t for t in e.tags if t != tag] + ([tag] if want else [])
             lib.put(e, overwrite=True)
 
 
@@ -164,10 +146,11 @@ def build(library: Path, names: list[str] | None = None, force: bool = False) ->
               f"{'cached' if hit else 'solved'} {chosen.solver.get('iterations'):>5} it "
               f"quality {quality(chosen, ref.request.criterion or ''):.4g}"
               + (f" (starts: {starts})" if starts else ""), flush=True)
-        _retag(ref, lib, chosen)
+        _retag(ref.tag, lib, chosen)
         failures += chosen.status != "ok"
         if ref.stepdown and chosen.status == "ok":
             sd, hit = optimize_stepdown(chosen.id, lib, force=force, tags=[ref.tag + "-stepdown"])
+            _retag(ref.tag + "-stepdown", lib, sd)
             print(f"{ref.name + '-stepdown':22s} {sd.id[:12]} {sd.status:10s} "
                   f"{'cached' if hit else 'solved'} {sd.solver.get('iterations'):>5} it",
                   flush=True)
