@@ -56,16 +56,6 @@ class Reference:
         return f"reference:{self.name}"
 
 
-#: Chapter 4 references solved under the alternative reading of a bound (docs/chapter4.md):
-#: (criterion, thesis key, name suffix, ``--set`` overrides). ``knee5``: eq. 4.15 with the
-#: 90 deg offset (5 deg minimum stance-knee flexion, :data:`~bipedcli.optimize.gaits.settings.
-#: CH4_KNEE_ST_READINGS`); ``relrate``: eq. 4.17 on the actuators' relative joint rates.
-CH4_READING_VARIANTS: tuple[tuple[str, str, str, tuple[tuple[str, str], ...]], ...] = (
-    ("min-torque", "min_torque", "knee5", (("knee_st_min_deg", "5"),)),
-    ("max-speed", "max_speed", "relrate", (("rate_bound", "relative"),)),
-)
-
-
 def thesis_results() -> dict[str, Any]:
     """The thesis's headline numbers (copied from ``shared/reference``)."""
     text = resources.files("bipedcli.data").joinpath("thesis_results.toml").read_text()
@@ -84,14 +74,6 @@ def reference_gaits() -> list[Reference]:
                                   WalkRequest(chapter=4, criterion=crit, biarticular=ba),
                                   dict(ch4[key][model]),
                                   nominal=f"ch4-{crit}-nominal" if ba else None))
-    # the alternative readings where they matter, beside the same thesis numbers
-    for crit, key, suffix, sets in CH4_READING_VARIANTS:
-        for model, ba in (("nominal", False), ("ba", True)):
-            refs.append(Reference(f"ch4-{crit}-{model}-{suffix}",
-                                  WalkRequest(chapter=4, criterion=crit, biarticular=ba,
-                                              overrides=dict(sets)),
-                                  dict(ch4[key][model]),
-                                  nominal=f"ch4-{crit}-nominal-{suffix}" if ba else None))
     models = th["ch5"]["models"]
     for m in models:
         wm = None if m["wm"] == "no" else m["wm"]
@@ -152,27 +134,14 @@ def select(ref: Reference, lib: Library) -> Entry | None:
     return lib.find("gait", "walk", resolve(ref.request)[0])
 
 
-def _retag(ref: Reference, lib: Library, chosen: Entry) -> None:
-    """Make ``chosen`` the only entry of ``lib`` carrying the reference tag."""
+def _retag(tag: str, lib: Library, chosen: Entry) -> None:
+    """Make ``chosen`` the only entry of ``lib`` carrying ``tag``."""
     for s in lib.list(kind="gait"):
         e = lib.get(s.id) if s.id != chosen.id else chosen
         want = e.id == chosen.id
-        if (ref.tag in e.tags) != want:
-            e.tags = [t for t in e.tags if t != ref.tag] + ([ref.tag] if want else [])
+        if (tag in e.tags) != want:
+            e.tags = [t for t in e.tags if t != tag] + ([tag] if want else [])
             lib.put(e, overwrite=True)
-
-
-def _retag_stepdown(lib: Library, tag: str, chosen: Entry) -> None:
-    """Make the stepping-down gait ``chosen`` the only entry carrying ``tag``."""
-    for hit in lib.list(kind="gait", subkind="stepdown", tag=tag):
-        if hit.id != chosen.id:
-            e = lib.get(hit.id)
-            e.tags = [t for t in e.tags if t != tag]
-            lib.put(e, overwrite=True)
-    e = lib.get(chosen.id)
-    if tag not in e.tags:
-        e.tags = [*e.tags, tag]
-        lib.put(e, overwrite=True)
 
 
 def build(library: Path, names: list[str] | None = None, force: bool = False) -> int:
@@ -191,12 +160,11 @@ def build(library: Path, names: list[str] | None = None, force: bool = False) ->
               f"{'cached' if hit else 'solved'} {chosen.solver.get('iterations'):>5} it "
               f"quality {quality(chosen, ref.request.criterion or ''):.4g}"
               + (f" (starts: {starts})" if starts else ""), flush=True)
-        _retag(ref, lib, chosen)
+        _retag(ref.tag, lib, chosen)
         failures += chosen.status != "ok"
         if ref.stepdown and chosen.status == "ok":
-            sd_tag = ref.tag + "-stepdown"
-            sd, hit = optimize_stepdown(chosen.id, lib, force=force, tags=[sd_tag])
-            _retag_stepdown(lib, sd_tag, sd)
+            sd, hit = optimize_stepdown(chosen.id, lib, force=force, tags=[ref.tag + "-stepdown"])
+            _retag(ref.tag + "-stepdown", lib, sd)
             print(f"{ref.name + '-stepdown':22s} {sd.id[:12]} {sd.status:10s} "
                   f"{'cached' if hit else 'solved'} {sd.solver.get('iterations'):>5} it",
                   flush=True)
@@ -294,6 +262,10 @@ SLIPSL_EXTRA: dict[str, tuple[str, float, dict[str, str], str]] = {
             "slow gait the Table 3.2 robot walks on (--controller vslipsl)"),
     "vsba": ("avg_speed", 0.33, {"step_length_max": "0.3"},
              "slow gait the chapter 7 robot walks on (--controller vs-ba)"),
+    **{f"{n}-speed-only": ("avg_speed", v, {},
+                           f"trajectory {n} under section 2.4's literal reading (speed only, "
+                           "no step cap): a long-step optimum")
+       for n, v in (("B", 1.0), ("C", 1.25), ("D", 1.5))},
 }
 
 
@@ -327,9 +299,13 @@ def build_slipsl(library: Path, names: list[str] | None = None, force: bool = Fa
         tag = f"reference:slipsl-{name}"
         tags = [tag, f"trajectory:{name}"] if name in SLIPSL_REFERENCES else [tag]
         entry, hit = optimize_slipsl(slipsl_request(name), lib, force=force, tags=tags)
-        if tag not in entry.tags:
-            entry.tags = [*entry.tags, tag]
-            lib.put(entry, overwrite=True)
+        for s in lib.list(kind="gait", subkind="slipsl"):  # the tags on this entry only
+            e = entry if s.id == entry.id else lib.get(s.id)
+            want = set(tags) if e.id == entry.id else set()
+            have = {t for t in e.tags if t in tags}
+            if have != want:
+                e.tags = [t for t in e.tags if t not in tags] + sorted(want)
+                lib.put(e, overwrite=True)
         print(f"slipsl-{name:16s} {entry.id[:12]} {entry.status:10s} "
               f"{'cached' if hit else 'solved'} {entry.solver.get('iterations'):>5} it",
               flush=True)
@@ -357,7 +333,7 @@ def slipsl_rows(lib: Library) -> list[dict[str, Any]]:
     rows = []
     for name in (*SLIPSL_REFERENCES, *SLIPSL_EXTRA):
         entry = lib.find("gait", "slipsl", resolve_slipsl(slipsl_request(name))[0])
-        th = slipsl_thesis(name)
+        th = slipsl_thesis(name.removesuffix("-speed-only"))
         theirs = {**th, **th.get("params", {})}
         rows.append({
             "name": f"slipsl-{name}", "chapter": 2,
