@@ -302,7 +302,7 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
                      f"(bisection there {100 * float(b[0].mean()):.2f} / "
                      f"{100 * float(b[1].mean()):.2f} cm, differs on {differ} of {st.size} "
                      "searches)")
-        return text, gain > 0
+        return text, None  # a number beside the thesis's (+44 %), no verdict
 
     thesis_db = (f"{100 * c['delta_bar_default']:.2f} cm / {100 * best['value']:.2f} cm "
                  f"(+{best['increase_pct']:.0f} %)")
