@@ -78,6 +78,7 @@ def test_cli_chapter_4_runs_once_then_reads_the_library(shipped_library: Path,
     assert _entries(tmp_library) == files
 
 
+@pytest.mark.slow  # three delta-bar sweeps of the 0.41 s gait: many CPU minutes
 def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_library: Path,
                                                 run_cli) -> None:
     """Rough ground, soft ground, springs replaced and a delta-bar sweep: one run (or sweep)
@@ -88,7 +89,8 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     assert res.exit_code == 0, res.output
     rows = {r["key"]: r for r in json.loads(res.stdout)}
     assert set(rows) == {"ch6-flat", "ch6-sr-flat", "ch6-rough", "ch6-delta-bar",
-                         "ch6-soft-works", "ch6-soft-fails"}
+                         "ch6-delta-bar-thesis-rules", "ch6-soft-works", "ch6-soft-fails"}
+    assert rows.pop("ch6-delta-bar-thesis-rules")["agrees"] is None
     lib = open_library(tmp_library)
     db = rows.pop("ch6-delta-bar")
     sweep = lib.get(db["runs"]["sweep"])
