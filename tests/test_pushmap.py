@@ -139,9 +139,10 @@ def test_bad_grids_exit_2_and_write_nothing(run_cli, tmp_library, shipped_librar
 
 def test_five_link_map_uses_the_thesis_window_and_longer_runs(run_cli, tmp_library,
                                                               shipped_library):
-    """5-link phase runs: window 10.0-10.1 s by default, runs of 10.1 + 5 s without --duration."""
+    """5-link phase runs: window 10.0-10.1 s by default, runs of 10.1 + 5 s without --duration.
+    (-600 N: the 0.61 m/s ch6-ba survives -300 N.)"""
     res = run_cli("--library", str(tmp_library), "--json", "simulate", "ch6-ba", "--controller",
-                  "phase", "--push-grid", "fx=-300:0:300", "--keep-runs")
+                  "phase", "--push-grid", "fx=-600:0:600", "--keep-runs")
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     assert out["spec"]["window"] == {"t0": 10.0, "t1": 10.1}
@@ -152,7 +153,7 @@ def test_five_link_map_uses_the_thesis_window_and_longer_runs(run_cli, tmp_libra
     assert 10.0 < fell["fall_time"] < 15.1 and fell["fall_reason"]
     run = open_library(tmp_library).get(fell["run"])
     assert run.kind == "run" and run.spec["pushes"] == [
-        {"t0": 10.0, "t1": 10.1, "fx": -300.0, "fy": 0.0}]
+        {"t0": 10.0, "t1": 10.1, "fx": -600.0, "fy": 0.0}]
 
 
 def test_run_types_without_pushes_are_refused_before_running(run_cli, tmp_library,
