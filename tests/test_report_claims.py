@@ -78,7 +78,7 @@ def test_cli_chapter_4_runs_once_then_reads_the_library(shipped_library: Path,
     assert _entries(tmp_library) == files
 
 
-@pytest.mark.slow  # three delta-bar sweeps of the 0.41 s gait: many CPU minutes
+@pytest.mark.heavy  # three delta-bar sweeps of the 0.41 s gait: 15-20 CPU minutes
 def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_library: Path,
                                                 run_cli) -> None:
     """Rough ground, soft ground, springs replaced and a delta-bar sweep: one run (or sweep)
