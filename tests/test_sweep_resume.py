@@ -81,3 +81,36 @@ def test_sweep_killed_with_sigkill_resumes_without_recomputing(run_cli, shipped_
     assert ref["simulated"] == n_runs - 1
     for name in ("delta_bar", "walks_flat", "sr_flat", "sr_rough", "runs_per_search"):
         assert ref[name] == out[name], name
+
+
+def test_no_axes_is_refused_and_names_the_thesis_grid(run_cli, shipped_library, tmp_path):
+    lib = tmp_path / "lib"
+    res = run_cli("--library", str(lib), "sweep", "delta-bar", "ch6-ba", "--r", "1")
+    assert res.exit_code == 2 and "--kappa not given" in res.stderr
+    assert "--grid thesis" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    res = run_cli("--library", str(lib), "sweep", "delta-bar", "ch6-ba", "--grid", "thesis",
+                  "--r", "1")
+    assert res.exit_code == 2 and "give either --grid or the axes" in res.stderr
+    res = run_cli("--library", str(lib), "sweep", "delta-bar", "ch6-ba", "--grid", "paper")
+    assert res.exit_code == 2 and "allowed: thesis" in res.stderr
+    assert not lib.exists()
+
+
+def test_dry_run_prints_the_estimate_and_stores_no_sweep(run_cli, shipped_library, tmp_path):
+    lib = tmp_path / "lib"
+    res = run_cli("--library", str(lib), "--json", "sweep", "delta-bar", "ch6-ba", "--grid",
+                  "thesis", "--duration", "1", "--dry-run", "--workers", "2")
+    assert res.exit_code == 0, res.output
+    est = json.loads(res.stdout)["estimate"]
+    # bisection on the 1 mm grid over [0, 0.1] m: ceil(log2(101)) = 7 runs per search
+    assert est["points"] == 861 and est["searches"] == 8610 and est["runs_per_search"] == 7
+    assert est["runs"] == 861 + 8610 * 7 and est["workers"] == 2 and not est["cached"]
+    assert est["recorded_runs"] == 1 and est["seconds_per_run"] > 0
+    assert est["estimated_seconds"] == pytest.approx(
+        (est["runs"] - 1) * est["seconds_per_run"] / 2)
+    assert not list(lib.glob("entries/*.h5")) and len(_records(lib)) == 1
+    # asked again: the recorded run's time is reused, nothing simulated
+    again = run_cli("--library", str(lib), "--json", "sweep", "delta-bar", "ch6-ba", "--grid",
+                    "thesis", "--duration", "1", "--dry-run", "--search", "step")
+    est2 = json.loads(again.stdout)["estimate"]
+    assert est2["seconds_per_run"] == est["seconds_per_run"] and est2["runs_per_search"] == 31

@@ -430,6 +430,9 @@ def estimate_sweep(base: Any, grid: DeltaBarGrid, library: Library,
         t0, c0 = time.perf_counter(), time.process_time()
         _flat_task(task)  # warm: what each run of the sweep costs (its record is kept)
         seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+        rec = read_outcome(library.path, entry_id(kind, subkind, rspec))
+        if rec is not None and rec.meta.get("wall_s"):  # the record's figure, as on reuse
+            seconds, cpu = rec.meta["wall_s"], rec.meta.get("cpu_s")
         known[:1] = [True]
     recorded = 0 if force else sum(known)
     return SweepEstimate(n_pts, n_search, runs, per, recorded, float(seconds), workers,
