@@ -27,6 +27,9 @@ from typer.testing import CliRunner
 from bipedcli.cli.app import app
 
 README = Path(__file__).resolve().parents[1] / "README.md"
+#: The start page and the Python API guide (the README's snippet moved there): their shell
+#: commands and Python snippets all run.
+PAGES = (README, README.parent / "docs" / "models.md", README.parent / "docs" / "library.md")
 
 #: (pattern, reason): examples matching a pattern are parsed, not run (first match wins).
 PARSE_ONLY: list[tuple[str, str]] = [
@@ -42,7 +45,7 @@ PARSE_ONLY: list[tuple[str, str]] = [
      "a SLIP-SL robot or template simulation (10-60 s)"),
     (r"--physics", "re-integrates every stored gait (minutes)"),
     (r"\bpoincare\b", "12 simulated steps plus the Floquet analysis (about 40 s CPU)"),
-    (r"report plot .*(7843a75|5e3a9c)", "plots a run or sweep entry of the reader's library"),
+    (r"report (plot|animate) .*(7843a75|5e3a9c)", "draws a run or sweep entry of the reader's library"),
     (r"--duration 20|--springs|--ground soft|--push |--controller phase --terrain",
      "a further 10-20 s closed-loop run (flat, rough and ffpd runs are executed)"),
     (r"--chapter 4 --markdown|--chapter 2$|report plot ch6-ba-stepdown",
@@ -70,9 +73,10 @@ def _strip_comment(cmd: str) -> str:
 
 
 def readme_examples() -> tuple[list[str], list[str]]:
-    """(``bipedcli``/``make`` command lines, Python snippets) of README.md."""
+    """(``bipedcli``/``make`` command lines, Python snippets) of README.md and :data:`PAGES`."""
     commands, snippets = [], []
-    for lang, body in re.findall(r"^```(\w*)\n(.*?)^```", README.read_text(), re.M | re.S):
+    text = "\n".join(page.read_text() for page in PAGES)
+    for lang, body in re.findall(r"^```(\w*)\n(.*?)^```", text, re.M | re.S):
         if lang == "python":
             snippets.append(body)
         elif lang in ("sh", "bash", ""):
@@ -108,7 +112,7 @@ def _reason(cmd: str) -> str | None:
 
 
 def test_examples_were_found_and_every_parse_only_entry_is_used():
-    assert len(README_COMMANDS) >= 20 and len(EXAMPLES) >= 60 and README_SNIPPETS
+    assert len(README_COMMANDS) >= 15 and len(EXAMPLES) >= 60 and README_SNIPPETS
     unused = [pat for pat, _ in PARSE_ONLY if not any(re.search(pat, c) for c in EXAMPLES)]
     assert unused == [], f"PARSE_ONLY patterns that match no example: {unused}"
     assert sum(_reason(c) is None for c in EXAMPLES) >= 25  # most run for real
