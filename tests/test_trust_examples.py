@@ -45,7 +45,7 @@ PARSE_ONLY: list[tuple[str, str]] = [
      "a SLIP-SL robot or template simulation (10-60 s)"),
     (r"--physics", "re-integrates every stored gait (minutes)"),
     (r"\bpoincare\b", "12 simulated steps plus the Floquet analysis (about 40 s CPU)"),
-    (r"report (plot|animate) .*(7843a75|5e3a9c)", "draws a run or sweep entry of the reader's library"),
+    (r"report (plot|animate) .*(7843a75|5e3a9c)", "draws a run or sweep of the reader's library"),
     (r"--duration 20|--springs|--ground soft|--push |--controller phase --terrain",
      "a further 10-20 s closed-loop run (flat, rough and ffpd runs are executed)"),
     (r"--chapter 4 --markdown|--chapter 2$|report plot ch6-ba-stepdown",
