@@ -46,9 +46,12 @@ def test_gait_figure_names_links_and_limits(shipped_library, run_cli, tmp_path):
     res = run_cli("report", "plot", "ch6-ba-stepdown", "-o", str(out), "--snapshots", "3")
     assert res.exit_code == 0, res.output
     text = _svg_text(out)
+    from bipedcli.store import open_library
+
+    drop = -open_library(tmp_path / "user").get("ch6-ba-stepdown").metrics["landing_height"]
     for label in ("theta1 (stance shank)", "theta5 (torso)", "u_knee_st", "knee_st flexion",
                   "torso bounds", "stance leg", "swing leg", "ch6-ba-stepdown",
-                  "step down 10 cm", "joint torque [Nm]", "time [s]"):
+                  f"step down {drop * 100:.0f} cm", "joint torque [Nm]", "time [s]"):
         assert label in text, label
     assert "u_wm" not in text  # no wobbling mass on this model
     png = tmp_path / "g.png"

@@ -63,7 +63,7 @@ def gait_title(entry: Entry) -> str:
 
 
 def _model(entry: Entry) -> Any:
-    from bipedcli.optimize.gaits.runner import build_model
+    from bipedcli.optimize.gaits.model_spec import build_model
 
     return build_model(entry.spec["model"])
 

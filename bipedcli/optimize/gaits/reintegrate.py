@@ -46,7 +46,7 @@ def reintegration_errors(entry: Entry) -> dict[str, float]:
         ``element_error`` and ``open_loop_error`` [rad, rad/s].
     """
     from bipedcli.codegen import compile_function
-    from bipedcli.optimize.gaits.runner import build_model
+    from bipedcli.optimize.gaits.model_spec import build_model
     from bipedcli.optimize.gaits.trajectory import result_from_entry
 
     model_spec = dict(entry.spec["model"])

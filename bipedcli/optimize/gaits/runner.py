@@ -20,12 +20,12 @@ from typing import Any
 import numpy as np
 
 from bipedcli.errors import InputError
-from bipedcli.models import five_link
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.optimize import Guess, Result, Solver, SolverOptions
 from bipedcli.optimize.gaits.builder import stepdown_problem, walking_problem
 from bipedcli.optimize.gaits.guess import default_stepdown_guess, default_walking_guess
 from bipedcli.optimize.gaits.metrics import gait_metrics
+from bipedcli.optimize.gaits.model_spec import BA_GUESS, build_model
 from bipedcli.optimize.gaits.settings import (
     GaitSettings,
     apply_overrides,
@@ -38,8 +38,6 @@ from bipedcli.store import Entry, Library
 
 ProgressFn = Callable[[int, float, float, float], Any]
 
-#: Initial biarticular parameters for optimized springs (mid-range of what the thesis found).
-BA_GUESS = {"kappa_bar": 50.0, "r": 2.0}
 
 #: Spring stiffness [Nm] given to a biarticular problem started from a gait without
 #: optimized springs: at kappa_bar = 0 (the lower bound of eq. 4.22) the BA model is the
@@ -180,16 +178,6 @@ def resolve(request: WalkRequest) -> tuple[dict[str, Any], GaitSettings]:
     if starts is not None:  # a single default start keeps the key out (and old ids valid)
         spec["starts"] = starts
     return spec, st
-
-
-def build_model(model_spec: dict[str, Any]) -> FiveLinkModel:
-    """The 5-link model of a canonical model spec."""
-    ba = None
-    if model_spec["biarticular"]:
-        ba = dict(model_spec["springs"] or BA_GUESS)
-        ba.update(model_spec.get("rest") or {})  # spring set points (GaitSettings.spring_rest)
-    return five_link(preset=model_spec["preset"], actuation=model_spec["actuation"],
-                     biarticular=ba, wobbling_mass=model_spec["wobbling_mass"])
 
 
 @functools.lru_cache(maxsize=16)
