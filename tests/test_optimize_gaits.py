@@ -33,7 +33,12 @@ from typer.testing import CliRunner
 from bipedcli.models import five_link
 from bipedcli.models.conventions import chapter_bounds
 from bipedcli.optimize.gaits.reintegrate import TOLERANCE, reintegration_errors
-from bipedcli.optimize.gaits.settings import CH4_KNEE_ST_READING, CH4_KNEE_ST_READINGS
+from bipedcli.optimize.gaits.settings import (
+    CH4_KNEE_ST_READING,
+    CH4_KNEE_ST_READINGS,
+    CH4_RATE_BOUND,
+    LEGACY_DEFAULTS,
+)
 from bipedcli.store import open_library
 
 DEG = math.pi / 180.0
@@ -431,10 +436,11 @@ def test_ch4_min_sr_defects_periodicity_zmp_and_constraints(walk4):
     b = chapter_bounds(4)
     st = g.st
     assert st["zmp"] == pytest.approx(list(b["zmp"]))
-    # chapter 4's default readings: stance knee down to 0 deg, eq. 4.17 on absolute rates
+    # chapter 4's default readings (settings.CH4_KNEE_ST_READING, CH4_RATE_BOUND); a legacy
+    # value is left out of the spec, so old ids stay
     lo, hi = CH4_KNEE_ST_READINGS[CH4_KNEE_ST_READING]
     assert st["knee_st"] == pytest.approx([lo * DEG, hi * DEG])
-    assert st["rate_bound"] == "absolute"
+    assert st.get("rate_bound", LEGACY_DEFAULTS["rate_bound"]) == CH4_RATE_BOUND
     _check_common(g, st["knee_st"], b["knee_flexion_sw"])
     zmps = [float(g.model.zmp(x[: g.nq], x[g.nq:], u, p=g.p)) for x, u in g.colloc()]
     assert min(zmps) >= b["zmp"][0] - 1e-6 and max(zmps) <= b["zmp"][1] + 1e-6, zmps
