@@ -34,6 +34,7 @@ PAGES = (README, README.parent / "docs" / "models.md", README.parent / "docs" / 
 #: (pattern, reason): examples matching a pattern are parsed, not run (first match wins).
 PARSE_ONLY: list[tuple[str, str]] = [
     (r"^make ", "a make target: the demo, the whole suite or the reference gaits"),
+    (r"\bch6-fast\b", "uses the name given by the 'library tag' example before it"),
     (r"^bipedcli \[", "the synopsis line, not a command"),
     (r"\bsweep (delta-bar|push)\b", "a grid of closed-loop simulations (minutes)"),
     (r"--push-grid|--perturb", "a grid of simulations or a basin probe (minutes)"),
