@@ -30,16 +30,21 @@ class Limit:
     hi: float
     unit: str = ""
     lo_open: bool = False
+    #: Whether ``+inf`` is also allowed (an option whose ``inf`` means "unbounded").
+    inf_ok: bool = False
 
     def describe(self) -> str:
         """``0 < x <= 1000 s`` style text."""
         op = "<" if self.lo_open else "<="
         unit = f" {self.unit}" if self.unit else ""
-        return f"{self.lo:g} {op} x <= {self.hi:g}{unit}"
+        inf = " or inf" if self.inf_ok else ""
+        return f"{self.lo:g} {op} x <= {self.hi:g}{unit}{inf}"
 
     def allows(self, value: float) -> bool:
         """Whether ``value`` is finite and inside the interval."""
         v = float(value)
+        if self.inf_ok and v == math.inf:
+            return True
         if not math.isfinite(v) or v > self.hi:
             return False
         return v > self.lo if self.lo_open else v >= self.lo
@@ -98,6 +103,16 @@ OPTION_LIMITS: dict[str, Limit] = {
     "--delta-max": Limit(0, 0.1, "m", lo_open=True),
     "--resolution": Limit(1e-4, 0.1, "m"),
     "--sr-delta": Limit(0, 0.1, "m"),
+    "poincare --probe-seed": _SEED,
+    "report plot --dpi": Limit(50, 1200, "dpi"),
+    "report html --dpi": Limit(50, 300, "dpi"),
+    "report animate --dpi": Limit(30, 300, "dpi"),
+    "report animate --fps": Limit(1, 60, "frames/s"),
+    "report animate --speed": Limit(0.05, 20),
+    "tune --pop": Limit(2, 1000),
+    "tune --budget": Limit(2, 10_000),  # bipedcli.tune.run.MAX_BUDGET; a multiple of --pop
+    "simulate --stiffness-max": Limit(0, 1e9, "N/m", inf_ok=True),
+    "simulate --decoder-tolerance": Limit(0, 1, "m"),
 }
 
 _ANGLE = Limit(-2 * math.pi, 2 * math.pi, "rad")

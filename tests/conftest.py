@@ -58,7 +58,7 @@ def run_cli() -> Callable[..., object]:
 def sim_gaits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     """Coarse gaits solved once per session for the simulation tests.
 
-    ``ch4``: fully actuated BA min-SR gait (N = 6); ``ch6``: point-foot BA gait (N = 8) and
+    ``ch4``: fully actuated BA min-SR gait (N = 10); ``ch6``: point-foot BA gait (N = 8) and
     its stepping-down gait. Returns the library path and the gait ids.
     """
     from bipedcli.optimize.gaits.runner import WalkRequest, optimize_stepdown, optimize_walk
@@ -69,8 +69,10 @@ def sim_gaits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
         mp.setenv("BIPEDCLI_CACHE", os.environ.get("BIPEDCLI_TEST_CACHE", str(root / "cache")))
         mp.setenv("BIPEDCLI_SHIPPED_LIBRARY", "")
         lib = open_library(root / "lib")
+        # N = 10: at N = 6 and 8 this coarse optimum's re-integration error (1.1e-3, 1.7e-3
+        # rad) fails the solve-time check; at N = 10 it is 1e-4.
         ch4, _ = optimize_walk(WalkRequest(chapter=4, criterion="min-sr", biarticular=True,
-                                           nodes=6), lib)
+                                           nodes=10), lib)
         ch6, _ = optimize_walk(WalkRequest(chapter=6, biarticular=True, nodes=8), lib)
         sd, _ = optimize_stepdown(ch6.id, lib)
     assert ch4.status == "ok" and ch6.status == "ok" and sd.status == "ok"

@@ -86,7 +86,7 @@ def test_sweep_killed_with_sigkill_resumes_without_recomputing(run_cli, shipped_
 def test_no_axes_is_refused_and_names_the_thesis_grid(run_cli, shipped_library, tmp_path):
     lib = tmp_path / "lib"
     res = run_cli("--library", str(lib), "sweep", "delta-bar", "ch6-ba", "--r", "1")
-    assert res.exit_code == 2 and "--kappa not given" in res.stderr
+    assert res.exit_code == 2 and "--kappa-bar not given" in res.stderr
     assert "--grid thesis" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     res = run_cli("--library", str(lib), "sweep", "delta-bar", "ch6-ba", "--grid", "thesis",
                   "--r", "1")

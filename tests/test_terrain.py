@@ -202,10 +202,10 @@ def test_push_parse_window_and_validation() -> None:
     assert pushes_mod.breakpoints(both) == [1.0, 2.0, 2.5, 3.0]
     for bad, match in [
         ("1:1:0:0", "greater than t0"),
-        ("-1:2:0:0", ">= 0"),
+        ("-1:2:0:0", "t0 -1.0 s is out of range; allowed: 0 <= x"),
         ("1:2:3", "t0:t1:fx:fy"),
         ("1:2:a:0", "four numbers"),
-        ("1:inf:0:0", "finite"),
+        ("1:inf:0:0", "t1 inf s is out of range"),
     ]:
         with pytest.raises(InputError, match=match):
             Push.parse(bad)

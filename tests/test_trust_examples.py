@@ -38,7 +38,11 @@ PARSE_ONLY: list[tuple[str, str]] = [
     (r"^bipedcli \[", "the synopsis line, not a command"),
     (r"\bsweep (delta-bar|push)\b", "a grid of closed-loop simulations (minutes)"),
     (r"--push-grid|--perturb", "a grid of simulations or a basin probe (minutes)"),
-    (r"report claims", "runs the claims' simulations (about a minute per chapter)"),
+    (r"report claims|--compute-claims",
+     "runs the claims' simulations (about a minute per chapter; ten CPU minutes for all)"),
+    (r"\bsweep vsba-gaits\b", "a grid of chapter 7 robot runs (about 6 CPU minutes)"),
+    (r"\btune .*--budget [1-9]\d\d", "a gain search of hundreds of 10 s runs (3-6 CPU minutes; "
+     "tests/test_tune.py runs the same code on budgets of 4-12)"),
     (r"--force|--family|--warm-start|--spec |--criterion min-torque|"
      r"--chapter 5|--set |optimize slipsl|optimize stepdown|--biarticular --criterion",
      "an IPOPT solve (tens of seconds to minutes)"),

@@ -120,3 +120,24 @@ def test_sigkill_during_a_cli_write_leaves_a_valid_library(tmp_library):
     assert len(lib.verify().temp_files) == 1
     assert len(lib.gc().removed_temp) == 1  # the dead writer's lock is gone with it
     _nothing_stored(tmp_library)
+
+
+SWALLOWED = """
+import os, signal, weakref
+from bipedcli.store.interrupts import interrupt_recorded, record_interrupts
+record_interrupts()
+class Obj:
+    pass
+obj = Obj()
+ref = weakref.ref(obj, lambda _: os.kill(os.getpid(), signal.SIGINT))
+del obj  # the callback's KeyboardInterrupt cannot propagate: Python calls sys.unraisablehook
+print("recorded", interrupt_recorded())
+"""
+
+
+def test_a_swallowed_interrupt_is_recorded_and_prints_no_traceback():
+    # the CI failure of the 0.3 s case: SIGINT inside importlib's _get_module_lock callback
+    res = subprocess.run([sys.executable, "-c", SWALLOWED], capture_output=True, text=True,
+                         timeout=60)
+    assert res.stdout.strip() == "recorded True"
+    assert "Exception ignored" not in res.stderr and "KeyboardInterrupt" not in res.stderr

@@ -349,14 +349,11 @@ def base_key(req: Any, library: Library) -> tuple[str, str, dict[str, Any]]:
 
 
 def run_request(req: Any, library: Library, force: bool = False) -> tuple[Entry, bool]:
-    """Simulate (or read back) one run with the ordinary run function of its kind."""
-    if is_template(req):
-        from bipedcli.simulate.template import simulate_template
+    """Simulate (or read back) one run through its run type
+    (:func:`bipedcli.simulate.run_types.simulate_request`)."""
+    from bipedcli.simulate.run_types import simulate_request
 
-        return simulate_template(req, library, force=force)
-    from bipedcli.simulate.runs import simulate_run
-
-    return simulate_run(req, library, force=force)
+    return simulate_request(req, library, force=force)
 
 
 def point_row(entry: Entry, cached: bool) -> dict[str, Any]:

@@ -260,8 +260,6 @@ def html_command(
     from bipedcli.cli.progress import GridProgress
     from bipedcli.report.html import write_html
 
-    if not 50 <= dpi <= 300:
-        raise InputError(f"--dpi {dpi!r} out of range; allowed 50-300")
     lib = open_library(STATE.library)
     with GridProgress("report html", "figures") as progress:
         path = write_html(lib, output, compute_claims=compute_claims, figures=figures, dpi=dpi,

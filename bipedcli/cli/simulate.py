@@ -300,7 +300,10 @@ def simulate(
       bipedcli simulate ch6-ba --fall-rules thesis --terrain rough --delta 0.05 --seed 3
       bipedcli simulate ch6-ba --fall-limit knee_min=-0.2 --terrain rough --delta 0.05
     """
-    from bipedcli.simulate.runs import RunRequest, simulate_run
+    from bipedcli.cli.simulate_template import check_model
+    from bipedcli.cli.simulate_template import render as render_template
+    from bipedcli.simulate.run_types import check_reads, simulate_request, template_request
+    from bipedcli.simulate.runs import RunRequest
     from bipedcli.simulate.springs import parse_springs
     from bipedcli.simulate.walker import fall_limits
 
@@ -310,47 +313,7 @@ def simulate(
 
     push_map = parse_options(push_grid, push_window, workers,  # None without --push-grid
                              fail_on_fall=fail_on_fall, keep_runs=keep_runs)
-    if model != "5link":  # the SLIP-SL / VSLIP-SL template itself (bipedcli.simulate.template)
-        from bipedcli.cli.simulate_template import run_template
-
-        run_template(gait, model, duration=duration, steps=steps, pushes=tuple(push or ()),
-                     method=method, rtol=rtol, atol=atol, max_step=max_step, force=force,
-                     fail_on_fall=fail_on_fall, given={
-                         "--controller": (controller, "phase"), "--gains": (gains, None),
-                         "--terrain": (terrain, "flat"), "--delta": (delta, 0.0),
-                         "--ground": (ground, "rigid"), "--stepdown": (stepdown, "auto"),
-                         "--interpolation": (interpolation, "linear"),
-                         "--weights": (weights, None), "--feedforward": (feedforward, False),
-                         "--ds-allocation": (ds_allocation, None),
-                         "--weighting": (weighting, None), "--ds-ankle": (ds_ankle, None),
-                         "--friction": (friction, None),
-                         "--ss-allocation": (ss_allocation, None),
-                         "--task-weights": (task_weights, None),
-                         "--no-template-response": (template_response, True),
-                         "--bilateral-feet": (bilateral_feet, None),
-                         "--stiffness-max": (stiffness_max, None),
-                         "--decoder-tolerance": (decoder_tolerance, None),
-                         "--no-stiffness-control": (stiffness_control, True),
-                         "--stiffness-law": (stiffness_law, "deviation"),
-                         "--liftoff": (liftoff, None),
-                         "--switch-blend": (switch_blend, None),
-                         "--ds-control": (ds_control, None),
-                         "--gravity-fade": (gravity_fade, None),
-                         "--contact-limits": (contact_limits, None),
-                         "--torso-acc": (torso_acc, None),
-                         "--landing-speed": (landing_speed, None),
-                         "--torque-limit": (torque_limit, None), "--seed": (seed, 0),
-                         "--springs": (springs, None),
-                         "--step-edges": (step_edges, None),
-                         "--step-heights": (step_heights, None),
-                         "--slope-deg": (slope_deg, 0.0),
-                         "--terrain-file": (terrain_file, None), "--k": (k, 90e3),
-                         "--d": (d, 10.0), "--fall-rules": (fall_rules, "strict"),
-                         "--fall-limit": (fall_limit or None, None),
-                         "--velocity-ref": (velocity_ref, "stored"),
-                         "--soft-damping": (soft_damping, "contact"),
-                         "--soft-touchdown": (soft_touchdown, "stop")}, push_map=push_map)
-        return
+    check_model(model)
     if gains is not None and gains.startswith("tune:"):  # the best gains of a tune entry
         from bipedcli.tune.run import tuned_gains
 
@@ -371,16 +334,23 @@ def simulate(
         ds_control=ds_control, gravity_fade=gravity_fade, contact_limits=contact_limits,
         springs=parse_springs(springs), limits=fall_limits(fall_rules, fall_limit or ()),
         velocity_ref=velocity_ref, soft_damping=soft_damping, soft_touchdown=soft_touchdown,
-        stiffness_max=stiffness_max, decoder_tolerance=decoder_tolerance,
+        stiffness_max=stiffness_max, decoder_tolerance=decoder_tolerance, model=model,
     )
+    run_type = check_reads(req)  # before any work: options this run type does not read
+    if run_type.name == "template":
+        req = template_request(req)
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map
 
         run_push_map(req, push_map, force)
         return
     lib = open_library(STATE.library)
-    with SimProgress(f"simulate {gait}") as progress:
-        entry, cached = simulate_run(req, lib, force=force, progress=progress)
+    where = "" if run_type.name != "template" else f" ({model})"
+    with SimProgress(f"simulate {gait}{where}") as progress:
+        entry, cached = simulate_request(req, lib, force=force, progress=progress)
+    if run_type.name == "template":
+        finish_run(entry, cached, render_template, fail_on_fall, model)
+        return
     ctrl = entry.spec.get("controller", {})
     if stepdown == "auto" and ctrl.get("name") == "phase" and ctrl.get("stepdown") is None:
         info(f"--stepdown auto: no stored stepping-down gait continues gait "

@@ -1,7 +1,7 @@
 """``bipedcli simulate <slipsl-gait> --model slipsl|vslipsl``: the template itself (section 3.3.1).
 
-Called by :mod:`bipedcli.cli.simulate` when ``--model`` is not ``5link``; the simulation is
-:func:`bipedcli.simulate.template.simulate_template`.
+The ``--model`` check and the printed summary of a run of type ``template``
+(:mod:`bipedcli.simulate.run_types`); :mod:`bipedcli.cli.simulate` runs it.
 """
 
 from __future__ import annotations
@@ -9,11 +9,8 @@ from __future__ import annotations
 from typing import Any
 
 from bipedcli.cli.output import emit, table
-from bipedcli.cli.progress import SimProgress
-from bipedcli.cli.run_report import finish_run
-from bipedcli.cli.state import STATE
 from bipedcli.errors import InputError
-from bipedcli.store import Entry, open_library
+from bipedcli.store import Entry
 
 #: ``--model`` values of ``bipedcli simulate``.
 MODELS = ("5link", "slipsl", "vslipsl")
@@ -36,14 +33,6 @@ def check_model(model: str) -> None:
     """
     if model not in MODELS:
         raise InputError(f"--model {model!r} unknown; allowed: {', '.join(MODELS)}")
-
-
-def _refuse_5link_options(given: dict[str, Any]) -> None:
-    """Options of the 5-link simulation that a template run does not have."""
-    bad = [name for name, (value, default) in given.items() if value != default]
-    if bad:
-        raise InputError(f"{', '.join(bad)} do(es) not apply to --model slipsl/vslipsl "
-                         "(flat ground, template pushes only)")
 
 
 def render(entry: Entry, cached: bool) -> None:
@@ -81,49 +70,3 @@ def render(entry: Entry, cached: bool) -> None:
                "outcome": entry.metrics.get("outcome"), "metrics": entry.metrics,
                "spec": entry.spec}
     emit(summary, table(None, ["quantity", "value"], rows))
-
-
-def run_template(gait: str, model: str, *, duration: float, steps: int | None,
-                 pushes: tuple[str, ...], method: str | None, rtol: float | None,
-                 atol: float | None, max_step: float | None, force: bool,
-                 fail_on_fall: bool, given: dict[str, Any], push_map: Any = None) -> None:
-    """Validate, simulate (or read back) and print a template run.
-
-    Parameters
-    ----------
-    gait : str
-        SLIP-SL gait id prefix or reference name.
-    model : {"slipsl", "vslipsl"}
-        Template.
-    duration : float
-        Simulated time, s.
-    steps : int, optional
-        Stop after this many touch-downs.
-    pushes : tuple of str
-        ``t0:t1:fx:fy`` [s, s, N, N].
-    method, rtol, atol, max_step : optional
-        Integrator overrides.
-    force : bool
-        Re-run even if stored.
-    fail_on_fall : bool
-        Exit code 1 when the template falls.
-    given : dict of str to (value, default)
-        5-link-only options as given, refused when not at their defaults.
-    push_map : PushMapOptions, optional
-        ``--push-grid`` options: map pushes instead (:mod:`bipedcli.cli.pushmap_render`).
-    """
-    from bipedcli.simulate.template import TemplateRequest, simulate_template
-
-    check_model(model)
-    _refuse_5link_options(given)
-    req = TemplateRequest(gait=gait, model=model, pushes=pushes, duration=duration,
-                          steps=steps, method=method, rtol=rtol, atol=atol, max_step=max_step)
-    if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
-        from bipedcli.cli.pushmap_render import run_push_map
-
-        run_push_map(req, push_map, force)
-        return
-    lib = open_library(STATE.library)
-    with SimProgress(f"simulate {gait} ({model})") as progress:
-        entry, cached = simulate_template(req, lib, force=force, progress=progress)
-    finish_run(entry, cached, render, fail_on_fall, model)

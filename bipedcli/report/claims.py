@@ -4,7 +4,7 @@ A :class:`Claim` is one thing the thesis reports about a closed-loop run — an 
 falls, survives a push) or a number (CoT, speed, ZMP range, solver time) — with the thesis's
 value read from ``bipedcli/data/thesis_results.toml``, the runs of this package that test it
 (ordinary run entries, simulated on first use and then read from the library cache:
-:func:`bipedcli.simulate.runs.simulate_run`, :func:`bipedcli.simulate.template.simulate_template`;
+:func:`bipedcli.simulate.run_types.simulate_request`, whatever the run type;
 a delta-bar sweep entry, :func:`bipedcli.analysis.sweep.delta_bar_sweep`; or a template
 Poincaré entry, :func:`bipedcli.analysis.template_poincare.analyse_template`) and how our
 result reads. A claim with an outcome (walks, falls, recovers) gets a verdict on
@@ -33,8 +33,9 @@ from bipedcli.analysis.sweep import DeltaBarGrid, delta_bar_sweep
 from bipedcli.analysis.template_poincare import TemplatePoincareRequest, analyse_template
 from bipedcli.errors import InputError
 from bipedcli.report.reference import thesis_results
-from bipedcli.simulate.runs import RunRequest, simulate_run
-from bipedcli.simulate.template import TemplateRequest, simulate_template
+from bipedcli.simulate.run_types import simulate_request
+from bipedcli.simulate.runs import RunRequest
+from bipedcli.simulate.template import TemplateRequest
 from bipedcli.simulate.walker import FALL_RULES
 from bipedcli.store import open_library
 
@@ -404,8 +405,7 @@ def _run_task(args: tuple[str, Any, bool]) -> tuple[str, Metrics, bool]:
     """One run (an executor task): ``(entry id, metrics, cached)``."""
     root, request, force = args
     lib = open_library(Path(root))
-    simulate = simulate_template if isinstance(request, TemplateRequest) else simulate_run
-    entry, cached = simulate(request, lib, force=force)
+    entry, cached = simulate_request(request, lib, force=force)
     return entry.id, dict(entry.metrics), cached
 
 

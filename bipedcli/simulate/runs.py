@@ -166,6 +166,9 @@ class RunRequest:
     #: phase and ffpd only (``bipedcli.simulate.springs``): ``(r, kappa_bar)`` [-, Nm]
     #: replacing the gait's biarticular springs (same reference trajectory; ``--springs``).
     springs: tuple[float, float] | None = None
+    #: ``5link`` (the robot) or a template (``slipsl`` | ``vslipsl``: the template itself,
+    #: run type ``template``, :mod:`bipedcli.simulate.run_types`).
+    model: str = "5link"
     #: task-fl only: single-stance torques (``cop`` | ``fl``, eq. 2.31 as printed) and the
     #: task weights of ``cop`` (``w_xG,w_yG,w_xsw,w_ysw,w_T``); None: the defaults.
     ss_allocation: str | None = None
@@ -491,53 +494,19 @@ def make_run_entry(prep: Prepared, wr: WalkResult, smp: dict[str, np.ndarray],
 
 
 def check_options(req: RunRequest) -> None:
-    """Refuse options that do not apply to the request's controller (before any work).
+    """Refuse options that do not apply to the request (before any work).
+
+    Those its run type does not read (:func:`bipedcli.simulate.run_types.check_reads`), and
+    those of a terrain or ground the request does not use.
 
     Raises
     ------
     InputError
-        One line naming the option and the controllers it belongs to.
+        One line naming the option and where it applies.
     """
-    if not req.template_response and req.controller != "vslipsl":
-        raise InputError("--no-template-response: only with --controller vslipsl (eq. 3.35)")
-    if req.bilateral_feet is not None and req.controller not in ("vslipsl", "vs-ba"):
-        raise InputError("--bilateral-feet/--unilateral-feet: only with --controller vslipsl "
-                         "or vs-ba")
-    if req.controller != "task-fl":
-        for flag, value in (("--ds-allocation", req.ds_allocation),
-                            ("--weighting", req.weighting), ("--ds-ankle", req.ds_ankle),
-                            ("--friction", req.friction),
-                            ("--ss-allocation", req.ss_allocation),
-                            ("--task-weights", req.task_weights)):
-            if value is not None:
-                raise InputError(f"{flag}: only with --controller task-fl (section 2.3.2)")
-    if req.controller != "vs-ba":
-        for flag, bad in (("--no-stiffness-control", not req.stiffness_control),
-                          ("--stiffness-law", req.stiffness_law != "deviation"),
-                          ("--ds-control", req.ds_control is not None),
-                          ("--contact-limits", req.contact_limits is not None),
-                          ("--stiffness-max", req.stiffness_max is not None),
-                          ("--decoder-tolerance", req.decoder_tolerance is not None),
-                          ("--gravity-fade", req.gravity_fade is not None)):
-            if bad:
-                raise InputError(f"{flag}: only with --controller vs-ba (chapter 7)")
-    if req.controller != "vslipsl":
-        for flag, value in (("--torso-acc", req.torso_acc),
-                            ("--landing-speed", req.landing_speed)):
-            if value is not None:
-                raise InputError(f"{flag}: only with --controller vslipsl (section 3.2.3)")
-    if req.switch_blend is not None and req.controller not in ("vslipsl", "vs-ba"):
-        raise InputError("--switch-blend: only with --controller vslipsl or vs-ba")
-    if req.liftoff is not None and req.controller not in ("vslipsl", "vs-ba"):
-        raise InputError("--liftoff: only with --controller vslipsl or vs-ba")
-    if req.velocity_ref != "stored" and req.controller != "phase":
-        raise InputError("--velocity-ref: only with --controller phase (eq. 6.16)")
-    if req.limits != FallLimits() and req.controller not in CONTROLLERS:
-        raise InputError(f"--fall-rules/--fall-limit: only with --controller "
-                         f"{' or '.join(CONTROLLERS)} (the 5-link walker's rules)")
-    if req.springs is not None and req.controller not in CONTROLLERS:
-        raise InputError(f"--springs: only with --controller {' or '.join(CONTROLLERS)} "
-                         "(5-link gaits)")
+    from bipedcli.simulate.run_types import check_reads
+
+    check_reads(req)
     # options of one terrain, ground or controller: elsewhere they would be silently ignored
     defaults = RunRequest(gait="")
     for flag, name, where, applies in (
@@ -548,9 +517,7 @@ def check_options(req: RunRequest) -> None:
             ("--slope-deg", "slope_deg", "--terrain slope", req.terrain == "slope"),
             ("--terrain-file", "terrain_file", "--terrain csv", req.terrain == "csv"),
             ("--k", "k", "--ground soft", req.ground == "soft"),
-            ("--d", "d", "--ground soft", req.ground == "soft"),
-            ("--stepdown", "stepdown", "--controller phase",  # SLIP-SL robots refuse it
-             req.controller != "ffpd")):
+            ("--d", "d", "--ground soft", req.ground == "soft")):
         if not applies and getattr(req, name) != getattr(defaults, name):
             raise InputError(f"{flag} {getattr(req, name)!r} has no effect without {where}; "
                              "leave it out")
@@ -558,7 +525,9 @@ def check_options(req: RunRequest) -> None:
 
 def simulate_run(req: RunRequest, library: Library, force: bool = False,
                  progress: Callable[[float, float], Any] | None = None) -> tuple[Entry, bool]:
-    """Get a run from the library or simulate and store it.
+    """Get a run of any run type from the library or simulate and store it.
+
+    The dispatch over the run types (:func:`bipedcli.simulate.run_types.simulate_request`).
 
     Parameters
     ----------
@@ -576,21 +545,19 @@ def simulate_run(req: RunRequest, library: Library, force: bool = False,
     tuple of (Entry, bool)
         The run entry and whether it came from the cache.
     """
+    from bipedcli.simulate.run_types import simulate_request
+
+    return simulate_request(req, library, force=force, progress=progress)
+
+
+def simulate_walker(req: RunRequest, library: Library, force: bool = False,
+                    progress: Callable[[float, float], Any] | None = None
+                    ) -> tuple[Entry, bool]:
+    """The 5-link walker's run (``--controller ffpd | phase``), read back or simulated.
+
+    Parameters and returns as :func:`simulate_run`.
+    """
     check_options(req)
-    if req.torque_limit is None and req.controller not in CONTROLLERS:  # SLIP-SL robots
-        req = replace(req, torque_limit=TORQUE_LIMIT)
-    if req.controller == "vs-ba":  # chapter 7: variable-stiffness biarticular springs
-        from bipedcli.simulate.vsba_robot import simulate_vsba
-
-        return simulate_vsba(req, library, force=force)
-    if req.controller == "vslipsl":  # the robot on VSLIP-SL's responses, sections 3.2.2-3.2.3
-        from bipedcli.simulate.vslipsl_robot import simulate_vslipsl_robot
-
-        return simulate_vslipsl_robot(req, library, force=force)
-    if req.controller == "task-fl":  # SLIP-SL tracking, thesis section 2.3
-        from bipedcli.simulate.tracking import simulate_taskfl
-
-        return simulate_taskfl(req, library, force=force)
     prep = prepare(req, library)
     if req.terrain == "csv" and req.terrain_file:
         digest = hashlib.sha256(Path(req.terrain_file).read_bytes()).hexdigest()
@@ -617,6 +584,7 @@ __all__ = [
     "run_metrics",
     "simulate_prepared",
     "simulate_run",
+    "simulate_walker",
 ]
 
 

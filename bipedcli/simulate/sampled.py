@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import socket
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,8 +29,7 @@ from bipedcli.store import Entry
 EVENT_TOL = 1e-9
 
 
-def check_request(req: Any, library: Any, controller: str, what: str,
-                  unsupported: Sequence[tuple[str, bool]] = ()) -> tuple[Any, tuple[Push, ...]]:
+def check_request(req: Any, library: Any, controller: str) -> tuple[Any, tuple[Push, ...]]:
     """Validate a run request for a robot-on-template controller; return its gait and pushes.
 
     Parameters
@@ -41,12 +40,6 @@ def check_request(req: Any, library: Any, controller: str, what: str,
         Where the gait is looked up.
     controller : str
         ``vslipsl`` or ``vs-ba`` (for the messages).
-    what : str
-        What the loop does instead of the refused options (for the message).
-    unsupported : sequence of (str, bool)
-        Controller-specific options and whether the request sets them, on top of those no such
-        loop takes (terrain, ground, gains, steps, interpolation, stepdown, feed-forward,
-        integrator settings).
 
     Returns
     -------
@@ -61,21 +54,11 @@ def check_request(req: Any, library: Any, controller: str, what: str,
         Unknown gait.
     """
     from bipedcli.simulate.gaits import find_gait
+    from bipedcli.simulate.run_types import check_reads
 
     check_run_length(req.duration)
     check_torque_limit(req.torque_limit)
-    refused = [name for name, bad in (
-        ("--terrain", req.terrain != "flat"), ("--gains", req.gains is not None),
-        ("--ground", req.ground != "rigid"), ("--steps", req.steps is not None),
-        ("--interpolation", req.interpolation != "linear"),
-        ("--stepdown", req.stepdown != "auto"), *unsupported,
-        ("--feedforward", bool(getattr(req, "feedforward", False))),
-        ("--method/--rtol/--atol/--max-step",
-         any(getattr(req, n) is not None for n in ("method", "rtol", "atol", "max_step"))))
-        if bad]
-    if refused:
-        raise InputError(f"{', '.join(refused)}: not supported with --controller {controller} "
-                         f"({what})")
+    check_reads(req)  # options of other run types (terrain, gains, integrator, ...)
     pushes = parse_pushes(req.pushes)
     gait = find_gait(library, req.gait)
     if gait.subkind != "slipsl":
@@ -127,6 +110,12 @@ def quintic_fade(t: float, T: float) -> tuple[float, float, float, float, float,
     g1 = 1 - 18 * s2 + 32 * s3 - 15 * s2 * s2
     g2 = (-36 * sg + 96 * s2 - 60 * s3) / T
     return h, h1, h2, g, g1, g2
+
+
+#: ``progress(t, duration)`` [s, s] of a simulation.
+Progress = Callable[[float, float], Any]
+#: Control instants (1 kHz) between two progress reports of a sampled loop (0.1 s).
+PROGRESS_TICKS = 100
 
 
 class SampledLoop:
@@ -206,7 +195,8 @@ class Prepared:
 def run_entry(prep: Prepared, make_loop: Callable[[Any, Any], Any],
               metrics_of: Callable[[Any, Any], dict[str, Any]],
               arrays_of: Callable[[Any], dict[str, tuple[np.ndarray, str]]],
-              subkind: str, n_u: int, units: str) -> Entry:
+              subkind: str, n_u: int, units: str,
+              progress: Progress | None = None) -> Entry:
     """Simulate a prepared request and build its ``run/<subkind>`` entry.
 
     Parameters
@@ -223,13 +213,15 @@ def run_entry(prep: Prepared, make_loop: Callable[[Any, Any], Any],
         Number of stored torque columns (the model's first ``n_u`` input names).
     units : str
         The ``meta.units`` note.
+    progress : callable, optional
+        ``progress(t, duration)`` [s, s] every :data:`PROGRESS_TICKS` control instants.
     """
     from bipedcli.control.vslipsl import NaturalReference
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
 
     t0 = time.perf_counter()
     loop = make_loop(NaturalReference(result_from_entry(prep.gait)), prep.settings)
-    run = loop.run(float(prep.spec["duration"]), prep.pushes)
+    run = loop.run(float(prep.spec["duration"]), prep.pushes, progress=progress)
     metrics = metrics_of(loop, run)
     metrics["reference_cot"] = prep.gait.metrics.get("cot")
     metrics["reference_avg_speed"] = prep.gait.metrics.get("avg_speed")

@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -404,6 +405,8 @@ class TrackingLoop:
         self.seg = Segment(0.0, SS, 0, 0.0)
         self.segments: list[Segment] = []
         self._stop: str | None = None
+        self._progress: Callable[[float, float], Any] | None = None
+        self._duration = 0.0
         self._last_torques: tuple[tuple, tuple[NDArray[np.float64], int]] | None = None
 
     # -------------------------------------------------------------- reference in P
@@ -678,11 +681,18 @@ class TrackingLoop:
         ], on_event=self._on_event)
 
     def _on_event(self, rec: EventRecord) -> str | None:
+        if rec.name == "touchdown" and self._progress is not None:
+            self._progress(rec.t, self._duration)
         stop, self._stop = self._stop, None
         return stop
 
-    def run(self, duration: float) -> TrackingResult:
-        """Simulate ``duration`` seconds from :meth:`initial_state`."""
+    def run(self, duration: float,
+            progress: Callable[[float, float], Any] | None = None) -> TrackingResult:
+        """Simulate ``duration`` seconds from :meth:`initial_state`.
+
+        ``progress(t, duration)`` [s, s], if given, is called at every touch-down.
+        """
+        self._progress, self._duration = progress, duration
         x0 = self.initial_state()
         self.seg = Segment(0.0, SS, 0, 0.0)
         self.segments = [self.seg]
@@ -1008,17 +1018,11 @@ def prepare_taskfl(req: Any, library: Any) -> tuple[dict[str, Any], Entry, Track
     from dataclasses import replace
 
     from bipedcli.simulate.gaits import find_gait
+    from bipedcli.simulate.run_types import check_reads
 
     check_run_length(req.duration)
     check_torque_limit(req.torque_limit)
-    unsupported = [name for name, bad in (
-        ("--terrain", req.terrain != "flat"), ("--push", bool(req.pushes)),
-        ("--ground", req.ground != "rigid"), ("--steps", req.steps is not None),
-        ("--interpolation", req.interpolation != "linear"),
-        ("--stepdown", req.stepdown != "auto")) if bad]
-    if unsupported:
-        raise InputError(f"{', '.join(unsupported)}: not supported with --controller task-fl "
-                         "(flat rigid ground, no pushes, fixed duration)")
+    check_reads(req)  # options of other run types (terrain, pushes, steps, ...)
     gains = task_fl.parse_gains(req.gains)
     weights = task_fl.parse_weights(getattr(req, "weights", None))
     feedforward = bool(getattr(req, "feedforward", False))
@@ -1078,7 +1082,8 @@ def prepare_taskfl(req: Any, library: Any) -> tuple[dict[str, Any], Entry, Track
 
 
 def taskfl_entry(spec: dict[str, Any], gait: Entry, settings: TrackingSettings,
-                 options: SimOptions) -> Entry:
+                 options: SimOptions,
+                 progress: Callable[[float, float], Any] | None = None) -> Entry:
     """Simulate a prepared task-fl request and build its ``run/task-fl`` entry."""
     import socket
 
@@ -1088,7 +1093,7 @@ def taskfl_entry(spec: dict[str, Any], gait: Entry, settings: TrackingSettings,
     model = five_link(preset="table_2_3", actuation="full")
     ref = SlipslReference(gait, samples=int(spec["reference"]["samples"]))
     loop = TrackingLoop(model, ref, settings, options)
-    tr = loop.run(float(spec["duration"]))
+    tr = loop.run(float(spec["duration"]), progress)
     smp = loop.samples(tr)
     metrics = tracking_metrics(model, ref, settings, tr, smp)
     metrics.update(template_demand_metrics(settings, loop.template_demand()))
@@ -1144,7 +1149,9 @@ def taskfl_entry(spec: dict[str, Any], gait: Entry, settings: TrackingSettings,
                  solver=solver, meta=meta, arrays=arrays)
 
 
-def simulate_taskfl(req: Any, library: Any, force: bool = False) -> tuple[Entry, bool]:
+def simulate_taskfl(req: Any, library: Any, force: bool = False,
+                    progress: Callable[[float, float], Any] | None = None
+                    ) -> tuple[Entry, bool]:
     """Get a task-fl run from the library or simulate and store it.
 
     Parameters
@@ -1155,6 +1162,8 @@ def simulate_taskfl(req: Any, library: Any, force: bool = False) -> tuple[Entry,
         Where the gait is read and the run stored.
     force : bool
         Re-run even when stored.
+    progress : callable, optional
+        ``progress(t, duration)`` [s, s] at every touch-down.
 
     Returns
     -------
@@ -1163,7 +1172,7 @@ def simulate_taskfl(req: Any, library: Any, force: bool = False) -> tuple[Entry,
     """
     spec, gait, settings, options = prepare_taskfl(req, library)
     return library.get_or_compute("run", "task-fl", spec,
-                                  lambda: taskfl_entry(spec, gait, settings, options),
+                                  lambda: taskfl_entry(spec, gait, settings, options, progress),
                                   force=force)
 
 __all__ = [

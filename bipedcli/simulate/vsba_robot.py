@@ -90,7 +90,9 @@ from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.pushes import Push, total_force
 from bipedcli.simulate.sampled import (
+    PROGRESS_TICKS,
     Prepared,
+    Progress,
     SampledLoop,
     check_request,
     encdec_timing_metrics,
@@ -477,8 +479,11 @@ class VSBALoop(SampledLoop):
         self.ed.reset()
         return np.concatenate([q, qd])
 
-    def run(self, duration: float, pushes: tuple[Push, ...] = ()) -> VSBARun:
+    def run(self, duration: float, pushes: tuple[Push, ...] = (),
+            progress: Progress | None = None) -> VSBARun:
         """Simulate ``duration`` seconds from :meth:`initial_state`.
+
+        ``progress(t, duration)`` [s, s], if given, is called every 0.1 s of simulated time.
 
         Raises
         ------
@@ -603,6 +608,8 @@ class VSBALoop(SampledLoop):
         self.first_pull_time: float | None = None
         for k in range(n_ticks):
             t = k * dt
+            if progress is not None and k % PROGRESS_TICKS == 0:
+                progress(t, duration)
             fall = control(t)
             if fall is None and mode == DS and self._event_fn(phase(), t, x, pushes) <= 0:
                 sw = lift_off(t, immediate=False)  # new inputs unload the rear foot: it leaves
@@ -769,10 +776,7 @@ def prepare_vsba(req: Any, library: Any) -> Prepared:
     liftoff = getattr(req, "liftoff", None) or "template"
     if liftoff not in LIFTOFF_RULES:
         raise InputError(f"--liftoff {liftoff!r} unknown; allowed: {', '.join(LIFTOFF_RULES)}")
-    gait, pushes = check_request(
-        req, library, "vs-ba", "flat rigid ground, eq. 7.37 gains, fixed-step RK4 at 1 kHz",
-        (("--weights", getattr(req, "weights", None) is not None),
-         ("--no-template-response", not getattr(req, "template_response", True))))
+    gait, pushes = check_request(req, library, "vs-ba")
     extra: dict[str, Any] = {}
     blend = getattr(req, "switch_blend", None)  # an open choice (VSBASettings); None: default
     if blend is not None:
@@ -855,14 +859,15 @@ def _arrays(run: Any) -> dict[str, tuple[np.ndarray, str]]:
     }
 
 
-def vsba_entry(prep: Prepared) -> Entry:
+def vsba_entry(prep: Prepared, progress: Progress | None = None) -> Entry:
     """Simulate a prepared request and build its ``run/vs-ba`` entry."""
     return run_entry(prep, VSBALoop, vsba_metrics, _arrays, SUBKIND, 4,
                      "x: rad, rad/s (relative to the stance foot; front foot in double "
-                     "stance); u: Nm; u_ba: N/m; com, swing_foot: world m")
+                     "stance); u: Nm; u_ba: N/m; com, swing_foot: world m", progress)
 
 
-def simulate_vsba(req: Any, library: Any, force: bool = False) -> tuple[Entry, bool]:
+def simulate_vsba(req: Any, library: Any, force: bool = False,
+                  progress: Progress | None = None) -> tuple[Entry, bool]:
     """Get a ``--controller vs-ba`` run from the library or simulate and store it.
 
     Parameters
@@ -873,6 +878,8 @@ def simulate_vsba(req: Any, library: Any, force: bool = False) -> tuple[Entry, b
         Where the gait is read and the run stored.
     force : bool
         Re-run even when stored.
+    progress : callable, optional
+        ``progress(t, duration)`` [s, s] every 0.1 s of simulated time.
 
     Returns
     -------
@@ -880,7 +887,7 @@ def simulate_vsba(req: Any, library: Any, force: bool = False) -> tuple[Entry, b
         The run entry and whether it came from the cache.
     """
     prep = prepare_vsba(req, library)
-    return library.get_or_compute("run", SUBKIND, prep.spec, lambda: vsba_entry(prep),
+    return library.get_or_compute("run", SUBKIND, prep.spec, lambda: vsba_entry(prep, progress),
                                   force=force)
 
 

@@ -109,7 +109,9 @@ from bipedcli.errors import InputError, JobFailedError
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.pushes import Push, total_force
 from bipedcli.simulate.sampled import (
+    PROGRESS_TICKS,
     Prepared,
+    Progress,
     SampledLoop,
     check_request,
     encdec_timing_metrics,
@@ -440,8 +442,11 @@ class RobotLoop(SampledLoop):
         self.ed.reset()
         return np.concatenate([q, qd])
 
-    def run(self, duration: float, pushes: tuple[Push, ...] = ()) -> RobotRun:
+    def run(self, duration: float, pushes: tuple[Push, ...] = (),
+            progress: Progress | None = None) -> RobotRun:
         """Simulate ``duration`` seconds from :meth:`initial_state`.
+
+        ``progress(t, duration)`` [s, s], if given, is called every 0.1 s of simulated time.
 
         Returns
         -------
@@ -549,6 +554,8 @@ class RobotLoop(SampledLoop):
         self.min_forces = [math.inf, math.inf]
         for k in range(n_ticks):
             t = k * dt
+            if progress is not None and k % PROGRESS_TICKS == 0:
+                progress(t, duration)
             fall = control(t)
             if fall is None and unloaded(t):  # the new references unload the rear foot
                 fall = lift_off(t, x)
@@ -704,8 +711,7 @@ def prepare_vslipsl_robot(req: Any, library: Any) -> Prepared:
     """
     from bipedcli.control.task_fl import parse_weights
 
-    gait, pushes = check_request(req, library, "vslipsl", "flat rigid ground, Table 3.3 gains, "
-                                 "fixed-step RK4 at 1 kHz")
+    gait, pushes = check_request(req, library, "vslipsl")
     weights = parse_weights(getattr(req, "weights", None))
     # the open choices (RobotSettings), read when the request carries them (None: default)
     extra: dict[str, Any] = {}
@@ -763,15 +769,15 @@ def _arrays(run: Any) -> dict[str, tuple[np.ndarray, str]]:
     }
 
 
-def vslipsl_robot_entry(prep: Prepared) -> Entry:
+def vslipsl_robot_entry(prep: Prepared, progress: Progress | None = None) -> Entry:
     """Simulate a prepared request and build its ``run/vslipsl-robot`` entry."""
     return run_entry(prep, RobotLoop, robot_metrics, _arrays, SUBKIND, 5,
                      "x: rad, rad/s (relative to the stance foot; rear foot in double stance); "
-                     "u: Nm; com, swing_foot: world m; zmp: m from the ankle")
+                     "u: Nm; com, swing_foot: world m; zmp: m from the ankle", progress)
 
 
-def simulate_vslipsl_robot(req: Any, library: Any, force: bool = False
-                           ) -> tuple[Entry, bool]:
+def simulate_vslipsl_robot(req: Any, library: Any, force: bool = False,
+                  progress: Progress | None = None) -> tuple[Entry, bool]:
     """Get a ``--controller vslipsl`` run from the library or simulate and store it.
 
     Parameters
@@ -782,6 +788,8 @@ def simulate_vslipsl_robot(req: Any, library: Any, force: bool = False
         Where the gait is read and the run stored.
     force : bool
         Re-run even when stored.
+    progress : callable, optional
+        ``progress(t, duration)`` [s, s] every 0.1 s of simulated time.
 
     Returns
     -------
@@ -790,7 +798,7 @@ def simulate_vslipsl_robot(req: Any, library: Any, force: bool = False
     """
     prep = prepare_vslipsl_robot(req, library)
     return library.get_or_compute("run", SUBKIND, prep.spec,
-                                  lambda: vslipsl_robot_entry(prep), force=force)
+                                  lambda: vslipsl_robot_entry(prep, progress), force=force)
 
 
 __all__ = [

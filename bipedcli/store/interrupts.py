@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -51,6 +52,25 @@ def record_interrupts() -> None:
             signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         _RECORDED.pending = False
         signal.signal(signal.SIGINT, _recording_handler)
+        sys.unraisablehook = _quiet_swallowed_interrupt(sys.unraisablehook)
+
+
+def _quiet_swallowed_interrupt(hook: Any) -> Any:
+    """``sys.unraisablehook`` that drops the swallowed ``KeyboardInterrupt`` it was told of.
+
+    The interrupt is recorded and acted on (exit 130), so Python's "Exception ignored in ...
+    KeyboardInterrupt" traceback would only be noise; every other unraisable goes to ``hook``.
+    """
+    if getattr(hook, "quiet_interrupts", False):
+        return hook
+
+    def quiet(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) and _RECORDED.pending:
+            return
+        hook(unraisable)
+
+    quiet.quiet_interrupts = True  # type: ignore[attr-defined]
+    return quiet
 
 
 def interrupt_recorded() -> bool:
