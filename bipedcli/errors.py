@@ -48,6 +48,11 @@ class LibraryError(InputError):
     """The gait library cannot be used: not a library, newer schema, unwritable, corrupt."""
 
 
+class NotStoredError(LibraryError):
+    """A cached-only library (``Library.cached_only``) holds no entry for a key it was asked
+    for; it computes nothing."""
+
+
 class JobFailedError(BipedError):
     """The job ran but did not succeed: infeasible optimization, a fall, failed verification."""
 

@@ -154,6 +154,7 @@ def plot_command(
       bipedcli report plot 7843a75 -o fig7-8.png --time-window 9.5:12 --channels x,u_ba
       bipedcli report plot 5e3a9c -o fig6-11.png --style paper --dpi 300
     """
+    from bipedcli.report.figures import plot_entry
     from bipedcli.report.plots import PlotOptions, parse_channels
 
     opts = PlotOptions(parse_channels(channels), dpi, style, snapshots, window).validate()
@@ -169,34 +170,7 @@ def plot_command(
     if window is not None and entry.kind != "run":
         raise InputError(f"--time-window applies to runs; {entry.id[:12]} is a "
                          f"{entry.kind}/{entry.subkind}")
-    if entry.kind == "sweep" and entry.subkind == "delta-bar":
-        from bipedcli.report.sweep_plots import plot_delta_bar
-
-        path = plot_delta_bar(entry, output, opts, lib)
-    elif entry.kind == "sweep" and entry.subkind == "push-map":
-        from bipedcli.report.sweep_plots import plot_push_map
-
-        path = plot_push_map(entry, output, opts, lib)
-    elif entry.kind == "tune":  # bipedcli tune: convergence (bipedcli.report.tune_plots)
-        from bipedcli.report.tune_plots import plot_tune
-
-        path = plot_tune(entry, output)
-    elif entry.kind == "run":
-        from bipedcli.report.run_plots import plot_run
-
-        path = plot_run(entry, output, opts, lib)
-    elif entry.kind == "poincare":
-        from bipedcli.report.poincare_plots import plot_poincare
-
-        path = plot_poincare(entry, output, opts, lib)
-    elif entry.kind == "gait" and entry.subkind == "slipsl":
-        from bipedcli.report.gait_plots import plot_slipsl
-
-        path = plot_slipsl([entry], output, opts)
-    else:
-        from bipedcli.report.gait_plots import plot_gait
-
-        path = plot_gait(entry, output, opts)
+    path = plot_entry(entry, output, opts, lib)
     emit({"id": entry.id, "file": str(path)}, str(path))
 
 

@@ -31,12 +31,12 @@ from typing import Any
 from bipedcli.analysis.executors import executor_spec, open_executor
 from bipedcli.analysis.sweep import DeltaBarGrid, delta_bar_sweep
 from bipedcli.analysis.template_poincare import TemplatePoincareRequest, analyse_template
-from bipedcli.errors import InputError
+from bipedcli.errors import InputError, NotStoredError
 from bipedcli.report.reference import thesis_results
 from bipedcli.simulate.runs import RunRequest, simulate_run
 from bipedcli.simulate.template import TemplateRequest, simulate_template
 from bipedcli.simulate.walker import FALL_RULES
-from bipedcli.store import open_library
+from bipedcli.store import Library, open_library
 
 #: Chapters with claims (``--chapter``).
 CHAPTERS = (2, 3, 4, 6, 7)
@@ -400,28 +400,52 @@ def select(chapter: int | None = None) -> list[Claim]:
 
 
 # ---------------------------------------------------------------------- evaluation
-def _run_task(args: tuple[str, Any, bool]) -> tuple[str, Metrics, bool]:
-    """One run (an executor task): ``(entry id, metrics, cached)``."""
-    root, request, force = args
-    lib = open_library(Path(root))
-    simulate = simulate_template if isinstance(request, TemplateRequest) else simulate_run
-    entry, cached = simulate(request, lib, force=force)
+def _get(request: Any, library: Library, force: bool = False) -> tuple[str, Metrics, bool]:
+    """One run or template Poincaré analysis: ``(entry id, metrics, cached)``."""
+    if isinstance(request, TemplatePoincareRequest):
+        entry, cached = analyse_template(request, library, force=force)
+    else:
+        simulate = simulate_template if isinstance(request, TemplateRequest) else simulate_run
+        entry, cached = simulate(request, library, force=force)
     return entry.id, dict(entry.metrics), cached
 
 
-def _sweep(ask: SweepAsk, library_root: Path, executor: Any, force: bool
+def _run_task(args: tuple[str, Any, bool]) -> tuple[str, Metrics, bool]:
+    """One run (an executor task): ``(entry id, metrics, cached)``."""
+    root, request, force = args
+    return _get(request, open_library(Path(root)), force)
+
+
+def _sweep(ask: SweepAsk, library: Library, executor: Any, force: bool
            ) -> tuple[str, Metrics, bool]:
     """A delta-bar sweep (its own executor map): ``(entry id, arrays, cached)``."""
-    res = delta_bar_sweep(ask.base, ask.grid, open_library(library_root), executor=executor,
-                          force=force)
+    res = delta_bar_sweep(ask.base, ask.grid, library, executor=executor, force=force)
     e = res.entry
     return e.id, {"delta_bar": e.array("delta_bar"), "r": ask.grid.r,
                   "kappa_bar": ask.grid.kappa_bar, "seeds": ask.grid.seeds}, res.cached
 
 
+def _stored(request: Any, library: Library) -> tuple[str, Metrics, bool] | str:
+    """A request read from a cached-only library, or why it cannot be (not stored, its gait
+    missing)."""
+    try:
+        if isinstance(request, SweepAsk):
+            return _sweep(request, library, executor_spec("serial"), False)
+        return _get(request, library)
+    except NotStoredError:
+        return "not in the library"
+    except InputError as exc:  # e.g. the gait itself is not in this library
+        return str(exc)
+
+
+def compute_command(claim: Claim) -> str:
+    """The command that computes (and stores) a claim's runs."""
+    return f"bipedcli report claims --chapter {claim.chapter}"
+
+
 def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None,
-             force: bool = False, progress: Callable[[int, int], Any] | None = None
-             ) -> list[dict[str, Any]]:
+             force: bool = False, progress: Callable[[int, int], Any] | None = None,
+             cached_only: bool = False) -> list[dict[str, Any]]:
     """Our side of each claim: its runs (cached or simulated) and how they read.
 
     Parameters
@@ -438,6 +462,10 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
         Re-run even when stored.
     progress : callable, optional
         ``progress(done, total)`` per finished run (not the sweeps' runs).
+    cached_only : bool
+        Compute nothing (:meth:`~bipedcli.store.Library.cached_only`): a claim with a run
+        that is not stored gets ``ours`` and ``agrees`` None, ``missing`` (label to why)
+        and ``command`` (what computes it).
 
     Returns
     -------
@@ -451,31 +479,49 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
         for _, req in c.runs:
             if req not in distinct:
                 distinct.append(req)
-    executor = executor or executor_spec("serial")
+    results: list[Any]
+    if cached_only:
+        lib = open_library(library_root).cached_only()
+        results = [_stored(req, lib) for req in distinct]
+    else:
+        results = _compute(distinct, library_root, executor or executor_spec("serial"), force,
+                           progress)
+    rows = []
+    for c in selected:
+        got = {label: results[distinct.index(req)] for label, req in c.runs}
+        row = {"key": c.key, "chapter": c.chapter, "claim": c.claim, "thesis": c.thesis,
+               "ours": None, "agrees": None,
+               "runs": {label: r[0] for label, r in got.items() if not isinstance(r, str)},
+               "metrics": {label: r[1] for label, r in got.items() if not isinstance(r, str)},
+               "cached": all(not isinstance(r, str) and r[2] for r in got.values())}
+        missing = {label: r for label, r in got.items() if isinstance(r, str)}
+        if missing:
+            row.update(missing=missing, command=compute_command(c))
+        else:
+            row["ours"], row["agrees"] = c.ours(row["metrics"])
+        rows.append(row)
+    return rows
+
+
+def _compute(distinct: list[Any], library_root: Path, executor: Any, force: bool,
+             progress: Callable[[int, int], Any] | None) -> list[tuple[str, Metrics, bool]]:
+    """Every distinct request, cached or computed (runs on the executor, then the sweeps and
+    the Poincaré analyses, each with its own loop)."""
     results: list[Any] = [None] * len(distinct)
-    later = (SweepAsk, TemplatePoincareRequest)  # computed here, each with its own loop
+    later = (SweepAsk, TemplatePoincareRequest)
     runs = [i for i, r in enumerate(distinct) if not isinstance(r, later)]
     with open_executor(executor) as ex:
         done = ex.map(_run_task, [(str(library_root), distinct[i], force) for i in runs],
                       progress)
     for i, result in zip(runs, done, strict=True):
         results[i] = result
+    lib = open_library(library_root)
     for i, ask in enumerate(distinct):
         if isinstance(ask, SweepAsk):
-            results[i] = _sweep(ask, library_root, executor, force)
+            results[i] = _sweep(ask, lib, executor, force)
         elif isinstance(ask, TemplatePoincareRequest):
-            entry, cached = analyse_template(ask, open_library(library_root), force=force)
-            results[i] = entry.id, dict(entry.metrics), cached
-    rows = []
-    for c in selected:
-        got = {label: results[distinct.index(req)] for label, req in c.runs}
-        ours, agrees = c.ours({label: m for label, (_, m, _) in got.items()})
-        rows.append({"key": c.key, "chapter": c.chapter, "claim": c.claim,
-                     "thesis": c.thesis, "ours": ours, "agrees": agrees,
-                     "runs": {label: eid for label, (eid, _, _) in got.items()},
-                     "metrics": {label: m for label, (_, m, _) in got.items()},
-                     "cached": all(cached for _, _, cached in got.values())})
-    return rows
+            results[i] = _get(ask, lib, force)
+    return results
 
 
 def verdict(agrees: bool | None) -> str:

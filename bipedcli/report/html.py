@@ -3,20 +3,22 @@
 The page holds the reference-gait tables (ours beside the thesis's: chapters 2, 4-6), the
 closed-loop claims table and the figures of the reference gaits and of the claims' runs,
 all read from the library: nothing is optimized or simulated unless ``compute_claims`` is
-asked for. A claim whose runs are not stored is listed as such (``bipedcli report claims``
-computes them). Images are PNG data URIs and the style sheet is inline, so the file opens
+asked for (the claims are looked up in a cached-only library,
+:meth:`bipedcli.store.Library.cached_only`). A claim whose runs are not stored is listed with
+each missing run and the command that computes it. Every figure is drawn by the entry's row
+of :data:`bipedcli.report.figures.PLOTTERS`, as ``report plot`` draws it.
+Images are PNG data URIs and the style sheet is inline, so the file opens
 offline and can be mailed as it is.
 """
 
 from __future__ import annotations
 
 import base64
-import contextlib
 import datetime as _dt
 import html
 import io
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +31,8 @@ body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; 
 h1 { font-size: 1.5em; } h2 { font-size: 1.2em; margin-top: 2em; border-bottom: 1px solid #ccc; }
 table { border-collapse: collapse; font-size: 0.8em; margin: 0.5em 0; }
 th, td { border: 1px solid #ccc; padding: 2px 6px; text-align: left; vertical-align: top; }
-th { background: #f0f0f0; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
+th { background: #f0f0f0; } td.cmd { font-family: monospace; white-space: nowrap; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; }
 .yes { color: #17631f; } .no { color: #a31515; font-weight: bold; } .missing { color: #888; }
 figure { margin: 1em 0; } figcaption { font-size: 0.8em; color: #444; }
 img { max-width: 100%; border: 1px solid #eee; }
@@ -48,51 +51,15 @@ window.addEventListener('load', function () {
 </script>"""
 
 
-class NotStoredError(LibraryError):
-    """Raised instead of computing an entry in :func:`stored_only`."""
-
-
-@contextlib.contextmanager
-def stored_only() -> Iterator[None]:
-    """Within the block, a library miss raises :class:`NotStoredError` instead of computing."""
-    original = Library.get_or_compute
-
-    def lookup(self: Library, kind: str, subkind: str, spec: Any, compute: Any,
-               force: bool = False, **kw: Any) -> Any:
-        found = self.find(kind, subkind, spec)
-        if found is None:
-            raise NotStoredError(f"{kind}/{subkind} not in the library")
-        return found, True
-
-    Library.get_or_compute = lookup  # type: ignore[method-assign]
-    try:
-        yield
-    finally:
-        Library.get_or_compute = original  # type: ignore[method-assign]
-
-
 def claim_rows(lib: Library, compute: bool = False) -> list[dict[str, Any]]:
-    """The claims table: each claim's row of :func:`~bipedcli.report.claims.evaluate`, read
-    from the library (``compute``: simulate what is missing); a claim whose runs are not
-    stored gets ``ours = None`` and ``stored = False``."""
+    """The claims table, read from the library (:func:`~bipedcli.report.claims.evaluate`
+    with ``cached_only``; ``compute``: simulate what is missing): a claim whose runs are not
+    all stored has ``missing`` (run label to why) and ``command`` (what computes them)."""
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.report.claims import claims, evaluate
 
-    serial = executor_spec("serial")
-    rows = []
-    for c in claims():
-        if compute:
-            rows.append({**evaluate([c], lib.user.root, serial)[0], "stored": True})
-            continue
-        try:
-            with stored_only():
-                rows.append({**evaluate([c], lib.user.root, serial)[0], "stored": True})
-        except (NotStoredError, InputError) as exc:  # a run, or even its gait, is missing
-            why = "not in the library" if isinstance(exc, NotStoredError) else str(exc)
-            rows.append({"key": c.key, "chapter": c.chapter, "claim": c.claim,
-                         "thesis": c.thesis, "ours": None, "agrees": None, "runs": {},
-                         "stored": False, "missing": why})
-    return rows
+    return evaluate(list(claims()), lib.user.root, executor_spec("serial"),
+                    cached_only=not compute)
 
 
 def _img(draw: Callable[[Path], Any]) -> str:
@@ -143,7 +110,8 @@ def build_html(lib: Library, compute_claims: bool = False, figures: bool = True,
     """
     from bipedcli import __version__
     from bipedcli.report.claims import verdict
-    from bipedcli.report.gait_plots import plot_gait, plot_slipsl
+    from bipedcli.report.figures import plot_entry
+    from bipedcli.report.gait_plots import plot_slipsl
     from bipedcli.report.reference import (
         COLUMNS,
         SLIPSL_COLUMNS,
@@ -151,7 +119,6 @@ def build_html(lib: Library, compute_claims: bool = False, figures: bool = True,
         fmt_value,
         slipsl_rows,
     )
-    from bipedcli.report.run_plots import plot_run
 
     opts = PlotOptions(dpi=dpi, snapshots=5)
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -177,18 +144,26 @@ def build_html(lib: Library, compute_claims: bool = False, figures: bool = True,
                                     for k, _ in SLIPSL_COLUMNS] for r in rows2]))
 
     claims = claim_rows(lib, compute_claims)
-    n_missing = sum(not r["stored"] for r in claims)
+    pending = [r for r in claims if r.get("missing")]
     parts.append("<h2>Closed-loop claims (bipedcli report claims)</h2>")
-    if n_missing:
-        parts.append(f"<p class='note'>{n_missing} of {len(claims)} claims have runs that are "
-                     "not in this library, so their result is not shown: run "
-                     "<code>bipedcli report claims</code> (about 1.5 min of CPU) and build the "
-                     "page again, or pass <code>--compute-claims</code>.</p>")
+    if pending:
+        parts.append(f"<p class='note'>{len(pending)} of {len(claims)} claims have runs that "
+                     "are not in this library, so their result is not shown: each is listed "
+                     "below with the command that computes it (all: <code>bipedcli report "
+                     "claims</code>, about 1.5 min of CPU); then build the page again, or pass "
+                     "<code>--compute-claims</code>.</p>")
     parts.append(_table(["key", "claim", "thesis", "ours", "agrees"], [
         [r["key"], r["claim"], r["thesis"],
-         (r["ours"], "") if r["stored"] else (r["missing"], "missing"),
-         (verdict(r["agrees"]), {True: "yes", False: "no"}.get(r["agrees"], ""))
-         if r["stored"] else ("", "")] for r in claims]))
+         (f"not in this library: {', '.join(r['missing'])}", "missing") if r.get("missing")
+         else (r["ours"], ""),
+         ("", "") if r.get("missing")
+         else (verdict(r["agrees"]), {True: "yes", False: "no"}.get(r["agrees"], ""))]
+        for r in claims]))
+    if pending:
+        parts.append("<h2>Claim runs not in this library</h2>")
+        parts.append(_table(["claim", "run", "why", "computed by"], [
+            [r["key"], label, (why, "missing"), (r["command"], "cmd")]
+            for r in pending for label, why in r["missing"].items()]))
 
     if figures:
         jobs: list[tuple[str, Callable[[Path], Any]]] = []
@@ -200,19 +175,18 @@ def build_html(lib: Library, compute_claims: bool = False, figures: bool = True,
         for r in rows5:
             if r["id"]:
                 e = lib.get(r["id"])
-                jobs.append((f"{r['name']}", lambda p, e=e: plot_gait(e, p, opts)))
+                jobs.append((f"{r['name']}", lambda p, e=e: plot_entry(e, p, opts, lib)))
                 for sd in _stepdowns(lib, e):
-                    jobs.append((f"{r['name']}-stepdown", lambda p, e=sd: plot_gait(e, p, opts)))
+                    jobs.append((f"{r['name']}-stepdown",
+                                 lambda p, e=sd: plot_entry(e, p, opts, lib)))
         seen: set[str] = set()
         for r in claims:
-            for label, rid in r.get("runs", {}).items():
+            for label, rid in r["runs"].items():
                 if rid in seen:
                     continue
                 seen.add(rid)
-                e = lib.get(rid)
-                if e.kind == "run":
-                    jobs.append((f"claim {r['key']} ({label})",
-                                 lambda p, e=e: plot_run(e, p, opts, lib)))
+                jobs.append((f"claim {r['key']} ({label})",
+                             lambda p, e=lib.get(rid): plot_entry(e, p, opts, lib)))
         parts.append("<h2>Figures</h2>")
         for k, (caption, draw) in enumerate(jobs):
             uri = _img(draw)
@@ -247,4 +221,4 @@ def write_html(lib: Library, path: Path, **kw: Any) -> Path:
     return path
 
 
-__all__ = ["NotStoredError", "build_html", "claim_rows", "stored_only", "write_html"]
+__all__ = ["build_html", "claim_rows", "write_html"]

@@ -7,7 +7,8 @@ the entry stores into panels of named channels (``meta.q_names``, ``meta.u_names
 panel, each with its references dashed where the run stores or implies them (``q_ref``;
 ffpd: ``x + error``, the error being ``theta* - theta``; phase: the outputs ``T q`` of eq.
 6.17 with ``T q + error``; task-fl: the template's CoM and swing-foot positions), its limits
-(the torque limit of the spec, the foot's heel and toe on the CoP panel) and robust axis
+(the torque limit of the spec, the foot's heel and toe on the CoP panel, the fall rules the
+run used and its gait's joint bounds: :mod:`bipedcli.report.run_limits`) and robust axis
 limits where short spikes would flatten a curve (the stiffness of a landing). Touch-downs are
 thin vertical lines, pushes shaded spans, a fall a red line. The last panel draws the robot
 where it walked: stick figures at every touch-down over the terrain profile, pushes as
@@ -23,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from bipedcli.errors import InputError
+from bipedcli.errors import InputError, LibraryError
 from bipedcli.report.plots import (
     PlotOptions,
     _save,
@@ -32,11 +33,18 @@ from bipedcli.report.plots import (
     check_output,
     clip_note,
     column_units,
-    draw_limit,
     gait_name,
     outside_legend,
     pyplot,
     torque_limit,
+)
+from bipedcli.report.run_limits import (
+    KNEES,
+    Limit,
+    draw_limits,
+    fall_limits,
+    gait_bounds,
+    knee_flexions,
 )
 from bipedcli.store import Entry
 
@@ -70,15 +78,17 @@ class Curve:
 
 @dataclass
 class Panel:
-    """One axis: a title, a unit, curves, limit lines and whether spikes are clipped."""
+    """One axis: a title, a unit, curves, limit lines, the torque limit [Nm] (drawn by
+    :func:`~bipedcli.report.plots.torque_limit`) and whether spikes are clipped."""
 
     key: str
     title: str
     unit: str
     curves: list[Curve]
-    limits: list[tuple[tuple[float, ...], str]] = field(default_factory=list)
+    limits: list[Limit] = field(default_factory=list)
     robust: bool = False
     note: str = ""
+    torque: float | None = None
 
 
 def _cols(entry: Entry, name: str) -> tuple[np.ndarray, list[str]]:
@@ -129,12 +139,17 @@ def _by_unit(entry: Entry, name: str, title: str, key: str | None = None,
     return out
 
 
-def run_panels(entry: Entry) -> list[Panel]:
-    """The panels a run entry gets (before ``--channels``)."""
+def run_panels(entry: Entry, gait: Entry | None = None) -> list[Panel]:
+    """The panels a run entry gets (before ``--channels``); ``gait``: the run's gait, for
+    its joint bounds."""
     if entry.kind != "run":
         raise InputError(f"entry {entry.id[:12]} is a {entry.kind}/{entry.subkind}, not a run")
     arrays, sub, m = entry.arrays, entry.subkind, entry.metrics
     limit = entry.spec.get("torque_limit")
+    falls, bounds = fall_limits(entry), gait_bounds(gait)
+
+    def limits(key: str) -> list[Limit]:
+        return bounds.get(key, []) + falls.get(key, [])
     panels: list[Panel] = []
     if "x" in arrays and column_units(entry, "x")[:5] == ["rad"] * 5:
         x = entry.array("x")
@@ -148,7 +163,11 @@ def run_panels(entry: Entry) -> list[Panel]:
             ref = x[:, off:off + n] + entry.array("error")[:, :n]
         curves = [Curve(names[off + i], channel_label(names[off + i]), x[:, off + i],
                         None if ref is None else ref[:, i]) for i in range(n)]
-        panels.append(Panel("x", "link angles", "rad", curves))
+        panels.append(Panel("x", "link angles", "rad", curves, limits("x")))
+        knees = knee_flexions(x[:, off:off + n])
+        panels.append(Panel("knees", "knee flexions", "rad", [
+            Curve(name, f"{name} flexion", knees[:, k]) for k, name in enumerate(KNEES)],
+            limits("knees")))
         if sub == "phase" and "error" in arrays:
             q = x[:, off:off + n]
             tq = np.stack([q[:, 0] - q[:, 1], q[:, 4] - q[:, 2], q[:, 3] - q[:, 2], q[:, 4]], 1)
@@ -167,8 +186,8 @@ def run_panels(entry: Entry) -> list[Panel]:
                 Curve("swing_y", "swing foot y", sw[:, 1], np.where(ss, ref[:, 3], np.nan))]))
     if sub in _TEMPLATES and "com" in arrays:
         com = entry.array("com")
-        panels.append(Panel("com", "template CoM height", "m", [Curve("com_y", "CoM y",
-                                                                      com[:, 1])]))
+        panels.append(Panel("com", "template CoM height", "m",
+                            [Curve("com_y", "CoM y", com[:, 1])], limits("com")))
     if "error" in arrays and sub in _TEMPLATES and "phase" in arrays:
         e, ds = entry.array("error"), entry.array("phase") > 0.5
         def part(col: int, mask: np.ndarray) -> np.ndarray:
@@ -183,10 +202,9 @@ def run_panels(entry: Entry) -> list[Panel]:
         panels += _by_unit(entry, "error", "tracking error", robust=True)
     if "u" in arrays:
         title = "stiffness inputs" if sub in _TEMPLATES else "joint torques"
-        lim = [((-limit, limit), f"torque limit ±{limit:g} Nm")] if limit else []
         for p in _by_unit(entry, "u", title, robust=sub in _TEMPLATES):
             if p.unit == "Nm":
-                p.limits = lim
+                p.torque = float(limit) if limit else None
                 for c in p.curves:
                     c.step = True
             panels.append(p)
@@ -196,7 +214,7 @@ def run_panels(entry: Entry) -> list[Panel]:
     for name, label in (("zmp", "ZMP"), ("cop", "CoP")):
         if name in arrays:
             foot = (m.get("foot_heel"), m.get("foot_toe"))
-            lims = [(foot, "foot heel / toe")] if None not in foot else []
+            lims = [Limit(foot, "foot heel / toe")] if None not in foot else []
             panels.append(Panel(name, f"{label} from the ankle", "m",
                                 [Curve(name, label, entry.array(name).reshape(-1))], lims,
                                 robust=True))
@@ -307,7 +325,8 @@ def select(panels: list[Panel], channels: tuple[str, ...]) -> list[Panel]:
             continue
         curves = [c for c in p.curves if c.name in channels]
         if curves:
-            out.append(Panel(p.key, p.title, p.unit, curves, p.limits, p.robust, p.note))
+            out.append(Panel(p.key, p.title, p.unit, curves, p.limits, p.robust, p.note,
+                             p.torque))
     return out
 
 
@@ -335,7 +354,7 @@ def plot_run(entry: Entry, path: Path, opts: PlotOptions | None = None, library:
     """
     opts = (opts or PlotOptions()).validate()
     window = window if window is not None else opts.window
-    all_panels = run_panels(entry)
+    all_panels = run_panels(entry, _gait(entry, library))
     check_channels(opts, channel_names(all_panels), f"run {entry.id[:10]} ({entry.subkind})")
     panels = select(all_panels, opts.channels)
     t = entry.array("t")
@@ -379,12 +398,9 @@ def plot_run(entry: Entry, path: Path, opts: PlotOptions | None = None, library:
                 ax.plot(t[sel], c.ref[sel], "--", lw=0.8, color=color)
                 any_ref = True
         values = np.concatenate(data) if data else np.array([])
-        for vals, label in panel.limits:
-            if label.startswith("torque limit"):
-                torque_limit(ax, values, max(vals))
-            else:
-                draw_limit(ax, vals, label)
-        if panel.robust and not panel.limits:
+        torque_limit(ax, values, panel.torque)
+        draw_limits(ax, values, panel.limits)
+        if panel.robust and not panel.limits and panel.torque is None:
             clip_note(ax, values, panel.unit)
         for p in pushes:
             ax.axvspan(max(p["t0"], t0), min(p["t1"], t1), color="#f2c9a0", alpha=0.6,
@@ -414,6 +430,17 @@ def plot_run(entry: Entry, path: Path, opts: PlotOptions | None = None, library:
         marks.append("dashed: references")
     fig.suptitle(f"{run_title(entry, library)}\n({', '.join(marks)})", fontsize=8.5)
     return _save(fig, path, opts.dpi)
+
+
+def _gait(entry: Entry, library: Any) -> Entry | None:
+    """The run's gait from the library (for its joint bounds), None if it is not there."""
+    gid = entry.spec.get("gait")
+    if library is None or not gid:
+        return None
+    try:
+        return library.get(str(gid))
+    except (InputError, LibraryError):  # a figure without the gait's bounds
+        return None
 
 
 def _snapshots(ax: Any, entry: Entry, pts: np.ndarray, t: np.ndarray, t0: float, t1: float

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from bipedcli import ALGORITHM_VERSION, notices
-from bipedcli.errors import InputError, LibraryError, NotFoundError
+from bipedcli.errors import InputError, LibraryError, NotFoundError, NotStoredError
 from bipedcli.store.canonical import entry_id, normalize
 from bipedcli.store.entry import Entry, EntrySummary
 from bipedcli.store.h5io import check_file, read_metadata
@@ -83,11 +83,15 @@ class Library:
         The writable user library.
     shipped : LibraryLayer or None
         The read-only reference library (``None`` if absent or the same folder as ``user``).
+    compute : bool
+        False: :meth:`get_or_compute` only reads (see :meth:`cached_only`).
     """
 
-    def __init__(self, user: LibraryLayer, shipped: LibraryLayer | None) -> None:
+    def __init__(self, user: LibraryLayer, shipped: LibraryLayer | None, *,
+                 compute: bool = True) -> None:
         self.user = user
         self.shipped = shipped
+        self.compute = compute
         #: ``(path, problem)`` of unreadable entries met by the last :meth:`list`.
         self.bad_files: list[tuple[Path, str]] = []
 
@@ -205,6 +209,11 @@ class Library:
                 return layer.read(eid)
         return None
 
+    def cached_only(self) -> Library:
+        """The same layers, computing nothing: :meth:`get_or_compute` returns a stored entry
+        and raises :class:`~bipedcli.errors.NotStoredError` on a miss (``report html``)."""
+        return Library(self.user, self.shipped, compute=False)
+
     def get_or_compute(
         self, kind: str, subkind: str, spec: Mapping[str, Any],
         compute: Callable[[], Entry], force: bool = False, *, wait: bool = True,
@@ -231,12 +240,20 @@ class Library:
         entry : Entry
         hit : bool
             ``True`` if the entry came from the library.
+
+        Raises
+        ------
+        NotStoredError
+            A library from :meth:`cached_only` does not hold the entry (or ``force``).
         """
         want = entry_id(kind, subkind, spec)
         if not force:
             found = self.find(kind, subkind, spec)
             if found is not None:
                 return found, True
+        if not self.compute:
+            raise NotStoredError(f"{kind}/{subkind} entry {want[:12]} is not in the library "
+                                 "(a cached-only lookup computes nothing)")
         lock = self.user.key_lock(want) if wait else contextlib.nullcontext()
         with lock:
             if not force:
