@@ -71,7 +71,7 @@ def test_plot_a_run_draws_its_stored_series(shipped_library, tmp_library, run_cl
     robot = _run_id(run_cli, tmp_library, "ch4-min-sr-ba", "--controller", "ffpd",
                     "--duration", "1.5", "--push", "0.5:0.6:-50:0")
     panels = [(p.key, p.unit) for p in run_panels(lib.get(robot))]
-    assert panels[:2] == [("x", "rad"), ("u", "Nm")]
+    assert panels[:3] == [("x", "rad"), ("knees", "rad"), ("u", "Nm")]
     template = _run_id(run_cli, tmp_library, "slipsl-A", "--model", "vslipsl", "--duration", "1")
     panels = [(p.key, p.unit) for p in run_panels(lib.get(template))]
     assert ("u", "N/m") in panels and ("u", "N*m/rad") in panels

@@ -23,7 +23,8 @@ def _svg_text(path) -> str:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """One short 5-link run with a push and one short template run, in a fresh library."""
+    """Two short 5-link runs (one pushed, one under custom fall rules) and one short
+    template run, in a fresh library."""
     from typer.testing import CliRunner
 
     from bipedcli.cli.app import app
@@ -33,6 +34,8 @@ def runs(tmp_path_factory):
     out = {}
     for key, args in (("ffpd", ["ch4-min-sr-ba", "--controller", "ffpd", "--duration", "1.0",
                                 "--push", "0.5:0.6:-50:0"]),
+                      ("custom", ["ch4-min-sr-ba", "--controller", "ffpd", "--duration", "0.3",
+                                  "--fall-rules", "thesis", "--fall-limit", "knee_min=-0.2"]),
                       ("template", ["slipsl-A", "--model", "vslipsl", "--duration", "0.8"])):
         res = cli.invoke(app, ["--library", str(lib), "--json", "--quiet", "simulate", *args],
                          catch_exceptions=False)
@@ -82,6 +85,12 @@ def test_run_figure_channels_references_limits_events(shipped_library, runs, run
                   "stance leg", "world x [m]"):
         assert label in text, label
     assert "x[0]" not in text and "u[0]" not in text
+    # the fall rules the run used and the gait's joint bounds, on the panels they bound
+    for label in ("knee_st flexion", "knee flexions", "torso bounds (gait)",
+                  "knee_st bounds (gait)", "knee_sw bounds (gait)",
+                  "fall rule (strict): |theta5| ≤ 1 rad",
+                  "fall rule (strict): knee flexion ≥ -0.1 rad"):
+        assert label in text, label
     # --channels keeps what it names; the snapshot panel only on request
     res = run_cli("--library", lib, "report", "plot", runs["ffpd"][:10], "-o", str(out),
                   "--channels", "u_ankle,theta2")
@@ -92,6 +101,18 @@ def test_run_figure_channels_references_limits_events(shipped_library, runs, run
     assert "world x [m]" not in text
 
 
+def test_run_figure_draws_the_fall_rules_it_used(shipped_library, runs, run_cli, tmp_path):
+    out = tmp_path / "c.svg"
+    res = run_cli("--library", str(runs["lib"]), "report", "plot", runs["custom"][:10], "-o",
+                  str(out), "--channels", "x,knees")
+    assert res.exit_code == 0, res.output
+    text = _svg_text(out)
+    # the thesis set without a torso limit, its knee limit overridden: a custom set
+    assert "fall rule (custom): knee flexion ≥ -0.2 rad" in text
+    assert "|theta5| ≤" not in text and "(strict)" not in text
+    assert "knee_sw bounds (gait)" in text
+
+
 def test_template_run_figure_splits_units_and_clips_spikes(shipped_library, runs, run_cli,
                                                             tmp_path):
     out = tmp_path / "t.svg"
@@ -100,7 +121,7 @@ def test_template_run_figure_splits_units_and_clips_spikes(shipped_library, runs
     assert res.exit_code == 0, res.output
     text = _svg_text(out)
     for label in ("k_st_ss", "k_swLeg", "h1 (ss)", "h5 (ds)", "[N/m]", "[N*m/rad]",
-                  "slipsl-A under vslipsl"):
+                  "slipsl-A under vslipsl", "fall rule: CoM y ≥ 0.5 m"):
         assert label in text, label
     assert "orange: pushes" not in text  # no push in this run
 
@@ -189,6 +210,19 @@ def test_poincare_figure_round_off_and_moduli(run_cli, tmp_library, tmp_path):
     assert "constant to round-off" in text  # x_M: 1e-12 noise is not drawn
     assert "Δy_M [m]" in text and "|λ1| = 0.5099" in text and "unit circle" in text
     assert "stable" in text
+
+
+def test_an_entry_without_a_figure_names_the_plottable_kinds(run_cli, tmp_library, tmp_path):
+    from bipedcli.report.figures import PLOTTERS, plottable
+
+    eid = _put(tmp_library, Entry(kind="sweep", subkind="vsba-gait-search", spec={"n": 1}))
+    out = tmp_path / "v.png"
+    res = run_cli("--library", str(tmp_library), "report", "plot", eid[:12], "-o", str(out))
+    assert res.exit_code == 2 and not out.exists()
+    assert "sweep/vsba-gait-search: no figure for it; plottable: gait/walk" in res.stderr
+    assert "sweep/push-map" in res.stderr and "poincare" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert len(plottable()) == len(PLOTTERS)
 
 
 @pytest.mark.parametrize(("args", "message"), [

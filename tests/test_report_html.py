@@ -53,11 +53,58 @@ def test_page_is_self_contained_with_tables_and_figures(page):
     # tables: the gaits found, and the claims said to be missing instead of computed
     assert "ch6-ba" in text and "slipsl-A" in text and "not built" in text
     assert "claims have runs that are not in this library" in text
+    # each missing claim run is listed with why and the command that computes it
+    assert "Claim runs not in this library" in text
+    assert "<td class=\"cmd\">bipedcli report claims --chapter 4</td>" in text
+    assert "ch4-min-sr-ba" in text  # its gait is not in this mini library: the reason says so
     # every image is embedded; nothing is fetched from elsewhere
     srcs = re.findall(r"src='([^']*)'", text)
     assert len(srcs) == 2 and all(s.startswith("data:image/png;base64,") for s in srcs)
     assert not re.search(r"(href|src)=['\"]?(https?:|//)", text)
     assert not any(p.kind == "run" for p in _entries(page["lib"]))  # nothing simulated
+
+
+def test_cached_only_library_reads_and_never_computes(tmp_library):
+    import numpy as np
+
+    from bipedcli.errors import NotStoredError
+    from bipedcli.store import Entry, open_library
+
+    lib = open_library(tmp_library)
+    spec = {"a": 1}
+    entry = Entry(kind="run", subkind="demo", spec=spec, arrays={"t": (np.zeros(2), "s")})
+    calls: list[int] = []
+
+    def compute() -> Entry:
+        calls.append(1)
+        return entry
+
+    cached = lib.cached_only()
+    with pytest.raises(NotStoredError, match="not in the library"):
+        cached.get_or_compute("run", "demo", spec, compute)
+    assert calls == [] and lib.list() == []
+    lib.put(entry)
+    got, hit = cached.get_or_compute("run", "demo", spec, compute)
+    assert hit and got.id == entry.compute_id() and calls == []
+
+
+def test_cached_only_claims_show_stored_runs_and_list_the_others(shipped_library,
+                                                                  tmp_library, run_cli):
+    from bipedcli.report.claims import evaluate, select
+    from bipedcli.store import open_library
+
+    before = evaluate(select(4), tmp_library, cached_only=True)
+    assert [r["missing"] for r in before] == [{"run": "not in the library"}] * 2
+    assert all(r["ours"] is None and r["command"] == "bipedcli report claims --chapter 4"
+               for r in before)
+    res = run_cli("--library", str(tmp_library), "--quiet", "simulate", "ch4-min-sr-ba",
+                  "--controller", "ffpd", "--gains", "550-40")
+    assert res.exit_code == 0, res.output
+    rows = evaluate(select(4), tmp_library, cached_only=True)
+    assert rows[0]["ours"].startswith("walks 10 s") and rows[0]["agrees"] is True
+    assert "missing" not in rows[0] and rows[0]["cached"]
+    assert rows[1]["missing"] == {"run": "not in the library"}
+    assert len(open_library(tmp_library).list(kind="run")) == 1  # the lookup stored nothing
 
 
 def _entries(lib: Path):
