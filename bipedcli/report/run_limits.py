@@ -91,8 +91,9 @@ def gait_bounds(gait: Entry | None) -> dict[str, list[Limit]]:
 
 
 def draw_limits(ax: Any, values: np.ndarray, limits: list[Limit]) -> None:
-    """Each limit's lines on ``ax``; one far outside the data (more than the data's span
-    beyond it: the line would flatten the curves) is named in a note instead."""
+    """Each limit's lines on ``ax``, except a value far outside the data (more than the
+    data's span beyond it: the line would flatten the curves); a limit with no line left is
+    named in an "off scale" note instead."""
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     lo, hi = (float(v.min()), float(v.max())) if v.size else (-np.inf, np.inf)
@@ -102,7 +103,7 @@ def draw_limits(ax: Any, values: np.ndarray, limits: list[Limit]) -> None:
         near = tuple(x for x in lim.values if x is not None and lo - span <= x <= hi + span)
         if near:
             draw_limit(ax, near, lim.label, lim.color)
-        if len(near) < sum(x is not None for x in lim.values):
+        elif any(x is not None for x in lim.values):
             far.append(lim.label)
     if far:
         ax.text(0.01, 0.97, "off scale: " + "; ".join(far), transform=ax.transAxes,
