@@ -56,7 +56,9 @@ def test_page_is_self_contained_with_tables_and_figures(page):
     # each missing claim run is listed with why and the command that computes it
     assert "Claim runs not in this library" in text
     assert "<td class=\"cmd\">bipedcli report claims --chapter 4</td>" in text
-    assert "ch4-min-sr-ba" in text  # its gait is not in this mini library: the reason says so
+    assert "run: ch4-min-sr-ba under ffpd: gains 550-40" in text
+    assert "seed 2: ch6-ba under phase: terrain rough, delta 0.05, seed 2" in text
+    assert "fall rules &#x27;thesis&#x27;" in text  # the second delta-bar claim's sweep
     # every image is embedded; nothing is fetched from elsewhere
     srcs = re.findall(r"src='([^']*)'", text)
     assert len(srcs) == 2 and all(s.startswith("data:image/png;base64,") for s in srcs)
@@ -97,6 +99,7 @@ def test_cached_only_claims_show_stored_runs_and_list_the_others(shipped_library
     assert [r["missing"] for r in before] == [{"run": "not in the library"}] * 2
     assert all(r["ours"] is None and r["command"] == "bipedcli report claims --chapter 4"
                for r in before)
+    assert before[0]["requests"] == {"run": "ch4-min-sr-ba under ffpd: gains 550-40"}
     res = run_cli("--library", str(tmp_library), "--quiet", "simulate", "ch4-min-sr-ba",
                   "--controller", "ffpd", "--gains", "550-40")
     assert res.exit_code == 0, res.output

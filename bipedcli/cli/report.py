@@ -115,7 +115,7 @@ def claims_command(
 
 
 _CHANNELS_HELP = ("Only these channels, comma-separated: names from the entry (theta1, "
-                  "u_ankle, u_ba_st, k_st_ss, ...), arrays or panels (x, u, zmp, grf), "
+                  "u_ankle, u_ba_st, k_st_ss, ...), arrays or panels (x, knees, u, zmp, grf), "
                   "snapshots; a Poincaré analysis: section coordinates.")
 _STYLE_HELP = ("default | paper | a matplotlib style (e.g. seaborn-v0_8-paper, ggplot) | a "
                ".mplstyle file.")

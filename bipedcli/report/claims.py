@@ -22,6 +22,7 @@ Fig. 3.11 (``simulate --push-grid``) and the Poincaré analyses of the 5-link lo
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -35,7 +36,7 @@ from bipedcli.errors import InputError, NotStoredError
 from bipedcli.report.reference import thesis_results
 from bipedcli.simulate.runs import RunRequest, simulate_run
 from bipedcli.simulate.template import TemplateRequest, simulate_template
-from bipedcli.simulate.walker import FALL_RULES
+from bipedcli.simulate.walker import FALL_RULES, FallLimits
 from bipedcli.store import Library, open_library
 
 #: Chapters with claims (``--chapter``).
@@ -438,6 +439,41 @@ def _stored(request: Any, library: Library) -> tuple[str, Metrics, bool] | str:
         return str(exc)
 
 
+def _changed(request: Any, skip: tuple[str, ...]) -> list[str]:
+    """``name value`` of a request's fields that differ from their defaults (fall rules by
+    the name of their set)."""
+    out = []
+    for f in dataclasses.fields(request):
+        value = getattr(request, f.name)
+        default = f.default_factory() if f.default_factory is not dataclasses.MISSING \
+            else f.default
+        if f.name in skip or value == default:
+            continue
+        if isinstance(value, FallLimits):
+            out.append(f"fall rules {value.rule_set!r}")
+            continue
+        if isinstance(value, tuple):
+            value = " ".join(map(str, value))
+        out.append(f"{f.name} {value}")
+    return out
+
+
+def describe_request(request: Any) -> str:
+    """A claim's run, sweep or analysis in words: what it is and the settings that differ
+    from the defaults (``ch6-ba under phase: terrain rough, delta 0.05, seed 2``)."""
+    if isinstance(request, SweepAsk):
+        return (f"delta-bar sweep of {describe_request(request.base)}; "
+                f"{', '.join(_changed(request.grid, ())) or 'default grid'}")
+    if isinstance(request, TemplatePoincareRequest):
+        what = f"Poincaré analysis of {request.gait} ({request.model})"
+    elif isinstance(request, TemplateRequest):
+        what = f"{request.gait} template {request.model}"
+    else:
+        what = f"{request.gait} under {request.controller}"
+    rest = _changed(request, ("gait", "model", "controller"))
+    return what + (f": {', '.join(rest)}" if rest else "")
+
+
 def compute_command(claim: Claim) -> str:
     """The command that computes (and stores) a claim's runs."""
     return f"bipedcli report claims --chapter {claim.chapter}"
@@ -464,8 +500,9 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
         ``progress(done, total)`` per finished run (not the sweeps' runs).
     cached_only : bool
         Compute nothing (:meth:`~bipedcli.store.Library.cached_only`): a claim with a run
-        that is not stored gets ``ours`` and ``agrees`` None, ``missing`` (label to why)
-        and ``command`` (what computes it).
+        that is not stored gets ``ours`` and ``agrees`` None, ``missing`` (label to why),
+        ``requests`` (label to :func:`describe_request`) and ``command``
+        (what computes them).
 
     Returns
     -------
@@ -496,7 +533,9 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
                "cached": all(not isinstance(r, str) and r[2] for r in got.values())}
         missing = {label: r for label, r in got.items() if isinstance(r, str)}
         if missing:
-            row.update(missing=missing, command=compute_command(c))
+            row.update(missing=missing, command=compute_command(c),
+                   requests={label: describe_request(req) for label, req in c.runs
+                             if label in missing})
         else:
             row["ours"], row["agrees"] = c.ours(row["metrics"])
         rows.append(row)

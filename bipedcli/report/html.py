@@ -162,7 +162,8 @@ def build_html(lib: Library, compute_claims: bool = False, figures: bool = True,
     if pending:
         parts.append("<h2>Claim runs not in this library</h2>")
         parts.append(_table(["claim", "run", "why", "computed by"], [
-            [r["key"], label, (why, "missing"), (r["command"], "cmd")]
+            [r["key"], f"{label}: {r['requests'][label]}", (why, "missing"),
+             (r["command"], "cmd")]
             for r in pending for label, why in r["missing"].items()]))
 
     if figures:
