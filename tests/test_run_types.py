@@ -84,3 +84,28 @@ def test_check_reads_names_the_readers():
                                          r"vslipsl or vs-ba or --model slipsl\|vslipsl"):
         check_reads(RunRequest("g", controller="task-fl", pushes=("1:2:0:0",)))
     assert check_reads(RunRequest("g", controller="vs-ba", switch_blend=0.0)).name == "vs-ba"
+
+
+#: ``simulate --help`` sections of one run type or a few -> those run types.
+SECTION_RUN_TYPES = {
+    "5-link walker (--controller ffpd | phase)": ("ffpd", "phase"),
+    "Task-space tracking of SLIP-SL (--controller task-fl)": ("task-fl",),
+    "Robot on VSLIP-SL (--controller vslipsl) and vs-ba": ("vslipsl", "vs-ba"),
+    "Variable-stiffness springs (--controller vs-ba)": ("vs-ba",),
+}
+#: ``simulate`` parameters whose request field has another name.
+PARAM_FIELDS = {"fall_rules": "limits", "fall_limit": "limits", "push": "pushes"}
+
+
+def test_help_sections_of_a_run_type_list_only_options_it_reads():
+    from bipedcli.cli.help_sections import SIMULATE_SECTIONS
+
+    assert set(SECTION_RUN_TYPES) <= set(SIMULATE_SECTIONS)
+    wrong = []
+    for title, names in SECTION_RUN_TYPES.items():
+        for param in SIMULATE_SECTIONS[title]:
+            field = PARAM_FIELDS.get(param, param)
+            readers = {rt.name for rt in readers_of(field)}
+            if not readers & set(names):  # listed under run types that do not read it
+                wrong.append((title, param, sorted(readers)))
+    assert wrong == []
