@@ -117,7 +117,7 @@ def tune(
           --duration 1.5 --budget 6 --pop 3
       bipedcli tune ch6-ba --controller phase --criterion delta-bar --duration 1.5 \
           --budget 2 --pop 2 --delta-max 0.02 --resolution 0.01
-      bipedcli simulate ch4-min-sr-ba --controller ffpd --gains tune:806fa16e43f8
+      bipedcli simulate ch4-min-sr-ba --controller ffpd --gains tune:ch4-min-sr-ba-pso
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.simulate.runs import RunRequest
