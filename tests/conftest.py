@@ -2,12 +2,23 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
+
+if not os.environ.get("BIPEDCLI_TEST_CACHE"):
+    # One compiled-function cache for the whole session (and its child processes): it is
+    # content addressed, so sharing it only saves the C compiles every test would repeat.
+    # Tests of the cache itself set their own BIPEDCLI_CACHE.
+    _CACHE = tempfile.mkdtemp(prefix="bipedcli-test-cache-")
+    atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
+    os.environ["BIPEDCLI_TEST_CACHE"] = _CACHE
 
 
 @pytest.fixture(autouse=True)
