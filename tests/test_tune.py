@@ -206,7 +206,7 @@ def test_a_killed_tune_resumes_from_its_stored_runs(shipped_library, tmp_path):
 @pytest.mark.parametrize(("args", "needle"), [
     (("--method", "bayes"), "--method 'bayes' unknown; allowed: pso, cma"),
     (("--budget", "7"), "--budget 7 must be a multiple of --pop 3"),
-    (("--pop", "1"), "--pop 1 must be an integer >= 2"),
+    (("--pop", "1"), "--pop 1 is out of range; allowed: 2 <= x <= 1000"),
     (("--bounds", "Kp=3:1"), "need 0 <= LO < HI"),
     (("--bounds", "Kx=0:1"), "--bounds name 'Kx' unknown for phase"),
     (("--bounds", "Kp0:1"), "must be NAME=LO:HI"),
