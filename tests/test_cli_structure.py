@@ -57,7 +57,10 @@ def test_zsh_completion_names_the_command() -> None:
 
 
 @pytest.mark.parametrize("shell", ["bash", "zsh", "fish"])
-def test_completion_script_for_each_shell(run_cli, shell: str) -> None:
+def test_completion_script_for_each_shell(run_cli, monkeypatch, shell: str) -> None:
+    # Typer detects the user's shell (shellingham), which fails without a parent shell (CI,
+    # background jobs); with detection off, --show-completion takes the shell by name
+    monkeypatch.setenv("_TYPER_COMPLETE_TEST_DISABLE_SHELL_DETECTION", "1")
     res = run_cli("--show-completion", shell, prog_name="bipedcli")
     assert res.exit_code == 0, res.output
     assert "_BIPEDCLI_COMPLETE" in res.output

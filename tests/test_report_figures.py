@@ -227,7 +227,7 @@ def test_an_entry_without_a_figure_names_the_plottable_kinds(run_cli, tmp_librar
 
 @pytest.mark.parametrize(("args", "message"), [
     (["--channels", "nope"], "--channels nope: not in"),
-    (["--dpi", "5"], "--dpi 5 out of range"),
+    (["--dpi", "5"], "--dpi 5 dpi is out of range; allowed: 50 <= x <= 1200 dpi"),
     (["--style", "no-such-style"], "--style 'no-such-style' unknown"),
 ])
 def test_bad_plot_options_are_one_line(shipped_library, run_cli, tmp_path, args, message):

@@ -45,7 +45,9 @@ def test_shipped_library_passes_verify_physics_and_stays_small(shipped_library, 
                   "--physics")
     assert res.exit_code == 0, res.output
     report = json.loads(res.stdout)
-    n = len(list((shipped_library / "entries").glob("*.h5")))
+    listed = run_cli("--json", "--library", str(tmp_path / "user"), "library", "ls",
+                     "--kind", "gait")
+    n = len(json.loads(listed.stdout))  # the shipped tune entries have no physics to check
     assert report["physics_checked"] == n >= len(reference_gaits())
     size = sum(p.stat().st_size for p in (shipped_library / "entries").iterdir())
     assert size < 5e6

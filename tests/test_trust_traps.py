@@ -52,7 +52,7 @@ IGNORED = [
     (["--k", "60e3"], "--k 60000.0 has no effect without --ground soft"),
     (["--d", "5"], "--d 5.0 has no effect without --ground soft"),
     (["--controller", "ffpd", "--stepdown", "none"],
-     "--stepdown 'none' has no effect without --controller phase"),
+     "--stepdown: only with --controller phase; run type 'ffpd'"),
 ]
 
 
