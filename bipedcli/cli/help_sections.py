@@ -16,7 +16,7 @@ from typer.core import TyperCommand
 #: Section title -> parameter names, in the order shown by ``bipedcli simulate --help``.
 SIMULATE_SECTIONS: dict[str, tuple[str, ...]] = {
     "Run": ("controller", "model", "gains", "duration", "steps", "push", "torque_limit",
-            "fail_on_fall", "force"),
+            "fail_on_fall", "force", "name"),
     "Terrain and ground": ("terrain", "delta", "seed", "step_edges", "step_heights",
                            "slope_deg", "terrain_file", "ground", "k", "d", "soft_damping",
                            "soft_touchdown"),

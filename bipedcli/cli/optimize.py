@@ -8,6 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
+from bipedcli.cli.naming import NameOption, naming_library, refuse_name
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import IpoptProgress
 from bipedcli.cli.state import STATE
@@ -193,6 +194,7 @@ def walk(
     spec: Annotated[Path | None, typer.Option(
         help="TOML file with these options (a [walk] table); flags given here win.")] = None,
     force: Annotated[bool, typer.Option(help="Re-solve even if the gait is stored.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Optimize a periodic walking gait (one step, impact + relabelling, eqs. 4.14-4.24).
 
@@ -213,6 +215,7 @@ def walk(
       bipedcli optimize walk --chapter 4 --criterion min-sr --family step_length=0.2:0.3:0.05
       bipedcli optimize walk --chapter 6 --set step_length=0.3 --warm-start nearest
       bipedcli optimize walk --chapter 4 --biarticular --starts default,contained,nearest
+      bipedcli optimize walk --chapter 6 --set step_length=0.3 --name ch6-long-step
     """
     from bipedcli.optimize.gaits.runner import WalkRequest, optimize_walk
     from bipedcli.optimize.gaits.runner import continuation as solve_family
@@ -241,7 +244,9 @@ def walk(
         starts=None if values["starts"] is None else tuple(
             x for x in str(values["starts"]).split(",") if x.strip()) or ("",),
     )
-    lib = open_library(STATE.library)
+    if continuation is not None:
+        refuse_name(name, "--family")
+    lib = naming_library(open_library(STATE.library), name, "gait", "walk")
     label = f"walk ch{request.chapter}{' BA' if request.biarticular else ''}"
     if continuation is not None:
         key, family = _parse_family(continuation)
@@ -265,6 +270,7 @@ def stepdown(
     set_: Annotated[list[str] | None, typer.Option(
         "--set", help="Override a setting, e.g. knee_st_max_deg=50.")] = None,
     force: Annotated[bool, typer.Option(help="Re-solve even if the gait is stored.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Optimize the stepping-down gait that continues a walking gait (thesis section 6.2.2).
 
@@ -279,7 +285,7 @@ def stepdown(
     """
     from bipedcli.optimize.gaits.runner import optimize_stepdown
 
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "gait", "stepdown")
     with IpoptProgress("stepdown") as progress:
         entry, cached = optimize_stepdown(from_, lib, drop=drop, force=force,
                                           progress=progress, overrides=_parse_sets(set_ or []))

@@ -6,6 +6,7 @@ from typing import Annotated, Any
 
 import typer
 
+from bipedcli.cli.naming import NameOption, naming_library, refuse_name
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import IpoptProgress
 from bipedcli.cli.state import STATE
@@ -96,6 +97,7 @@ def slipsl(
     linear_solver: Annotated[str, typer.Option(help="IPOPT linear solver: mumps | spral.")
                              ] = "mumps",
     force: Annotated[bool, typer.Option(help="Re-solve even if the gait is stored.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Optimize a periodic SLIP-SL gait: parameters and trajectory together.
 
@@ -115,6 +117,7 @@ def slipsl(
       bipedcli --json optimize slipsl --step-length 0.3 --nodes 20
       bipedcli optimize slipsl --family speed=0.7:1.5:0.1
       bipedcli optimize slipsl --trajectory B --set y_com_max=0.85 --force
+      bipedcli optimize slipsl --avg-speed 1.1 --name slipsl-1.1
     """
     from bipedcli.optimize.slipsl.runner import (
         SlipslRequest,
@@ -139,10 +142,10 @@ def slipsl(
         sets[k.strip()] = v.strip()
     common = dict(nodes=nodes, degree=degree, overrides=sets, linear_solver=linear_solver,
                   warm_start=warm_start)
-    name = None
+    traj = None
     if trajectory is not None:
         request = trajectory_request(trajectory, **common)
-        name = trajectory.strip().upper()
+        traj = trajectory.strip().upper()
     elif avg_speed is not None:
         request = SlipslRequest(target="avg_speed", value=avg_speed, **common)
     elif step_length is not None:
@@ -150,19 +153,20 @@ def slipsl(
     else:
         target, values = parse_family(family_ or "")
         base = SlipslRequest(target=target, value=values[0], **common)
+        refuse_name(name, "--family")
         lib = open_library(STATE.library)
         with IpoptProgress(f"slipsl family {target}") as progress:
             members = family(base, target, values, lib, force=force, progress=progress)
         _finish_family(target, values, members)
         return
     resolve(request)  # validate before touching the library
-    lib = open_library(STATE.library)
-    with IpoptProgress(f"slipsl {name or request.target}") as progress:
+    lib = naming_library(open_library(STATE.library), name, "gait", "slipsl")
+    with IpoptProgress(f"slipsl {traj or request.target}") as progress:
         entry, cached = optimize_slipsl(request, lib, force=force, progress=progress,
-                                        tags=[f"trajectory:{name}"] if name else None)
+                                        tags=[f"trajectory:{traj}"] if traj else None)
     if cached:
         info(f"gait {entry.id[:12]} found in the library (no solve; --force re-solves)")
-    _render(entry, cached, name)
+    _render(entry, cached, traj)
     if entry.status != "ok":
         from bipedcli.optimize.verified import why_not_ok
 

@@ -8,6 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
+from bipedcli.cli.naming import NameOption, naming_library
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.state import STATE
 from bipedcli.errors import InputError, JobFailedError
@@ -50,6 +51,7 @@ def poincare(
         help="Gait target: override one fall limit, NAME=VALUE or NAME=off; repeatable.")
                           ] = None,
     force: Annotated[bool, typer.Option(help="Recompute even if stored.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Stability of a closed-loop gait as numbers: section points, fixed point, multipliers.
 
@@ -70,6 +72,7 @@ def poincare(
       bipedcli poincare ch6-ba --perturb 40 --scale 0.02 --workers 2 --plot ch6.png
       bipedcli poincare slipsl-A --model slipsl
       bipedcli poincare slipsl-A --model vslipsl --json
+      bipedcli poincare ch6-ba --name ch6-ba-map
     """
     from bipedcli.analysis.poincare_run import PoincareRequest, analyse, run_request_of
     from bipedcli.simulate.runs import RunRequest, simulate_run
@@ -88,14 +91,14 @@ def poincare(
                                perturb=perturb, scale=scale, seed=seed,
                                zero_dynamics=zero_dynamics)
     settings.validate()  # before anything is simulated or written
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "poincare")
     entry = lib.get(target)
     if (entry.kind, entry.subkind) == ("gait", "slipsl"):
         given = {"--controller": controller != "phase", "--gains": gains is not None,
                  "--steps": steps != 12, "--section": section != "vlo",
                  "--perturb": perturb != 0, "--zero-dynamics": zero_dynamics}
         _template(entry, model or "vslipsl", [k for k, v in given.items() if v], transient, h,
-                  tol, plot, force)
+                  tol, plot, force, lib)
         return
     if model is not None:
         raise InputError(f"--model applies to SLIP-SL gaits; {entry.id[:12]} is a "
@@ -141,7 +144,7 @@ def poincare(
 
 
 def _template(gait: Entry, model: str, refused: list[str], transient: int, h: float,
-              tol: float, plot: Path | None, force: bool) -> None:
+              tol: float, plot: Path | None, force: bool, lib: Any) -> None:
     """The template's lift-off map (:mod:`bipedcli.analysis.template_poincare`)."""
     from bipedcli.analysis.template_poincare import TemplatePoincareRequest, analyse_template
 
@@ -149,7 +152,7 @@ def _template(gait: Entry, model: str, refused: list[str], transient: int, h: fl
         raise InputError(f"{', '.join(refused)}: not for a SLIP-SL gait (its template's "
                          "lift-off map is analysed; options: --model, --transient, --h, --tol)")
     req = TemplatePoincareRequest(gait=gait.id, model=model, transient=transient, h=h, tol=tol)
-    result, cached = analyse_template(req, open_library(STATE.library), force=force,
+    result, cached = analyse_template(req, lib, force=force,
                                       progress=info)
     if cached:
         info(f"analysis {result.id[:12]} found in the library (--force recomputes)")

@@ -155,7 +155,8 @@ def render(res: PushMapResult) -> None:
     emit(summary(res), tab)
 
 
-def run_push_map(base: Any, opts: PushMapOptions, force: bool) -> None:
+def run_push_map(base: Any, opts: PushMapOptions, force: bool, name: str | None = None
+                 ) -> None:
     """Compute (or read back) and print the push map of a validated base request.
 
     Parameters
@@ -166,13 +167,16 @@ def run_push_map(base: Any, opts: PushMapOptions, force: bool) -> None:
         Grid, window, workers.
     force : bool
         Re-simulate every point.
+    name : str, optional
+        ``--name``: the name given to the map's entry (:mod:`bipedcli.cli.naming`).
     """
+    from bipedcli.cli.naming import naming_library
     from bipedcli.store import open_library
 
     window = opts.window or default_window(base)
     if not opts.duration_given:
         base = replace(base, duration=max(float(base.duration), window[1] + RECOVERY_TIME))
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "sweep", "push-map")
     label = f"push map {base.gait} ({opts.grid.size} points)"
     with GridProgress(label) as progress:
         res = push_map(base, opts.grid, window, lib, workers=opts.workers, force=force,

@@ -6,6 +6,7 @@ from typing import Annotated, Any
 
 import typer
 
+from bipedcli.cli.naming import NameOption, naming_library
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import SimProgress
 from bipedcli.cli.run_report import finish_run
@@ -269,6 +270,7 @@ def simulate(
     keep_runs: Annotated[bool, typer.Option(
         help="--push-grid: also store every point's run entry (resumable; ~1-5 MB each).")
                          ] = False,
+    name: NameOption = None,
 ) -> None:
     """Simulate a stored gait in closed loop and store the run in the library.
 
@@ -299,6 +301,7 @@ def simulate(
       bipedcli simulate ch6-ba --springs 2.2,105 --terrain rough --delta 0.05 --seed 3
       bipedcli simulate ch6-ba --fall-rules thesis --terrain rough --delta 0.05 --seed 3
       bipedcli simulate ch6-ba --fall-limit knee_min=-0.2 --terrain rough --delta 0.05
+      bipedcli simulate ch6-ba --terrain rough --delta 0.02 --seed 3 --name rough-2cm
     """
     from bipedcli.simulate.runs import RunRequest, simulate_run
     from bipedcli.simulate.springs import parse_springs
@@ -315,7 +318,7 @@ def simulate(
 
         run_template(gait, model, duration=duration, steps=steps, pushes=tuple(push or ()),
                      method=method, rtol=rtol, atol=atol, max_step=max_step, force=force,
-                     fail_on_fall=fail_on_fall, given={
+                     fail_on_fall=fail_on_fall, name=name, given={
                          "--controller": (controller, "phase"), "--gains": (gains, None),
                          "--terrain": (terrain, "flat"), "--delta": (delta, 0.0),
                          "--ground": (ground, "rigid"), "--stepdown": (stepdown, "auto"),
@@ -376,9 +379,9 @@ def simulate(
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map
 
-        run_push_map(req, push_map, force)
+        run_push_map(req, push_map, force, name=name)
         return
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "run")
     with SimProgress(f"simulate {gait}") as progress:
         entry, cached = simulate_run(req, lib, force=force, progress=progress)
     ctrl = entry.spec.get("controller", {})

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from bipedcli.cli.naming import naming_library
 from bipedcli.cli.output import emit, table
 from bipedcli.cli.progress import SimProgress
 from bipedcli.cli.run_report import finish_run
@@ -86,7 +87,8 @@ def render(entry: Entry, cached: bool) -> None:
 def run_template(gait: str, model: str, *, duration: float, steps: int | None,
                  pushes: tuple[str, ...], method: str | None, rtol: float | None,
                  atol: float | None, max_step: float | None, force: bool,
-                 fail_on_fall: bool, given: dict[str, Any], push_map: Any = None) -> None:
+                 fail_on_fall: bool, given: dict[str, Any], push_map: Any = None,
+                 name: str | None = None) -> None:
     """Validate, simulate (or read back) and print a template run.
 
     Parameters
@@ -111,6 +113,8 @@ def run_template(gait: str, model: str, *, duration: float, steps: int | None,
         5-link-only options as given, refused when not at their defaults.
     push_map : PushMapOptions, optional
         ``--push-grid`` options: map pushes instead (:mod:`bipedcli.cli.pushmap_render`).
+    name : str, optional
+        ``--name``: the name given to the entry (:mod:`bipedcli.cli.naming`).
     """
     from bipedcli.simulate.template import TemplateRequest, simulate_template
 
@@ -121,9 +125,9 @@ def run_template(gait: str, model: str, *, duration: float, steps: int | None,
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map
 
-        run_push_map(req, push_map, force)
+        run_push_map(req, push_map, force, name=name)
         return
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "run", model)
     with SimProgress(f"simulate {gait} ({model})") as progress:
         entry, cached = simulate_template(req, lib, force=force, progress=progress)
     finish_run(entry, cached, render, fail_on_fall, model)

@@ -36,8 +36,9 @@ SPEC_COMMANDS = frozenset({
 })
 #: Largest spec file read [bytes]: a spec is a few lines; this refuses /dev/zero and the like.
 MAX_SPEC_BYTES = 1 << 20
-#: Parameters never written by ``--print-spec`` (they do not describe the job).
-NOT_IN_SPEC = frozenset({"help"})
+#: Parameters never written by ``--print-spec`` (they do not describe the job; ``name`` labels
+#: the entry, it is not part of its spec or id, see :mod:`bipedcli.cli.naming`).
+NOT_IN_SPEC = frozenset({"help", "name"})
 _PRINT = "bipedcli.print_spec"
 
 

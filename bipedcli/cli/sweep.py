@@ -15,6 +15,7 @@ import numpy as np
 import typer
 from rich.markup import escape
 
+from bipedcli.cli.naming import NameOption, check_name_key, naming_library
 from bipedcli.cli.output import emit, info, stdout_console, table
 from bipedcli.cli.progress import GridProgress
 from bipedcli.cli.state import STATE
@@ -133,6 +134,7 @@ def delta_bar(
     dry_run: Annotated[bool, typer.Option(
         "--dry-run", help="Print the cost estimate (runs, measured s per run, wall time) and "
                           "stop; times one flat run unless it is recorded.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Largest rough-terrain amplitude walked, per biarticular spring combination (Fig. 6.10).
 
@@ -156,6 +158,7 @@ def delta_bar(
       bipedcli --json sweep delta-bar ch6-ba --r 1,2.2 --kappa-bar 0,105 --executor dask --workers 2
       bipedcli sweep delta-bar ch6-ba --r 2,3 --kappa-bar 0,100 --seeds 0 --plot fig6-11.png
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --seeds 0:9 --fall-rules thesis
+      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 105 --seeds 0 --name ba-point
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.analysis.sweep import (
@@ -181,8 +184,9 @@ def delta_bar(
         check_output(plot)
     base = RunRequest(gait=gait, controller="phase", duration=duration,
                       limits=fall_limits(fall_rules, fall_limit or ()))
-    lib = open_library(STATE.library)
-    sweep_key(base, grid, lib)  # gait, controller, duration: refused before the first message
+    lib = naming_library(open_library(STATE.library), name, "sweep", "delta-bar")
+    key = sweep_key(base, grid, lib)  # gait, controller, duration: refused before the first message
+    check_name_key(lib, "sweep", "delta-bar", key)  # before the estimate's timing run
     if grid_name is None and (given_r is None or given_kappa is None):  # never by default
         missing = " and ".join(o for o, v in (("--r", given_r), ("--kappa-bar", given_kappa))
                                if v is None)
@@ -269,6 +273,7 @@ def push(
     keep_runs: Annotated[bool, typer.Option(
         help="Also store every point's run entry (resumable; ~1-5 MB each).")] = False,
     force: Annotated[bool, typer.Option(help="Re-simulate every point.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Disturbance map over push forces (thesis figure 3.11): o survived, x fell.
 
@@ -309,7 +314,7 @@ def push(
                              "(template runs)")
         base = TemplateRequest(gait=gait, model=model, duration=duration)
     opts = PushMapOptions(pgrid, pwindow, workers, duration_given(), keep_runs, ex)
-    run_push_map(base, opts, force)
+    run_push_map(base, opts, force, name=name)
 
 
 def _numbers(text: str, option: str) -> tuple[float, ...]:
@@ -337,6 +342,7 @@ def vsba_gaits(
     plot: Annotated[Path | None, typer.Option(
         help="Draw the map (.png, .pdf, .svg).")] = None,
     force: Annotated[bool, typer.Option(help="Recompute the map and its runs.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Search for the chapter 7 gait: where the section 7.3 claim holds (docs/vsba.md).
 
@@ -361,7 +367,7 @@ def vsba_gaits(
         from bipedcli.report.plots import check_output
 
         check_output(plot)
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "sweep", "vsba-gait-search")
     nv, nl, nt = grid.shape
     info(f"chapter 7 gait search: {nv} speeds x {nl} step bounds x {nt} push times, "
          f"2 runs each, {ex.workers} worker(s)")

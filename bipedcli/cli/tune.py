@@ -6,6 +6,7 @@ from typing import Annotated, Any
 
 import typer
 
+from bipedcli.cli.naming import NameOption, naming_library
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import GridProgress
 from bipedcli.cli.state import STATE
@@ -98,6 +99,7 @@ def tune(
                          ] = True,
     force: Annotated[bool, typer.Option(
         help="Recompute the tune (stored runs are read back).")] = False,
+    name: NameOption = None,
 ) -> None:
     """Tune a controller's gains on a stored gait by closed-loop runs.
 
@@ -118,6 +120,8 @@ def tune(
       bipedcli tune ch6-ba --controller phase --criterion delta-bar --duration 1.5 \
           --budget 2 --pop 2 --delta-max 0.02 --resolution 0.01
       bipedcli simulate ch4-min-sr-ba --controller ffpd --gains tune:806fa16e43f8
+      bipedcli tune ch6-ba --controller phase --duration 1.5 --budget 6 --pop 3 --name kp-kd
+      bipedcli simulate ch6-ba --controller phase --gains tune:kp-kd
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.simulate.runs import RunRequest
@@ -131,7 +135,7 @@ def tune(
     ex = executor_spec(executor, workers, scheduler)
     base = RunRequest(gait=gait, controller=controller, duration=duration,
                       interpolation=interpolation)
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "tune", method)
     info(f"tune {gait}: {controller} gains ({space.dim}), {criterion}, {method}, "
          f"{ts.generations} x {ts.pop} evaluations, seed {seed}, {ex.kind} x {ex.workers}")
     with GridProgress(f"tune {gait}", "evaluations") as progress:

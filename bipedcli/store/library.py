@@ -71,6 +71,27 @@ NAMING_TAGS = (REFERENCE_TAG, NAME_TAG)
 NAME_RE = re.compile(r"^[a-z0-9][a-z0-9._-]{0,63}$")
 
 
+def check_name(name: str) -> str:
+    """``name`` stripped, if it is allowed as an entry name.
+
+    Raises
+    ------
+    InputError
+        A malformed name or one that reads as an id prefix (only hex digits).
+    """
+    name = name.strip()
+    if not NAME_RE.match(name) or all(c in "0123456789abcdef" for c in name):
+        raise InputError(f"name {name!r} is not allowed: use 1-64 lower-case letters, "
+                         "digits, '.', '_' or '-', starting with a letter or digit and not "
+                         "only hex digits (that reads as an id)")
+    return name
+
+
+def name_taken(name: str, holder: str) -> str:
+    """The one-line error for a name that already names entry ``holder`` (an id)."""
+    return f"name {name!r} already names entry {holder[:12]}; choose another"
+
+
 class Library:
     """The gait library seen by a command: user layer plus shipped reference layer.
 
@@ -320,21 +341,22 @@ class Library:
             A malformed name, one that reads as an id prefix, or one already naming another
             entry.
         """
-        name = name.strip()
-        if not NAME_RE.match(name) or all(c in "0123456789abcdef" for c in name):
-            raise InputError(f"name {name!r} is not allowed: use 1-64 lower-case letters, "
-                             "digits, '.', '_' or '-', starting with a letter or digit and not "
-                             "only hex digits (that reads as an id)")
+        name = check_name(name)
         entry = self.get(id_or_prefix)
-        for summary in self.list():
-            named = {t.split(":", 1)[1] for t in summary.tags if t.startswith(NAMING_TAGS)}
-            if name in named and summary.id != entry.id:
-                raise InputError(f"name {name!r} already names entry {summary.id[:12]}; "
-                                 "choose another")
+        holder = self.name_holder(name)
+        if holder is not None and holder.id != entry.id:
+            raise InputError(name_taken(name, holder.id))
         if f"{NAME_TAG}{name}" not in entry.tags:
             entry.tags = [*entry.tags, f"{NAME_TAG}{name}"]
             self.put(entry, overwrite=True)
         return entry
+
+    def name_holder(self, name: str) -> EntrySummary | None:
+        """The entry that ``name`` names (a ``name:`` or ``reference:`` tag), or ``None``."""
+        for summary in self.list():
+            if name in {t.split(":", 1)[1] for t in summary.tags if t.startswith(NAMING_TAGS)}:
+                return summary
+        return None
 
     def rm(self, id_or_prefix: str) -> str:
         """Delete an entry of the user library; return its full id.
