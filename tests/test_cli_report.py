@@ -38,7 +38,7 @@ def test_table_chapter_2_lists_the_slipsl_gaits_beside_figure_2_7(shipped_librar
     assert a["ours"]["step_length"] == pytest.approx(0.25, abs=1e-6)
     assert rows["slipsl-A-slow"]["thesis"]["cot"] is None  # not a Figure 2.7 trajectory
     md = run_cli("report", "table", "--chapter", "2", "--markdown").stdout.strip().splitlines()
-    assert md[0].startswith("| gait | status | cot ours / thesis") and len(md) == 2 + len(rows)
+    assert md[0].startswith("| gait | status | cot [-] ours / thesis") and len(md) == 2 + len(rows)
 
 
 def test_table_without_gaits_says_not_built(run_cli, tmp_library):

@@ -13,6 +13,7 @@ from rich.text import Text
 
 from bipedcli.cli.output import emit, info, print_json, table, to_jsonable, warn
 from bipedcli.cli.state import STATE
+from bipedcli.cli.units import metric_text
 from bipedcli.errors import InputError, JobFailedError
 
 LIBRARY_HELP = """Inspect and manage the gait library (user library plus shipped reference gaits).
@@ -42,10 +43,8 @@ def _lib():
 
 
 def _metric_text(metrics: dict[str, Any], limit: int = 3) -> str:
-    parts = []
-    for key in list(metrics)[:limit]:
-        val = metrics[key]
-        parts.append(f"{key}={val:.4g}" if isinstance(val, float) else f"{key}={val}")
+    """The first ``limit`` metrics as ``key=value unit`` (delta-bar in cm, see cli/units)."""
+    parts = [metric_text(key, metrics[key]) for key in list(metrics)[:limit]]
     if len(metrics) > limit:
         parts.append("...")
     return " ".join(parts)
@@ -78,7 +77,8 @@ def ls_command(
 ) -> None:
     """List the entries of the user and shipped libraries, newest first.
 
-    Unreadable entry files are skipped with a warning naming them.
+    Unreadable entry files are skipped with a warning naming them. The metrics column shows
+    values with their units, delta-bar in cm; --json keeps the stored SI values (m).
 
     Examples:
 

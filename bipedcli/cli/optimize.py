@@ -12,6 +12,7 @@ from bipedcli.cli.naming import NameOption, naming_library, refuse_name
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import IpoptProgress
 from bipedcli.cli.state import STATE
+from bipedcli.cli.units import metric_header
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.ranges import parse_values, split_key
 from bipedcli.store import Entry, open_library
@@ -147,8 +148,8 @@ def _finish_family(key: str, values: list[str], members: list[tuple[Entry, bool]
             for v, (e, hit) in zip(values, members, strict=True)]
     emit({"key": key, "members": [dict(_summary(e, hit), value=v)
                                   for v, (e, hit) in zip(values, members, strict=True)]},
-         table(f"family along {key}", [key, "id", "status", "source", "speed [m/s]", "SR",
-                                       "iterations"], rows))
+         table(f"family along {key}", [metric_header(key), "id", "status", "source",
+                                       "speed [m/s]", "SR [-]", "iterations"], rows))
     bad = [v for v, (e, _) in zip(values, members, strict=True) if e.status != "ok"]
     if bad:
         raise JobFailedError(f"{len(bad)} of {len(values)} members failed ({key} = "

@@ -10,6 +10,7 @@ from bipedcli.cli.naming import NameOption, naming_library, refuse_name
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import IpoptProgress
 from bipedcli.cli.state import STATE
+from bipedcli.cli.units import metric_header
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.store import Entry, open_library
 
@@ -184,8 +185,8 @@ def _finish_family(target: str, values: list[float], members: list[tuple[Entry, 
           "members": [dict(_summary(e, hit), value=v)
                       for v, (e, hit) in zip(values, members, strict=True)]},
          table(f"slipsl family along {target}",
-               [target, "id", "status", "source", "speed [m/s]", "step [m]", "CoT",
-                "iterations"], rows))
+               [metric_header(target), "id", "status", "source", "speed [m/s]", "step [m]",
+                "CoT [-]", "iterations"], rows))
     bad = [f"{v:g}" for v, (e, _) in zip(values, members, strict=True) if e.status != "ok"]
     if bad:
         raise JobFailedError(f"{len(bad)} of {len(values)} members failed ({target} = "

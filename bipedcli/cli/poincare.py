@@ -11,6 +11,7 @@ import typer
 from bipedcli.cli.naming import NameOption, naming_library
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.state import STATE
+from bipedcli.cli.units import header, metric_header
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.store import Entry, open_library
 
@@ -185,15 +186,17 @@ def _render(entry: Entry, source: dict[str, str], cached: bool) -> None:
     if STATE.json:
         emit(data, None)
         return
-    shown = names[:3]
+    units = entry.unit("section_points").split(",")
+    shown = [header(n, u) for n, u in zip(names[:3], units[:3] if len(units) > 1
+                                          else units * 3, strict=False)]
     rows = [[k + 1, *(float(v) for v in p[:3]), float(d)] for k, (p, d) in
             enumerate(zip(pts, dist, strict=True))]
     emit(data, table(f"section points ({entry.subkind})",
-                     ["step", *shown, "relative distance to last"], rows))
+                     ["step", *shown, "relative distance to last [-]"], rows))
     summary = [("analysis id", entry.id), *((k, v[:12] if k != "model" else v)
                                             for k, v in source.items()),
                ("verdict", entry.solver.get("verdict", entry.status))]
-    summary += [(k, v) for k, v in entry.metrics.items() if k != "verdict"]
+    summary += [(metric_header(k), v) for k, v in entry.metrics.items() if k != "verdict"]
     if "moduli" in entry.arrays:
         mult = entry.array("multipliers")
         big = [f"{m[0]:+.4f}{m[1]:+.4f}j" for m, r in zip(mult, entry.array("moduli"),

@@ -36,8 +36,13 @@ def _cm(values: Any) -> list[Any]:
     return [None if not np.isfinite(v) else float(100.0 * v) for v in values]
 
 
+#: Arrays of a delta-bar sweep in its ``--json`` form (their units under ``units``: SI, m).
+_SUMMARY_ARRAYS = ("r", "kappa_bar", "delta_bar", "delta_bar_mean", "sr_flat", "speed_flat",
+                   "sr_rough", "sr_rough_mean")
+
+
 def summary(res: Any) -> dict[str, Any]:
-    """The ``--json`` form of a delta-bar sweep."""
+    """The ``--json`` form of a delta-bar sweep (SI units, named in ``units``)."""
     e = res.entry
     return {"id": e.id, "kind": e.kind, "subkind": e.subkind, "status": e.status,
             "cached": res.cached, "simulated": res.simulated,
@@ -50,6 +55,7 @@ def summary(res: Any) -> dict[str, Any]:
             "runs_per_search": e.array("runs_per_search"),
             "layout": "delta_bar[i][j][s]: r[i], kappa_bar[j] (Nm), seeds[s]; values in m; "
                       "*_flat[i][j]: flat ground (SR eq. 6.18, speed m/s)",
+            "units": {n: e.unit(n) for n in e.arrays if n in _SUMMARY_ARRAYS},
             "metrics": e.metrics, "solver": e.solver, "spec": e.spec}
 
 
@@ -62,7 +68,7 @@ def render(res: Any) -> None:
     if STATE.json:
         emit(summary(res), None)
         return
-    cols = ["r \\ kappa_bar [Nm]"] + [f"{v:g}" for v in kb]
+    cols = ["r [-] \\ kappa_bar [Nm]"] + [f"{v:g}" for v in kb]
     rows = [[f"{r[i]:g}"] + [c if wf[i, j] else "fell (flat)" for j, c in
                              enumerate(_cm(mean[i]))] for i in range(len(r))]
     tab = table(escape(f"delta-bar sweep {e.id[:12]}: mean delta_bar [cm] over "
@@ -195,8 +201,8 @@ def delta_bar(
                          "--dry-run prints its cost)")
     n_pts = len(grid.r) * len(grid.kappa_bar)
     info(f"delta-bar sweep of {gait}: {len(grid.r)} r x {len(grid.kappa_bar)} kappa_bar = "
-         f"{n_pts} points x {len(grid.seeds)} seed(s), delta 0..{grid.delta_max:g} m by "
-         f"{grid.resolution:g} m ({grid.search}), {ex.kind} x {ex.workers}")
+         f"{n_pts} points x {len(grid.seeds)} seed(s), delta 0..{100 * grid.delta_max:g} cm by "
+         f"{100 * grid.resolution:g} cm ({grid.search}), {ex.kind} x {ex.workers}")
     est = estimate_sweep(base, grid, lib, ex, force=force)
     if est.cached:
         text = "stored in the library: read back, nothing to simulate"

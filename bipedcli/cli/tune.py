@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 
 from bipedcli.cli.naming import NameOption, naming_library
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import GridProgress
 from bipedcli.cli.state import STATE
+from bipedcli.cli.units import DELTA_BAR_SCALE, DELTA_BAR_UNIT, header
 from bipedcli.store import Entry, open_library
 
 
@@ -38,12 +40,19 @@ def render(entry: Entry, cached: bool) -> None:
                                                         entry.array("upper"), strict=True)]
     tab = table(f"tune {entry.id[:12]} ({entry.subkind}, criterion {crit}): best gains",
                 ["gain", "best", "lower", "upper"], rows)
+    unit = entry.unit("history/value")
+    cols = ["gains", header(crit, "-" if unit == "1" else unit), "walked", "run"]
     comp: list[list[Any]] = [[f"tuned (evaluation {m['best_evaluation']})",
                               m["best_value"], m["best_walked"], m["best_run"][:12]]]
     for name, b in entry.meta.get("baselines", {}).items():
         comp.append([name, b["value"], b["outcome"] == 1, b["run"][:12]])
-    ctab = table(f"{crit} (fall: penalty >= {entry.meta.get('fall_penalty')})",
-                 ["gains", crit, "walked", "run"], comp)
+    if "history/delta_bar" in entry.arrays:  # the criterion is -delta_bar [m]: shown in cm
+        cols[1] = header("delta_bar", DELTA_BAR_UNIT)
+        found = [entry.array("history/delta_bar")[m["best_evaluation"]],
+                 *(b["delta_bar"] for b in entry.meta.get("baselines", {}).values())]
+        for row, d in zip(comp, found, strict=True):
+            row[1] = None if d is None or not np.isfinite(d) else DELTA_BAR_SCALE * d
+    ctab = table(f"{crit} (fall: penalty >= {entry.meta.get('fall_penalty')})", cols, comp)
     stat = (f"{m['n_evaluations']} evaluations ({m['n_walked']} walked, {m['n_fell']} fell, "
             f"{m['n_failed']} failed); {s.get('simulated')} runs simulated, "
             f"{s.get('read_back')} read back; CPU {s.get('cpu_time_evaluations_s', 0):.0f} s "

@@ -173,8 +173,9 @@ def build(library: Path, names: list[str] | None = None, force: bool = False) ->
 
 
 #: Compared quantities: (metric key, column header).
-COLUMNS = (("avg_speed", "speed [m/s]"), ("sr", "SR"), ("max_abs_u", "max abs(u) [Nm]"),
-           ("torque_limit", "torque bound [Nm]"), ("kappa_bar", "kappa_bar [Nm]"), ("r", "r"),
+COLUMNS = (("avg_speed", "speed [m/s]"), ("sr", "SR [-]"), ("max_abs_u", "max abs(u) [Nm]"),
+           ("torque_limit", "torque bound [Nm]"), ("kappa_bar", "kappa_bar [Nm]"),
+           ("r", "r [-]"),
            ("max_abs_link_rate", "max link rate [rad/s]"), ("zmp_max", "max ZMP [m]"))
 #: Chapter 4's bounds shown in the thesis column of the quantities it bounds and does not
 #: report (eq. 4.17 on the absolute link rates, eq. 4.18; ours: over dense samples).
@@ -314,9 +315,10 @@ def build_slipsl(library: Path, names: list[str] | None = None, force: bool = Fa
 
 
 #: Columns of the SLIP-SL table (Figure 2.7's quantities): metric key and header.
-SLIPSL_COLUMNS = tuple((k, k) for k in ("cot", "avg_speed", "step_length", "k0_ss", "k0_ds",
-                                        "k_swLeg", "k_swFoot", "L0_ss", "L0_ds", "r0",
-                                        "theta0"))
+SLIPSL_COLUMNS = tuple((k, f"{k} [{u}]") for k, u in (
+    ("cot", "-"), ("avg_speed", "m/s"), ("step_length", "m"), ("k0_ss", "N/m"),
+    ("k0_ds", "N/m"), ("k_swLeg", "Nm/rad"), ("k_swFoot", "N/m"), ("L0_ss", "m"),
+    ("L0_ds", "m"), ("r0", "m"), ("theta0", "rad")))
 
 
 def slipsl_rows(lib: Library) -> list[dict[str, Any]]:
