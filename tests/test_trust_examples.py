@@ -35,6 +35,7 @@ PAGES = (README, README.parent / "docs" / "models.md", README.parent / "docs" / 
 PARSE_ONLY: list[tuple[str, str]] = [
     (r"^make ", "a make target: the demo, the whole suite or the reference gaits"),
     (r"\bch6-fast\b", "uses the name given by the 'library tag' example before it"),
+    (r"\btune:kp-kd\b", "uses the name given by the 'tune --name' example before it"),
     (r"^bipedcli \[", "the synopsis line, not a command"),
     (r"\bsweep (delta-bar|push)\b", "a grid of closed-loop simulations (minutes)"),
     (r"--push-grid|--perturb", "a grid of simulations or a basin probe (minutes)"),
