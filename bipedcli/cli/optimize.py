@@ -108,7 +108,7 @@ def _render(entry: Entry, cached: bool) -> None:
         ("status", f"{entry.status} ({s.get('status')}, {s.get('iterations')} iterations)"),
         ("wall time [s]", f"build {s.get('t_build_s', 0):.2f}, solve {s.get('t_solve_s', 0):.2f}"),
     ]
-    rows += [(k, v) for k, v in entry.metrics.items()]
+    rows += [(metric_header(k), v) for k, v in entry.metrics.items()]
     summary = _summary(entry, cached)
     thesis = summary["thesis"] or {}
     rows += [(f"thesis {k}", v) for k, v in thesis.items()]

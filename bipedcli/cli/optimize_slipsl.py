@@ -62,7 +62,7 @@ def _render(entry: Entry, cached: bool, trajectory: str | None) -> None:
         ("status", f"{entry.status} ({s.get('status')}, {s.get('iterations')} iterations)"),
         ("wall time [s]", f"build {s.get('t_build_s', 0):.2f}, solve {s.get('t_solve_s', 0):.2f}"),
     ]
-    rows += [(k, _fmt(entry.metrics[k])) for k in _SHOWN if k in entry.metrics]
+    rows += [(metric_header(k), _fmt(entry.metrics[k])) for k in _SHOWN if k in entry.metrics]
     summary = _summary(entry, cached, trajectory)
     thesis = summary["thesis"] or {}
     for k, v in thesis.items():

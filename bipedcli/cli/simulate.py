@@ -11,6 +11,7 @@ from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import SimProgress
 from bipedcli.cli.run_report import finish_run
 from bipedcli.cli.state import STATE
+from bipedcli.cli.units import metric_header
 from bipedcli.errors import InputError
 from bipedcli.store import Entry, open_library
 
@@ -104,7 +105,7 @@ def _render(entry: Entry, cached: bool) -> None:
                                  f"{ts.get('ds_allocation')}/{ts.get('weighting')}, ankle "
                                  f"{ts.get('ds_ankle')}, friction {ts.get('friction')}, "
                                  f"single stance {ts.get('ss_allocation', 'fl')})")
-    rows += [(k, entry.metrics.get(k)) for k in keys if k in entry.metrics]
+    rows += [(metric_header(k), entry.metrics.get(k)) for k in keys if k in entry.metrics]
     emit(_summary(entry, cached), table(None, ["quantity", "value"], rows))
 
 

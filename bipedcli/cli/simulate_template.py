@@ -13,6 +13,7 @@ from bipedcli.cli.output import emit, table
 from bipedcli.cli.progress import SimProgress
 from bipedcli.cli.run_report import finish_run
 from bipedcli.cli.state import STATE
+from bipedcli.cli.units import metric_header
 from bipedcli.errors import InputError
 from bipedcli.store import Entry, open_library
 
@@ -76,7 +77,7 @@ def render(entry: Entry, cached: bool) -> None:
         ("wall time [s]", f"{s.get('sim_wall_time_s', 0.0):.3f} simulation, "
                           f"{s.get('t_total_s', 0.0):.3f} total"),
     ]
-    rows += [(k, entry.metrics.get(k)) for k in _KEYS if k in entry.metrics]
+    rows += [(metric_header(k), entry.metrics.get(k)) for k in _KEYS if k in entry.metrics]
     summary = {"id": entry.id, "kind": entry.kind, "subkind": entry.subkind,
                "status": entry.status, "cached": cached,
                "outcome": entry.metrics.get("outcome"), "metrics": entry.metrics,

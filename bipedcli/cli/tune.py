@@ -144,7 +144,7 @@ def tune(
     ex = executor_spec(executor, workers, scheduler)
     base = RunRequest(gait=gait, controller=controller, duration=duration,
                       interpolation=interpolation)
-    lib = naming_library(open_library(STATE.library), name, "tune", method)
+    lib = naming_library(open_library(STATE.library), name, "tune", ts.method)
     info(f"tune {gait}: {controller} gains ({space.dim}), {criterion}, {method}, "
          f"{ts.generations} x {ts.pop} evaluations, seed {seed}, {ex.kind} x {ex.workers}")
     with GridProgress(f"tune {gait}", "evaluations") as progress:
