@@ -98,6 +98,17 @@ def test_a_name_of_another_run_is_refused_before_simulating(run_cli, shipped_lib
     assert _files(tmp_library) == before
 
 
+def test_poincare_of_a_gait_checks_the_name_before_simulating_its_run(
+        run_cli, shipped_library, tmp_library) -> None:
+    lib = ("--library", str(tmp_library))
+    assert run_cli(*lib, "poincare", "slipsl-A", "--model", "slipsl", "--name",
+                   "held").exit_code == 0
+    before = _files(tmp_library)
+    res = run_cli(*lib, "poincare", "ch6-ba", "--steps", "2", "--name", "held")
+    assert res.exit_code == 2 and "'held' already names entry" in res.stderr
+    assert _files(tmp_library) == before  # the gait's run was not simulated
+
+
 def test_families_refuse_a_name(run_cli, tmp_library) -> None:
     res = run_cli("--library", str(tmp_library), "optimize", "walk", "--family",
                   "step_length=0.2:0.3:0.05", "--name", "fam")

@@ -213,6 +213,24 @@ def section_points(run: Entry, model: Any, p_model: np.ndarray, section: str
         ",".join(["rad"] * n + ["rad/s"] * n)
 
 
+def analysis_key(req: PoincareRequest, run_id: str) -> tuple[str, str, dict[str, Any]]:
+    """``(kind, subkind, spec)`` of the analysis of run ``run_id`` under ``req``.
+
+    Known before anything is simulated when ``run_id`` is (e.g. from
+    :func:`bipedcli.analysis.pushmap.base_key`), so a caller can check the key first.
+    """
+    spec = {
+        "run": run_id, "section": req.section, "transient": req.transient,
+        "h": req.h, "tol": req.tol, "marginal_tol": req.marginal_tol, "perturb": req.perturb,
+        "scale": req.scale if req.perturb else None,
+        "probe_steps": req.probe_steps if req.perturb else None,
+        "seed": req.seed if req.perturb else None, "analysis_version": ANALYSIS_VERSION,
+        "map_integrator": {"method": req.map_method, "rtol": req.map_tol, "atol": req.map_tol},
+        "zero_dynamics": req.zero_dynamics,
+    }
+    return "poincare", _subkind(req.section), spec
+
+
 def analyse(req: PoincareRequest, library: Library, run_entry: Entry, force: bool = False,
             workers: int = 1, progress: Any = None) -> tuple[Entry, bool]:
     """Analyse the closed loop of ``run_entry`` (see the module docstring); cached by spec.
@@ -240,15 +258,7 @@ def analyse(req: PoincareRequest, library: Library, run_entry: Entry, force: boo
     from bipedcli.simulate.runs import gait_model
 
     req.validate()
-    spec = {
-        "run": run_entry.id, "section": req.section, "transient": req.transient,
-        "h": req.h, "tol": req.tol, "marginal_tol": req.marginal_tol, "perturb": req.perturb,
-        "scale": req.scale if req.perturb else None,
-        "probe_steps": req.probe_steps if req.perturb else None,
-        "seed": req.seed if req.perturb else None, "analysis_version": ANALYSIS_VERSION,
-        "map_integrator": {"method": req.map_method, "rtol": req.map_tol, "atol": req.map_tol},
-        "zero_dynamics": req.zero_dynamics,
-    }
+    kind, subkind, spec = analysis_key(req, run_entry.id)
 
     def compute() -> Entry:
         t0 = time.perf_counter()
@@ -301,7 +311,7 @@ def analyse(req: PoincareRequest, library: Library, run_entry: Entry, force: boo
         solver["t_total_s"] = time.perf_counter() - t0
         return poincare_entry(spec, "ok", metrics, solver, meta, arrays)
 
-    return library.get_or_compute("poincare", _subkind(req.section), spec, compute, force=force)
+    return library.get_or_compute(kind, subkind, spec, compute, force=force)
 
 
 def _subkind(section: str) -> str:

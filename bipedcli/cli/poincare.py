@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from bipedcli.cli.naming import NameOption, naming_library
+from bipedcli.cli.naming import NameOption, NamingLibrary, check_name_key, naming_library
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.state import STATE
 from bipedcli.cli.units import header, metric_header
@@ -120,6 +120,7 @@ def poincare(
                              steps=steps, duration=60.0,
                              limits=limits)
         replace(settings, run=request).validate()
+        _check_name_early(lib, replace(settings, run=request))
         run, _ = simulate_run(request, lib)
         if run.status != "ok":
             raise JobFailedError(f"the gait fell under {controller}: "
@@ -142,6 +143,16 @@ def poincare(
     if result.status != "ok":
         raise JobFailedError(f"analysis failed: {result.solver.get('reason')} "
                              f"(stored as {result.id[:12]})")
+
+
+def _check_name_early(lib: Any, req: Any) -> None:
+    """``--name`` against the analysis id, known from the run's key before it is simulated."""
+    from bipedcli.analysis.poincare_run import analysis_key
+    from bipedcli.analysis.pushmap import base_key
+    from bipedcli.store import entry_id
+
+    if isinstance(lib, NamingLibrary):
+        check_name_key(lib, *analysis_key(req, entry_id(*base_key(req.run, lib))))
 
 
 def _template(gait: Entry, model: str, refused: list[str], transient: int, h: float,
