@@ -363,7 +363,7 @@ def vsba_gaits(
       bipedcli sweep vsba-gaits --workers 2 --plot vsba-search.png   # 3 x 3 gaits, push 10 s
       bipedcli --json sweep vsba-gaits --speeds 0.33 --step-lengths 0.3
     """
-    from bipedcli.analysis.vsba_search import GaitSearchGrid, plot_search, search
+    from bipedcli.analysis.vsba_search import SUBKIND, GaitSearchGrid, plot_search, search
     from bipedcli.store import open_library
 
     grid = GaitSearchGrid(_numbers(speeds, "--speeds"), _numbers(step_lengths, "--step-lengths"),
@@ -373,7 +373,7 @@ def vsba_gaits(
         from bipedcli.report.plots import check_output
 
         check_output(plot)
-    lib = naming_library(open_library(STATE.library), name, "sweep", "vsba-gait-search")
+    lib = naming_library(open_library(STATE.library), name, "sweep", SUBKIND)
     nv, nl, nt = grid.shape
     info(f"chapter 7 gait search: {nv} speeds x {nl} step bounds x {nt} push times, "
          f"2 runs each, {ex.workers} worker(s)")
