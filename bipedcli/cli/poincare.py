@@ -8,8 +8,10 @@ from typing import Annotated, Any
 
 import typer
 
+from bipedcli.cli.naming import NameOption, NamingLibrary, check_name_key, naming_library
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.state import STATE
+from bipedcli.cli.units import header, metric_header
 from bipedcli.errors import InputError, JobFailedError
 from bipedcli.store import Entry, open_library
 
@@ -50,6 +52,7 @@ def poincare(
         help="Gait target: override one fall limit, NAME=VALUE or NAME=off; repeatable.")
                           ] = None,
     force: Annotated[bool, typer.Option(help="Recompute even if stored.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Stability of a closed-loop gait as numbers: section points, fixed point, multipliers.
 
@@ -70,6 +73,7 @@ def poincare(
       bipedcli poincare ch6-ba --perturb 40 --scale 0.02 --workers 2 --plot ch6.png
       bipedcli poincare slipsl-A --model slipsl
       bipedcli poincare slipsl-A --model vslipsl --json
+      bipedcli poincare ch6-ba --name ch6-ba-map
     """
     from bipedcli.analysis.poincare_run import PoincareRequest, analyse, run_request_of
     from bipedcli.simulate.runs import RunRequest, simulate_run
@@ -88,14 +92,14 @@ def poincare(
                                perturb=perturb, scale=scale, seed=seed,
                                zero_dynamics=zero_dynamics)
     settings.validate()  # before anything is simulated or written
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "poincare")
     entry = lib.get(target)
     if (entry.kind, entry.subkind) == ("gait", "slipsl"):
         given = {"--controller": controller != "phase", "--gains": gains is not None,
                  "--steps": steps != 12, "--section": section != "vlo",
                  "--perturb": perturb != 0, "--zero-dynamics": zero_dynamics}
         _template(entry, model or "vslipsl", [k for k, v in given.items() if v], transient, h,
-                  tol, plot, force)
+                  tol, plot, force, lib)
         return
     if model is not None:
         raise InputError(f"--model applies to SLIP-SL gaits; {entry.id[:12]} is a "
@@ -116,6 +120,7 @@ def poincare(
                              steps=steps, duration=60.0,
                              limits=limits)
         replace(settings, run=request).validate()
+        _check_name_early(lib, replace(settings, run=request))
         run, _ = simulate_run(request, lib)
         if run.status != "ok":
             raise JobFailedError(f"the gait fell under {controller}: "
@@ -140,8 +145,18 @@ def poincare(
                              f"(stored as {result.id[:12]})")
 
 
+def _check_name_early(lib: Any, req: Any) -> None:
+    """``--name`` against the analysis id, known from the run's key before it is simulated."""
+    from bipedcli.analysis.poincare_run import analysis_key
+    from bipedcli.analysis.pushmap import base_key
+    from bipedcli.store import entry_id
+
+    if isinstance(lib, NamingLibrary):
+        check_name_key(lib, *analysis_key(req, entry_id(*base_key(req.run, lib))))
+
+
 def _template(gait: Entry, model: str, refused: list[str], transient: int, h: float,
-              tol: float, plot: Path | None, force: bool) -> None:
+              tol: float, plot: Path | None, force: bool, lib: Any) -> None:
     """The template's lift-off map (:mod:`bipedcli.analysis.template_poincare`)."""
     from bipedcli.analysis.template_poincare import TemplatePoincareRequest, analyse_template
 
@@ -149,7 +164,7 @@ def _template(gait: Entry, model: str, refused: list[str], transient: int, h: fl
         raise InputError(f"{', '.join(refused)}: not for a SLIP-SL gait (its template's "
                          "lift-off map is analysed; options: --model, --transient, --h, --tol)")
     req = TemplatePoincareRequest(gait=gait.id, model=model, transient=transient, h=h, tol=tol)
-    result, cached = analyse_template(req, open_library(STATE.library), force=force,
+    result, cached = analyse_template(req, lib, force=force,
                                       progress=info)
     if cached:
         info(f"analysis {result.id[:12]} found in the library (--force recomputes)")
@@ -182,15 +197,17 @@ def _render(entry: Entry, source: dict[str, str], cached: bool) -> None:
     if STATE.json:
         emit(data, None)
         return
-    shown = names[:3]
+    units = entry.unit("section_points").split(",")
+    shown = [header(n, u) for n, u in zip(names[:3], units[:3] if len(units) > 1
+                                          else units * 3, strict=False)]
     rows = [[k + 1, *(float(v) for v in p[:3]), float(d)] for k, (p, d) in
             enumerate(zip(pts, dist, strict=True))]
     emit(data, table(f"section points ({entry.subkind})",
-                     ["step", *shown, "relative distance to last"], rows))
+                     ["step", *shown, "relative distance to last [-]"], rows))
     summary = [("analysis id", entry.id), *((k, v[:12] if k != "model" else v)
                                             for k, v in source.items()),
                ("verdict", entry.solver.get("verdict", entry.status))]
-    summary += [(k, v) for k, v in entry.metrics.items() if k != "verdict"]
+    summary += [(metric_header(k), v) for k, v in entry.metrics.items() if k != "verdict"]
     if "moduli" in entry.arrays:
         mult = entry.array("multipliers")
         big = [f"{m[0]:+.4f}{m[1]:+.4f}j" for m, r in zip(mult, entry.array("moduli"),

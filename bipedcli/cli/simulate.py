@@ -6,10 +6,12 @@ from typing import Annotated, Any
 
 import typer
 
+from bipedcli.cli.naming import NameOption, naming_library
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import SimProgress
 from bipedcli.cli.run_report import finish_run
 from bipedcli.cli.state import STATE
+from bipedcli.cli.units import metric_header
 from bipedcli.errors import InputError
 from bipedcli.store import Entry, open_library
 
@@ -103,7 +105,7 @@ def _render(entry: Entry, cached: bool) -> None:
                                  f"{ts.get('ds_allocation')}/{ts.get('weighting')}, ankle "
                                  f"{ts.get('ds_ankle')}, friction {ts.get('friction')}, "
                                  f"single stance {ts.get('ss_allocation', 'fl')})")
-    rows += [(k, entry.metrics.get(k)) for k in keys if k in entry.metrics]
+    rows += [(metric_header(k), entry.metrics.get(k)) for k in keys if k in entry.metrics]
     emit(_summary(entry, cached), table(None, ["quantity", "value"], rows))
 
 
@@ -269,6 +271,7 @@ def simulate(
     keep_runs: Annotated[bool, typer.Option(
         help="--push-grid: also store every point's run entry (resumable; ~1-5 MB each).")
                          ] = False,
+    name: NameOption = None,
 ) -> None:
     """Simulate a stored gait in closed loop and store the run in the library.
 
@@ -299,6 +302,7 @@ def simulate(
       bipedcli simulate ch6-ba --springs 2.2,105 --terrain rough --delta 0.05 --seed 3
       bipedcli simulate ch6-ba --fall-rules thesis --terrain rough --delta 0.05 --seed 3
       bipedcli simulate ch6-ba --fall-limit knee_min=-0.2 --terrain rough --delta 0.05
+      bipedcli simulate ch6-ba --terrain rough --delta 0.02 --seed 3 --name rough-2cm
     """
     from bipedcli.cli.simulate_template import check_model
     from bipedcli.cli.simulate_template import render as render_template
@@ -342,9 +346,9 @@ def simulate(
     if push_map is not None:  # disturbance map over pushes (bipedcli.analysis.pushmap)
         from bipedcli.cli.pushmap_render import run_push_map
 
-        run_push_map(req, push_map, force)
+        run_push_map(req, push_map, force, name=name)
         return
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "run")
     where = "" if run_type.name != "template" else f" ({model})"
     with SimProgress(f"simulate {gait}{where}") as progress:
         entry, cached = simulate_request(req, lib, force=force, progress=progress)

@@ -15,6 +15,7 @@ import numpy as np
 import typer
 from rich.markup import escape
 
+from bipedcli.cli.naming import NameOption, check_name_key, naming_library
 from bipedcli.cli.output import emit, info, stdout_console, table
 from bipedcli.cli.progress import GridProgress
 from bipedcli.cli.state import STATE
@@ -35,8 +36,13 @@ def _cm(values: Any) -> list[Any]:
     return [None if not np.isfinite(v) else float(100.0 * v) for v in values]
 
 
+#: Arrays of a delta-bar sweep in its ``--json`` form (their units under ``units``: SI, m).
+_SUMMARY_ARRAYS = ("r", "kappa_bar", "delta_bar", "delta_bar_mean", "sr_flat", "speed_flat",
+                   "sr_rough", "sr_rough_mean")
+
+
 def summary(res: Any) -> dict[str, Any]:
-    """The ``--json`` form of a delta-bar sweep."""
+    """The ``--json`` form of a delta-bar sweep (SI units, named in ``units``)."""
     e = res.entry
     return {"id": e.id, "kind": e.kind, "subkind": e.subkind, "status": e.status,
             "cached": res.cached, "simulated": res.simulated,
@@ -49,6 +55,7 @@ def summary(res: Any) -> dict[str, Any]:
             "runs_per_search": e.array("runs_per_search"),
             "layout": "delta_bar[i][j][s]: r[i], kappa_bar[j] (Nm), seeds[s]; values in m; "
                       "*_flat[i][j]: flat ground (SR eq. 6.18, speed m/s)",
+            "units": {n: e.unit(n) for n in e.arrays if n in _SUMMARY_ARRAYS},
             "metrics": e.metrics, "solver": e.solver, "spec": e.spec}
 
 
@@ -61,7 +68,7 @@ def render(res: Any) -> None:
     if STATE.json:
         emit(summary(res), None)
         return
-    cols = ["r \\ kappa_bar [Nm]"] + [f"{v:g}" for v in kb]
+    cols = ["r [-] \\ kappa_bar [Nm]"] + [f"{v:g}" for v in kb]
     rows = [[f"{r[i]:g}"] + [c if wf[i, j] else "fell (flat)" for j, c in
                              enumerate(_cm(mean[i]))] for i in range(len(r))]
     tab = table(escape(f"delta-bar sweep {e.id[:12]}: mean delta_bar [cm] over "
@@ -133,6 +140,7 @@ def delta_bar(
     dry_run: Annotated[bool, typer.Option(
         "--dry-run", help="Print the cost estimate (runs, measured s per run, wall time) and "
                           "stop; times one flat run unless it is recorded.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Largest rough-terrain amplitude walked, per biarticular spring combination (Fig. 6.10).
 
@@ -156,6 +164,7 @@ def delta_bar(
       bipedcli --json sweep delta-bar ch6-ba --r 1,2.2 --kappa-bar 0,105 --executor dask --workers 2
       bipedcli sweep delta-bar ch6-ba --r 2,3 --kappa-bar 0,100 --seeds 0 --plot fig6-11.png
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --seeds 0:9 --fall-rules thesis
+      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 105 --seeds 0 --name ba-point
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.analysis.sweep import (
@@ -181,8 +190,9 @@ def delta_bar(
         check_output(plot)
     base = RunRequest(gait=gait, controller="phase", duration=duration,
                       limits=fall_limits(fall_rules, fall_limit or ()))
-    lib = open_library(STATE.library)
-    sweep_key(base, grid, lib)  # gait, controller, duration: refused before the first message
+    lib = naming_library(open_library(STATE.library), name, "sweep", "delta-bar")
+    key = sweep_key(base, grid, lib)  # gait, controller, duration: refused before the first message
+    check_name_key(lib, "sweep", "delta-bar", key)  # before the estimate's timing run
     if grid_name is None and (given_r is None or given_kappa is None):  # never by default
         missing = " and ".join(o for o, v in (("--r", given_r), ("--kappa-bar", given_kappa))
                                if v is None)
@@ -191,8 +201,8 @@ def delta_bar(
                          "--dry-run prints its cost)")
     n_pts = len(grid.r) * len(grid.kappa_bar)
     info(f"delta-bar sweep of {gait}: {len(grid.r)} r x {len(grid.kappa_bar)} kappa_bar = "
-         f"{n_pts} points x {len(grid.seeds)} seed(s), delta 0..{grid.delta_max:g} m by "
-         f"{grid.resolution:g} m ({grid.search}), {ex.kind} x {ex.workers}")
+         f"{n_pts} points x {len(grid.seeds)} seed(s), delta 0..{100 * grid.delta_max:g} cm by "
+         f"{100 * grid.resolution:g} cm ({grid.search}), {ex.kind} x {ex.workers}")
     est = estimate_sweep(base, grid, lib, ex, force=force)
     if est.cached:
         text = "stored in the library: read back, nothing to simulate"
@@ -269,6 +279,7 @@ def push(
     keep_runs: Annotated[bool, typer.Option(
         help="Also store every point's run entry (resumable; ~1-5 MB each).")] = False,
     force: Annotated[bool, typer.Option(help="Re-simulate every point.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Disturbance map over push forces (thesis figure 3.11): o survived, x fell.
 
@@ -309,7 +320,7 @@ def push(
                              "(template runs)")
         base = TemplateRequest(gait=gait, model=model, duration=duration)
     opts = PushMapOptions(pgrid, pwindow, workers, duration_given(), keep_runs, ex)
-    run_push_map(base, opts, force)
+    run_push_map(base, opts, force, name=name)
 
 
 def _numbers(text: str, option: str) -> tuple[float, ...]:
@@ -337,6 +348,7 @@ def vsba_gaits(
     plot: Annotated[Path | None, typer.Option(
         help="Draw the map (.png, .pdf, .svg).")] = None,
     force: Annotated[bool, typer.Option(help="Recompute the map and its runs.")] = False,
+    name: NameOption = None,
 ) -> None:
     """Search for the chapter 7 gait: where the section 7.3 claim holds (docs/vsba.md).
 
@@ -351,7 +363,7 @@ def vsba_gaits(
       bipedcli sweep vsba-gaits --workers 2 --plot vsba-search.png   # 3 x 3 gaits, push 10 s
       bipedcli --json sweep vsba-gaits --speeds 0.33 --step-lengths 0.3
     """
-    from bipedcli.analysis.vsba_search import GaitSearchGrid, plot_search, search
+    from bipedcli.analysis.vsba_search import SUBKIND, GaitSearchGrid, plot_search, search
     from bipedcli.store import open_library
 
     grid = GaitSearchGrid(_numbers(speeds, "--speeds"), _numbers(step_lengths, "--step-lengths"),
@@ -361,7 +373,7 @@ def vsba_gaits(
         from bipedcli.report.plots import check_output
 
         check_output(plot)
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "sweep", SUBKIND)
     nv, nl, nt = grid.shape
     info(f"chapter 7 gait search: {nv} speeds x {nl} step bounds x {nt} push times, "
          f"2 runs each, {ex.workers} worker(s)")

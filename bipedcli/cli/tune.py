@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 
+from bipedcli.cli.naming import NameOption, naming_library
 from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.progress import GridProgress
 from bipedcli.cli.state import STATE
+from bipedcli.cli.units import DELTA_BAR_SCALE, DELTA_BAR_UNIT, header
 from bipedcli.store import Entry, open_library
 
 
@@ -37,12 +40,19 @@ def render(entry: Entry, cached: bool) -> None:
                                                         entry.array("upper"), strict=True)]
     tab = table(f"tune {entry.id[:12]} ({entry.subkind}, criterion {crit}): best gains",
                 ["gain", "best", "lower", "upper"], rows)
+    unit = entry.unit("history/value")
+    cols = ["gains", header(crit, "-" if unit == "1" else unit), "walked", "run"]
     comp: list[list[Any]] = [[f"tuned (evaluation {m['best_evaluation']})",
                               m["best_value"], m["best_walked"], m["best_run"][:12]]]
     for name, b in entry.meta.get("baselines", {}).items():
         comp.append([name, b["value"], b["outcome"] == 1, b["run"][:12]])
-    ctab = table(f"{crit} (fall: penalty >= {entry.meta.get('fall_penalty')})",
-                 ["gains", crit, "walked", "run"], comp)
+    if "history/delta_bar" in entry.arrays:  # the criterion is -delta_bar [m]: shown in cm
+        cols[1] = header("delta_bar", DELTA_BAR_UNIT)
+        found = [entry.array("history/delta_bar")[m["best_evaluation"]],
+                 *(b["delta_bar"] for b in entry.meta.get("baselines", {}).values())]
+        for row, d in zip(comp, found, strict=True):
+            row[1] = None if d is None or not np.isfinite(d) else DELTA_BAR_SCALE * d
+    ctab = table(f"{crit} (fall: penalty >= {entry.meta.get('fall_penalty')})", cols, comp)
     stat = (f"{m['n_evaluations']} evaluations ({m['n_walked']} walked, {m['n_fell']} fell, "
             f"{m['n_failed']} failed); {s.get('simulated')} runs simulated, "
             f"{s.get('read_back')} read back; CPU {s.get('cpu_time_evaluations_s', 0):.0f} s "
@@ -98,6 +108,7 @@ def tune(
                          ] = True,
     force: Annotated[bool, typer.Option(
         help="Recompute the tune (stored runs are read back).")] = False,
+    name: NameOption = None,
 ) -> None:
     """Tune a controller's gains on a stored gait by closed-loop runs.
 
@@ -118,6 +129,8 @@ def tune(
       bipedcli tune ch6-ba --controller phase --criterion delta-bar --duration 1.5 \
           --budget 2 --pop 2 --delta-max 0.02 --resolution 0.01
       bipedcli simulate ch4-min-sr-ba --controller ffpd --gains tune:ch4-min-sr-ba-pso
+      bipedcli tune ch6-ba --controller phase --duration 1.5 --budget 6 --pop 3 --name kp-kd
+      bipedcli simulate ch6-ba --controller phase --gains tune:kp-kd
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.simulate.runs import RunRequest
@@ -131,7 +144,7 @@ def tune(
     ex = executor_spec(executor, workers, scheduler)
     base = RunRequest(gait=gait, controller=controller, duration=duration,
                       interpolation=interpolation)
-    lib = open_library(STATE.library)
+    lib = naming_library(open_library(STATE.library), name, "tune", ts.method)
     info(f"tune {gait}: {controller} gains ({space.dim}), {criterion}, {method}, "
          f"{ts.generations} x {ts.pop} evaluations, seed {seed}, {ex.kind} x {ex.workers}")
     with GridProgress(f"tune {gait}", "evaluations") as progress:
