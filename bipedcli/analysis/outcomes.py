@@ -26,10 +26,8 @@ from pathlib import Path
 
 from bipedcli.store import Entry
 from bipedcli.store.entry import json_safe
-from bipedcli.store.paths import TMP_PREFIX
+from bipedcli.store.paths import OUTCOMES_DIR, TMP_PREFIX
 
-#: Sub-folder of the user library holding the outcome records.
-OUTCOMES_DIR = "outcomes"
 #: Format tag of a record (bumped if its fields change meaning).
 RECORD_FORMAT = "bipedcli-run-outcome/1"
 

@@ -341,7 +341,11 @@ def rm_command(
 
 
 @library_app.command("gc")
-def gc_command() -> None:
+def gc_command(
+    outcomes: Annotated[bool, typer.Option(
+        "--outcomes", help="Also delete the sweeps' outcome records (outcomes/, a cache of "
+        "finished runs' metrics: later sweeps simulate those runs again).")] = False,
+) -> None:
     """Remove stale temporary files of crashed writers and rebuild the index cache.
 
     Unreadable entry files are reported, not deleted (use ``library rm``).
@@ -350,11 +354,14 @@ def gc_command() -> None:
 
     \b
       bipedcli library gc
+      bipedcli library gc --outcomes
       bipedcli --json --library ~/gaits library gc
     """
-    report = _lib().gc()
+    report = _lib().gc(outcomes=outcomes)
     _warn_bad(report.bad_files)
     data = {"removed_temp": [str(p) for p in report.removed_temp], "entries": report.entries,
-            "bad_files": [str(p) for p, _ in report.bad_files]}
-    emit(data, f"removed {len(report.removed_temp)} temporary file(s); "
+            "bad_files": [str(p) for p, _ in report.bad_files],
+            "removed_outcomes": report.removed_outcomes}
+    emit(data, f"removed {len(report.removed_temp)} temporary file(s)"
+               f"{f' and {report.removed_outcomes} outcome record(s)' if outcomes else ''}; "
                f"{report.entries} entries")

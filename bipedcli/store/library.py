@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import math
 import re
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +17,13 @@ from bipedcli.store.canonical import entry_id, normalize
 from bipedcli.store.entry import Entry, EntrySummary
 from bipedcli.store.h5io import check_file, read_metadata
 from bipedcli.store.layer import LibraryLayer
-from bipedcli.store.paths import shipped_library_path, user_library_path
+from bipedcli.store.paths import (
+    OUTCOMES_DIR,
+    STALE_OUTCOME_TMP_S,
+    TMP_PREFIX,
+    shipped_library_path,
+    user_library_path,
+)
 from bipedcli.store.verify import VerifyReport
 
 #: Shortest id prefix accepted (like git).
@@ -36,11 +43,14 @@ class GcReport:
         with ``library rm``).
     entries : int
         Number of readable entries in the user library after gc.
+    removed_outcomes : int
+        Outcome records deleted (``outcomes=True``).
     """
 
     removed_temp: list[Path] = field(default_factory=list)
     bad_files: list[tuple[Path, str]] = field(default_factory=list)
     entries: int = 0
+    removed_outcomes: int = 0
 
 
 _WARNED: set[Path] = set()
@@ -392,10 +402,18 @@ class Library:
         layer.remove(eid)
         return eid
 
-    def gc(self) -> GcReport:
-        """Delete stale temporary files of the user library and rebuild its index cache."""
+    def gc(self, outcomes: bool = False) -> GcReport:
+        """Delete stale temporary files of the user library and rebuild its index cache.
+
+        Parameters
+        ----------
+        outcomes : bool
+            Also delete every outcome record of the sweeps (``outcomes/``, a cache: later
+            sweeps simulate those runs again). Temporary outcome files older than
+            :data:`~bipedcli.store.paths.STALE_OUTCOME_TMP_S` are deleted either way.
+        """
         report = GcReport()
-        for path in self.user.stale_temp_files():
+        for path in [*self.user.stale_temp_files(), *self._stale_outcome_temps()]:
             try:
                 path.unlink()
                 report.removed_temp.append(path)
@@ -403,6 +421,8 @@ class Library:
                 continue
             except OSError as exc:
                 raise LibraryError(f"cannot remove {path}: {exc.strerror}") from exc
+        if outcomes:
+            report.removed_outcomes = self._remove_outcomes()
         self.user.remove_idle_locks()
         index = self.user.root / ".index.json"
         if index.exists() and self.user.writable:
@@ -416,6 +436,32 @@ class Library:
             else:
                 report.entries += 1
         return report
+
+    def _stale_outcome_temps(self) -> list[Path]:
+        """Temporary outcome records older than ``STALE_OUTCOME_TMP_S`` (dead writers')."""
+        now = time.time()
+        out = []
+        for path in (self.user.root / OUTCOMES_DIR).glob(f"*/{TMP_PREFIX}*"):
+            with contextlib.suppress(OSError):
+                if now - path.stat().st_mtime > STALE_OUTCOME_TMP_S:
+                    out.append(path)
+        return out
+
+    def _remove_outcomes(self) -> int:
+        """Delete every outcome record of the user library; how many were deleted."""
+        n = 0
+        for path in (self.user.root / OUTCOMES_DIR).glob("*/*.json"):
+            try:
+                path.unlink()
+                n += 0 if path.name.startswith(TMP_PREFIX) else 1
+            except FileNotFoundError:
+                continue
+            except OSError as exc:
+                raise LibraryError(f"cannot remove {path}: {exc.strerror}") from exc
+        for folder in (self.user.root / OUTCOMES_DIR).glob("*"):
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only when empty
+        return n
 
     def verify(self, physics: bool = False) -> VerifyReport:
         """Check every entry of every layer; see :func:`bipedcli.store.verify.verify_library`."""

@@ -17,6 +17,12 @@ LOCKS_DIR = "locks"
 INDEX_FILE = ".index.json"
 #: Prefix of temporary files; readers ignore every name starting with ".".
 TMP_PREFIX = ".tmp."
+#: Sub-folder of the user library with the sweeps' per-run outcome records (a cache,
+#: :mod:`bipedcli.analysis.outcomes`; ``library gc --outcomes`` empties it).
+OUTCOMES_DIR = "outcomes"
+#: Age [s] after which a temporary outcome record is a dead writer's (a record is written and
+#: renamed in milliseconds).
+STALE_OUTCOME_TMP_S = 600.0
 
 
 def _package_dir() -> Path:
