@@ -12,7 +12,11 @@
             ClosedLoop`: controller + dynamics compiled into one call, touch-down/reset,
             falls, pushes, rigid or soft ground);
 ``runs``    run requests -> canonical spec -> cached ``run`` library entries with metrics
-            (:func:`~bipedcli.simulate.runs.simulate_run`, used by ``bipedcli simulate``).
+            (:func:`~bipedcli.simulate.runs.simulate_run`, used by ``bipedcli simulate``);
+``run_types`` the registry of run types (walker ffpd/phase, task-fl, the robots on VSLIP-SL
+            and with variable-stiffness springs, the templates): what each reads, and the one
+            dispatch every caller goes through
+            (:func:`~bipedcli.simulate.run_types.simulate_request`).
 """
 
 from bipedcli.simulate.events import Event, EventRecord

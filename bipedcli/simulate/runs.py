@@ -65,7 +65,9 @@ class RunRequest:
     gait : str
         Gait id (prefix) or reference name (``ch6-ba``: the entry tagged ``reference:ch6-ba``).
     controller : str
-        ``ffpd`` or ``phase``.
+        The run type (:mod:`bipedcli.simulate.run_types`): ``ffpd`` or ``phase`` (the 5-link
+        walker), ``task-fl``, ``vslipsl``, ``vs-ba`` (robots on a SLIP-SL gait); ignored by
+        ``model`` other than ``5link`` (the template).
     gains : str, optional
         ffpd: ``550-40``, ``table-4.3`` or ``Kp,Kd``; phase: ``Kp,Kd`` (default 9700,220).
     interpolation : str
@@ -286,9 +288,9 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     NotFoundError
         Unknown gait.
     """
-    if req.controller not in CONTROLLERS:
-        raise InputError(f"--controller {req.controller!r} unknown; allowed: "
-                         f"{', '.join(CONTROLLERS)}, task-fl, vslipsl, vs-ba")
+    if req.controller not in CONTROLLERS:  # a walker request (run_types.simulate_request)
+        raise InputError(f"--controller {req.controller!r} is not a 5-link walker controller;"
+                         f" allowed: {', '.join(CONTROLLERS)}")
     check_run_length(req.duration, req.steps)
     if req.interpolation not in INTERPOLATIONS:
         raise InputError(f"--interpolation {req.interpolation!r} unknown; allowed: "
