@@ -58,6 +58,11 @@ PARSE_ONLY: list[tuple[str, str]] = [
      "a variant of an executed report command"),
 ]
 
+#: Parse-only examples that cannot run on their own (the rest are parse-only for their cost
+#: and run for real under ``make test-heavy``, :func:`test_costly_example_runs`).
+NOT_STANDALONE = (r"^make ", r"\bch6-fast\b", r"\btune:kp-kd\b", r"^bipedcli \[",
+                  r"(7843a75|5e3a9c)")
+
 #: Files an example names that a reader would have: made in the temporary folder.
 FILES = {"/tmp/3fa2c81d.h5": "gait.h5"}
 
@@ -212,6 +217,24 @@ def test_example_runs(example_env, base_library, cmd):
     assert res.exit_code == 0, f"{cmd}\n{res.output}"
     if "|" in cmd or "--json" in args:
         json.loads(res.stdout)
+
+
+COSTLY = [c for c in EXAMPLES if _reason(c) is not None
+          and not any(re.search(p, c) for p in NOT_STANDALONE)]
+
+
+@pytest.mark.heavy
+@pytest.mark.parametrize("cmd", COSTLY)
+def test_costly_example_runs(example_env, base_library, cmd):
+    """The examples parsed only in CI for their cost, run for real (``make test-heavy``)."""
+    res = CliRunner().invoke(app, _prepare(cmd, base_library), catch_exceptions=False)
+    assert res.exit_code == 0, f"{cmd}\n{res.output}"
+
+
+def test_costly_examples_are_found_and_every_not_standalone_pattern_is_used():
+    assert len(COSTLY) >= 20
+    unused = [p for p in NOT_STANDALONE if not any(re.search(p, c) for c in EXAMPLES)]
+    assert unused == []
 
 
 @pytest.mark.parametrize("snippet", README_SNIPPETS)
