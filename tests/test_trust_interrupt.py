@@ -125,6 +125,7 @@ def test_sigkill_during_a_cli_write_leaves_a_valid_library(tmp_library):
 SWALLOWED = """
 import os, signal, weakref
 from bipedcli.store.interrupts import interrupt_recorded, record_interrupts
+signal.signal(signal.SIGINT, signal.default_int_handler)  # a background job ignores SIGINT
 record_interrupts()
 class Obj:
     pass
