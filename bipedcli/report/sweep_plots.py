@@ -92,8 +92,10 @@ def plot_delta_bar(entry: Entry, path: Path, opts: PlotOptions | None = None,
     capped = int(entry.metrics.get("n_capped") or 0)
     cap = (f"; {capped} of {int(np.size(entry.array('capped')))} searches walked at δ_max: "
            "lower bounds" if capped and "capped" in entry.arrays else "")
+    # two lines: the note on capped searches would run into the Fig. 6.12 panel's title
     ax_d.set_title(f"Fig. 6.11: mean over {n_seeds} terrain(s) ({entry.spec.get('search')} "
-                   f"search; ×: falls on flat ground{cap})", fontsize=8, loc="left")
+                   f"search; ×: falls on flat ground)" + (f"\n{cap[2:]}" if cap else ""),
+                   fontsize=8, loc="left")
     ax_d.legend(fontsize=7)
     ax_s.set_xlabel("κ̄ (kappa_bar) [Nm]")
     ax_s.set_ylabel(f"1 / SR, {where} [-]")
