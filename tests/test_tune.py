@@ -234,3 +234,10 @@ def test_simulate_gains_tune_refuses_other_entries_and_controllers(cli, serial,
     res = cli("--library", str(lib), "simulate", "ch6-ba", "--gains", f"tune:{run}")
     assert res.exit_code == 2 and "is a run, not a tune" in res.stderr
 
+
+
+def test_shipped_tunes_name_the_unit_of_their_criterion(shipped_library, tmp_path):
+    lib = open_library(tmp_path / "user")
+    # task-fl's tracking_rms sums metres (CoM, swing foot) and radians (trunk)
+    assert lib.get("slipsl-a-taskfl-pso").unit("history/value") == "m+rad"
+    assert lib.get("ch4-min-sr-ba-pso").unit("history/value") == "1"

@@ -254,7 +254,9 @@ def make_entry(spec: dict[str, Any], space: GainSpace, crit: Criterion,
     best = int(np.argmin(values))
     walked = outcome == WALKED
     b = rows[best]
-    unit = _VALUE_UNIT[crit.name]
+    # task-fl's tracking_rms sums the CoM and swing-foot errors [m] and the trunk's [rad]
+    unit = "m+rad" if (crit.name, space.controller) == ("tracking", "task-fl") else \
+        _VALUE_UNIT[crit.name]
     gain_units = ",".join(space.units)
     metrics: dict[str, Any] = {
         "criterion": crit.name, "best_value": float(values[best]),
