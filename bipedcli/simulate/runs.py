@@ -40,6 +40,7 @@ from bipedcli.simulate import terrain as terrain_mod
 from bipedcli.simulate.gaits import find_gait, find_stepdown
 from bipedcli.simulate.hybrid import SimOptions
 from bipedcli.simulate.pushes import Push, parse_pushes
+from bipedcli.simulate.run_types import check_reads, simulate_request
 from bipedcli.simulate.terrain import DELTA_MAX, SOFT_DAMPING, SOFT_TOUCHDOWN, Terrain
 from bipedcli.simulate.validate import check_run_length, check_torque_limit
 from bipedcli.simulate.walker import (
@@ -506,8 +507,6 @@ def check_options(req: RunRequest) -> None:
     InputError
         One line naming the option and where it applies.
     """
-    from bipedcli.simulate.run_types import check_reads
-
     check_reads(req)
     # options of one terrain, ground or controller: elsewhere they would be silently ignored
     defaults = RunRequest(gait="")
@@ -525,31 +524,9 @@ def check_options(req: RunRequest) -> None:
                              "leave it out")
 
 
-def simulate_run(req: RunRequest, library: Library, force: bool = False,
-                 progress: Callable[[float, float], Any] | None = None) -> tuple[Entry, bool]:
-    """Get a run of any run type from the library or simulate and store it.
-
-    The dispatch over the run types (:func:`bipedcli.simulate.run_types.simulate_request`).
-
-    Parameters
-    ----------
-    req : RunRequest
-        What to simulate.
-    library : Library
-        Where the gait is read and the run stored.
-    force : bool
-        Re-run even when stored.
-    progress : callable, optional
-        ``progress(t, duration)`` at every touch-down [s, s] (a progress display).
-
-    Returns
-    -------
-    tuple of (Entry, bool)
-        The run entry and whether it came from the cache.
-    """
-    from bipedcli.simulate.run_types import simulate_request
-
-    return simulate_request(req, library, force=force, progress=progress)
+#: Get a run of any run type from the library or simulate and store it: the one dispatch
+#: over the run types, kept under its old name for the callers of this module.
+simulate_run = simulate_request
 
 
 def simulate_walker(req: RunRequest, library: Library, force: bool = False,
@@ -557,7 +534,7 @@ def simulate_walker(req: RunRequest, library: Library, force: bool = False,
                     ) -> tuple[Entry, bool]:
     """The 5-link walker's run (``--controller ffpd | phase``), read back or simulated.
 
-    Parameters and returns as :func:`simulate_run`.
+    Parameters and returns as :func:`bipedcli.simulate.run_types.simulate_request`.
     """
     check_options(req)
     prep = prepare(req, library)

@@ -49,16 +49,15 @@ def check_request(req: Any, library: Any, controller: str) -> tuple[Any, tuple[P
     Raises
     ------
     InputError
-        Options that do not apply, bad values, not a SLIP-SL gait, a failed gait.
+        Bad values, not a SLIP-SL gait, a failed gait (options of other run types were
+        refused by :func:`bipedcli.simulate.run_types.simulate_request`).
     NotFoundError
         Unknown gait.
     """
     from bipedcli.simulate.gaits import find_gait
-    from bipedcli.simulate.run_types import check_reads
 
     check_run_length(req.duration)
     check_torque_limit(req.torque_limit)
-    check_reads(req)  # options of other run types (terrain, gains, integrator, ...)
     pushes = parse_pushes(req.pushes)
     gait = find_gait(library, req.gait)
     if gait.subkind != "slipsl":

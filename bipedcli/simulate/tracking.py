@@ -1013,16 +1013,15 @@ def prepare_taskfl(req: Any, library: Any) -> tuple[dict[str, Any], Entry, Track
     Raises
     ------
     InputError
-        Options that do not apply to task-fl, bad gains/weights, not a SLIP-SL gait.
+        Bad gains/weights, not a SLIP-SL gait (options of other run types were refused by
+        :func:`bipedcli.simulate.run_types.simulate_request`).
     """
     from dataclasses import replace
 
     from bipedcli.simulate.gaits import find_gait
-    from bipedcli.simulate.run_types import check_reads
 
     check_run_length(req.duration)
     check_torque_limit(req.torque_limit)
-    check_reads(req)  # options of other run types (terrain, pushes, steps, ...)
     gains = task_fl.parse_gains(req.gains)
     weights = task_fl.parse_weights(getattr(req, "weights", None))
     feedforward = bool(getattr(req, "feedforward", False))
