@@ -56,7 +56,7 @@ def test_shipped_gait_runs_are_identical_to_the_previous_engine(shipped_library,
                    open_library())
     ground = (prep.request.k, prep.request.d) if prep.request.ground == "soft" else None
     cl = ClosedLoop(prep.model, prep.p_model, prep.controller, prep.terrain, prep.pushes,
-                    prep.options, ground=ground)
+                    prep.options, ground=ground, engine="python")  # the engine RkDense serves
     new = cl.run(2.0)
     monkeypatch.setattr(dense.RkDense, "__call__", legacy_call)
     old = cl.run(2.0)

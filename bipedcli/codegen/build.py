@@ -230,11 +230,16 @@ def _private_cache_dir() -> Path:
     return Path(tempfile.mkdtemp(prefix="bipedcli-codegen-"))
 
 
-def _load(key: str, path: Path, symbols: tuple[str, ...]) -> LoadedLibrary:
+#: The entry points CasADi generates for each function besides the function itself.
+CASADI_SUFFIXES = ("", "_work", "_checkout", "_release", "_incref", "_decref")
+
+
+def _load(key: str, path: Path, symbols: tuple[str, ...],
+          suffixes: tuple[str, ...] = CASADI_SUFFIXES) -> LoadedLibrary:
     """dlopen ``path`` and check that it exports every entry point (else ``OSError``)."""
     cdll = ctypes.CDLL(str(path))
     for sym in symbols:
-        for suffix in ("", "_work", "_checkout", "_release", "_incref", "_decref"):
+        for suffix in suffixes:
             if not hasattr(cdll, sym + suffix):
                 raise OSError(f"{path} does not export {sym + suffix}")
     return LoadedLibrary(key, path, cdll, symbols)
@@ -264,10 +269,39 @@ def load_library(
     CodegenUnavailable
         If code cannot be generated, compiled or loaded here (the caller falls back).
     """
+    source = generate_source(fns)
+    return load_source(source, tuple(export_name(fn) for fn in fns), cache_dir=cache_dir, opt=opt)
+
+
+def load_source(source: str, symbols: tuple[str, ...], *, cache_dir: Path | str | None = None,
+                opt: str = "-O2", suffixes: tuple[str, ...] = CASADI_SUFFIXES) -> LoadedLibrary:
+    """Compile (unless cached) and load C source as a shared library.
+
+    Parameters
+    ----------
+    source : str
+        Complete C source.
+    symbols : tuple of str
+        Entry points the library must export (each with every one of ``suffixes``).
+    cache_dir : path, optional
+        Disk cache folder (default :func:`default_cache_dir`).
+    opt : str
+        Optimisation flags for the compiler.
+    suffixes : tuple of str
+        Suffixes checked for each symbol (CasADi's by default; ``("",)`` for plain C).
+
+    Returns
+    -------
+    LoadedLibrary
+        The loaded library; the same object for the same source in this process.
+
+    Raises
+    ------
+    CodegenUnavailable
+        If the source cannot be compiled or loaded here (the caller falls back).
+    """
     if codegen_disabled():
         raise CodegenUnavailable("BIPEDCLI_NO_CODEGEN is set")
-    source = generate_source(fns)
-    symbols = tuple(export_name(fn) for fn in fns)
     cc = compiler_command()
     flags = compile_flags(opt)
     key = cache_key(source, cc, flags)
@@ -280,7 +314,7 @@ def load_library(
         target = folder / f"{key}.so"
         if target.exists():
             try:
-                lib = _load(key, target, symbols)
+                lib = _load(key, target, symbols, suffixes)
                 STATS["disk_hits"] += 1
             except OSError:
                 lib = None  # unreadable or damaged file: rebuild it below
@@ -294,7 +328,7 @@ def load_library(
             try:
                 if private is not None:
                     _compile(source, target, cc, flags)
-                lib = _load(key, target, symbols)
+                lib = _load(key, target, symbols, suffixes)
             except OSError as exc:
                 raise CodegenUnavailable(f"cannot load compiled {target}: {exc}") from exc
             finally:

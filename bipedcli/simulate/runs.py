@@ -480,6 +480,7 @@ def make_run_entry(prep: Prepared, wr: WalkResult, smp: dict[str, np.ndarray],
         status = "failed"
     st = wr.sim.stats
     solver = {"outcome": wr.sim.outcome, "reason": wr.sim.reason, **st.to_dict(),
+              "engine": wr.info.get("engine"),
               "sim_wall_time_s": wr.wall_time, "sim_cpu_time_s": wr.cpu_time,
               "t_total_s": wall_total}
     meta = {

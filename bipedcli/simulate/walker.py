@@ -80,6 +80,8 @@ TORQUE_LIMIT = 200.0
 MODE = "single_stance"
 #: How reference knots are handled (see :class:`ClosedLoop`).
 KNOT_MODES = ("restart", "free")
+#: Engines (see :class:`ClosedLoop`).
+ENGINES = ("compiled", "python")
 
 
 @dataclass(frozen=True)
@@ -298,6 +300,11 @@ class ClosedLoop:
     soft_damping, soft_touchdown : str
         Soft-ground readings (:data:`~bipedcli.simulate.terrain.SOFT_DAMPING`,
         :data:`~bipedcli.simulate.terrain.SOFT_TOUCHDOWN`).
+    engine : {"compiled", "python"}, optional
+        ``compiled``: the inner loop in C (:mod:`bipedcli.simulate.walker_loop`) where it
+        applies (RK45C, restarting knots, flat, sloped or piecewise-linear terrain), else the
+        generic Python engine; None: ``$BIPEDCLI_ENGINE`` (default ``compiled``). Results
+        agree to round-off; the run spec does not depend on it.
     """
 
     def __init__(self, model: FiveLinkModel, p_model: NDArray[np.float64],
@@ -305,7 +312,7 @@ class ClosedLoop:
                  options: SimOptions | None = None, limits: FallLimits | None = None,
                  torque_limit: float = TORQUE_LIMIT, knots: str = "restart",
                  ground: tuple[float, float] | None = None, soft_damping: str = "contact",
-                 soft_touchdown: str = "stop") -> None:
+                 soft_touchdown: str = "stop", engine: str | None = None) -> None:
         if knots not in KNOT_MODES:
             raise InputError(f"knots={knots!r} unknown; allowed: {', '.join(KNOT_MODES)}")
         self.knots = knots
@@ -351,6 +358,14 @@ class ClosedLoop:
         self._l1, self._l2 = float(model.params["l1"]), float(model.params["l2"])
         self._alpha_fn = model.fn.alpha
         self._bind_buffers()
+        if engine is None:
+            from bipedcli.simulate.walker_loop import requested_engine
+
+            engine = requested_engine()
+        if engine not in ENGINES:
+            raise InputError(f"engine={engine!r} unknown; allowed: {', '.join(ENGINES)}")
+        self.engine = engine
+        self._loop: Any = None
 
     def _bind_buffers(self) -> None:
         """Call buffers, bound once to private copies of the compiled functions."""
@@ -648,9 +663,13 @@ class ClosedLoop:
             self.P[self.lay["ground"].start + 2] = self._h0
         x_init = self.initial_state() if x0 is None else np.asarray(x0, dtype=float)
         self._start_step(0.0, x_init[self._qo:self._qo + n])
-        sim = Simulator(self._system(), self.options)
+        loop = self._compiled_loop()
         wall0, cpu0 = time.perf_counter(), time.process_time()
-        res = sim.run(MODE, x_init, duration, pushes=self.pushes)
+        if loop is not None:
+            res = loop.run(MODE, x_init, duration, self.pushes)
+        else:
+            res = Simulator(self._system(), self.options).run(MODE, x_init, duration,
+                                                              pushes=self.pushes)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         fall: str | None = None
         rule: str | None = None
@@ -664,7 +683,23 @@ class ClosedLoop:
             rule = stops[-1] if stops else res.outcome
         return WalkResult(sim=res, steps=list(self.step_log), fall=fall,
                           events=self._events(res, fall), wall_time=wall, cpu_time=cpu,
-                          info={"fall_rule": rule, "fall_rules": self.limits.rule_set})
+                          info={"fall_rule": rule, "fall_rules": self.limits.rule_set,
+                                "engine": "compiled" if loop is not None else "python"})
+
+    def _compiled_loop(self) -> Any:
+        """The :class:`~bipedcli.simulate.walker_loop.CompiledLoop` of this closed loop, or
+        None where it does not apply (``self.engine``, the method, the terrain; no compiler)."""
+        from bipedcli.simulate import walker_loop
+
+        if self.engine != "compiled" or walker_loop.unsupported(self) is not None:
+            return None
+        if self._loop is None:
+            try:
+                self._loop = walker_loop.CompiledLoop(self)
+            except walker_loop.CodegenUnavailable:
+                self.engine = "python"
+                return None
+        return self._loop
 
     def _events(self, res: SimResult, fall: str | None) -> list[dict[str, Any]]:
         out: list[dict[str, Any]] = []
