@@ -1,4 +1,4 @@
-"""Closed-loop engine: today's dense output against the previous one, side by side in one run.
+"""Closed-loop engines side by side in one run: the Python hybrid engine and the compiled loop.
 
 Plain script (timings live in bench/, never in tests)::
 
@@ -6,11 +6,12 @@ Plain script (timings live in bench/, never in tests)::
 
 For each shipped-gait configuration (phase controller on flat, rough and soft ground, with a
 push, at the thesis's settings rtol = atol = 1e-8 with a 1 ms step limit; ffpd on flat
-ground) the same ``ClosedLoop`` runs alternately with the previous ``RkDense.__call__``
-(``legacy``, restored for the run) and the current one, ``repeat`` times each; printed: the
-best CPU time of each, the real-time factor, the speed-up, and the largest differences of the
-final state, the event times and the metrics-relevant end time (equal within 1e-6 is the
-acceptance criterion; ``tests/test_engine_equivalence.py`` checks it on short runs).
+ground) the same ``ClosedLoop`` problem runs alternately on ``engine="python"`` (the generic
+:class:`~bipedcli.simulate.hybrid.Simulator`, the engine before the compiled loop) and
+``engine="compiled"`` (:mod:`bipedcli.simulate.walker_loop`), ``repeat`` times each; printed:
+the best CPU time of each, the real-time factor, the speed-up, and the largest differences of
+the final state, the samples, the event times and the last touch-down position
+(``tests/test_walker_loop.py`` checks equivalence on 2 s runs).
 """
 
 from __future__ import annotations
@@ -20,21 +21,6 @@ import os
 import time
 
 import numpy as np
-
-from bipedcli.simulate import dense
-
-
-def legacy_call(self, t):  # the RkDense.__call__ before the scalar fast path
-    """``RkDense.__call__`` as it was (reference for the comparison)."""
-    x = (t - self.t_old) / self.h
-    if np.ndim(t) == 0:
-        p = [x]
-        for _ in range(self.n - 1):
-            p.append(p[-1] * x)
-        return self.y_old + self.h * self.Q.dot(p)
-    p2 = np.cumprod(np.broadcast_to(x, (self.n, x.size)), axis=0)
-    return self.y_old[:, None] + self.h * self.Q.dot(p2)
-
 
 CONFIGS = [
     ("ch6-ba", "phase", {}),
@@ -46,30 +32,32 @@ CONFIGS = [
 ]
 
 
-def _loop(gait, ctrl, kw, duration, lib):
+def _loops(gait, ctrl, kw, duration, lib):
     from bipedcli.simulate.runs import RunRequest, prepare
     from bipedcli.simulate.walker import ClosedLoop
 
     prep = prepare(RunRequest(gait=gait, controller=ctrl, duration=duration, **kw), lib)
     ground = (prep.request.k, prep.request.d) if prep.request.ground == "soft" else None
-    return ClosedLoop(prep.model, prep.p_model, prep.controller, prep.terrain, prep.pushes,
-                      prep.options, ground=ground)
+    return {engine: ClosedLoop(prep.model, prep.p_model, prep.controller, prep.terrain,
+                               prep.pushes, prep.options, prep.request.limits, ground=ground,
+                               engine=engine)
+            for engine in ("python", "compiled")}
 
 
-def run_both(cl, duration, repeat):
-    """Best-of-``repeat`` (legacy, current) walk results, alternating."""
-    new_call = dense.RkDense.__call__
-    best = {"legacy": None, "current": None}
+def run_both(loops, duration, repeat):
+    """Best-of-``repeat`` (python, compiled) walk results, alternating."""
+    best = {"python": None, "compiled": None}
     for _ in range(repeat):
-        for name, call in (("legacy", legacy_call), ("current", new_call)):
-            dense.RkDense.__call__ = call
-            try:
-                wr = cl.run(duration)
-            finally:
-                dense.RkDense.__call__ = new_call
+        for name, cl in loops.items():
+            wr = cl.run(duration)
             if best[name] is None or wr.cpu_time < best[name].cpu_time:
                 best[name] = wr
-    return best["legacy"], best["current"]
+    return best["python"], best["compiled"]
+
+
+def _last_td(wr) -> float:
+    xs = [e.info["x"] for e in wr.sim.events if e.name == "touchdown"]
+    return float(xs[-1]) if xs else 0.0
 
 
 def differences(a, b) -> dict[str, float]:
@@ -84,6 +72,7 @@ def differences(a, b) -> dict[str, float]:
             "event_t": float(np.max(np.abs(ta - tb))) if same_events and len(ta) else (
                 0.0 if same_events else float("inf")),
             "t_end": abs(a.sim.t_end - b.sim.t_end),
+            "last_td_x": abs(_last_td(a) - _last_td(b)),
             "same_outcome": float(a.fall == b.fall)}
 
 
@@ -99,16 +88,18 @@ def main() -> None:
     print(f"cpu count {os.cpu_count()}, load {os.getloadavg()[0]:.2f}, {args.duration:g} s "
           f"walks, best of {args.repeat}")
     for gait, ctrl, kw in CONFIGS:
-        cl = _loop(gait, ctrl, kw, args.duration, lib)
-        cl.run(min(args.duration, 1.0))  # build the compiled functions
+        loops = _loops(gait, ctrl, kw, args.duration, lib)
+        for cl in loops.values():
+            cl.run(min(args.duration, 1.0))  # build and load the compiled code
         t0 = time.perf_counter()
-        old, new = run_both(cl, args.duration, args.repeat)
+        old, new = run_both(loops, args.duration, args.repeat)
         d = differences(old, new)
         rtf_o, rtf_n = old.sim.t_end / old.cpu_time, new.sim.t_end / new.cpu_time
-        print(f"{ctrl:5s} {gait:14s} {kw!s:58s} legacy {old.cpu_time:6.3f} s "
-              f"({rtf_o:5.1f}x)  current {new.cpu_time:6.3f} s ({rtf_n:5.1f}x)  "
-              f"x{old.cpu_time / new.cpu_time:.2f}  diff x_end {d['x_end']:.1e} "
+        print(f"{ctrl:5s} {gait:14s} {kw!s:58s} python {old.cpu_time:6.3f} s "
+              f"({rtf_o:5.1f}x)  compiled {new.cpu_time:6.3f} s ({rtf_n:6.1f}x)  "
+              f"x{old.cpu_time / new.cpu_time:.1f}  diff x_end {d['x_end']:.1e} "
               f"samples {d['x_samples']:.1e} events {d['event_t']:.1e} "
+              f"last touch-down x {d['last_td_x']:.1e} "
               f"{'same outcome' if d['same_outcome'] else 'OUTCOME DIFFERS'} "
               f"({'walked' if new.fall is None else 'fell'}; "
               f"{time.perf_counter() - t0:.0f} s)", flush=True)
