@@ -108,3 +108,23 @@ def test_cli_run_records_the_engine(shipped_library, run_cli):
     shown = run_cli("library", "show", run_id, "--json")
     assert shown.exit_code == 0, shown.output
     assert json.loads(shown.output)["solver"]["engine"] == "compiled"
+
+
+@pytest.mark.parametrize("kw", [{}, {"ground": "soft", "k": 90e3, "d": 10.0}],
+                         ids=["rigid", "soft"])
+def test_batch_samples_equal_the_python_loop_bit_for_bit(shipped_library, kw):
+    from bipedcli.simulate.runs import RunRequest, prepare
+    from bipedcli.store import open_library
+
+    prep = prepare(RunRequest(gait="ch6-ba", controller="phase", duration=1.0, **kw),
+                   open_library())
+    ground = (prep.request.k, prep.request.d) if prep.request.ground == "soft" else None
+    cl = ClosedLoop(prep.model, prep.p_model, prep.controller, prep.terrain, ground=ground,
+                    engine="compiled")
+    wr = cl.run(1.0)
+    fast = cl.samples(wr)
+    cl.engine = "python"
+    slow = cl.samples(wr)
+    assert fast.keys() == slow.keys()
+    for key in fast:
+        np.testing.assert_array_equal(fast[key], slow[key], err_msg=key)

@@ -785,34 +785,43 @@ class ClosedLoop:
         lay_s, lay_r, lay_u = self.lay["s"], self.lay["r"], self.lay["u_ff"]
         lay_t, lay_m = self.lay["t_imp"], self.lay["remap"]
         g_at = self.lay["ground"].start + 2 if self.soft else None
-        last_seg, last_step = -1, -1
-        aux_out = [u, s1, e, pv, ur, cb]
-        for i in range(N):
-            ki = int(k[i])
-            if ki != last_step:
-                st = wr.steps[ki]
-                P[lay_t] = st.t
-                P[lay_m] = st.remap
-                if g_at is not None:
-                    P[g_at] = st.y_ground
-                last_step = ki
-            j = int(seg_all[i])
-            if j != last_seg:
-                seg = table.segments[j]
-                P[lay_s] = seg.s
-                P[lay_r] = seg.r.reshape(-1)
-                P[lay_u] = seg.u_ff
-                last_seg = j
-            tb[0] = t[i]
-            xb[:] = X[i]
-            self.aux_c.call_into(aux_out, tb, xb, P)
-            U[i] = u
-            Ur[i] = ur
-            S[i] = s1[0]
-            E[i] = e
-            C[i] = cb
-            pts[i] = pv.reshape(6, 2)
-            seg_idx[i] = j
+        batch = None
+        if self.engine == "compiled":
+            from bipedcli.simulate.walker_loop import batch_samples
+
+            batch = batch_samples(self, t, X, k, seg_all, wr.steps, P)
+        if batch is not None:
+            U, Ur, S, E, C, pts = batch
+            seg_idx[:] = seg_all
+        else:
+            last_seg, last_step = -1, -1
+            aux_out = [u, s1, e, pv, ur, cb]
+            for i in range(N):
+                ki = int(k[i])
+                if ki != last_step:
+                    st = wr.steps[ki]
+                    P[lay_t] = st.t
+                    P[lay_m] = st.remap
+                    if g_at is not None:
+                        P[g_at] = st.y_ground
+                    last_step = ki
+                j = int(seg_all[i])
+                if j != last_seg:
+                    seg = table.segments[j]
+                    P[lay_s] = seg.s
+                    P[lay_r] = seg.r.reshape(-1)
+                    P[lay_u] = seg.u_ff
+                    last_seg = j
+                tb[0] = t[i]
+                xb[:] = X[i]
+                self.aux_c.call_into(aux_out, tb, xb, P)
+                U[i] = u
+                Ur[i] = ur
+                S[i] = s1[0]
+                E[i] = e
+                C[i] = cb
+                pts[i] = pv.reshape(6, 2)
+                seg_idx[i] = j
         if self.soft:
             stance[:] = X[:, 0:2]
         else:

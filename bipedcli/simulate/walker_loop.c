@@ -459,3 +459,52 @@ int walker_segment(ctx_t *c) {
     }
   }
 }
+
+/* ClosedLoop.samples' per-sample loop: the aux function (inputs, phase, tracking error,
+ * points, contact) at every output sample, with each sample's step (t_imp, remap, ground
+ * height) and reference segment written into P as the Python loop does. */
+typedef struct {
+  kern_t aux;
+  double *a_t, *a_x, *P; /* the aux kernel's bound inputs (P: a private copy) */
+  double *o_u, *o_s, *o_e, *o_pts, *o_ur, *o_c; /* its bound outputs */
+  long long n, nx, n_u, n_e;
+  double *t, *X;
+  long long *step, *seg;
+  double *st_t, *st_remap, *st_yg; /* per step */
+  long long lay_t, lay_m, g_at; /* g_at < 0: rigid ground */
+  long long n_slots, seg_stride;
+  double *seg_data;
+  long long *slot_off, *slot_len;
+  double *U, *S, *E, *PTS, *UR, *C; /* (n, n_u), (n), (n, n_e), (n, 12), (n, n_u), (n, 3) */
+} samples_t;
+
+int walker_samples(samples_t *s) {
+  long long last_step = -1, last_seg = -1;
+  for (long long i = 0; i < s->n; i++) {
+    long long ki = s->step[i], j = s->seg[i];
+    if (ki != last_step) {
+      s->P[s->lay_t] = s->st_t[ki];
+      memcpy(s->P + s->lay_m, s->st_remap + 3 * ki, 3 * sizeof(double));
+      if (s->g_at >= 0) s->P[s->g_at] = s->st_yg[ki];
+      last_step = ki;
+    }
+    if (j != last_seg) {
+      const double *src = s->seg_data + j * s->seg_stride;
+      for (long long m = 0; m < s->n_slots; m++) {
+        memcpy(s->P + s->slot_off[m], src, (size_t)s->slot_len[m] * sizeof(double));
+        src += s->slot_len[m];
+      }
+      last_seg = j;
+    }
+    s->a_t[0] = s->t[i];
+    memcpy(s->a_x, s->X + i * s->nx, (size_t)s->nx * sizeof(double));
+    if (call(&s->aux)) return 1;
+    memcpy(s->U + i * s->n_u, s->o_u, (size_t)s->n_u * sizeof(double));
+    memcpy(s->UR + i * s->n_u, s->o_ur, (size_t)s->n_u * sizeof(double));
+    memcpy(s->E + i * s->n_e, s->o_e, (size_t)s->n_e * sizeof(double));
+    memcpy(s->PTS + i * 12, s->o_pts, 12 * sizeof(double));
+    memcpy(s->C + i * 3, s->o_c, 3 * sizeof(double));
+    s->S[i] = s->o_s[0];
+  }
+  return 0;
+}

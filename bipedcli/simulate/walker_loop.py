@@ -213,6 +213,7 @@ class CompiledLoop:
         self.seg_data = np.ascontiguousarray(np.vstack(rows))
         self.seg_lo = np.array([float(seg.lo) for seg in segs])
         self.seg_hi = np.array([float(seg.hi) for seg in segs])
+        self._labels = [seg.label for seg in segs]
         self.slot_off = np.array([s.start for s in slots], dtype=np.int64)
         self.slot_len = np.array([s.stop - s.start for s in slots], dtype=np.int64)
         if self.seg_data.shape[1] != int(self.slot_len.sum()):
@@ -415,20 +416,111 @@ class CompiledLoop:
 
     def _drain(self, events: list[EventRecord], mode: str, seg0: int, notify: Any) -> None:
         """Turn the C event log (knots, VLO crossings) into the Python engine's records."""
-        segs = self.cl.ctrl.table.segments
+        n = int(self.c.log_n)
+        if n == 0:
+            return
+        labels = self._labels
         cur = seg0
-        for j in range(int(self.c.log_n)):
-            gi = int(self.log_gi[j])
+        xs = list(self.log_x[:n].copy())  # one copy, then a view per record
+        for gi, tj, new, xj in zip(self.log_gi[:n].tolist(), self.log_t[:n].tolist(),
+                                   self.log_seg[:n].tolist(), xs, strict=True):
             ev = self.events[gi]
-            xj = self.log_x[j].copy()
-            tj = float(self.log_t[j])
             if ev.kind == "record":
                 notify(EventRecord(ev.name, "record", tj, xj, mode, info={}))
                 continue
-            new = int(self.log_seg[j])
             info: dict[str, Any] = {"segment": new}
-            if segs[new].label != segs[cur].label:
-                info["switch"] = f"{segs[cur].label}->{segs[new].label}"
+            if labels[new] != labels[cur]:
+                info["switch"] = f"{labels[cur]}->{labels[new]}"
             cur = new
             notify(EventRecord(ev.name, "transition", tj, xj, mode, x_plus=xj.copy(),
                                mode_after=mode, info=info))
+
+
+class _Samples(ctypes.Structure):
+    """Mirror of ``samples_t`` in walker_loop.c."""
+
+    _fields_ = (
+        _fields("aux", _Kern)
+        + _fields("a_t a_x P o_u o_s o_e o_pts o_ur o_c", _vp)
+        + _fields("n nx n_u n_e", _ll)
+        + _fields("t X step seg st_t st_remap st_yg", _vp)
+        + _fields("lay_t lay_m g_at n_slots seg_stride", _ll)
+        + _fields("seg_data slot_off slot_len U S E PTS UR C", _vp)
+    )
+
+
+def batch_samples(cl: ClosedLoop, t: NDArray[np.float64], X: NDArray[np.float64],
+                  step: NDArray[np.int64], seg: NDArray[np.int64], steps: list[Any],
+                  P: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...] | None:
+    """``ClosedLoop.samples``' per-sample aux evaluations in one C call (None: not available).
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        The closed loop whose ``aux`` function is evaluated.
+    t : ndarray, shape (N,)
+        Sample times [s].
+    X : ndarray, shape (N, nx)
+        Sampled states.
+    step, seg : ndarray of int, shape (N,)
+        Each sample's step (index into ``steps``) and reference segment.
+    steps : list of StepLog
+        The run's steps (start time [s], phase remap, ground height [m]).
+    P : ndarray
+        Parameter vector to start from (a private copy is written per sample).
+
+    Returns
+    -------
+    tuple of ndarray or None
+        ``(U, U_raw, S, E, C, points)`` as the Python loop fills them, bit for bit (the same
+        compiled function on the same inputs).
+    """
+    n_seg = len(cl.ctrl.table.segments)
+    if t.size == 0 or seg.min() < 0 or seg.max() >= n_seg or step.max() >= len(steps):
+        return None  # let the Python loop raise its own error on bad indices
+    try:
+        lib = _library()
+        run = copy.copy(cl.aux_c)
+        n, nx = t.size, X.shape[1]
+        n_u, n_e = cl.model.n_u, cl.aux_c.nnz_out(2)
+        Pc = np.array(P, dtype=float)
+        a_t, a_x = np.zeros(1), np.zeros(nx)
+        outs = [np.zeros(n_u), np.zeros(1), np.zeros(n_e), np.zeros(12), np.zeros(n_u),
+                np.zeros(3)]
+        kern = _kern(run.bound(outs, a_t, a_x, Pc))
+    except CodegenUnavailable:
+        return None
+    U, UR, E = np.zeros((n, n_u)), np.zeros((n, n_u)), np.zeros((n, n_e))
+    S, C, PTS = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 12))
+    lay, segs = cl.lay, cl.ctrl.table.segments
+    seg_data = np.ascontiguousarray(np.vstack([np.concatenate([
+        np.asarray(sg.s, dtype=float).reshape(-1), np.asarray(sg.r, dtype=float).reshape(-1),
+        np.asarray(sg.u_ff, dtype=float).reshape(-1)]) for sg in segs]))
+    slots = [lay["s"], lay["r"], lay["u_ff"]]
+    slot_off = np.array([s.start for s in slots], dtype=np.int64)
+    slot_len = np.array([s.stop - s.start for s in slots], dtype=np.int64)
+    st_t = np.array([st.t for st in steps], dtype=float)
+    st_remap = np.ascontiguousarray(np.array([st.remap for st in steps], dtype=float))
+    st_yg = np.array([st.y_ground for st in steps], dtype=float)
+    t_c, X_c = np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(X, dtype=float)
+    step_c = np.ascontiguousarray(step, dtype=np.int64)
+    seg_c = np.ascontiguousarray(seg, dtype=np.int64)
+    s = _Samples()
+    s.aux = kern
+    for name, arr in (("a_t", a_t), ("a_x", a_x), ("P", Pc), ("o_u", outs[0]),
+                      ("o_s", outs[1]), ("o_e", outs[2]), ("o_pts", outs[3]),
+                      ("o_ur", outs[4]), ("o_c", outs[5]), ("t", t_c), ("X", X_c),
+                      ("step", step_c), ("seg", seg_c), ("st_t", st_t),
+                      ("st_remap", st_remap), ("st_yg", st_yg), ("seg_data", seg_data),
+                      ("slot_off", slot_off), ("slot_len", slot_len), ("U", U), ("S", S),
+                      ("E", E), ("PTS", PTS), ("UR", UR), ("C", C)):
+        setattr(s, name, _ptr(arr))
+    s.n, s.nx, s.n_u, s.n_e = n, nx, n_u, n_e
+    s.lay_t, s.lay_m = lay["t_imp"].start, lay["remap"].start
+    s.g_at = lay["ground"].start + 2 if cl.soft else -1
+    s.n_slots, s.seg_stride = 3, seg_data.shape[1]
+    fn = lib.cdll.walker_samples
+    fn.restype, fn.argtypes = ctypes.c_int, [ctypes.POINTER(_Samples)]
+    if fn(ctypes.byref(s)) != 0:
+        raise RuntimeError("compiled aux function returned an error status")
+    return U, UR, S, E, C, PTS.reshape(n, 6, 2)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import copy
 import hashlib
 import json
 import os
@@ -27,6 +28,10 @@ from bipedcli.store.h5io import (
 from bipedcli.store.interrupts import held_interrupt, interrupt_recorded
 from bipedcli.store.paths import ENTRIES_DIR, INDEX_FILE, LOCKS_DIR, ROOT_FILE, TMP_PREFIX
 from bipedcli.store.schema import SCHEMA_VERSION, check_readable, validate_library_root
+
+#: Entries read recently, by file stamp (path, inode, size, mtime, ctime): see Layer.read.
+_READ_MEMO: dict[tuple[Any, ...], Entry] = {}
+_READ_MEMO_SIZE = 16
 
 
 def _host_tag() -> str:
@@ -245,12 +250,32 @@ class LibraryLayer:
         return self.entry_path(eid).is_file()
 
     def read(self, eid: str) -> Entry:
-        """Read entry ``eid`` with its arrays (raises LibraryError if corrupt or misnamed)."""
+        """Read entry ``eid`` with its arrays (raises LibraryError if corrupt or misnamed).
+
+        The last few entries read are kept in memory (a copy is returned) and served again
+        while their file is unchanged (same inode, size, modification and change times):
+        a sweep reads its gait once per process, not once per run (section "Cost" of
+        docs/performance.md). Any write to the file (including damage) changes its change
+        time, so a changed file is always read and verified again.
+        """
         path = self.entry_path(eid)
+        try:
+            st = os.stat(path)
+            stamp: tuple[Any, ...] | None = (str(path), st.st_ino, st.st_size, st.st_mtime_ns,
+                                             st.st_ctime_ns)
+        except OSError:
+            stamp = None
+        hit = _READ_MEMO.get(stamp) if stamp is not None else None
+        if hit is not None:
+            return copy.deepcopy(hit)
         entry = read_entry_file(path, layer=self.name)
         if entry.id != eid:
             raise LibraryError(f"entry file {path} holds entry {str(entry.id)[:12]}: its file "
                                "name does not match its id")
+        if stamp is not None:
+            _READ_MEMO[stamp] = copy.deepcopy(entry)
+            while len(_READ_MEMO) > _READ_MEMO_SIZE:
+                _READ_MEMO.pop(next(iter(_READ_MEMO)))
         return entry
 
     def summaries(self) -> Iterator[tuple[str, EntrySummary | None, str | None]]:
