@@ -4,6 +4,7 @@ velocity-reference option of the phase controller, through the real CLI."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import pytest
 
@@ -95,3 +96,57 @@ def test_consistent_velocity_reference_is_the_stored_one_on_the_gait(shipped_lib
     res = run_cli("--library", str(tmp_library), "simulate", "ch6-ba", "--velocity-ref",
                   "fast")
     assert res.exit_code == 2
+
+
+def test_knee_stop_set_and_its_key() -> None:
+    ks = fall_limits("knee-stop")
+    assert ks.rule_set == "knee-stop" and not ks.knee_rule and FallLimits().knee_rule
+    assert (ks.knee_stop, ks.knee_stop_damping, ks.knee_min) == (1e4, 100.0, -0.1)
+    d = ks.describe()
+    assert d["knee_stop"] == 1e4 and limits_from_spec(d) == ks
+    assert "knee_stop" not in FallLimits().describe()  # strict keys unchanged
+    assert fall_limits("strict", ["knee_stop=5000"]).knee_stop == 5000.0
+    assert fall_limits("knee-stop", ["knee_stop=off"]) == replace(ks, knee_stop=None)
+    with pytest.raises(InputError, match="knee_stop needs knee_min"):
+        fall_limits("thesis", ["knee_stop=1e4"])
+    with pytest.raises(InputError, match="finite number >= 0"):
+        fall_limits("strict", ["knee_stop_damping=-1"])
+
+
+@pytest.mark.slow
+def test_a_knee_fall_becomes_a_knee_stop(shipped_library, tmp_library, run_cli) -> None:
+    """ch6-ba on rough terrain (delta 8 cm, seed 0): strict calls the swing knee's pass of
+    -0.1 rad at 0.36 s a fall; with the mechanical stop there the knee is held near -0.1 rad
+    and the robot walks on, on both engines alike."""
+    import numpy as np
+
+    from bipedcli.simulate.runs import RunRequest, prepare
+    from bipedcli.simulate.walker import ClosedLoop
+    from bipedcli.store import open_library
+
+    common = ("--terrain", "rough", "--delta", "0.08", "--seed", "0", "--duration", "1.5")
+    strict = json.loads(run_cli("--library", str(tmp_library), "--json", "simulate", "ch6-ba",
+                                *common).stdout)
+    stop = json.loads(run_cli("--library", str(tmp_library), "--json", "simulate", "ch6-ba",
+                              *common, "--fall-rules", "knee-stop").stdout)
+    assert strict["metrics"]["fall_rule"] == "knee_sw_hyperextended"
+    assert stop["outcome"] == "walked" and stop["metrics"]["fall_rules"] == "knee-stop"
+    assert stop["spec"]["limits"]["knee_stop"] == 1e4 and stop["id"] != strict["id"]
+    prep = prepare(RunRequest(gait="ch6-ba", controller="phase", duration=1.5,
+                              terrain="rough", delta=0.08, seed=0,
+                              limits=fall_limits("knee-stop")), open_library())
+    runs = {}
+    for engine in ("python", "compiled"):
+        cl = ClosedLoop(prep.model, prep.p_model, prep.controller, prep.terrain,
+                        limits=prep.request.limits, engine=engine)
+        runs[engine] = (cl.run(1.5), cl)
+    wr, cl = runs["compiled"]
+    theta = wr.sim.x[:, :5]
+    knee_sw = theta[:, 3] - theta[:, 2]
+    assert knee_sw.min() < -0.1  # the stop was reached ...
+    assert knee_sw.min() > -0.2  # ... and held the knee (1e4 Nm/rad)
+    # the stop's stiff, non-smooth torque amplifies round-off: the engines (which differ in
+    # summation order only) part by 1e-6 at 0.45 s, exactly as a 1e-15 change of one initial
+    # angle does on the Python engine; the outcome is the same
+    assert runs["python"][0].fall is None and wr.fall is None
+    np.testing.assert_allclose(wr.sim.x[:250], runs["python"][0].sim.x[:250], atol=1e-9)

@@ -78,7 +78,7 @@ def test_cli_chapter_4_runs_once_then_reads_the_library(shipped_library: Path,
     assert _entries(tmp_library) == files
 
 
-@pytest.mark.heavy  # three delta-bar sweeps of the 0.41 s gait: 15-20 CPU minutes
+@pytest.mark.heavy  # four delta-bar sweeps of the 0.41 s gait (one by stepping): minutes
 def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_library: Path,
                                                 run_cli) -> None:
     """Rough ground, soft ground, springs replaced and a delta-bar sweep: one run (or sweep)
@@ -89,8 +89,10 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     assert res.exit_code == 0, res.output
     rows = {r["key"]: r for r in json.loads(res.stdout)}
     assert set(rows) == {"ch6-flat", "ch6-sr-flat", "ch6-rough", "ch6-delta-bar",
-                         "ch6-delta-bar-thesis-rules", "ch6-soft-works", "ch6-soft-fails"}
+                         "ch6-delta-bar-thesis-rules", "ch6-delta-bar-knee-stop",
+                         "ch6-soft-works", "ch6-soft-fails"}
     assert rows.pop("ch6-delta-bar-thesis-rules")["agrees"] is None
+    assert rows.pop("ch6-delta-bar-knee-stop")["agrees"] is None
     lib = open_library(tmp_library)
     db = rows.pop("ch6-delta-bar")
     sweep = lib.get(db["runs"]["sweep"])
@@ -111,7 +113,8 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     assert len({json.dumps(s["springs"], sort_keys=True) for s in specs}) == 3  # springs differ
     n_runs = len({eid for r in rows.values() for eid in r["runs"].values()})
     assert n_runs == 1 + 3 + 4 + 2
-    assert len(_entries(tmp_library)) == n_runs + 1  # and the sweep (its runs not stored)
+    # and the four sweeps (strict, thesis, knee-stop; strict by stepping), runs not stored
+    assert len(_entries(tmp_library)) == n_runs + 4
 
 
 def test_cli_markdown_and_bad_chapter(shipped_library: Path, tmp_library: Path,

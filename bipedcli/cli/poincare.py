@@ -46,7 +46,8 @@ def poincare(
     plot: Annotated[Path | None, typer.Option(
         help="Draw the section points and the multipliers (.png, .pdf, .svg).")] = None,
     fall_rules: Annotated[str, typer.Option(
-        help="Gait target: fall-rule set of its run, strict | thesis (docs/chapter6.md).")
+        help="Gait target: fall-rule set of its run, strict | thesis | knee-stop "
+             "(docs/chapter6.md).")
                           ] = "strict",
     fall_limit: Annotated[list[str] | None, typer.Option(
         help="Gait target: override one fall limit, NAME=VALUE or NAME=off; repeatable.")

@@ -170,7 +170,8 @@ def simulate(
              "| consistent ((d theta*/d alpha) alpha_dot; docs/chapter6.md).")] = "stored",
     fall_rules: Annotated[str, typer.Option(
         help="5-link: fall-rule set, strict (every rule) | thesis (alpha at lift-off above "
-             "alpha*(T), and hip, torso top or a knee on the ground; docs/chapter6.md).")
+             "alpha*(T), and hip, torso top or a knee on the ground) | knee-stop (strict, "
+             "but a mechanical knee stop instead of the knee rule; docs/chapter6.md).")
                           ] = "strict",
     fall_limit: Annotated[list[str] | None, typer.Option(
         help="5-link: override one limit of the set, NAME=VALUE or NAME=off, e.g. "

@@ -131,7 +131,8 @@ def delta_bar(
         help="Draw delta_bar vs kappa_bar per r (Fig. 6.11) and 1/SR (.png, .pdf, .svg).")
     ] = None,
     fall_rules: Annotated[str, typer.Option(
-        help="Fall-rule set of every run: strict | thesis (docs/chapter6.md).")] = "strict",
+        help="Fall-rule set of every run: strict | thesis | knee-stop (docs/chapter6.md).")
+    ] = "strict",
     fall_limit: Annotated[list[str] | None, typer.Option(
         help="Override one fall limit, NAME=VALUE or NAME=off (e.g. knee_min=-0.2 rad); "
              "repeatable.")] = None,

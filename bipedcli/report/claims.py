@@ -277,9 +277,9 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
     n_terrains = c["grid"]["terrains"]
     # delta_bar on the thesis's 10 terrains by bisection on its 1 mm grid, under each
     # fall-rule set (bipedcli.simulate.walker.FALL_RULES), and by the thesis's stepping
-    # search (up from 0 by 1 mm to the first fall) on seed 0 under the default set: whether
-    # the two disagree (non-monotone outcomes). Stepping costs about 10 times the runs of
-    # bisection (docs/chapter6.md); `sweep delta-bar --search step` runs it on any seeds.
+    # search (up from 0 by 1 mm to the first fall) on the same terrains under the default
+    # set: whether the two disagree (non-monotone outcomes). Stepping costs about 10 times
+    # the runs of bisection (1240 runs here, about 2 min on the compiled loop).
     springs_axis = dict(r=(best["r"],), kappa_bar=(0.0, best["kappa_bar"]),
                         resolution=c["grid"]["delta_step"])
     all_seeds = tuple(range(n_terrains))
@@ -287,7 +287,7 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
                              DeltaBarGrid(**springs_axis, seeds=all_seeds))
               for name in FALL_RULES}
     stepping = SweepAsk(RunRequest("ch6-ba", "phase"),
-                        DeltaBarGrid(**springs_axis, seeds=(0,), search="step"))
+                        DeltaBarGrid(**springs_axis, seeds=all_seeds, search="step"))
 
     def delta_bar(m: dict[str, Metrics], rules: str) -> tuple[str, bool | None]:
         d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
@@ -299,7 +299,7 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
             st = m["step"]["delta_bar"][0]
             b = d[:, :st.shape[1]]
             differ = int((abs(b - st) > 1e-9).sum())
-            text += (f"; the thesis's stepping search on seed 0: "
+            text += (f"; the thesis's stepping search on seeds 0-{st.shape[1] - 1}: "
                      f"{100 * float(st[0].mean()):.2f} / {100 * float(st[1].mean()):.2f} cm "
                      f"(bisection there {100 * float(b[0].mean()):.2f} / "
                      f"{100 * float(b[1].mean()):.2f} cm, differs on {differ} of {st.size} "
@@ -330,6 +330,10 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
               lambda m: delta_bar(m, "strict")),
         Claim("ch6-delta-bar-thesis-rules", 6, db_claim + " (fall rules 'thesis')",
               (("sweep", sweeps["thesis"]),), thesis_db, lambda m: delta_bar(m, "thesis")),
+        Claim("ch6-delta-bar-knee-stop", 6, db_claim + " (fall rules 'knee-stop': a "
+              "mechanical knee stop instead of the knee rule)",
+              (("sweep", sweeps["knee-stop"]),), thesis_db,
+              lambda m: delta_bar(m, "knee-stop")),
         Claim("ch6-soft-works", 6, f"soft ground k = {works['k']:g} N/m, d = {works['d']:g} "
               "N s/m, 10 s",
               (("soft", RunRequest("ch6-ba", "phase", ground="soft", k=works["k"],

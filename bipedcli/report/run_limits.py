@@ -70,7 +70,10 @@ def fall_limits(entry: Entry) -> dict[str, list[Limit]]:
     if torso is not None:
         out["x"] = [Limit((-float(torso), float(torso)),
                           f"{rules}: |theta5| ≤ {float(torso):g} rad")]
-    if knee is not None:
+    if knee is not None and limits.get("knee_stop") is not None:  # a mechanical stop
+        out["knees"] = [Limit((float(knee),), f"knee stop ({float(limits['knee_stop']):g} "
+                              f"Nm/rad) at {float(knee):g} rad")]
+    elif knee is not None:
         out["knees"] = [Limit((float(knee),), f"{rules}: knee flexion ≥ {float(knee):g} rad")]
     return out
 

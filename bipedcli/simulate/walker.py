@@ -112,6 +112,12 @@ class FallLimits:
         Longest step [s]; None: three times the gait's step time, at least 1.5 s.
     step_timeout : bool
         A step longer than ``max_step_time`` is a fall.
+    knee_stop : float or None
+        Stiffness [Nm/rad] of a mechanical stop on each knee at ``knee_min`` (a stiff
+        unilateral spring-damper in the dynamics, the way a robot's knee is built) instead of
+        the knee-hyperextension fall rule; None: no stop (``knee_min`` is a fall rule).
+    knee_stop_damping : float
+        Damping [Nm s/rad] of that stop (it pushes, never pulls).
     phase_margin : float or None
         How far the phase variable may fall below the reference's range [rad] (phase only).
     """
@@ -126,15 +132,30 @@ class FallLimits:
     phase_margin: float | None = 0.3
     knee_ground: bool = True
     step_timeout: bool = True
+    knee_stop: float | None = None
+    knee_stop_damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.knee_stop is not None and self.knee_min is None:
+            raise InputError("knee_stop needs knee_min (the stop's angle [rad]); "
+                             "set knee_min=-0.1 or knee_stop=off")
 
     def describe(self) -> dict[str, Any]:
-        """Canonical JSON-able form (the two switches only when off, so the keys of runs
-        stored before they existed stay valid)."""
+        """Canonical JSON-able form (the switches only when off and the knee stop only when
+        set, so the keys of runs stored before they existed stay valid)."""
         d = dict(self.__dict__)
         for name in _SWITCHES:
             if d[name]:
                 d.pop(name)
+        if d["knee_stop"] is None:
+            d.pop("knee_stop")
+            d.pop("knee_stop_damping")
         return d
+
+    @property
+    def knee_rule(self) -> bool:
+        """Whether knee hyperextension past ``knee_min`` is a fall (no mechanical stop)."""
+        return self.knee_min is not None and self.knee_stop is None
 
     @property
     def rule_set(self) -> str:
@@ -149,7 +170,10 @@ def _g(v: float | None) -> str:
 #: Rule switches of :class:`FallLimits` (booleans).
 _SWITCHES = ("knee_ground", "step_timeout")
 #: Limits that a per-limit override may set to ``off`` (``None``).
-_OPTIONAL = ("hip_min", "torso_top_min", "torso_max", "knee_min", "phase_margin")
+_OPTIONAL = ("hip_min", "torso_top_min", "torso_max", "knee_min", "phase_margin", "knee_stop")
+#: Limits that must be >= 0 when set.
+_NON_NEGATIVE = ("min_progress", "min_step_time", "max_step_time", "torso_max", "phase_margin",
+                 "knee_stop", "knee_stop_damping")
 
 #: Named fall-rule sets. ``strict``: every rule (the default; what all runs used before
 #: 2026-12-21). ``thesis``: only the failure section 6.3 states (alpha at lift-off above
@@ -160,6 +184,10 @@ FALL_RULES: dict[str, FallLimits] = {
     "strict": FallLimits(),
     "thesis": FallLimits(hip_min=0.0, torso_top_min=0.0, torso_max=None, knee_min=None,
                          phase_margin=None, step_timeout=False),
+    # strict's rules, but the knees hyperextend only against a mechanical stop at -0.1 rad:
+    # 1e4 Nm/rad (1 deg of overtravel at 175 Nm), 100 Nm s/rad (about critical for a
+    # 0.25 kg m^2 shank about the knee); docs/chapter6.md "The knee limit"
+    "knee-stop": FallLimits(knee_stop=1e4, knee_stop_damping=100.0),
 }
 
 
@@ -212,15 +240,16 @@ def fall_limits(rules: str = "strict", overrides: Sequence[str] = ()) -> FallLim
         except ValueError:
             raise InputError(f"--fall-limit {item!r}: {raw!r} is not a number or 'off'"
                              ) from None
-        if not math.isfinite(v) or (name in ("min_progress", "min_step_time",
-                                             "max_step_time", "torso_max",
-                                             "phase_margin") and v < 0):
+        if not math.isfinite(v) or (name in _NON_NEGATIVE and v < 0):
             raise InputError(f"--fall-limit {item!r}: need a finite number"
                              f"{' >= 0' if name != 'knee_min' else ''}")
         changes[name] = v
         if name == "max_step_time":
             changes["step_timeout"] = True
-    return replace(lm, **changes)
+    try:
+        return replace(lm, **changes)
+    except InputError as exc:
+        raise InputError(f"--fall-limit: {exc}") from None
 
 
 @dataclass
@@ -326,13 +355,17 @@ class ClosedLoop:
         self.torque_limit = float(torque_limit)
         self.soft = ground is not None
         self._qo = 2 if self.soft else 0  # offset of theta_1 in the state
-        self.rhs_c, self.aux_c, self.geom_c = build_functions(model, controller, self.soft)
+        stop = self.limits.knee_stop is not None
+        self.rhs_c, self.aux_c, self.geom_c = build_functions(model, controller, self.soft, stop)
         self._vlo_c = None if self.soft else vlo_function(model)
-        self.lay = p_layout(model, controller, self.soft)
+        self.lay = p_layout(model, controller, self.soft, stop)
         self.P = np.zeros(self.lay["n"].stop)
         self.P[self.lay["p"]] = self.p_model
         self.P[self.lay["u_max"]] = self.torque_limit
         self.P[self.lay["gains"]] = controller.gain_vector()
+        if stop:
+            lm = self.limits
+            self.P[self.lay["knee_stop"]] = (lm.knee_stop, lm.knee_stop_damping, lm.knee_min)
         if ground is not None:
             k, d = (float(v) for v in ground)
             if not (k > 0 and d >= 0 and math.isfinite(k) and math.isfinite(d)):
@@ -500,8 +533,8 @@ class ClosedLoop:
             d[5] - lm.torso_top_min if lm.torso_top_min is not None else 1.0,
             gl[13] - lm.torso_max if lm.torso_max is not None else -1.0,
             -lm.torso_max - gl[13] if lm.torso_max is not None else -1.0,
-            lm.knee_min - gl[14] if lm.knee_min is not None else -1.0,
-            lm.knee_min - gl[15] if lm.knee_min is not None else -1.0,
+            lm.knee_min - gl[14] if lm.knee_rule else -1.0,
+            lm.knee_min - gl[15] if lm.knee_rule else -1.0,
             d[1] if lm.knee_ground else 1.0,
             d[3] if lm.knee_ground else 1.0,
             dt - self.max_step_time if lm.step_timeout else -1.0,

@@ -30,8 +30,10 @@ _CACHE: dict[tuple[Any, ...], tuple[CompiledFunction, ...]] = {}
 _STEP_CACHE: dict[str, CompiledFunction] = {}
 
 
-def p_layout(model: FiveLinkModel, ctrl: Controller, soft: bool = False) -> dict[str, slice]:
-    """Slices of the flat parameter vector ``P`` (``soft``: plus k, d, ground height)."""
+def p_layout(model: FiveLinkModel, ctrl: Controller, soft: bool = False,
+             knee_stop: bool = False) -> dict[str, slice]:
+    """Slices of the flat parameter vector ``P`` (``soft``: plus k, d, ground height;
+    ``knee_stop``: plus the stop's stiffness, damping and angle)."""
     K = ctrl.table.K
     nr = 2 * model.n_q
     off = _N_FIXED
@@ -47,12 +49,34 @@ def p_layout(model: FiveLinkModel, ctrl: Controller, soft: bool = False) -> dict
     if soft:  # k [N/m], d [N s/m], ground height [m], damping off the ground (0 | 1)
         lay["ground"] = slice(off, off + 4)
         off += 4
+    if knee_stop:  # stiffness [Nm/rad], damping [Nm s/rad], stop angle (knee flexion) [rad]
+        lay["knee_stop"] = slice(off, off + 3)
+        off += 3
     lay["n"] = slice(0, off)
     return lay
 
 
-def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
-                    ) -> tuple[CompiledFunction, ...]:
+def knee_stop_torque(model: FiveLinkModel, q: ca.SX, qd: ca.SX, p: ca.SX, k: ca.SX,
+                     c: ca.SX, phi_min: ca.SX) -> ca.SX:
+    """Generalized force [Nm] of a mechanical stop on each knee (a stiff unilateral
+    spring-damper, :class:`~bipedcli.simulate.walker.FallLimits` ``knee_stop``).
+
+    Below the stop angle ``phi_min`` [rad] of knee flexion the joint feels
+    ``max(0, k (phi_min - phi) - c phi_dot)`` [Nm] towards flexion (it pushes, never pulls),
+    mapped to the link angles by the joint-angle Jacobian; zero above it.
+    """
+    phi = model.fn.joint_angles(q, p)
+    J = ca.jacobian(phi, q)
+    phid = ca.mtimes(J, qd)
+    tau = ca.SX.zeros(phi.shape[0])
+    for j in (1, 3):  # stance and swing knee flexion (docs/conventions.md)
+        pen = phi_min - phi[j]
+        tau[j] = ca.if_else(pen > 0, ca.fmax(0, k * pen - c * phid[j]), 0)
+    return ca.mtimes(J.T, tau)
+
+
+def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False,
+                    knee_stop: bool = False) -> tuple[CompiledFunction, ...]:
     """Compiled ``rhs``, ``aux`` and ``geom`` of a model and controller structure (cached).
 
     ``rhs(t, x, P) -> xdot``; ``aux(t, x, P) -> (u, s, e, points, u_raw, contact)``;
@@ -64,14 +88,17 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
     [N s/m] and the ground height under the stance foot [m]; the controller sees the link
     angles only (it is the rigid-ground controller, walking blind); ``contact`` is the
     penetration [m] and the ground force ``(lambda_x, lambda_y)`` [N].
+
+    With ``knee_stop=True`` both knees have a mechanical stop (:func:`knee_stop_torque`;
+    its constants are in ``P``); without it the functions are exactly the stop-free ones.
     """
     K = ctrl.table.K
     key = (repr(model.variant), tuple(sorted(model.params.items())), type(ctrl).__name__, K,
-           ctrl.n_gain, soft, getattr(ctrl, "velocity", "stored"))
+           ctrl.n_gain, soft, getattr(ctrl, "velocity", "stored"), knee_stop)
     if key in _CACHE:
         return _CACHE[key]
     n = model.n_q
-    lay = p_layout(model, ctrl, soft)
+    lay = p_layout(model, ctrl, soft, knee_stop)
     t = ca.SX.sym("t")
     nb = 2 if soft else 0
     x = ca.SX.sym("x", 2 * (n + nb))
@@ -98,6 +125,9 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
         M = model.fn.mass_matrix(q, p)
         rhs_f = (ca.mtimes(model.fn.input_matrix(q, p), u) + model.fn.spring_torque(q, u, p)
                  - model.fn.bias(q, qd, p) + ca.mtimes(J_hip.T, w))
+        if knee_stop:
+            rhs_f += knee_stop_torque(model, q, qd, p, *(P[lay["knee_stop"]][i]
+                                                        for i in range(3)))
         qdd = spd_solve(M, rhs_f)
         contact = ca.SX.zeros(3)
     else:
@@ -108,6 +138,9 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
         M = fm.fn.mass_matrix(qf, p)
         f0 = (ca.mtimes(fm.fn.input_matrix(qf, p), u) + fm.fn.spring_torque(qf, u, p)
               - fm.fn.bias(qf, qdf, p) + ca.mtimes(J_hip.T, w))
+        if knee_stop:
+            f0 += ca.vertcat(ca.SX.zeros(nb), knee_stop_torque(
+                model, q, qd, p, *(P[lay["knee_stop"]][i] for i in range(3))))
         lam_y = fm.fn.ground_force(qf, qdf, k_g, d_g, y_g, p)  # eq. 6.10 (gated)
         # d_air = 1: eq. 6.10's damping term also with the foot off the ground (as printed;
         # bipedcli.simulate.terrain.SOFT_DAMPING)
@@ -119,7 +152,7 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False
         qdd = a0 + lam_x * ex
         contact = ca.vertcat(y_g - qf[1], lam_x, lam_y)
     digest = hashlib.sha256(repr(key).encode()).hexdigest()[:10]
-    tag = f"{ctrl.name}{K}{'s' if soft else ''}_{digest}"
+    tag = f"{ctrl.name}{K}{'s' if soft else ''}{'k' if knee_stop else ''}_{digest}"
     rhs = ca.Function(f"walker_rhs_{tag}", [t, x, P], [ca.vertcat(qdf, qdd)],
                       ["t", "x", "P"], ["xdot"])
     aux = ca.Function(f"walker_aux_{tag}", [t, x, P],

@@ -233,6 +233,7 @@ class CompiledLoop:
                                ("knee_on", "knee_min", lm.knee_min)):
             setattr(c, on, int(value is not None))
             setattr(c, val, float(value) if value is not None else 0.0)
+        c.knee_on = int(lm.knee_rule)
         c.knee_ground, c.step_timeout = int(bool(lm.knee_ground)), int(bool(lm.step_timeout))
         c.min_progress, c.min_step_time = float(lm.min_progress), float(lm.min_step_time)
         c.max_step_time = float(cl.max_step_time)
