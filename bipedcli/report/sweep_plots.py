@@ -133,13 +133,16 @@ def _heatmap(ax: Any, fig: Any, r: np.ndarray, kb: np.ndarray, cm: np.ndarray,
     fig.colorbar(mesh, ax=ax, label="δ̄ mean [cm]", pad=0.01)
     ii, jj = np.nonzero(~wf)
     if len(ii):
-        ax.plot(kb[jj], r[ii], "x", color="white", ms=6, label="falls on flat ground")
+        ms = 6 if cm.size <= 200 else 3  # the thesis's 21 x 41 grid: small marks
+        ax.plot(kb[jj], r[ii], "x", color="white", ms=ms, label="falls on flat ground")
         ax.legend(fontsize=6, loc="upper right")
     best = np.unravel_index(np.nanargmax(cm), cm.shape)
     ax.plot(kb[best[1]], r[best[0]], "*", color="red", ms=10)
     ax.annotate(f"best {cm[best]:.2f} cm (r {r[best[0]]:g}, κ̄ {kb[best[1]]:g} Nm)",
                 (kb[best[1]], r[best[0]]), xytext=(6, 6), textcoords="offset points",
-                fontsize=7, color="white")
+                fontsize=7, color="white",
+                bbox={"boxstyle": "round,pad=0.2", "facecolor": "black", "alpha": 0.6,
+                      "linewidth": 0})  # readable on every colour of the map
     ax.set_xlabel("κ̄ (kappa_bar) [Nm]")
     ax.set_ylabel("r [-]")
     ax.set_title("Fig. 6.10 seen from above: δ̄ mean over (r, κ̄)", fontsize=8, loc="left")
