@@ -73,10 +73,17 @@ def plot_delta_bar(entry: Entry, path: Path, opts: PlotOptions | None = None,
     ax_d, ax_s = fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1])
     _heatmap(ax_h, fig, r, kb, 100.0 * mean, wf)
     missing = []
+    # up to 8 r values: one styled, labelled line each; more (the thesis's 21): lines coloured
+    # by r on one colour bar per panel instead of a legend that would not fit
+    many = len(r) > 8
+    cmap = plt.get_cmap("plasma")
+    norm = plt.Normalize(float(np.min(r)), float(np.max(r)) if len(r) > 1 else float(r[0]) + 1)
     for i, ri in enumerate(r):
-        style = {"color": f"C{i % 10}", "marker": _MARKERS[i % len(_MARKERS)],
-                 "ls": _DASHES[i % len(_DASHES)], "ms": 6 - 3.0 * i / max(len(r), 1) + 1,
-                 "mfc": "none" if i % 2 else None, "lw": 1.6 - 0.8 * i / max(len(r), 1)}
+        style = ({"color": cmap(norm(ri)), "ls": "-", "lw": 1.1, "marker": "."
+                  if len(kb) < 30 else None} if many else
+                 {"color": f"C{i % 10}", "marker": _MARKERS[i % len(_MARKERS)],
+                  "ls": _DASHES[i % len(_DASHES)], "ms": 6 - 3.0 * i / max(len(r), 1) + 1,
+                  "mfc": "none" if i % 2 else None, "lw": 1.6 - 0.8 * i / max(len(r), 1)})
         ax_d.plot(kb, 100.0 * mean[i], label=f"r = {ri:g}", zorder=3 + len(r) - i, **style)
         if not wf[i].all():
             ax_d.plot(kb[~wf[i]], np.zeros(int((~wf[i]).sum())), "x", ms=7, color="k",
@@ -96,7 +103,12 @@ def plot_delta_bar(entry: Entry, path: Path, opts: PlotOptions | None = None,
     ax_d.set_title(f"Fig. 6.11: mean over {n_seeds} terrain(s) ({entry.spec.get('search')} "
                    f"search; ×: falls on flat ground)" + (f"\n{cap[2:]}" if cap else ""),
                    fontsize=8, loc="left")
-    ax_d.legend(fontsize=7)
+    if many:
+        for ax in (ax_d, ax_s):
+            mappable = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+            fig.colorbar(mappable, ax=ax, label="r [-]", pad=0.01)
+    else:
+        ax_d.legend(fontsize=7)
     ax_s.set_xlabel("κ̄ (kappa_bar) [Nm]")
     ax_s.set_ylabel(f"1 / SR, {where} [-]")
     ax_s.set_title(f"Fig. 6.12: efficiency (eq. 6.18), {where}", fontsize=8, loc="left")
@@ -106,7 +118,8 @@ def plot_delta_bar(entry: Entry, path: Path, opts: PlotOptions | None = None,
                   + (" …" if len(missing) > 6 else ""), transform=ax_s.transAxes,
                   fontsize=6, color="0.3", wrap=True)
     if ax_s.lines:
-        ax_s.legend(fontsize=7)
+        if not many:
+            ax_s.legend(fontsize=7)
     else:
         ax_s.text(0.5, 0.5, f"no point walked at {where}: no SR to draw",
                   transform=ax_s.transAxes, ha="center", fontsize=8)
