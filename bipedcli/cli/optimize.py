@@ -184,8 +184,9 @@ def walk(
     ] = None,
     starts: Annotated[str | None, typer.Option(
         "--starts", metavar="LIST",
-        help="Starts to solve from, best kept (comma list of default, contained, nearest; "
-             "default: default,contained with optimized springs, else default).")] = None,
+        help="Starts to solve from, best kept (comma list of default, contained, "
+             "continuation, nearest; default: default, + contained with optimized springs, "
+             "+ continuation for chapter 4 under other than the previous readings).")] = None,
     continuation: Annotated[str | None, typer.Option(
         "--family", metavar="KEY=START:STOP:STEP",
         help="Solve a family along one --set key (or KEY=v1,v2,...), each member "

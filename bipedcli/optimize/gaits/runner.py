@@ -27,6 +27,7 @@ from bipedcli.optimize.gaits.guess import default_stepdown_guess, default_walkin
 from bipedcli.optimize.gaits.metrics import gait_metrics
 from bipedcli.optimize.gaits.model_spec import BA_GUESS, build_model
 from bipedcli.optimize.gaits.settings import (
+    CH4_PREVIOUS_READINGS,
     GaitSettings,
     apply_overrides,
     settings_for,
@@ -96,24 +97,30 @@ class WalkRequest:
 #: ``default`` the default guess; ``contained`` the optimum of the problem this one contains
 #: (the same problem without springs: at kappa_bar -> 0 the BA model is the nominal one, so
 #: its optimum, embedded with :data:`NOMINAL_EMBED_KAPPA`, is a feasible point of the BA
-#: problem); ``nearest`` the stored gait of the same family with the closest settings
-#: (resolved to its id, which goes into the spec).
-STARTS = ("default", "contained", "nearest")
+#: problem); ``continuation`` the optimum of the same problem under chapter 4's previous
+#: readings (:data:`~bipedcli.optimize.gaits.settings.CH4_PREVIOUS_READINGS`, whose solves
+#: converge), solved and stored on the way; ``nearest`` the stored gait of the same family with
+#: the closest settings (resolved to its id, which goes into the spec).
+STARTS = ("default", "contained", "continuation", "nearest")
 
 
-def default_starts(optimize_ba: bool) -> tuple[str, ...]:
+def default_starts(optimize_ba: bool, continued: bool = False) -> tuple[str, ...]:
     """The starts a problem family defines: a problem with optimized springs contains the
-    nominal one, so it is solved from the default guess and from the nominal optimum."""
-    return ("default", "contained") if optimize_ba else ("default",)
+    nominal one, so it is solved from the default guess and from the nominal optimum; a
+    chapter 4 problem under other readings than the previous ones (``continued``) also from
+    the previous readings' optimum."""
+    starts = ("default", "contained") if optimize_ba else ("default",)
+    return (*starts, "continuation") if continued else starts
 
 
-def _resolve_starts(request: WalkRequest, optimize_ba: bool) -> list[str] | None:
+def _resolve_starts(request: WalkRequest, optimize_ba: bool, continued: bool
+                    ) -> list[str] | None:
     """Validated start names of a request (``None``: one start, the spec's ``warm_start``
     or the default guess)."""
     if request.starts is None:
         if request.warm_start:
             return None
-        starts = default_starts(optimize_ba)
+        starts = default_starts(optimize_ba, continued)
     else:
         starts = tuple(str(x).strip().lower() for x in request.starts)
         bad = [x for x in starts if x not in STARTS]
@@ -124,6 +131,10 @@ def _resolve_starts(request: WalkRequest, optimize_ba: bool) -> list[str] | None
         if "contained" in starts and not optimize_ba:
             raise InputError("start 'contained' needs a problem that contains another "
                              "(--biarticular with optimized springs)")
+        if "continuation" in starts and not continued:
+            raise InputError("start 'continuation' needs a chapter 4 problem under other "
+                             "readings than the previous ones (knee_st_min_deg=5, "
+                             "rate_bound=relative)")
         if request.warm_start:
             raise InputError("give --warm-start or --starts, not both")
         starts = tuple(dict.fromkeys(starts))
@@ -135,14 +146,34 @@ def actuation_of(chapter: int) -> str:
     return "full" if chapter == 4 else "under"
 
 
-def resolve(request: WalkRequest) -> tuple[dict[str, Any], GaitSettings]:
-    """Canonical spec and settings of a walking-gait request (validates everything)."""
+def _request_settings(request: WalkRequest) -> GaitSettings:
+    """The validated settings of a request (chapter defaults, grid, then ``--set``)."""
     st = settings_for(request.chapter, request.criterion)
     if request.nodes is not None:
         st = apply_overrides(st, {"nodes": str(request.nodes)})
     if request.degree is not None:
         st = apply_overrides(st, {"degree": str(request.degree)})
-    st = validate_settings(apply_overrides(st, dict(request.overrides)))
+    return validate_settings(apply_overrides(st, dict(request.overrides)))
+
+
+def continuation_request(request: WalkRequest) -> WalkRequest | None:
+    """The neighbouring problem the ``continuation`` start solves first: the same request
+    under chapter 4's previous readings (they replace the request's own values of those
+    settings; its other ``--set`` values stay), solved from its own default starts. ``None``
+    when that is the request's problem itself (or not chapter 4)."""
+    if request.chapter != 4:
+        return None
+    kept = {k: v for k, v in request.overrides.items() if k not in CH4_PREVIOUS_READINGS}
+    prev = replace(request, overrides={**kept, **CH4_PREVIOUS_READINGS}, warm_start=None,
+                   starts=None)
+    if _request_settings(prev) == _request_settings(request):
+        return None
+    return prev
+
+
+def resolve(request: WalkRequest) -> tuple[dict[str, Any], GaitSettings]:
+    """Canonical spec and settings of a walking-gait request (validates everything)."""
+    st = _request_settings(request)
     fixed = (request.kappa_bar, request.r)
     if (fixed[0] is None) != (fixed[1] is None):
         raise InputError("give both --kappa-bar and --r to fix the springs, or neither")
@@ -174,7 +205,8 @@ def resolve(request: WalkRequest) -> tuple[dict[str, Any], GaitSettings]:
         "ipopt": {"linear_solver": request.linear_solver, "tol": 1e-8},
         "warm_start": request.warm_start,
     }
-    starts = _resolve_starts(request, spec["optimize_ba"])
+    starts = _resolve_starts(request, spec["optimize_ba"],
+                             continuation_request(request) is not None)
     if starts is not None:  # a single default start keeps the key out (and old ids valid)
         spec["starts"] = starts
     return spec, st
@@ -250,11 +282,13 @@ def solve_walk(spec: dict[str, Any], library: Library | None = None,
     if source:
         if library is None:
             raise InputError("a warm start needs a library")
-        warm = result_from_entry(library.get(source))
+        source_entry = library.get(source)
+        warm = result_from_entry(source_entry)
         if spec["optimize_ba"] and np.size(warm.p) != 2:
-            # a gait without optimized springs: embed it with (almost) zero stiffness
+            # a gait without optimized springs: embedded with its own fixed springs, or a
+            # nominal one with zero stiffness (either way a feasible point of this problem)
             guess = Guess(phases=Guess.from_result(warm).phases,
-                          p=[NOMINAL_EMBED_KAPPA, BA_GUESS["r"]])
+                          p=_embedded_springs(source_entry))
             warm, close = None, True
         elif not spec["optimize_ba"] and np.size(warm.p) != 0:
             # a gait with optimized springs seeding a problem without: keep the trajectory
@@ -269,6 +303,16 @@ def solve_walk(spec: dict[str, Any], library: Library | None = None,
         result = solver.solve(guess=guess, constants=constants, warm_start=warm,
                               progress=progress, close_start=close)
     return result, model, _model_p(model, result, spec["optimize_ba"])
+
+
+def _embedded_springs(entry: Entry) -> list[float]:
+    """Spring parameters ``[kappa_bar, r]`` [Nm, -] that embed a gait without optimized
+    springs in a problem with them: the gait's own fixed springs, or, for a nominal gait,
+    :data:`NOMINAL_EMBED_KAPPA` (the lever ratio is then free: ``BA_GUESS``)."""
+    if entry.spec["model"].get("biarticular"):
+        p_model = entry.array("p_model")
+        return [float(p_model[0]), float(p_model[1])]
+    return [NOMINAL_EMBED_KAPPA, BA_GUESS["r"]]
 
 
 def quality(entry_or_metrics: Entry | dict[str, Any], criterion: str) -> float:
@@ -512,6 +556,15 @@ def optimize_walk(request: WalkRequest, library: Library, force: bool = False,
                     starts[name] = twin.id
                 else:
                     skipped[name] = f"contained problem {twin.id[:12]} is {twin.status}"
+            elif name == "continuation":
+                prev = continuation_request(request)
+                assert prev is not None  # _resolve_starts admits the start only then
+                before, _ = optimize_walk(prev, library, progress=progress)
+                if before.status in ("ok", INACCURATE):
+                    starts[name] = before.id
+                else:
+                    skipped[name] = (f"the problem under the previous readings "
+                                     f"{before.id[:12]} is {before.status}")
             else:  # nearest:<id>
                 starts[NEAREST] = name.split(":", 1)[1]
         entry = solve_starts(spec, starts, library, progress, tags)
@@ -722,6 +775,7 @@ __all__ = [
     "build_model",
     "contained_request",
     "continuation",
+    "continuation_request",
     "default_starts",
     "make_entry",
     "nearest_gait",

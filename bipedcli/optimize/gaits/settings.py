@@ -181,6 +181,12 @@ CH4_KNEE_ST_READINGS: dict[str, tuple[float, float]] = {
 CH4_KNEE_ST_READING = "offset-90"
 #: The chapter 4 default reading of eq. 4.17 (see :data:`RATE_BOUNDS` and the note above).
 CH4_RATE_BOUND = "relative"
+#: Chapter 4's earlier readings (``offset-90`` knee, eq. 4.17 on the relative joint rates) as
+#: ``--set`` overrides: the neighbouring problem the ``continuation`` start solves first, its
+#: optimum then starting the problem under the readings asked for
+#: (:data:`bipedcli.optimize.gaits.runner.STARTS`). Under these readings the chapter 4 solves
+#: converge; the shipped library holds their optima.
+CH4_PREVIOUS_READINGS: dict[str, str] = {"knee_st_min_deg": "5", "rate_bound": "relative"}
 
 
 def settings_for(chapter: int, criterion: str | None = None) -> GaitSettings:
