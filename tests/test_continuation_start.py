@@ -69,3 +69,20 @@ def test_a_thesis_reading_solve_starts_from_the_previous_readings_optimum(run_cl
     kept = min(ok, key=lambda s: s["quality"])["start"] if ok else "default"
     assert entry.solver["start"] == kept
     assert res.exit_code == (0 if entry.status == "ok" else 1)
+
+
+def test_a_fixed_spring_gait_seeds_optimized_springs_at_its_own_springs(run_cli, tmp_path):
+    """Embedding a gait without optimized springs: its own fixed springs (a feasible point of
+    the problem with optimized ones), a nominal gait at kappa_bar = 0."""
+    from bipedcli.optimize.gaits.model_spec import BA_GUESS
+    from bipedcli.optimize.gaits.runner import _embedded_springs
+
+    lib = tmp_path / "lib"
+    ids = []
+    for springs in (("--biarticular", "--kappa-bar", "100", "--r", "2"), ()):
+        res = run_cli("--library", str(lib), "--json", "optimize", "walk", "--chapter", "6",
+                      "--nodes", "4", "--set", "max_iter=1", *springs)
+        ids.append(json.loads(res.stdout[: res.stdout.rindex("}") + 1])["id"])
+    fixed, nominal = (open_library(lib).get(i) for i in ids)
+    assert _embedded_springs(fixed) == pytest.approx([100.0, 2.0])
+    assert _embedded_springs(nominal) == pytest.approx([0.0, BA_GUESS["r"]])

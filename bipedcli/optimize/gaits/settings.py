@@ -104,9 +104,11 @@ class GaitSettings:
     rate_bound : str
         What eq. 4.17's ``|theta_i dot| < joint_speed`` bounds (:data:`RATE_BOUNDS`):
         ``"absolute"``, the absolute link rates theta1..theta5 dot (chapter 4's generalized
-        coordinates are absolute angles, so this is eq. 4.17 as written; chapter 4's default),
-        or ``"relative"``, the actuators' joint rates (ankle, knee and hip flexion rates: what
-        the motors turn at; chapters 5 and 6, whose coordinates are relative angles).
+        coordinates are absolute angles, so this is eq. 4.17 as written), or ``"relative"``,
+        the actuators' joint rates (ankle, knee and hip flexion rates: what the motors turn
+        at, as eq. 4.17's caption "the angular velocity of motors" says; chapters 5 and 6,
+        whose coordinates are relative angles, and chapter 4's default,
+        :data:`CH4_RATE_BOUND`).
     """
 
     chapter: int
@@ -172,7 +174,11 @@ RATE_BOUNDS = ("absolute", "relative")
 #: 0.0290, BA max-speed failed after 3000 iterations, BA min-torque not built), which breaks
 #: the thesis's main claim that BA beats nominal. So the default stays ``offset-90`` with
 #: relative rates until those solves converge; the alternatives are
-#: ``--set knee_st_min_deg=0`` and ``--set rate_bound=absolute``.
+#: ``--set knee_st_min_deg=0`` and ``--set rate_bound=absolute``. Re-measured 2026-12-22 with
+#: the ``continuation`` start (:data:`CH4_PREVIOUS_READINGS`): BA beats nominal under both new
+#: readings on min SR (0.0072 vs 0.0198) and, on N = 24, on min torque (4.69 vs 13.96 Nm, both
+#: re-integrating within tolerance; on N = 12 both are ``inaccurate``), but the BA max-speed
+#: solve fails from every start under the absolute rate bound, so the defaults stay.
 CH4_KNEE_ST_READINGS: dict[str, tuple[float, float]] = {
     "no-hyperextension": (0.0, 22.5),
     "offset-90": (5.0, 22.5),
