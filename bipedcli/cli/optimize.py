@@ -202,10 +202,12 @@ def walk(
 
     A gait already in the library is returned without solving (use --force to re-solve).
     A problem with optimized springs is solved from the default guess and from the optimum
-    of the nominal problem it contains, and the better gait is kept (--starts changes that;
-    every start is recorded in the entry). Each solved gait is re-integrated (verify
-    --physics's check) before it is stored. Failed, infeasible or inaccurate (re-integration
-    fails) solves are stored too and exit with code 1.
+    of the nominal problem it contains, a chapter 4 problem under other readings than the
+    previous ones (knee_st_min_deg=5, rate_bound=relative) also from that problem's optimum,
+    and the best gait is kept (--starts changes that; every start is recorded in the entry).
+    Each solved gait is re-integrated (verify --physics's check) before it is stored.
+    Failed, infeasible or inaccurate (re-integration fails) solves are stored too and exit
+    with code 1.
 
     Examples:
 
@@ -217,6 +219,7 @@ def walk(
       bipedcli optimize walk --chapter 4 --criterion min-sr --family step_length=0.2:0.3:0.05
       bipedcli optimize walk --chapter 6 --set step_length=0.3 --warm-start nearest
       bipedcli optimize walk --chapter 4 --biarticular --starts default,contained,nearest
+      bipedcli optimize walk --chapter 4 --set knee_st_min_deg=0 --set rate_bound=absolute
       bipedcli optimize walk --chapter 6 --set step_length=0.3 --name ch6-long-step
     """
     from bipedcli.optimize.gaits.runner import WalkRequest, optimize_walk
