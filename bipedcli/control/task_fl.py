@@ -84,6 +84,11 @@ P_LAYOUT = {"ref": slice(0, 12), "gains": slice(12, 18), "theta5": slice(18, 19)
             "ff": slice(19, 20), "u_max": slice(20, 21), "w": slice(21, 26),
             "weighting": slice(26, 27)}
 N_P = 27
+#: Allocation settings vector ``Q`` of the compiled allocations: CoP interval from the ankle
+#: heel, toe [m] (margins applied), least normal force [N], torque limit [Nm], friction
+#: coefficient (read by ``ds_alloc_friction`` only), task weights of ``cop`` (5).
+Q_LAYOUT = {"heel": 0, "toe": 1, "f_min": 2, "u_max": 3, "mu": 4, "task_weights": slice(5, 10)}
+N_Q = 10
 #: What the diagonal W of eq. 2.41 weights: ``generalized`` -- the generalized forces
 #: ``S u`` (eq. 2.41 as printed); ``joint`` -- the joint torques ``u`` (eq. 2.41 with the
 #: full matrix ``S^-T diag(w) S^-1`` in place of ``W``).
@@ -187,6 +192,11 @@ def build_task_fl(model: FiveLinkModel) -> dict[str, ca.Function]:
         swing foot 0 in double stance), centre of pressure of the ankle-actuated foot
         relative to its ankle [m], ground force on that foot [N], on the front foot in double
         stance [N] (0 in single stance), CoM and swing foot relative to the stance foot [m].
+        ``ss_alloc``/``ds_alloc``/``ds_alloc_friction(x, P, Q) -> (u, ok)``: the torques of
+        :func:`cop_allocation` / :func:`contact_allocation` (without / with the friction
+        rows) at their first level ("all constraints") in generated code, ``ok = 0`` when
+        that needs more than two active rows or is infeasible (the caller then runs the
+        Python allocation); ``Q`` is laid out by :data:`Q_LAYOUT`.
         ``P`` is laid out by :data:`P_LAYOUT`.
     """
     check_model(model)
@@ -314,6 +324,8 @@ def build_task_fl(model: FiveLinkModel) -> dict[str, ca.Function]:
     ss_guard_u = ca.Function("taskfl_ss_guard_u", insu,
                              [ca.vertcat(foot[1], hip[1], q[4], R_ss_u[1], 1.0)], namesu, ["g"])
 
+    alloc = _compiled_allocations(x, P, (u_raw_ss, A_ss, c_ss, xdd_d), (u_m, B, F_tot, W_u),
+                                  mass, g)
     ins, names = [x, P], ["x", "P"]
     aux_out = ["u", "u_raw", "err", "cop", "R_st", "lam", "com", "foot"]
     fns = {
@@ -342,10 +354,59 @@ def build_task_fl(model: FiveLinkModel) -> dict[str, ca.Function]:
         "ss_family": ca.Function("taskfl_ss_family", ins, [u_raw_ss, A_ss, c_ss, xdd_d],
                                  names, ["u_fl", "A", "c", "xdd_d"]),
         "ss_inverse": ss_inverse,
+        **alloc,
         "gamma": ca.Function("taskfl_gamma", [q], [Gam], ["q"], ["Gamma"]),
         "task_ss": ca.Function("taskfl_task_ss", [q], [xt, J_ss], ["q"], ["x_t", "J_t"]),
     }
     return fns
+
+
+def _compiled_allocations(x: ca.SX, P: ca.SX, ss_fam: tuple[ca.SX, ...],
+                          ds_fam: tuple[ca.SX, ...], mass: float, g: float
+                          ) -> dict[str, ca.Function]:
+    """``ss_alloc``, ``ds_alloc``, ``ds_alloc_friction`` of :func:`build_task_fl`.
+
+    The QPs of :func:`cop_allocation` and :func:`contact_allocation` at their first level,
+    with the same rows, solved by :func:`bipedcli.control.qp_enum.enumerate_qp`.
+    """
+    from bipedcli.control.qp_enum import enumerate_qp
+
+    Q = ca.SX.sym("Q", N_Q)
+    heel, toe, f_min, u_max, mu = (Q[Q_LAYOUT[k]] for k in ("heel", "toe", "f_min", "u_max",
+                                                             "mu"))
+    tw = Q[Q_LAYOUT["task_weights"]]
+    eye5 = ca.SX.eye(5)
+    # single stance, cop_allocation: min |A u + c - xdd_d|^2_W over u
+    u_fl, A, c, xdd_d = ss_fam
+    WA = ca.mtimes(ca.diag(tw), A)
+    a_y, c_y = mass * A[1, :], mass * (c[1] + g)  # R_y = a_y u + c_y
+    e0 = eye5[0, :]
+    G_ss = ca.vertcat(-a_y, -e0 - toe * a_y, e0 + heel * a_y, eye5, -eye5)
+    h_ss = ca.vertcat(c_y - f_min, toe * c_y, -heel * c_y, u_max * ca.SX.ones(10))
+    u_ss, ok_ss = enumerate_qp(ca.mtimes(A.T, WA), ca.mtimes(WA.T, c - xdd_d), G_ss, h_ss,
+                               z0=u_fl)
+    # double stance, contact_allocation: u = u_m - B lam, min u^T W_u u over lam
+    u_m, B, F, W_u = ds_fam
+    H = ca.mtimes([B.T, W_u, B])
+    gl = -ca.mtimes([B.T, W_u, u_m])
+    b0 = B[0, :]
+    rows_n = (ca.vertcat(ca.horzcat(0, -1), ca.horzcat(0, 1)), ca.vertcat(-f_min, F[1] - f_min))
+    rows_f = (ca.vertcat(ca.horzcat(1, -mu), ca.horzcat(-1, -mu), ca.horzcat(-1, mu),
+                         ca.horzcat(1, mu)),
+              ca.vertcat(0, 0, mu * F[1] - F[0], mu * F[1] + F[0]))
+    rows_c = (ca.vertcat(ca.horzcat(-b0[0], -b0[1] - heel), ca.horzcat(b0[0], b0[1] + toe)),
+              ca.vertcat(-u_m[0] - heel * F[1], u_m[0] + toe * F[1]))
+    rows_u = (ca.vertcat(-B, B), ca.vertcat(u_max - u_m, u_max + u_m))
+    ins, names = [x, P, Q], ["x", "P", "Q"]
+    out = {"ss_alloc": ca.Function("taskfl_ss_alloc", ins, [u_ss, ok_ss], names, ["u", "ok"])}
+    for name, parts in (("ds_alloc", (rows_n, rows_c, rows_u)),
+                        ("ds_alloc_friction", (rows_n, rows_f, rows_c, rows_u))):
+        G_ds = ca.vertcat(*(r[0] for r in parts))
+        h_ds = ca.vertcat(*(r[1] for r in parts))
+        lam, ok = enumerate_qp(H, gl, G_ds, h_ds)
+        out[name] = ca.Function(f"taskfl_{name}", ins, [u_m - ca.mtimes(B, lam), ok], names,
+                                ["u", "ok"])
+    return out
 
 
 #: Outcome codes of :func:`contact_allocation`, most constrained first.
@@ -619,7 +680,9 @@ __all__ = [
     "GAIN_NAMES",
     "GAIN_SETS",
     "N_P",
+    "N_Q",
     "P_LAYOUT",
+    "Q_LAYOUT",
     "REF_NAMES",
     "SS_ALLOCATION_STATUS",
     "TABLE_2_2",

@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import math
 import time
+from bisect import bisect_left
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -158,10 +159,13 @@ class SlipslReference:
         self.foot = np.hstack([foot, vfoot, afoot])  # (n, 6), stance foot at x = 0
         self.metrics = {k: entry.metrics.get(k) for k in ("cot", "avg_speed", "step_length",
                                                           "step_time", "t_ss", "t_ds")}
+        # the time grids as Python lists: bisect on them is the searchsorted of a lookup
+        # without NumPy's per-call overhead (the reference is read at every evaluation)
+        self._grid = {"ss": self.t_ss.tolist(), "ds": self.t_ds.tolist()}
 
     @staticmethod
-    def _interp(tq: float, tg: NDArray[np.float64], tab: NDArray[np.float64]) -> NDArray:
-        i = int(np.clip(np.searchsorted(tg, tq) - 1, 0, tg.size - 2))
+    def _interp(tq: float, tg: list[float], tab: NDArray[np.float64]) -> NDArray:
+        i = min(max(bisect_left(tg, tq) - 1, 0), len(tg) - 2)
         a = (tq - tg[i]) / (tg[i + 1] - tg[i])
         return (1.0 - a) * tab[i] + a * tab[i + 1]
 
@@ -176,10 +180,9 @@ class SlipslReference:
         j = math.floor(t / self.T)
         tau = t - j * self.T
         if tau < self.T1:
-            out = self._interp(tau, self.t_ss, self.com_ss)
+            out = self._interp(tau, self._grid["ss"], self.com_ss)
         else:
-            out = self._interp(tau - self.T1, self.t_ds, self.com_ds)
-        out = out.copy()
+            out = self._interp(tau - self.T1, self._grid["ds"], self.com_ds)
         out[0] += j * self.L
         return out
 
@@ -191,7 +194,7 @@ class SlipslReference:
         (module docstring)."""
         tau = t - k * self.T
         if tau <= self.T1:
-            out = self._interp(max(tau, 0.0), self.t_ss, self.foot).copy()
+            out = self._interp(max(tau, 0.0), self._grid["ss"], self.foot)
         else:
             td = self.foot[-1]
             dt = tau - self.T1
@@ -333,7 +336,7 @@ def compiled(model: FiveLinkModel) -> dict[str, Any]:
         fns = task_fl.build_task_fl(model)
         names = ["ss_rhs", "ds_rhs", "ss_aux", "ds_aux", "ss_guard", "ds_guard", "ds_rhs_u",
                  "ds_aux_u", "ds_guard_u", "ds_family", "ss_rhs_u", "ss_aux_u", "ss_guard_u",
-                 "ss_family"]
+                 "ss_family", "ss_alloc", "ds_alloc", "ds_alloc_friction"]
         comp = compile_functions([fns[k] for k in names])
         out: dict[str, Any] = dict(zip(names, comp, strict=True))
         out["gamma"], out["task_ss"] = fns["gamma"], fns["task_ss"]
@@ -388,11 +391,16 @@ class TrackingLoop:
         Gains, W, limits.
     options : SimOptions, optional
         Integrator settings (default :data:`DEFAULT_OPTIONS`).
+    compiled_allocation : bool
+        Solve the allocations' QPs in generated code (``ss_alloc``/``ds_alloc`` of
+        :func:`bipedcli.control.task_fl.build_task_fl`), falling back to the Python
+        allocation where that needs more than two active rows or a relaxed level; False:
+        the Python allocation at every evaluation (the previous engine, for comparisons).
     """
 
     def __init__(self, model: FiveLinkModel, reference: SlipslReference,
                  settings: TrackingSettings | None = None,
-                 options: SimOptions | None = None) -> None:
+                 options: SimOptions | None = None, compiled_allocation: bool = True) -> None:
         task_fl.check_model(model)
         self.model = model
         self.ref = reference
@@ -408,6 +416,26 @@ class TrackingLoop:
         self._progress: Callable[[float, float], Any] | None = None
         self._duration = 0.0
         self._last_torques: tuple[tuple, tuple[NDArray[np.float64], int]] | None = None
+        self.compiled_allocation = compiled_allocation
+        s = self.s
+        self.Q = np.zeros(task_fl.N_Q)
+        self.Q[task_fl.Q_LAYOUT["heel"]] = -s.ankle_position + s.cop_margin
+        self.Q[task_fl.Q_LAYOUT["toe"]] = s.foot_length - s.ankle_position - s.cop_margin
+        self.Q[task_fl.Q_LAYOUT["f_min"]] = s.min_normal_force
+        self.Q[task_fl.Q_LAYOUT["u_max"]] = s.torque_limit
+        self.Q[task_fl.Q_LAYOUT["mu"]] = 0.0 if s.friction is None else s.friction
+        self.Q[task_fl.Q_LAYOUT["task_weights"]] = s.task_weights
+        self._alloc = {"ss": self.f["ss_alloc"],
+                       "ds": self.f["ds_alloc" if s.friction is None else "ds_alloc_friction"]}
+        #: evaluations whose allocation ran in generated code / in Python
+        self.alloc_counts = {"compiled": 0, "python": 0}
+        #: Dormand–Prince attempts in one compiled call / redone in Python (an allocation
+        #: outside the compiled QP's reach)
+        self.step_counts = {"compiled": 0, "python": 0}
+        #: ``RK45`` runs as ``RK45C`` on the compiled closed-loop step (same method and step
+        #: control, equal to round-off; :mod:`bipedcli.simulate.tracking_fns`)
+        self.compiled_step = compiled_allocation and self.options.method == "RK45"
+        self._bound: list[tuple[list, list]] = []
 
     # -------------------------------------------------------------- reference in P
     def ref_vector(self, t: float, seg: Segment) -> NDArray[np.float64]:
@@ -530,6 +558,12 @@ class TrackingLoop:
     def _torques(self, name: str, x: NDArray[np.float64], P: NDArray[np.float64]
                  ) -> tuple[NDArray[np.float64], int]:
         s = self.s
+        if self.compiled_allocation and self.allocated(name):
+            u, ok = self._alloc[name].fast(x, P, self.Q)
+            if ok[0] > 0.5:  # all constraints met with at most two active rows: status 0
+                self.alloc_counts["compiled"] += 1
+                return u.copy(), 0
+        self.alloc_counts["python"] += int(self.allocated(name))
         heel = -s.ankle_position + s.cop_margin
         toe = s.foot_length - s.ankle_position - s.cop_margin
         fam = (np.array(v, dtype=float) for v in self.f[f"{name}_family"].fast(x, P))
@@ -564,6 +598,57 @@ class TrackingLoop:
             return fn.fast(x, self._P(t, self.seg)).copy()
 
         return rhs
+
+    def _stepper(self, name: str) -> Any:
+        """``Mode.stepper`` factory of mode ``name``: one compiled call per attempt
+        (:func:`bipedcli.simulate.tracking_fns.step_function`), the attempt redone in Python
+        (:func:`bipedcli.simulate.rk45c.numpy_stepper`) where the compiled step is not finite
+        (an allocation it does not solve)."""
+        import copy
+
+        from bipedcli.simulate.rk45c import numpy_stepper
+        from bipedcli.simulate.tracking_fns import N_S, N_SEG, step_function
+
+        s = self.s
+        fn = step_function(self.f, self.ref, name, self.allocated(name),
+                           s.friction is not None)
+        rhs = self._rhs(name)
+
+        def factory(rtol: float, atol: float, w: NDArray[np.float64]) -> Any:
+            nx = 10
+            S = np.zeros(N_S)
+            S[N_SEG:N_SEG + task_fl.N_P] = self.P
+            S[N_SEG + task_fl.N_P:] = self.Q
+            ins = [np.zeros(1), np.zeros(nx), np.zeros(nx), np.zeros(1), S,
+                   np.array([rtol, atol])]
+            outs = [np.zeros(nx), np.zeros(7 * nx), np.zeros(4 * nx), np.zeros(1)]
+            run = copy.copy(fn).bound(outs, *ins)
+            self._bound.append((ins, outs))  # the kernel holds raw pointers to them
+            tb, xb, fb, hb = ins[:4]
+            y_new, K, Qd, err = outs
+            K2, Q2 = K.reshape(7, nx), Qd.reshape(4, nx)
+            python_step = numpy_stepper(lambda t, x: rhs(t, x, w), rtol, atol)
+            counts = self.step_counts
+
+            def step(t: float, x: NDArray[np.float64], f: NDArray[np.float64], h: float
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                NDArray[np.float64], float]:
+                seg = self.seg
+                S[0], S[1] = seg.k, seg.x_st
+                tb[0], hb[0] = t, h
+                xb[:] = x
+                fb[:] = f
+                run()
+                e = err.item()
+                if math.isfinite(e):
+                    counts["compiled"] += 1
+                    return y_new, K2, Q2, e
+                counts["python"] += 1
+                return python_step(t, x, f, h)
+
+            return step
+
+        return factory
 
     def _guard_values(self, name: str, t: float, x: NDArray[np.float64]) -> NDArray:
         P = self._P(t, self.seg)
@@ -675,9 +760,10 @@ class TrackingLoop:
             Event(f"{other}_foot_unloaded", 4, "stop", -1,
                   reason=f"{other}-foot normal force below zero in double stance"),
         ]
+        step = self._stepper if self.compiled_step else (lambda name: None)
         return HybridSystem([
-            Mode(SS, self._rhs("ss"), ss_events, guards=self._guards("ss")),
-            Mode(DS, self._rhs("ds"), ds_events, guards=self._guards("ds")),
+            Mode(SS, self._rhs("ss"), ss_events, guards=self._guards("ss"), stepper=step("ss")),
+            Mode(DS, self._rhs("ds"), ds_events, guards=self._guards("ds"), stepper=step("ds")),
         ], on_event=self._on_event)
 
     def _on_event(self, rec: EventRecord) -> str | None:
@@ -696,7 +782,13 @@ class TrackingLoop:
         x0 = self.initial_state()
         self.seg = Segment(0.0, SS, 0, 0.0)
         self.segments = [self.seg]
-        sim = Simulator(self.system(), self.options)
+        options = self.options
+        self._bound.clear()
+        if self.compiled_step:
+            from dataclasses import replace
+
+            options = replace(options, method="RK45C")
+        sim = Simulator(self.system(), options)
         wall0, cpu0 = time.perf_counter(), time.process_time()
         res = sim.run(SS, x0, duration)
         events = [{"name": e.name, "kind": e.kind, "t": float(e.t), "mode": e.mode,
