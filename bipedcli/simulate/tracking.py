@@ -65,6 +65,7 @@ Centre of pressure
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from bisect import bisect_left
@@ -604,14 +605,12 @@ class TrackingLoop:
         (:func:`bipedcli.simulate.tracking_fns.step_function`), the attempt redone in Python
         (:func:`bipedcli.simulate.rk45c.numpy_stepper`) where the compiled step is not finite
         (an allocation it does not solve)."""
-        import copy
-
         from bipedcli.simulate.rk45c import numpy_stepper
         from bipedcli.simulate.tracking_fns import N_S, N_SEG, step_function
 
         s = self.s
         fn = step_function(self.f, self.ref, name, self.allocated(name),
-                           s.friction is not None)
+                           s.friction is not None)["step"]
         rhs = self._rhs(name)
 
         def factory(rtol: float, atol: float, w: NDArray[np.float64]) -> Any:
@@ -657,11 +656,41 @@ class TrackingLoop:
                             dtype=float)
         return np.array(self.f[f"{name}_guard"].fast(x, P), dtype=float)
 
+    def _compiled_guards(self, name: str) -> Any:
+        """``(t, x) -> g``: the five guard values of :meth:`_guard_values` in one compiled call
+        (:func:`bipedcli.simulate.tracking_fns.step_function`), in Python where it is NaN."""
+        from bipedcli.simulate.tracking_fns import N_S, N_SEG, step_function
+
+        fn = copy.copy(step_function(self.f, self.ref, name, self.allocated(name),
+                                     self.s.friction is not None)["guards"])
+        S = np.zeros(N_S)
+        S[N_SEG:N_SEG + task_fl.N_P] = self.P
+        S[N_SEG + task_fl.N_P:] = self.Q
+        ins = [np.zeros(1), np.zeros(10), S]
+        out = np.zeros(5)
+        run = fn.bound([out], *ins)
+        self._bound.append((ins, [out]))
+        tb, xb = ins[0], ins[1]
+
+        def values(t: float, x: NDArray[np.float64]) -> NDArray:
+            seg = self.seg
+            S[0], S[1] = seg.k, seg.x_st
+            tb[0] = t
+            xb[:] = x
+            run()
+            if math.isfinite(out[0]):
+                return out
+            return self._guard_values(name, t, x)
+
+        return values
+
     def _guards(self, name: str) -> Any:
         s = self.s
+        values = (self._compiled_guards(name) if self.compiled_step
+                  else lambda t, x: self._guard_values(name, t, x))
 
         def guards(t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray:
-            g = self._guard_values(name, t, x)
+            g = values(t, x)
             seg = self.seg
             t_td_ref = seg.k * self.ref.T + self.ref.T1
             return np.array([

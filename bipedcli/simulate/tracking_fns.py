@@ -18,7 +18,8 @@ CasADi expression of ``(t, x, S)``:
 stance-foot position ``x_st`` [m], the controller's parameter vector (its reference slots are
 ignored: the reference is computed from ``t``) and the allocation settings. Where an
 allocation needs more than two active rows (or a relaxed level) the right-hand side is not a
-number (NaN), so is the step's error norm, and the loop redoes that step in Python
+number (NaN), so are the step's error norm and the guards, and the loop redoes that step
+(or guard evaluation) in Python
 (:meth:`TrackingLoop._stepper <bipedcli.simulate.tracking.TrackingLoop>`).
 
 :func:`step_function` wraps it in :func:`bipedcli.simulate.dopri.dopri_step_function`: one C
@@ -66,9 +67,10 @@ def _reference(ref: Any, t: ca.MX, k: ca.MX, x_st: ca.MX, tag: str) -> ca.MX:
     return ca.vertcat(com[0] - x_st, com[1:6], foot[0] - x_st, foot[1:6])
 
 
-def _rhs(f: dict[str, Any], ref: Any, mode: str, allocated: bool, friction: bool,
-         tag: str) -> ca.Function:
-    """``rhs(t, x, S) -> xdot`` of mode ``ss``/``ds`` (NaN where the allocation falls back)."""
+def _closed_loop(f: dict[str, Any], ref: Any, mode: str, allocated: bool, friction: bool,
+                 tag: str) -> ca.Function:
+    """``(t, x, S) -> (xdot, g)`` of mode ``ss``/``ds``: the right-hand side and the five
+    guard values of ``<mode>_guard(_u)`` (both NaN where the allocation falls back)."""
     t, x, S = ca.MX.sym("t"), ca.MX.sym("x", 10), ca.MX.sym("S", N_S)
     r = _reference(ref, t, S[0], S[1], tag)
     p0 = N_SEG + task_fl.N_REF
@@ -77,16 +79,20 @@ def _rhs(f: dict[str, Any], ref: Any, mode: str, allocated: bool, friction: bool
         Q = S[N_SEG + task_fl.N_P:]
         name = ("ds_alloc_friction" if friction else "ds_alloc") if mode == "ds" else "ss_alloc"
         u, ok = f[name].function(x, P, Q)
-        xdot = ca.if_else(ok > 0.5, f[f"{mode}_rhs_u"].function(x, P, u), math.nan)
+        good = ok > 0.5
+        xdot = ca.if_else(good, f[f"{mode}_rhs_u"].function(x, P, u), math.nan)
+        g = ca.if_else(good, f[f"{mode}_guard_u"].function(x, P, u), math.nan)
     else:
         xdot = f[f"{mode}_rhs"].function(x, P)
-    return ca.Function(f"taskfl_full_{mode}_{tag}", [t, x, S], [xdot], ["t", "x", "S"],
-                       ["xdot"])
+        g = f[f"{mode}_guard"].function(x, P)
+    return ca.Function(f"taskfl_full_{mode}_{tag}", [t, x, S], [xdot, g], ["t", "x", "S"],
+                       ["xdot", "g"])
 
 
 def step_function(fns: dict[str, Any], ref: Any, mode: str, allocated: bool,
-                  friction: bool) -> Any:
-    """Compiled Dormand–Prince step of the closed loop in mode ``ss``/``ds`` (cached).
+                  friction: bool) -> dict[str, Any]:
+    """Compiled Dormand–Prince step and guards of the closed loop in mode ``ss``/``ds``
+    (cached).
 
     Parameters
     ----------
@@ -104,9 +110,12 @@ def step_function(fns: dict[str, Any], ref: Any, mode: str, allocated: bool,
 
     Returns
     -------
-    CompiledFunction
-        ``step(t, x, f, h, S, tol) -> (x_new, K, Q, err)`` of
-        :func:`bipedcli.simulate.dopri.dopri_step_function`.
+    dict of str to CompiledFunction
+        ``step``: ``step(t, x, f, h, S, tol) -> (x_new, K, Q, err)`` of
+        :func:`bipedcli.simulate.dopri.dopri_step_function`; ``guards``: ``(t, x, S) -> g``,
+        the five values of ``<mode>_guard(_u)`` of
+        :func:`~bipedcli.control.task_fl.build_task_fl` (NaN where the allocation falls
+        back).
     """
     from bipedcli.codegen import compile_functions
     from bipedcli.simulate.dopri import dopri_step_function
@@ -116,8 +125,13 @@ def step_function(fns: dict[str, Any], ref: Any, mode: str, allocated: bool,
     tag = hashlib.sha256(data.tobytes()).hexdigest()[:12]
     key = (id(fns), tag, mode, allocated, friction)
     if key not in _CACHE:
-        rhs = _rhs(fns, ref, mode, allocated, friction, tag)
-        _CACHE[key] = compile_functions([dopri_step_function(rhs)])[0]
+        loop = _closed_loop(fns, ref, mode, allocated, friction, tag)
+        t, x, S = (ca.MX.sym(n, loop.sparsity_in(i)) for i, n in enumerate(("t", "x", "S")))
+        xdot, g = loop(t, x, S)
+        rhs = ca.Function(f"{loop.name()}_rhs", [t, x, S], [xdot], ["t", "x", "S"], ["xdot"])
+        guards = ca.Function(f"{loop.name()}_guards", [t, x, S], [g], ["t", "x", "S"], ["g"])
+        step, gfn = compile_functions([dopri_step_function(rhs), guards])
+        _CACHE[key] = {"step": step, "guards": gfn}
     return _CACHE[key]
 
 
