@@ -108,33 +108,4 @@ def enumerate_qp(H: ca.SX, g: ca.SX, G: ca.SX, h: ca.SX, z0: ca.SX | None = None
     return z_out, ok_out
 
 
-
-def qp_function(name: str, n: int, m: int, tol: float = 1e-9) -> ca.Function:
-    """``(H, g, G, h, z0) -> (z, ok)`` of :func:`enumerate_qp` with ``max_active = 2``, in two
-    tiers: active sets of at most one row first, the pairs only evaluated (an MX
-    short-circuit ``if_else``, a branch in the generated C) when no smaller set qualifies.
-
-    The same candidates in the same order as one :func:`enumerate_qp` call, so the same
-    result; the pairs (``m (m - 1) / 2`` of them) cost only where a QP needs two active rows.
-
-    Parameters
-    ----------
-    name : str
-        Function name (its C entry point).
-    n, m : int
-        Variables and rows.
-    tol : float
-        As :func:`enumerate_qp`.
-    """
-    H, g, G = ca.SX.sym("H", n, n), ca.SX.sym("g", n), ca.SX.sym("G", m, n)
-    h, z0 = ca.SX.sym("h", m), ca.SX.sym("z0", n)
-    ins, names = [H, g, G, h, z0], ["H", "g", "G", "h", "z0"]
-    tiers = [ca.Function(f"{name}_{k}", ins, [ca.vertcat(*enumerate_qp(H, g, G, h, z0, k, tol))],
-                         names, ["z_ok"]) for k in (1, 2)]
-    mx = [ca.MX.sym(a, s.sparsity()) for a, s in zip(names, ins, strict=True)]
-    first = tiers[0](*mx)
-    out = ca.if_else(first[n], first, tiers[1](*mx), True)  # pairs only if no smaller set
-    return ca.Function(name, mx, [out[:n], out[n]], names, ["z", "ok"])
-
-
-__all__ = ["SINGULAR", "enumerate_qp", "qp_function"]
+__all__ = ["SINGULAR", "enumerate_qp"]

@@ -89,6 +89,11 @@ N_P = 27
 #: coefficient (read by ``ds_alloc_friction`` only), task weights of ``cop`` (5).
 Q_LAYOUT = {"heel": 0, "toe": 1, "f_min": 2, "u_max": 3, "mu": 4, "task_weights": slice(5, 10)}
 N_Q = 10
+#: Largest active set the compiled allocations try (:func:`bipedcli.control.qp_enum.
+#: enumerate_qp`): single rows cover the shipped trajectory-A walk entirely; pairs of rows
+#: (needed on some gaits) cost 5-10x the C code and minutes of compilation, so a QP with
+#: two active rows is solved in Python (:func:`qp_small`).
+MAX_ACTIVE = 1
 #: What the diagonal W of eq. 2.41 weights: ``generalized`` -- the generalized forces
 #: ``S u`` (eq. 2.41 as printed); ``joint`` -- the joint torques ``u`` (eq. 2.41 with the
 #: full matrix ``S^-T diag(w) S^-1`` in place of ``W``).
@@ -367,20 +372,12 @@ def _compiled_allocations(x: ca.SX, P: ca.SX, ss_fam: tuple[ca.SX, ...],
     """``ss_alloc``, ``ds_alloc``, ``ds_alloc_friction`` of :func:`build_task_fl`.
 
     The QPs of :func:`cop_allocation` and :func:`contact_allocation` at their first level,
-    with the same rows, solved by :func:`bipedcli.control.qp_enum.qp_function` (MX functions
-    of ``(x, P, Q)``: the pairs of active rows are only evaluated where a QP needs them).
+    with the same rows, solved by :func:`bipedcli.control.qp_enum.enumerate_qp` with at most
+    :data:`MAX_ACTIVE` active rows (``ok = 0`` beyond: the Python allocation takes over).
     """
-    from bipedcli.control.qp_enum import qp_function
-
-    def _solve(name: str, H: ca.SX, gv: ca.SX, G: ca.SX, h: ca.SX, z0: ca.SX
-               ) -> tuple[ca.MX, ca.MX]:
-        fam = ca.Function(f"{name}_data", [x, P, Q], [H, gv, G, h, z0])
-        qp = qp_function(name, G.size2(), G.size1())
-        z, ok = qp(*fam(xm, Pm, Qm))
-        return z, ok
+    from bipedcli.control.qp_enum import enumerate_qp
 
     Q = ca.SX.sym("Q", N_Q)
-    xm, Pm, Qm = ca.MX.sym("x", x.sparsity()), ca.MX.sym("P", P.sparsity()), ca.MX.sym("Q", N_Q)
     heel, toe, f_min, u_max, mu = (Q[Q_LAYOUT[k]] for k in ("heel", "toe", "f_min", "u_max",
                                                              "mu"))
     tw = Q[Q_LAYOUT["task_weights"]]
@@ -392,8 +389,8 @@ def _compiled_allocations(x: ca.SX, P: ca.SX, ss_fam: tuple[ca.SX, ...],
     e0 = eye5[0, :]
     G_ss = ca.vertcat(-a_y, -e0 - toe * a_y, e0 + heel * a_y, eye5, -eye5)
     h_ss = ca.vertcat(c_y - f_min, toe * c_y, -heel * c_y, u_max * ca.SX.ones(10))
-    u_ss, ok_ss = _solve("taskfl_qp_ss", ca.mtimes(A.T, WA), ca.mtimes(WA.T, c - xdd_d),
-                         G_ss, h_ss, u_fl)
+    u_ss, ok_ss = enumerate_qp(ca.mtimes(A.T, WA), ca.mtimes(WA.T, c - xdd_d), G_ss, h_ss,
+                               z0=u_fl, max_active=MAX_ACTIVE)
     # double stance, contact_allocation: u = u_m - B lam, min u^T W_u u over lam
     u_m, B, F, W_u = ds_fam
     H = ca.mtimes([B.T, W_u, B])
@@ -406,16 +403,15 @@ def _compiled_allocations(x: ca.SX, P: ca.SX, ss_fam: tuple[ca.SX, ...],
     rows_c = (ca.vertcat(ca.horzcat(-b0[0], -b0[1] - heel), ca.horzcat(b0[0], b0[1] + toe)),
               ca.vertcat(-u_m[0] - heel * F[1], u_m[0] + toe * F[1]))
     rows_u = (ca.vertcat(-B, B), ca.vertcat(u_max - u_m, u_max + u_m))
-    B_m, u_m_m = ca.Function("taskfl_alloc_terms", [x, P], [B, u_m])(xm, Pm)
-    ins, names = [xm, Pm, Qm], ["x", "P", "Q"]
+    ins, names = [x, P, Q], ["x", "P", "Q"]
     out = {"ss_alloc": ca.Function("taskfl_ss_alloc", ins, [u_ss, ok_ss], names, ["u", "ok"])}
     for name, parts in (("ds_alloc", (rows_n, rows_c, rows_u)),
                         ("ds_alloc_friction", (rows_n, rows_f, rows_c, rows_u))):
         G_ds = ca.vertcat(*(r[0] for r in parts))
         h_ds = ca.vertcat(*(r[1] for r in parts))
-        lam, ok = _solve(f"taskfl_qp_{name}", H, gl, G_ds, h_ds, -ca.solve(H, gl))
-        out[name] = ca.Function(f"taskfl_{name}", ins, [u_m_m - ca.mtimes(B_m, lam), ok],
-                                names, ["u", "ok"])
+        lam, ok = enumerate_qp(H, gl, G_ds, h_ds, max_active=MAX_ACTIVE)
+        out[name] = ca.Function(f"taskfl_{name}", ins, [u_m - ca.mtimes(B, lam), ok], names,
+                                ["u", "ok"])
     return out
 
 

@@ -600,17 +600,22 @@ class TrackingLoop:
 
         return rhs
 
+    def _compiled_loop(self) -> dict[str, dict[str, Any]]:
+        """:func:`bipedcli.simulate.tracking_fns.step_functions` of this loop."""
+        from bipedcli.simulate.tracking_fns import step_functions
+
+        return step_functions(self.f, self.ref, {m: self.allocated(m) for m in ("ss", "ds")},
+                              self.s.friction is not None)
+
     def _stepper(self, name: str) -> Any:
         """``Mode.stepper`` factory of mode ``name``: one compiled call per attempt
-        (:func:`bipedcli.simulate.tracking_fns.step_function`), the attempt redone in Python
+        (:func:`bipedcli.simulate.tracking_fns.step_functions`), the attempt redone in Python
         (:func:`bipedcli.simulate.rk45c.numpy_stepper`) where the compiled step is not finite
         (an allocation it does not solve)."""
         from bipedcli.simulate.rk45c import numpy_stepper
-        from bipedcli.simulate.tracking_fns import N_S, N_SEG, step_function
+        from bipedcli.simulate.tracking_fns import N_S, N_SEG
 
-        s = self.s
-        fn = step_function(self.f, self.ref, name, self.allocated(name),
-                           s.friction is not None)["step"]
+        fn = self._compiled_loop()[name]["step"]
         rhs = self._rhs(name)
 
         def factory(rtol: float, atol: float, w: NDArray[np.float64]) -> Any:
@@ -658,11 +663,10 @@ class TrackingLoop:
 
     def _compiled_guards(self, name: str) -> Any:
         """``(t, x) -> g``: the five guard values of :meth:`_guard_values` in one compiled call
-        (:func:`bipedcli.simulate.tracking_fns.step_function`), in Python where it is NaN."""
-        from bipedcli.simulate.tracking_fns import N_S, N_SEG, step_function
+        (:func:`bipedcli.simulate.tracking_fns.step_functions`), in Python where it is NaN."""
+        from bipedcli.simulate.tracking_fns import N_S, N_SEG
 
-        fn = copy.copy(step_function(self.f, self.ref, name, self.allocated(name),
-                                     self.s.friction is not None)["guards"])
+        fn = copy.copy(self._compiled_loop()[name]["guards"])
         S = np.zeros(N_S)
         S[N_SEG:N_SEG + task_fl.N_P] = self.P
         S[N_SEG + task_fl.N_P:] = self.Q

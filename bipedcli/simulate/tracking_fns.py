@@ -22,7 +22,7 @@ number (NaN), so are the step's error norm and the guards, and the loop redoes t
 (or guard evaluation) in Python
 (:meth:`TrackingLoop._stepper <bipedcli.simulate.tracking.TrackingLoop>`).
 
-:func:`step_function` wraps it in :func:`bipedcli.simulate.dopri.dopri_step_function`: one C
+:func:`step_functions` wraps it in :func:`bipedcli.simulate.dopri.dopri_step_function`: one C
 call per Dormand–Prince attempt for ``RK45C`` (SciPy's RK45 step control,
 :mod:`bipedcli.simulate.rk45c`); results agree with RK45 on the Python right-hand side to
 round-off.
@@ -89,10 +89,10 @@ def _closed_loop(f: dict[str, Any], ref: Any, mode: str, allocated: bool, fricti
                        ["xdot", "g"])
 
 
-def step_function(fns: dict[str, Any], ref: Any, mode: str, allocated: bool,
-                  friction: bool) -> dict[str, Any]:
-    """Compiled Dormand–Prince step and guards of the closed loop in mode ``ss``/``ds``
-    (cached).
+def step_functions(fns: dict[str, Any], ref: Any, allocated: dict[str, bool],
+                   friction: bool) -> dict[str, dict[str, Any]]:
+    """Compiled Dormand–Prince steps and guards of the closed loop in both modes (cached;
+    one library).
 
     Parameters
     ----------
@@ -101,17 +101,16 @@ def step_function(fns: dict[str, Any], ref: Any, mode: str, allocated: bool,
         composed here).
     ref : SlipslReference
         The template (its tables are compiled in).
-    mode : {"ss", "ds"}
-        Single or double stance.
-    allocated : bool
-        The mode's torques come from an allocation QP (``cop`` / ``contact``).
+    allocated : dict of str to bool
+        Per mode (``ss``, ``ds``): its torques come from an allocation QP (``cop`` /
+        ``contact``).
     friction : bool
         With the friction rows (double stance ``contact`` with a friction coefficient).
 
     Returns
     -------
-    dict of str to CompiledFunction
-        ``step``: ``step(t, x, f, h, S, tol) -> (x_new, K, Q, err)`` of
+    dict
+        Per mode, ``step``: ``step(t, x, f, h, S, tol) -> (x_new, K, Q, err)`` of
         :func:`bipedcli.simulate.dopri.dopri_step_function`; ``guards``: ``(t, x, S) -> g``,
         the five values of ``<mode>_guard(_u)`` of
         :func:`~bipedcli.control.task_fl.build_task_fl` (NaN where the allocation falls
@@ -123,16 +122,21 @@ def step_function(fns: dict[str, Any], ref: Any, mode: str, allocated: bool,
     data = np.concatenate([ref.com_ss.ravel(), ref.com_ds.ravel(), ref.foot.ravel(), ref.t_ss,
                            ref.t_ds, [ref.T, ref.T1, ref.L]])
     tag = hashlib.sha256(data.tobytes()).hexdigest()[:12]
-    key = (id(fns), tag, mode, allocated, friction)
+    key = (id(fns), tag, allocated["ss"], allocated["ds"], friction)
     if key not in _CACHE:
-        loop = _closed_loop(fns, ref, mode, allocated, friction, tag)
-        t, x, S = (ca.MX.sym(n, loop.sparsity_in(i)) for i, n in enumerate(("t", "x", "S")))
-        xdot, g = loop(t, x, S)
-        rhs = ca.Function(f"{loop.name()}_rhs", [t, x, S], [xdot], ["t", "x", "S"], ["xdot"])
-        guards = ca.Function(f"{loop.name()}_guards", [t, x, S], [g], ["t", "x", "S"], ["g"])
-        step, gfn = compile_functions([dopri_step_function(rhs), guards])
-        _CACHE[key] = {"step": step, "guards": gfn}
+        group = []
+        for mode in ("ss", "ds"):
+            loop = _closed_loop(fns, ref, mode, allocated[mode], friction, tag)
+            t, x, S = (ca.MX.sym(n, loop.sparsity_in(i)) for i, n in enumerate("txS"))
+            xdot, g = loop(t, x, S)
+            ins, names = [t, x, S], ["t", "x", "S"]
+            rhs = ca.Function(f"{loop.name()}_rhs", ins, [xdot], names, ["xdot"])
+            group += [dopri_step_function(rhs),
+                      ca.Function(f"{loop.name()}_guards", ins, [g], names, ["g"])]
+        comp = compile_functions(group)
+        _CACHE[key] = {"ss": {"step": comp[0], "guards": comp[1]},
+                       "ds": {"step": comp[2], "guards": comp[3]}}
     return _CACHE[key]
 
 
-__all__ = ["N_S", "N_SEG", "step_function"]
+__all__ = ["N_S", "N_SEG", "step_functions"]
