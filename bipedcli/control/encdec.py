@@ -87,14 +87,16 @@ def levenberg_marquardt(fun: Any, x0: np.ndarray, tol: float = 1e-12, max_iter: 
     cost = float(F @ F)
     lam = lam0
     it = 0
-    while it < max_iter and np.max(np.abs(F)) >= tol:
+    # ``abs(v).max()``: np.max's value (NaN included) without its dispatch overhead (this
+    # runs a few times per control instant)
+    while it < max_iter and abs(F).max() >= tol:
         it += 1
         JtJ = J.T @ J
         g = J.T @ F
-        D = np.diag(np.maximum(np.diag(JtJ), 1e-12))
+        D = np.diag(np.maximum(JtJ.diagonal(), 1e-12))
         while True:
             if lam > 1e12:
-                return x, it, float(np.max(np.abs(F)))
+                return x, it, float(abs(F).max())
             try:
                 dx = -np.linalg.solve(JtJ + lam * D, g)
             except np.linalg.LinAlgError:
@@ -103,14 +105,14 @@ def levenberg_marquardt(fun: Any, x0: np.ndarray, tol: float = 1e-12, max_iter: 
             x_new = x + dx
             F_new, J_new = fun(x_new)
             c_new = float(F_new @ F_new)
-            if np.isfinite(c_new) and c_new < cost:
+            if math.isfinite(c_new) and c_new < cost:
                 x, F, J, cost = x_new, F_new, J_new, c_new
                 lam = max(lam / 10.0, 1e-12)
                 break
             lam *= 10.0
-        if np.max(np.abs(dx)) < 1e-15:
+        if abs(dx).max() < 1e-15:
             break
-    return x, it, float(np.max(np.abs(F)))
+    return x, it, float(abs(F).max())
 
 
 class EncoderDecoder:

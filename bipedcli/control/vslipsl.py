@@ -403,6 +403,10 @@ class VSLIPSLController:
         The natural trajectory to follow.
     gains : Gains, optional
         Default: Table 3.3 (``kappa_p = 200, kappa_d = 40, kappa_v = 40``), ``eps_num = 1e-7``.
+    compiled : bool
+        Evaluate :meth:`u_ss`/:meth:`u_ds` through generated C (:mod:`bipedcli.codegen`);
+        False: through CasADi's interpreter (the previous engine, for comparisons). ``fns``
+        are the CasADi functions either way.
 
     Examples
     --------
@@ -413,12 +417,19 @@ class VSLIPSLController:
     name = "vslipsl"
 
     def __init__(self, model: SLIPSLModel, reference: NaturalReference,
-                 gains: Gains | None = None) -> None:
+                 gains: Gains | None = None, compiled: bool = True) -> None:
         self.model = model
         self.reference = reference
         self.gains = gains or Gains()
         self.p = np.asarray(reference.p, dtype=float)
         self.fns = build_functions(model, self.gains)
+        self.compiled = compiled
+        if compiled:
+            from bipedcli.codegen import compile_functions
+
+            self._fast = dict(zip(("ss", "ds"),
+                                  compile_functions([self.fns["ss"], self.fns["ds"]]),
+                                  strict=True))
 
     def u_ss(self, x: np.ndarray, x_st: float = 0.0) -> tuple[np.ndarray, np.ndarray, float]:
         """Single stance stiffness inputs (eq. 3.14).
@@ -441,7 +452,11 @@ class VSLIPSLController:
         """
         z = np.array(x, dtype=float)
         z[0] -= x_st
-        u, h, _, det_a = self.fns["ss"](z, self.reference.ss(z[0]), self.p)
+        rho = self.reference.ss(z[0])
+        if self.compiled:
+            u, h, _, det_a = self._fast["ss"].fast(z, rho, self.p)
+            return u.copy(), h.copy(), float(det_a[0])
+        u, h, _, det_a = self.fns["ss"](z, rho, self.p)
         return np.asarray(u).reshape(-1), np.asarray(h).reshape(-1), float(det_a)
 
     def u_ds(self, x: np.ndarray, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -467,7 +482,11 @@ class VSLIPSLController:
         trail = float(feet[1])
         z[0] -= trail
         fl = np.array([float(feet[0]) - trail, 0.0])
-        u, h, _, det_a = self.fns["ds"](z, self.reference.ds(z[0]), fl, self.p)
+        rho = self.reference.ds(z[0])
+        if self.compiled:
+            u, h, _, det_a = self._fast["ds"].fast(z, rho, fl, self.p)
+            return u.copy(), h.copy(), float(det_a[0])
+        u, h, _, det_a = self.fns["ds"](z, rho, fl, self.p)
         return np.asarray(u).reshape(-1), np.asarray(h).reshape(-1), float(det_a)
 
     def describe(self) -> dict[str, Any]:
