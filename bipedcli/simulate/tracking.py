@@ -120,6 +120,8 @@ class SlipslReference:
         Single stance, double stance and step duration [s].
     L : float
         Step length [m].
+    samples : int
+        Samples per phase of the tables.
     """
 
     def __init__(self, entry: Entry, samples: int = 4001) -> None:
@@ -138,6 +140,7 @@ class SlipslReference:
         p = model_params(res)
         self.L = step_length(res)
         ss, ds = res.phases
+        self.samples = int(samples)
         self.T1, self.T2 = float(ss.T), float(ds.T)
         self.T = self.T1 + self.T2
         t1 = np.linspace(ss.t0, ss.t0 + ss.T, samples)
@@ -604,8 +607,20 @@ class TrackingLoop:
         """:func:`bipedcli.simulate.tracking_fns.step_functions` of this loop."""
         from bipedcli.simulate.tracking_fns import step_functions
 
-        return step_functions(self.f, self.ref, {m: self.allocated(m) for m in ("ss", "ds")},
+        return step_functions(self.f, self.ref.samples,
+                              {m: self.allocated(m) for m in ("ss", "ds")},
                               self.s.friction is not None)
+
+    def _loop_params(self) -> NDArray[np.float64]:
+        """A fresh ``S`` vector of :mod:`bipedcli.simulate.tracking_fns` (k and x_st zero)."""
+        from bipedcli.simulate import tracking_fns as tf
+
+        S = np.zeros(tf.n_s(self.ref.samples))
+        p0 = tf.N_SEG + task_fl.N_P
+        S[tf.N_SEG:p0] = self.P
+        S[p0:p0 + task_fl.N_Q] = self.Q
+        S[p0 + task_fl.N_Q:] = tf.reference_data(self.ref)
+        return S
 
     def _stepper(self, name: str) -> Any:
         """``Mode.stepper`` factory of mode ``name``: one compiled call per attempt
@@ -613,16 +628,13 @@ class TrackingLoop:
         (:func:`bipedcli.simulate.rk45c.numpy_stepper`) where the compiled step is not finite
         (an allocation it does not solve)."""
         from bipedcli.simulate.rk45c import numpy_stepper
-        from bipedcli.simulate.tracking_fns import N_S, N_SEG
 
         fn = self._compiled_loop()[name]["step"]
         rhs = self._rhs(name)
 
         def factory(rtol: float, atol: float, w: NDArray[np.float64]) -> Any:
             nx = 10
-            S = np.zeros(N_S)
-            S[N_SEG:N_SEG + task_fl.N_P] = self.P
-            S[N_SEG + task_fl.N_P:] = self.Q
+            S = self._loop_params()
             ins = [np.zeros(1), np.zeros(nx), np.zeros(nx), np.zeros(1), S,
                    np.array([rtol, atol])]
             outs = [np.zeros(nx), np.zeros(7 * nx), np.zeros(4 * nx), np.zeros(1)]
@@ -664,12 +676,8 @@ class TrackingLoop:
     def _compiled_guards(self, name: str) -> Any:
         """``(t, x) -> g``: the five guard values of :meth:`_guard_values` in one compiled call
         (:func:`bipedcli.simulate.tracking_fns.step_functions`), in Python where it is NaN."""
-        from bipedcli.simulate.tracking_fns import N_S, N_SEG
-
         fn = copy.copy(self._compiled_loop()[name]["guards"])
-        S = np.zeros(N_S)
-        S[N_SEG:N_SEG + task_fl.N_P] = self.P
-        S[N_SEG + task_fl.N_P:] = self.Q
+        S = self._loop_params()
         ins = [np.zeros(1), np.zeros(10), S]
         out = np.zeros(5)
         run = fn.bound([out], *ins)

@@ -5,22 +5,23 @@ the template's reference at ``t`` (:class:`~bipedcli.simulate.tracking.SlipslRef
 the torque allocation's QP and a compiled dynamics call. Here the same closed loop is one
 CasADi expression of ``(t, x, S)``:
 
-* the reference: the reference's tables as linear interpolants (the same lookup and the
-  same interpolation formula as ``SlipslReference._interp``), the step cycle (``floor(t /
-  T)``), the swing foot held at the foothold after the template's touch-down, relative to
-  the segment's stance foot;
-* the torques: eq. 2.31 / 2.41 or the allocations' QPs solved by enumerating active sets of
-  at most two rows (:mod:`bipedcli.control.qp_enum`; outputs ``ss_alloc``/``ds_alloc`` of
+* the reference: the reference's tables as linear interpolants on the phase's normalized
+  time (``SlipslReference._interp``'s lookup and formula; the normalized grid differs from
+  the stored one by round-off), the step cycle (``floor(t / T)``), the swing foot held at
+  the foothold after the template's touch-down, relative to the segment's stance foot;
+* the torques: eq. 2.31 / 2.41 or the allocations' QPs solved by enumerating their active
+  sets of one row (:mod:`bipedcli.control.qp_enum`; outputs ``ss_alloc``/``ds_alloc`` of
   :func:`bipedcli.control.task_fl.build_task_fl`);
 * the dynamics of :func:`~bipedcli.control.task_fl.build_task_fl`.
 
-``S = [k, x_st, P (task_fl.N_P), Q (task_fl.N_Q)]``: the segment's template step ``k`` and
-stance-foot position ``x_st`` [m], the controller's parameter vector (its reference slots are
-ignored: the reference is computed from ``t``) and the allocation settings. Where an
-allocation needs more than two active rows (or a relaxed level) the right-hand side is not a
-number (NaN), so are the step's error norm and the guards, and the loop redoes that step
-(or guard evaluation) in Python
-(:meth:`TrackingLoop._stepper <bipedcli.simulate.tracking.TrackingLoop>`).
+``S = [k, x_st, P (task_fl.N_P), Q (task_fl.N_Q), reference data]``: the segment's template
+step ``k`` and stance-foot position ``x_st`` [m], the controller's parameter vector (its
+reference slots are ignored: the reference is computed from ``t``), the allocation settings
+and the reference (:func:`reference_data`: its durations, step length, touch-down foot and
+tables), so one compiled library serves every gait. Where an allocation needs two or more
+active rows (or a relaxed level) the right-hand side is not a number (NaN), so are the step's
+error norm and the guards, and the loop redoes that step (or guard evaluation) in Python
+(``TrackingLoop._stepper`` in :mod:`bipedcli.simulate.tracking`).
 
 :func:`step_functions` wraps it in :func:`bipedcli.simulate.dopri.dopri_step_function`: one C
 call per Dormand–Prince attempt for ``RK45C`` (SciPy's RK45 step control,
@@ -30,7 +31,6 @@ round-off.
 
 from __future__ import annotations
 
-import hashlib
 import math
 from typing import Any
 
@@ -41,42 +41,67 @@ from bipedcli.control import task_fl
 
 #: Entries of ``S`` before ``P``: template step k, stance-foot x [m].
 N_SEG = 2
-N_S = N_SEG + task_fl.N_P + task_fl.N_Q
+#: Scalars of the reference data (after ``P`` and ``Q`` in ``S``): T, T1, T2 [s], L [m], the
+#: swing foot's x, y [m] and vertical velocity [m/s] at the template's touch-down.
+N_REF_SCALARS = 7
+#: Reference tables in ``S`` (each ``samples x 6``, row-major), in this order.
+TABLES = ("com_ss", "com_ds", "foot")
 
 _CACHE: dict[tuple, dict[str, Any]] = {}
 
 
-def _reference(ref: Any, t: ca.MX, k: ca.MX, x_st: ca.MX, tag: str) -> ca.MX:
-    """``TrackingLoop.ref_vector`` as an expression: the 12 reference entries at ``t``."""
-    tabs = {name: ca.interpolant(f"taskfl_ref_{name}_{tag}", "linear", [grid],
-                                 np.ascontiguousarray(tab).ravel())
-            for name, grid, tab in (("com_ss", ref.t_ss, ref.com_ss),
-                                    ("com_ds", ref.t_ds, ref.com_ds),
-                                    ("foot", ref.t_ss, ref.foot))}
-    T, T1, L = float(ref.T), float(ref.T1), float(ref.L)
+def n_s(samples: int) -> int:
+    """Length of ``S`` for a reference of ``samples`` samples per phase."""
+    return N_SEG + task_fl.N_P + task_fl.N_Q + N_REF_SCALARS + len(TABLES) * 6 * samples
+
+
+def reference_data(ref: Any) -> np.ndarray:
+    """The reference part of ``S``: :data:`N_REF_SCALARS` scalars, then :data:`TABLES`."""
+    td = ref.foot[-1]
+    scalars = [ref.T, ref.T1, ref.T2, ref.L, td[0], td[1], td[3]]
+    return np.concatenate([np.asarray(scalars, dtype=float)]
+                          + [np.ascontiguousarray(getattr(ref, k)).ravel() for k in TABLES])
+
+
+def _reference(t: ca.MX, k: ca.MX, x_st: ca.MX, R: ca.MX, samples: int) -> ca.MX:
+    """``TrackingLoop.ref_vector`` as an expression: the 12 reference entries at ``t``.
+
+    ``R`` is :func:`reference_data`. The tables are linear interpolants on the phase's
+    normalized time (``tau / T1``, ``tau / T2``; grid ``linspace(0, 1, samples)``), which
+    differs from ``SlipslReference._interp`` on the stored time grid by round-off only.
+    """
+    T, T1, T2, L, td0, td1, td3 = (R[i] for i in range(N_REF_SCALARS))
+    grid = np.linspace(0.0, 1.0, samples)
+    size = 6 * samples
+    tab = {}
+    for i, name in enumerate(TABLES):
+        lo = N_REF_SCALARS + i * size
+        fn = ca.interpolant(f"taskfl_ref_{samples}", "linear", [grid], 6)
+        tab[name] = (fn, R[lo:lo + size])
     j = ca.floor(t / T)
     tau = t - j * T
-    com = ca.if_else(tau < T1, tabs["com_ss"](tau), tabs["com_ds"](tau - T1))
+    ss, ds = tab["com_ss"], tab["com_ds"]
+    com = ca.if_else(tau < T1, ss[0](tau / T1, ss[1]), ds[0]((tau - T1) / T2, ds[1]))
     com = ca.vertcat(com[0] + j * L, com[1:])
     tau_k = t - k * T
-    td = ref.foot[-1]
-    after = ca.vertcat(float(td[0]), float(td[1]) + float(td[3]) * (tau_k - T1), 0.0,
-                       float(td[3]), 0.0, 0.0)
-    foot = ca.if_else(tau_k <= T1, tabs["foot"](ca.fmax(tau_k, 0.0)), after)
+    after = ca.vertcat(td0, td1 + td3 * (tau_k - T1), 0.0, td3, 0.0, 0.0)
+    ft = tab["foot"]
+    foot = ca.if_else(tau_k <= T1, ft[0](ca.fmax(tau_k, 0.0) / T1, ft[1]), after)
     foot = ca.vertcat(foot[0] + k * L, foot[1:])
     return ca.vertcat(com[0] - x_st, com[1:6], foot[0] - x_st, foot[1:6])
 
 
-def _closed_loop(f: dict[str, Any], ref: Any, mode: str, allocated: bool, friction: bool,
-                 tag: str) -> ca.Function:
+def _closed_loop(f: dict[str, Any], samples: int, mode: str, allocated: bool,
+                 friction: bool) -> ca.Function:
     """``(t, x, S) -> (xdot, g)`` of mode ``ss``/``ds``: the right-hand side and the five
     guard values of ``<mode>_guard(_u)`` (both NaN where the allocation falls back)."""
-    t, x, S = ca.MX.sym("t"), ca.MX.sym("x", 10), ca.MX.sym("S", N_S)
-    r = _reference(ref, t, S[0], S[1], tag)
+    t, x, S = ca.MX.sym("t"), ca.MX.sym("x", 10), ca.MX.sym("S", n_s(samples))
+    p_end = N_SEG + task_fl.N_P + task_fl.N_Q
+    r = _reference(t, S[0], S[1], S[p_end:], samples)
     p0 = N_SEG + task_fl.N_REF
     P = ca.vertcat(r, S[p0:N_SEG + task_fl.N_P])
     if allocated:
-        Q = S[N_SEG + task_fl.N_P:]
+        Q = S[N_SEG + task_fl.N_P:p_end]
         name = ("ds_alloc_friction" if friction else "ds_alloc") if mode == "ds" else "ss_alloc"
         u, ok = f[name].function(x, P, Q)
         good = ok > 0.5
@@ -85,11 +110,11 @@ def _closed_loop(f: dict[str, Any], ref: Any, mode: str, allocated: bool, fricti
     else:
         xdot = f[f"{mode}_rhs"].function(x, P)
         g = f[f"{mode}_guard"].function(x, P)
-    return ca.Function(f"taskfl_full_{mode}_{tag}", [t, x, S], [xdot, g], ["t", "x", "S"],
-                       ["xdot", "g"])
+    return ca.Function(f"taskfl_full_{mode}_{samples}", [t, x, S], [xdot, g],
+                       ["t", "x", "S"], ["xdot", "g"])
 
 
-def step_functions(fns: dict[str, Any], ref: Any, allocated: dict[str, bool],
+def step_functions(fns: dict[str, Any], samples: int, allocated: dict[str, bool],
                    friction: bool) -> dict[str, dict[str, Any]]:
     """Compiled Dormand–Prince steps and guards of the closed loop in both modes (cached;
     one library).
@@ -99,8 +124,9 @@ def step_functions(fns: dict[str, Any], ref: Any, allocated: dict[str, bool],
     fns : dict
         :func:`bipedcli.simulate.tracking.compiled`'s functions (their CasADi functions are
         composed here).
-    ref : SlipslReference
-        The template (its tables are compiled in).
+    samples : int
+        Samples per phase of the reference's tables (they are part of ``S``: one library
+        serves every gait).
     allocated : dict of str to bool
         Per mode (``ss``, ``ds``): its torques come from an allocation QP (``cop`` /
         ``contact``).
@@ -119,14 +145,11 @@ def step_functions(fns: dict[str, Any], ref: Any, allocated: dict[str, bool],
     from bipedcli.codegen import compile_functions
     from bipedcli.simulate.dopri import dopri_step_function
 
-    data = np.concatenate([ref.com_ss.ravel(), ref.com_ds.ravel(), ref.foot.ravel(), ref.t_ss,
-                           ref.t_ds, [ref.T, ref.T1, ref.L]])
-    tag = hashlib.sha256(data.tobytes()).hexdigest()[:12]
-    key = (id(fns), tag, allocated["ss"], allocated["ds"], friction)
+    key = (id(fns), samples, allocated["ss"], allocated["ds"], friction)
     if key not in _CACHE:
         group = []
         for mode in ("ss", "ds"):
-            loop = _closed_loop(fns, ref, mode, allocated[mode], friction, tag)
+            loop = _closed_loop(fns, samples, mode, allocated[mode], friction)
             t, x, S = (ca.MX.sym(n, loop.sparsity_in(i)) for i, n in enumerate("txS"))
             xdot, g = loop(t, x, S)
             ins, names = [t, x, S], ["t", "x", "S"]
@@ -139,4 +162,4 @@ def step_functions(fns: dict[str, Any], ref: Any, allocated: dict[str, bool],
     return _CACHE[key]
 
 
-__all__ = ["N_S", "N_SEG", "step_functions"]
+__all__ = ["N_REF_SCALARS", "N_SEG", "TABLES", "n_s", "reference_data", "step_functions"]
