@@ -305,22 +305,52 @@ def _compiled(model: FiveLinkModel, ds_control: str, contact: bool) -> dict[str,
             model.fn.com_velocity(x[:5], x[5:], model.p_default)]))
         qp_keys = [k for k in ("ss_qp", "ds_qp") if k in f]
         fns += [f[k] for k in qp_keys]
+        fns += [_enumerated_contact_qp(f[k], x, P) for k in qp_keys]
         c = compile_functions(fns)
         _FNS[key] = {"rhs": dict(zip(PHASES, c[0:3], strict=True)),
                      "aux": dict(zip(PHASES, c[3:6], strict=True)),
                      "lam": dict(zip(PHASES[1:], c[6:8], strict=True)), "kin": c[8],
-                     "qp": {k[:2]: fn for k, fn in zip(qp_keys, c[9:], strict=True)}}
+                     "qp": {k[:2]: fn for k, fn in zip(qp_keys, c[9:9 + len(qp_keys)],
+                                                       strict=True)},
+                     "alloc": {k[:2]: fn for k, fn in zip(qp_keys, c[9 + len(qp_keys):],
+                                                          strict=True)}}
     return _FNS[key]
+
+
+def _enumerated_contact_qp(qp: ca.Function, x: ca.SX, P: ca.SX) -> ca.Function:
+    """``(x, P, f_min) -> (u, ok)``: :func:`bipedcli.control.vs_ba.contact_torques` at its
+    first level (all rows) in generated code, by :func:`bipedcli.control.qp_enum.enumerate_qp`
+    over active sets of at most one row; ``ok = 0``: the Python QP decides."""
+    from bipedcli.control.qp_enum import enumerate_qp
+
+    f_min = ca.SX.sym("f_min")
+    H, g, Fy_u, Fy_0, u_law = qp(x, P)
+    u_max = P[vs_ba.P_LAYOUT["u_max"].start]
+    eye = ca.SX.eye(4)
+    G = ca.vertcat(-ca.reshape(Fy_u, -1, 4), eye, -eye)
+    h = ca.vertcat(ca.vec(Fy_0) - f_min, u_max * ca.SX.ones(8))
+    u, ok = enumerate_qp(ca.reshape(H, 4, 4), ca.vec(g), G, h, z0=ca.vec(u_law), max_active=1)
+    return ca.Function(f"{qp.name()}_enum", [x, P, f_min], [u, ok], ["x", "P", "f_min"],
+                       ["u", "ok"])
 
 
 class _ContactTorques:
     """A phase's compiled function of ``(x, P)`` whose torques ``P["u_qp"]`` are first solved
     by :func:`bipedcli.control.vs_ba.contact_torques` at ``(x, P)`` (``contact``)."""
 
-    def __init__(self, inner: Any, qp: Any, settings: VSBASettings) -> None:
-        self.inner, self.qp, self.s = inner, qp, settings
+    def __init__(self, inner: Any, qp: Any, alloc: Any, settings: VSBASettings) -> None:
+        self.inner, self.qp, self.alloc, self.s = inner, qp, alloc, settings
+        self._f_min = np.array([float(settings.min_normal_force)])
+        #: solve the QP in generated code first (False: always in Python, the previous
+        #: engine, for comparisons)
+        self.compiled = True
 
     def fast(self, x: NDArray[np.float64], P: NDArray[np.float64]) -> Any:
+        if self.compiled:
+            u, ok = self.alloc.fast(x, P, self._f_min)
+            if ok[0] > 0.5:
+                P[vs_ba.P_LAYOUT["u_qp"]] = u
+                return self.inner.fast(x, P)
         H, g, Fy_u, Fy_0, u_law = (np.array(v, dtype=float) for v in self.qp.fast(x, P))
         u, _ = vs_ba.contact_torques(H, g, Fy_u, Fy_0, u_law, self.s.torque_limit,
                                      self.s.min_normal_force)
@@ -365,7 +395,8 @@ class VSBALoop(SampledLoop):
         for phase, qp in fns["qp"].items():  # contact: the phase's torques are a QP
             for table in (self._rhs, self._aux, self._lam):
                 if phase in table:
-                    table[phase] = _ContactTorques(table[phase], qp, self.s)
+                    table[phase] = _ContactTorques(table[phase], qp, fns["alloc"][phase],
+                                                   self.s)
         self.P = vs_ba.pack_p(self.s.kp, self.s.kd, self.s.torque_limit)
         self._ref_k = np.zeros(10)  # q*, qdot* at the last control instant
         self._u_ba = np.zeros(2)

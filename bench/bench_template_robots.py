@@ -1,0 +1,140 @@
+"""The template-driven robots, previous and current engine side by side (issue 18).
+
+For each case the same run is simulated with the previous path and the current one in this
+process (after one warm-up run each, so compilation is not timed), best CPU time of
+``--repeat``:
+
+* ``task-fl``: ``TrackingLoop(compiled_allocation=False)`` (the allocation QPs in Python,
+  SciPy's RK45 on a Python right-hand side) against the default (QPs in generated code, the
+  closed loop as one compiled Dormand–Prince step, RK45C);
+* ``vslipsl`` (the Table 3.2 robot on VSLIP-SL) and ``vs-ba``: the VSLIP-SL controller
+  through CasADi's interpreter (``ctrl.compiled = False``) and, with contact limits, the
+  contact QP in Python against generated C.
+
+Printed per case: CPU time [s] and real-time factor of both, the speed-up, the largest state
+difference between them and, for task-fl, the previous engine's own round-off sensitivity
+(the largest state difference after scaling its initial state by ``1 + 1e-13``): on gaits
+whose allocations switch active sets at grazing contacts that sensitivity is as large as the
+difference between the engines.
+
+Run as a script::
+
+    .venv/bin/python bench/bench_template_robots.py [--duration 10] [--repeat 2]
+        [--cases task-fl:slipsl-A,vslipsl:slipsl-ch3,vs-ba:slipsl-vsba]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from typing import Any
+
+import numpy as np
+
+#: Default cases, ``run type:gait`` (``vs-ba+contact``: ``--ds-control pd-gravity
+#: --contact-limits``, a QP per right-hand side).
+CASES = ("task-fl:slipsl-A", "task-fl:slipsl-A-slow", "task-fl:slipsl-ch3",
+         "vslipsl:slipsl-ch3", "vs-ba:slipsl-vsba", "vs-ba+contact:slipsl-vsba")
+
+
+def _taskfl(gait: str, duration: float, compiled: bool, scale: float = 1.0
+            ) -> tuple[float, np.ndarray, str, dict[str, Any]]:
+    from bipedcli.models import five_link
+    from bipedcli.simulate.runs import RunRequest
+    from bipedcli.simulate.tracking import SlipslReference, TrackingLoop, prepare_taskfl
+    from bipedcli.store import open_library
+
+    req = RunRequest(gait=gait, controller="task-fl", duration=duration, torque_limit=200.0)
+    _, entry, settings, options = prepare_taskfl(req, open_library())
+    loop = TrackingLoop(five_link(preset="table_2_3", actuation="full"),
+                        SlipslReference(entry), settings, options,
+                        compiled_allocation=compiled)
+    if scale != 1.0:
+        x0 = loop.initial_state()
+        loop.initial_state = lambda: x0 * scale  # type: ignore[method-assign]
+    tr = loop.run(duration)
+    return tr.cpu_time, tr.sim.x, tr.sim.outcome, loop.step_counts
+
+
+def _on_vslipsl(run_type: str, gait: str, duration: float, compiled: bool
+                ) -> tuple[float, np.ndarray, str, dict[str, Any]]:
+    from bipedcli.control.vslipsl import NaturalReference
+    from bipedcli.optimize.slipsl.trajectory import result_from_entry
+    from bipedcli.simulate.runs import RunRequest
+    from bipedcli.store import open_library
+
+    kw: dict[str, Any] = {}
+    if run_type == "vslipsl":
+        from bipedcli.simulate.vslipsl_robot import RobotLoop as Loop
+        from bipedcli.simulate.vslipsl_robot import prepare_vslipsl_robot as prepare
+    else:
+        from bipedcli.simulate.vsba_robot import VSBALoop as Loop
+        from bipedcli.simulate.vsba_robot import prepare_vsba as prepare
+        if run_type == "vs-ba+contact":
+            kw = {"contact_limits": True, "ds_control": "pd-gravity"}
+    prep = prepare(RunRequest(gait=gait, controller=run_type.split("+")[0],
+                              duration=duration, torque_limit=200.0, **kw), open_library())
+    loop = Loop(NaturalReference(result_from_entry(prep.gait)), prep.settings)
+    loop.ctrl.compiled = compiled
+    for table in ("_rhs", "_aux", "_lam"):  # vs-ba contact QPs (_ContactTorques)
+        for fn in getattr(loop, table, {}).values():
+            if hasattr(fn, "alloc"):
+                fn.compiled = compiled
+    run = loop.run(duration, prep.pushes)
+    return run.cpu_time, run.samples["x"], "walked" if run.walked else f"fell ({run.fall})", {}
+
+
+def measure(case: str, duration: float, repeat: int) -> dict[str, Any]:
+    """Previous and current engine of one ``run type:gait`` case (module docstring)."""
+    run_type, gait = case.split(":")
+
+    def go(compiled: bool) -> tuple[float, np.ndarray, str, dict[str, Any]]:
+        if run_type == "task-fl":
+            return _taskfl(gait, duration, compiled)
+        return _on_vslipsl(run_type, gait, duration, compiled)
+
+    go(False)
+    go(True)  # warm-up: compiled functions built or loaded
+    rows = {}
+    for compiled in (False, True):
+        best = None
+        for _ in range(repeat):
+            r = go(compiled)
+            best = r if best is None or r[0] < best[0] else best
+        rows[compiled] = best
+    (c0, x0, o0, _), (c1, x1, o1, counts) = rows[False], rows[True]
+    n = min(len(x0), len(x1))
+    out = {"case": case, "previous_cpu": c0, "current_cpu": c1, "previous_rtf": duration / c0,
+           "current_rtf": duration / c1, "speedup": c0 / c1,
+           "max_dx": float(np.max(np.abs(x0[:n] - x1[:n]))), "outcomes": (o0, o1),
+           "steps": counts, "own_sensitivity": None}
+    if run_type == "task-fl":
+        xp = _taskfl(gait, duration, False, 1.0 + 1e-13)[1]
+        m = min(len(x0), len(xp))
+        out["own_sensitivity"] = float(np.max(np.abs(x0[:m] - xp[:m])))
+    return out
+
+
+def main() -> None:
+    """Measure the cases and print one line each."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--cases", default=",".join(CASES))
+    args = ap.parse_args()
+    print(f"{args.duration:g} s runs, best CPU time of {args.repeat}, load "
+          f"{os.getloadavg()[0]:.1f}, {time.strftime('%Y-%m-%d %H:%M')}")
+    for case in args.cases.split(","):
+        r = measure(case, args.duration, args.repeat)
+        sens = ("" if r["own_sensitivity"] is None
+                else f"  previous vs previous(x0*(1+1e-13)) {r['own_sensitivity']:.1e}")
+        steps = f"  steps {r['steps']}" if r["steps"] else ""
+        print(f"{r['case']:<22} previous {r['previous_cpu']:7.3f} s ({r['previous_rtf']:5.1f}x RT)"
+              f"  current {r['current_cpu']:7.3f} s ({r['current_rtf']:5.1f}x RT)"
+              f"  x{r['speedup']:.2f}  max|dx| {r['max_dx']:.1e}{sens}"
+              f"  {r['outcomes'][0]} / {r['outcomes'][1]}{steps}")
+
+
+if __name__ == "__main__":
+    main()
