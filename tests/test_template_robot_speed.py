@@ -131,3 +131,28 @@ def test_robots_on_vslipsl_compiled_controller_is_bit_identical(shipped_library,
     assert runs[0].walked and runs[1].walked
     for key in ("t", "x", "u", "u_template"):
         np.testing.assert_array_equal(runs[0].samples[key], runs[1].samples[key])
+
+
+def test_vsba_contact_qp_in_generated_code_matches_python(shipped_library):
+    """vs-ba with contact limits: the contact QP through the enumeration (Python only where
+    it needs two active rows) gives the Python QP's run to round-off."""
+    from bipedcli.control.vslipsl import NaturalReference
+    from bipedcli.optimize.slipsl.trajectory import result_from_entry
+    from bipedcli.simulate.runs import RunRequest
+    from bipedcli.simulate.vsba_robot import VSBALoop, prepare_vsba
+
+    prep = prepare_vsba(RunRequest(gait="slipsl-vsba", controller="vs-ba", duration=0.3,
+                                   torque_limit=200.0, contact_limits=True,
+                                   ds_control="pd-gravity"), open_library())
+    ref = NaturalReference(result_from_entry(prep.gait))
+    runs, wrapped = [], []
+    for compiled in (False, True):
+        loop = VSBALoop(ref, prep.settings)
+        fns = [fn for fn in loop._rhs.values() if hasattr(fn, "alloc")]
+        for fn in fns:
+            fn.compiled = compiled
+        wrapped.append(len(fns))
+        runs.append(loop.run(0.3, prep.pushes))
+    assert wrapped[0] > 0 and runs[0].walked == runs[1].walked
+    np.testing.assert_allclose(runs[1].samples["x"], runs[0].samples["x"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(runs[1].samples["u"], runs[0].samples["u"], rtol=0, atol=1e-6)
