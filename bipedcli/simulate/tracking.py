@@ -857,11 +857,12 @@ class TrackingLoop:
             P = self._P(float(t[i]), seg)
             if self.allocated(name):
                 u_c, status = self.torques(name, X[i], P)
-                vals = self.f[f"{name}_aux_u"](X[i], P, u_c)
+                vals = self.f[f"{name}_aux_u"].fast(X[i], P, u_c)
                 out["allocation_status"][i] = status
             else:
-                vals = self.f[f"{name}_aux"](X[i], P)
+                vals = self.f[f"{name}_aux"].fast(X[i], P)
                 out["allocation_status"][i] = -1
+            # the function's own buffers, copied into ``out`` before the next call
             u, u_raw, err, cop, R, lam, com, foot = (np.asarray(v).reshape(-1) for v in vals)
             out["u"][i], out["u_raw"][i], out["error"][i] = u, u_raw, err
             out["cop"][i], out["R_st"][i], out["lam"][i] = cop[0], R, lam
