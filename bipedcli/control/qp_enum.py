@@ -1,15 +1,17 @@
 """Small dense QPs solved in generated code by enumerating their small active sets.
 
 The torque allocations of the task-fl robot (:func:`bipedcli.control.task_fl.cop_allocation`,
-:func:`bipedcli.control.task_fl.contact_allocation`) solve, at every right-hand-side
-evaluation, a strictly convex QP
+:func:`bipedcli.control.task_fl.contact_allocation`) and vs-ba's contact torques
+(:func:`bipedcli.control.vs_ba.contact_torques`) solve, at every right-hand-side evaluation,
+a strictly convex QP
 
     ``min 0.5 z^T H z + g^T z  s.t.  G z <= h``
 
-with 2 or 5 variables and 8-18 rows, whose solution has at most two active rows nearly
-always. :func:`enumerate_qp` writes that solution as a CasADi expression (so it is compiled
-with the dynamics by :mod:`bipedcli.codegen`, no Python per call): for every candidate active
-set ``a`` with at most ``max_active`` rows, the equality-constrained minimum
+with 2, 4 or 5 variables and 9-18 rows, whose solution has no or one active row most of the
+time (every evaluation of the shipped trajectory-A walk). :func:`enumerate_qp` writes that
+solution as a CasADi expression (so it is compiled with the dynamics by
+:mod:`bipedcli.codegen`, no Python per call): for every candidate active set ``a`` with at
+most ``max_active`` rows, the equality-constrained minimum
 
     ``z_a = z0 - H^-1 G_a^T lam_a``,  ``lam_a = (G_a H^-1 G_a^T)^-1 (G_a z0 - h_a)``
 
@@ -19,7 +21,9 @@ rows, then pairs, in row order) that is feasible with ``lam_a >= 0`` (checked on
 which for a strictly convex QP only its minimizer satisfies. ``ok = 0`` when no candidate
 qualifies (more than ``max_active`` active rows, or inconsistent rows); the caller then falls
 back to the exact Python solver (:func:`bipedcli.control.task_fl.qp_small`). In two variables
-``max_active = 2`` is complete (a vertex's normal cone is spanned by two of its rows).
+``max_active = 2`` is complete (a vertex's normal cone is spanned by two of its rows); the
+allocations compile ``max_active = 1`` (pairs multiply the C code by 5-10, see
+:data:`bipedcli.control.task_fl.MAX_ACTIVE`).
 
 The tolerances are those of :func:`~bipedcli.control.task_fl.qp_small`: a row counts as
 satisfied within ``tol (1 + |h_i|)``, a multiplier as non-negative down to ``-tol (1 +

@@ -200,7 +200,7 @@ def build_task_fl(model: FiveLinkModel) -> dict[str, ca.Function]:
         ``ss_alloc``/``ds_alloc``/``ds_alloc_friction(x, P, Q) -> (u, ok)``: the torques of
         :func:`cop_allocation` / :func:`contact_allocation` (without / with the friction
         rows) at their first level ("all constraints") in generated code, ``ok = 0`` when
-        that needs more than two active rows or is infeasible (the caller then runs the
+        that needs two or more active rows or is infeasible (the caller then runs the
         Python allocation); ``Q`` is laid out by :data:`Q_LAYOUT`.
         ``P`` is laid out by :data:`P_LAYOUT`.
     """

@@ -398,7 +398,7 @@ class TrackingLoop:
     compiled_allocation : bool
         Solve the allocations' QPs in generated code (``ss_alloc``/``ds_alloc`` of
         :func:`bipedcli.control.task_fl.build_task_fl`), falling back to the Python
-        allocation where that needs more than two active rows or a relaxed level; False:
+        allocation where that needs two or more active rows or a relaxed level; False:
         the Python allocation at every evaluation (the previous engine, for comparisons).
     """
 
@@ -436,9 +436,9 @@ class TrackingLoop:
         #: Dormand–Prince attempts in one compiled call / redone in Python (an allocation
         #: outside the compiled QP's reach)
         self.step_counts = {"compiled": 0, "python": 0}
-        #: ``RK45`` runs as ``RK45C`` on the compiled closed-loop step (same method and step
-        #: control, equal to round-off; :mod:`bipedcli.simulate.tracking_fns`)
-        self.compiled_step = compiled_allocation and self.options.method == "RK45"
+        #: ``RK45`` (and ``RK45C``) runs as ``RK45C`` on the compiled closed-loop step (same
+        #: method and step control, equal to round-off; :mod:`bipedcli.simulate.tracking_fns`)
+        self.compiled_step = compiled_allocation and self.options.method in ("RK45", "RK45C")
         self._bound: list[tuple[list, list]] = []
 
     # -------------------------------------------------------------- reference in P
@@ -564,7 +564,7 @@ class TrackingLoop:
         s = self.s
         if self.compiled_allocation and self.allocated(name):
             u, ok = self._alloc[name].fast(x, P, self.Q)
-            if ok[0] > 0.5:  # all constraints met with at most two active rows: status 0
+            if ok[0] > 0.5:  # all constraints met with at most one active row: status 0
                 self.alloc_counts["compiled"] += 1
                 return u.copy(), 0
         self.alloc_counts["python"] += int(self.allocated(name))
