@@ -80,6 +80,8 @@ TORQUE_LIMIT = 200.0
 MODE = "single_stance"
 #: How reference knots are handled (see :class:`ClosedLoop`).
 KNOT_MODES = ("restart", "free")
+#: Engines (see :class:`ClosedLoop`).
+ENGINES = ("compiled", "python")
 
 
 @dataclass(frozen=True)
@@ -110,6 +112,12 @@ class FallLimits:
         Longest step [s]; None: three times the gait's step time, at least 1.5 s.
     step_timeout : bool
         A step longer than ``max_step_time`` is a fall.
+    knee_stop : float or None
+        Stiffness [Nm/rad] of a mechanical stop on each knee at ``knee_min`` (a stiff
+        unilateral spring-damper in the dynamics, the way a robot's knee is built) instead of
+        the knee-hyperextension fall rule; None: no stop (``knee_min`` is a fall rule).
+    knee_stop_damping : float
+        Damping [Nm s/rad] of that stop (it pushes, never pulls).
     phase_margin : float or None
         How far the phase variable may fall below the reference's range [rad] (phase only).
     """
@@ -124,15 +132,30 @@ class FallLimits:
     phase_margin: float | None = 0.3
     knee_ground: bool = True
     step_timeout: bool = True
+    knee_stop: float | None = None
+    knee_stop_damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.knee_stop is not None and self.knee_min is None:
+            raise InputError("knee_stop needs knee_min (the stop's angle [rad]); "
+                             "set knee_min=-0.1 or knee_stop=off")
 
     def describe(self) -> dict[str, Any]:
-        """Canonical JSON-able form (the two switches only when off, so the keys of runs
-        stored before they existed stay valid)."""
+        """Canonical JSON-able form (the switches only when off and the knee stop only when
+        set, so the keys of runs stored before they existed stay valid)."""
         d = dict(self.__dict__)
         for name in _SWITCHES:
             if d[name]:
                 d.pop(name)
+        if d["knee_stop"] is None:
+            d.pop("knee_stop")
+            d.pop("knee_stop_damping")
         return d
+
+    @property
+    def knee_rule(self) -> bool:
+        """Whether knee hyperextension past ``knee_min`` is a fall (no mechanical stop)."""
+        return self.knee_min is not None and self.knee_stop is None
 
     @property
     def rule_set(self) -> str:
@@ -147,7 +170,10 @@ def _g(v: float | None) -> str:
 #: Rule switches of :class:`FallLimits` (booleans).
 _SWITCHES = ("knee_ground", "step_timeout")
 #: Limits that a per-limit override may set to ``off`` (``None``).
-_OPTIONAL = ("hip_min", "torso_top_min", "torso_max", "knee_min", "phase_margin")
+_OPTIONAL = ("hip_min", "torso_top_min", "torso_max", "knee_min", "phase_margin", "knee_stop")
+#: Limits that must be >= 0 when set.
+_NON_NEGATIVE = ("min_progress", "min_step_time", "max_step_time", "torso_max", "phase_margin",
+                 "knee_stop", "knee_stop_damping")
 
 #: Named fall-rule sets. ``strict``: every rule (the default; what all runs used before
 #: 2026-12-21). ``thesis``: only the failure section 6.3 states (alpha at lift-off above
@@ -158,6 +184,10 @@ FALL_RULES: dict[str, FallLimits] = {
     "strict": FallLimits(),
     "thesis": FallLimits(hip_min=0.0, torso_top_min=0.0, torso_max=None, knee_min=None,
                          phase_margin=None, step_timeout=False),
+    # strict's rules, but the knees hyperextend only against a mechanical stop at -0.1 rad:
+    # 1e4 Nm/rad (1 deg of overtravel at 175 Nm), 100 Nm s/rad (about critical for a
+    # 0.25 kg m^2 shank about the knee); docs/chapter6.md "The knee limit"
+    "knee-stop": FallLimits(knee_stop=1e4, knee_stop_damping=100.0),
 }
 
 
@@ -210,15 +240,16 @@ def fall_limits(rules: str = "strict", overrides: Sequence[str] = ()) -> FallLim
         except ValueError:
             raise InputError(f"--fall-limit {item!r}: {raw!r} is not a number or 'off'"
                              ) from None
-        if not math.isfinite(v) or (name in ("min_progress", "min_step_time",
-                                             "max_step_time", "torso_max",
-                                             "phase_margin") and v < 0):
+        if not math.isfinite(v) or (name in _NON_NEGATIVE and v < 0):
             raise InputError(f"--fall-limit {item!r}: need a finite number"
                              f"{' >= 0' if name != 'knee_min' else ''}")
         changes[name] = v
         if name == "max_step_time":
             changes["step_timeout"] = True
-    return replace(lm, **changes)
+    try:
+        return replace(lm, **changes)
+    except InputError as exc:
+        raise InputError(f"--fall-limit: {exc}") from None
 
 
 @dataclass
@@ -298,6 +329,11 @@ class ClosedLoop:
     soft_damping, soft_touchdown : str
         Soft-ground readings (:data:`~bipedcli.simulate.terrain.SOFT_DAMPING`,
         :data:`~bipedcli.simulate.terrain.SOFT_TOUCHDOWN`).
+    engine : {"compiled", "python"}, optional
+        ``compiled``: the inner loop in C (:mod:`bipedcli.simulate.walker_loop`) where it
+        applies (RK45C, restarting knots, flat, sloped or piecewise-linear terrain), else the
+        generic Python engine; None: ``$BIPEDCLI_ENGINE`` (default ``compiled``). Results
+        agree to round-off; the run spec does not depend on it.
     """
 
     def __init__(self, model: FiveLinkModel, p_model: NDArray[np.float64],
@@ -305,7 +341,7 @@ class ClosedLoop:
                  options: SimOptions | None = None, limits: FallLimits | None = None,
                  torque_limit: float = TORQUE_LIMIT, knots: str = "restart",
                  ground: tuple[float, float] | None = None, soft_damping: str = "contact",
-                 soft_touchdown: str = "stop") -> None:
+                 soft_touchdown: str = "stop", engine: str | None = None) -> None:
         if knots not in KNOT_MODES:
             raise InputError(f"knots={knots!r} unknown; allowed: {', '.join(KNOT_MODES)}")
         self.knots = knots
@@ -319,13 +355,17 @@ class ClosedLoop:
         self.torque_limit = float(torque_limit)
         self.soft = ground is not None
         self._qo = 2 if self.soft else 0  # offset of theta_1 in the state
-        self.rhs_c, self.aux_c, self.geom_c = build_functions(model, controller, self.soft)
+        stop = self.limits.knee_stop is not None
+        self.rhs_c, self.aux_c, self.geom_c = build_functions(model, controller, self.soft, stop)
         self._vlo_c = None if self.soft else vlo_function(model)
-        self.lay = p_layout(model, controller, self.soft)
+        self.lay = p_layout(model, controller, self.soft, stop)
         self.P = np.zeros(self.lay["n"].stop)
         self.P[self.lay["p"]] = self.p_model
         self.P[self.lay["u_max"]] = self.torque_limit
         self.P[self.lay["gains"]] = controller.gain_vector()
+        if stop:
+            lm = self.limits
+            self.P[self.lay["knee_stop"]] = (lm.knee_stop, lm.knee_stop_damping, lm.knee_min)
         if ground is not None:
             k, d = (float(v) for v in ground)
             if not (k > 0 and d >= 0 and math.isfinite(k) and math.isfinite(d)):
@@ -351,6 +391,14 @@ class ClosedLoop:
         self._l1, self._l2 = float(model.params["l1"]), float(model.params["l2"])
         self._alpha_fn = model.fn.alpha
         self._bind_buffers()
+        if engine is None:
+            from bipedcli.simulate.walker_loop import requested_engine
+
+            engine = requested_engine()
+        if engine not in ENGINES:
+            raise InputError(f"engine={engine!r} unknown; allowed: {', '.join(ENGINES)}")
+        self.engine = engine
+        self._loop: Any = None
 
     def _bind_buffers(self) -> None:
         """Call buffers, bound once to private copies of the compiled functions."""
@@ -485,8 +533,8 @@ class ClosedLoop:
             d[5] - lm.torso_top_min if lm.torso_top_min is not None else 1.0,
             gl[13] - lm.torso_max if lm.torso_max is not None else -1.0,
             -lm.torso_max - gl[13] if lm.torso_max is not None else -1.0,
-            lm.knee_min - gl[14] if lm.knee_min is not None else -1.0,
-            lm.knee_min - gl[15] if lm.knee_min is not None else -1.0,
+            lm.knee_min - gl[14] if lm.knee_rule else -1.0,
+            lm.knee_min - gl[15] if lm.knee_rule else -1.0,
             d[1] if lm.knee_ground else 1.0,
             d[3] if lm.knee_ground else 1.0,
             dt - self.max_step_time if lm.step_timeout else -1.0,
@@ -648,9 +696,13 @@ class ClosedLoop:
             self.P[self.lay["ground"].start + 2] = self._h0
         x_init = self.initial_state() if x0 is None else np.asarray(x0, dtype=float)
         self._start_step(0.0, x_init[self._qo:self._qo + n])
-        sim = Simulator(self._system(), self.options)
+        loop = self._compiled_loop()
         wall0, cpu0 = time.perf_counter(), time.process_time()
-        res = sim.run(MODE, x_init, duration, pushes=self.pushes)
+        if loop is not None:
+            res = loop.run(MODE, x_init, duration, self.pushes)
+        else:
+            res = Simulator(self._system(), self.options).run(MODE, x_init, duration,
+                                                              pushes=self.pushes)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         fall: str | None = None
         rule: str | None = None
@@ -664,7 +716,23 @@ class ClosedLoop:
             rule = stops[-1] if stops else res.outcome
         return WalkResult(sim=res, steps=list(self.step_log), fall=fall,
                           events=self._events(res, fall), wall_time=wall, cpu_time=cpu,
-                          info={"fall_rule": rule, "fall_rules": self.limits.rule_set})
+                          info={"fall_rule": rule, "fall_rules": self.limits.rule_set,
+                                "engine": "compiled" if loop is not None else "python"})
+
+    def _compiled_loop(self) -> Any:
+        """The :class:`~bipedcli.simulate.walker_loop.CompiledLoop` of this closed loop, or
+        None where it does not apply (``self.engine``, the method, the terrain; no compiler)."""
+        from bipedcli.simulate import walker_loop
+
+        if self.engine != "compiled" or walker_loop.unsupported(self) is not None:
+            return None
+        if self._loop is None:
+            try:
+                self._loop = walker_loop.CompiledLoop(self)
+            except walker_loop.CodegenUnavailable:
+                self.engine = "python"
+                return None
+        return self._loop
 
     def _events(self, res: SimResult, fall: str | None) -> list[dict[str, Any]]:
         out: list[dict[str, Any]] = []
@@ -750,34 +818,43 @@ class ClosedLoop:
         lay_s, lay_r, lay_u = self.lay["s"], self.lay["r"], self.lay["u_ff"]
         lay_t, lay_m = self.lay["t_imp"], self.lay["remap"]
         g_at = self.lay["ground"].start + 2 if self.soft else None
-        last_seg, last_step = -1, -1
-        aux_out = [u, s1, e, pv, ur, cb]
-        for i in range(N):
-            ki = int(k[i])
-            if ki != last_step:
-                st = wr.steps[ki]
-                P[lay_t] = st.t
-                P[lay_m] = st.remap
-                if g_at is not None:
-                    P[g_at] = st.y_ground
-                last_step = ki
-            j = int(seg_all[i])
-            if j != last_seg:
-                seg = table.segments[j]
-                P[lay_s] = seg.s
-                P[lay_r] = seg.r.reshape(-1)
-                P[lay_u] = seg.u_ff
-                last_seg = j
-            tb[0] = t[i]
-            xb[:] = X[i]
-            self.aux_c.call_into(aux_out, tb, xb, P)
-            U[i] = u
-            Ur[i] = ur
-            S[i] = s1[0]
-            E[i] = e
-            C[i] = cb
-            pts[i] = pv.reshape(6, 2)
-            seg_idx[i] = j
+        batch = None
+        if self.engine == "compiled":
+            from bipedcli.simulate.walker_loop import batch_samples
+
+            batch = batch_samples(self, t, X, k, seg_all, wr.steps, P)
+        if batch is not None:
+            U, Ur, S, E, C, pts = batch
+            seg_idx[:] = seg_all
+        else:
+            last_seg, last_step = -1, -1
+            aux_out = [u, s1, e, pv, ur, cb]
+            for i in range(N):
+                ki = int(k[i])
+                if ki != last_step:
+                    st = wr.steps[ki]
+                    P[lay_t] = st.t
+                    P[lay_m] = st.remap
+                    if g_at is not None:
+                        P[g_at] = st.y_ground
+                    last_step = ki
+                j = int(seg_all[i])
+                if j != last_seg:
+                    seg = table.segments[j]
+                    P[lay_s] = seg.s
+                    P[lay_r] = seg.r.reshape(-1)
+                    P[lay_u] = seg.u_ff
+                    last_seg = j
+                tb[0] = t[i]
+                xb[:] = X[i]
+                self.aux_c.call_into(aux_out, tb, xb, P)
+                U[i] = u
+                Ur[i] = ur
+                S[i] = s1[0]
+                E[i] = e
+                C[i] = cb
+                pts[i] = pv.reshape(6, 2)
+                seg_idx[i] = j
         if self.soft:
             stance[:] = X[:, 0:2]
         else:
