@@ -11,7 +11,8 @@ process (after one warm-up run each, so compilation is not timed), best CPU time
   through CasADi's interpreter (``ctrl.compiled = False``) and, with contact limits, the
   contact QP in Python against generated C.
 
-Printed per case: CPU time [s] and real-time factor of both, the speed-up, the largest state
+Printed per case: CPU time [s] and real-time factor (simulated time, up to a fall, over CPU
+time) of both, the speed-up, the largest state
 difference between them and, for task-fl, the previous engine's own round-off sensitivity
 (the largest state difference after scaling its initial state by ``1 + 1e-13``): on gaits
 whose allocations switch active sets at grazing contacts that sensitivity is as large as the
@@ -39,7 +40,7 @@ CASES = ("task-fl:slipsl-A", "task-fl:slipsl-A-slow", "task-fl:slipsl-ch3",
 
 
 def _taskfl(gait: str, duration: float, compiled: bool, scale: float = 1.0
-            ) -> tuple[float, np.ndarray, str, dict[str, Any]]:
+            ) -> tuple[float, np.ndarray, str, dict[str, Any], float]:
     from bipedcli.models import five_link
     from bipedcli.simulate.runs import RunRequest
     from bipedcli.simulate.tracking import SlipslReference, TrackingLoop, prepare_taskfl
@@ -54,11 +55,11 @@ def _taskfl(gait: str, duration: float, compiled: bool, scale: float = 1.0
         x0 = loop.initial_state()
         loop.initial_state = lambda: x0 * scale  # type: ignore[method-assign]
     tr = loop.run(duration)
-    return tr.cpu_time, tr.sim.x, tr.sim.outcome, loop.step_counts
+    return tr.cpu_time, tr.sim.x, tr.sim.outcome, loop.step_counts, float(tr.sim.t_end)
 
 
 def _on_vslipsl(run_type: str, gait: str, duration: float, compiled: bool
-                ) -> tuple[float, np.ndarray, str, dict[str, Any]]:
+                ) -> tuple[float, np.ndarray, str, dict[str, Any], float]:
     from bipedcli.control.vslipsl import NaturalReference
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
     from bipedcli.simulate.runs import RunRequest
@@ -82,14 +83,15 @@ def _on_vslipsl(run_type: str, gait: str, duration: float, compiled: bool
             if hasattr(fn, "alloc"):
                 fn.compiled = compiled
     run = loop.run(duration, prep.pushes)
-    return run.cpu_time, run.samples["x"], "walked" if run.walked else f"fell ({run.fall})", {}
+    outcome = "walked" if run.walked else f"fell at {run.t_end:.2f} s ({run.fall})"
+    return run.cpu_time, run.samples["x"], outcome, {}, float(run.t_end)
 
 
 def measure(case: str, duration: float, repeat: int) -> dict[str, Any]:
     """Previous and current engine of one ``run type:gait`` case (module docstring)."""
     run_type, gait = case.split(":")
 
-    def go(compiled: bool) -> tuple[float, np.ndarray, str, dict[str, Any]]:
+    def go(compiled: bool) -> tuple[float, np.ndarray, str, dict[str, Any], float]:
         if run_type == "task-fl":
             return _taskfl(gait, duration, compiled)
         return _on_vslipsl(run_type, gait, duration, compiled)
@@ -103,10 +105,10 @@ def measure(case: str, duration: float, repeat: int) -> dict[str, Any]:
             r = go(compiled)
             best = r if best is None or r[0] < best[0] else best
         rows[compiled] = best
-    (c0, x0, o0, _), (c1, x1, o1, counts) = rows[False], rows[True]
+    (c0, x0, o0, _, t0), (c1, x1, o1, counts, t1) = rows[False], rows[True]
     n = min(len(x0), len(x1))
-    out = {"case": case, "previous_cpu": c0, "current_cpu": c1, "previous_rtf": duration / c0,
-           "current_rtf": duration / c1, "speedup": c0 / c1,
+    out = {"case": case, "previous_cpu": c0, "current_cpu": c1, "previous_rtf": t0 / c0,
+           "current_rtf": t1 / c1, "speedup": c0 / c1,
            "max_dx": float(np.max(np.abs(x0[:n] - x1[:n]))), "outcomes": (o0, o1),
            "steps": counts, "own_sensitivity": None}
     if run_type == "task-fl":
