@@ -422,6 +422,7 @@ class TrackingLoop:
         self._last_torques: tuple[tuple, tuple[NDArray[np.float64], int]] | None = None
         self.compiled_allocation = compiled_allocation
         s = self.s
+        #: settings of the compiled allocations (:data:`bipedcli.control.task_fl.Q_LAYOUT`)
         self.Q = np.zeros(task_fl.N_Q)
         self.Q[task_fl.Q_LAYOUT["heel"]] = -s.ankle_position + s.cop_margin
         self.Q[task_fl.Q_LAYOUT["toe"]] = s.foot_length - s.ankle_position - s.cop_margin

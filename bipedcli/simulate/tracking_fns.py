@@ -71,13 +71,11 @@ def _reference(t: ca.MX, k: ca.MX, x_st: ca.MX, R: ca.MX, samples: int) -> ca.MX
     differs from ``SlipslReference._interp`` on the stored time grid by round-off only.
     """
     T, T1, T2, L, td0, td1, td3 = (R[i] for i in range(N_REF_SCALARS))
-    grid = np.linspace(0.0, 1.0, samples)
     size = 6 * samples
-    tab = {}
-    for i, name in enumerate(TABLES):
-        lo = N_REF_SCALARS + i * size
-        fn = ca.interpolant(f"taskfl_ref_{samples}", "linear", [grid], 6)
-        tab[name] = (fn, R[lo:lo + size])
+    # one interpolant, the table's values a parameter (the same grid for all three)
+    fn = ca.interpolant(f"taskfl_ref_{samples}", "linear", [np.linspace(0.0, 1.0, samples)], 6)
+    tab = {name: (fn, R[N_REF_SCALARS + i * size:N_REF_SCALARS + (i + 1) * size])
+           for i, name in enumerate(TABLES)}
     j = ca.floor(t / T)
     tau = t - j * T
     ss, ds = tab["com_ss"], tab["com_ds"]
