@@ -79,12 +79,13 @@ def _reference(t: ca.MX, k: ca.MX, x_st: ca.MX, R: ca.MX, samples: int) -> ca.MX
     j = ca.floor(t / T)
     tau = t - j * T
     ss, ds = tab["com_ss"], tab["com_ds"]
-    com = ca.if_else(tau < T1, ss[0](tau / T1, ss[1]), ds[0]((tau - T1) / T2, ds[1]))
+    com = ca.if_else(tau < T1, ss[0](tau / T1, ss[1]), ds[0]((tau - T1) / T2, ds[1]),
+                     True)  # short-circuit: only the phase's table is read
     com = ca.vertcat(com[0] + j * L, com[1:])
     tau_k = t - k * T
     after = ca.vertcat(td0, td1 + td3 * (tau_k - T1), 0.0, td3, 0.0, 0.0)
     ft = tab["foot"]
-    foot = ca.if_else(tau_k <= T1, ft[0](ca.fmax(tau_k, 0.0) / T1, ft[1]), after)
+    foot = ca.if_else(tau_k <= T1, ft[0](ca.fmax(tau_k, 0.0) / T1, ft[1]), after, True)
     foot = ca.vertcat(foot[0] + k * L, foot[1:])
     return ca.vertcat(com[0] - x_st, com[1:6], foot[0] - x_st, foot[1:6])
 
