@@ -703,7 +703,7 @@ class TrackingLoop:
                   else lambda t, x: self._guard_values(name, t, x))
 
         def guards(t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray:
-            g = values(t, x)
+            g = values(t, x).tolist()  # Python floats: the same arithmetic, less overhead
             seg = self.seg
             t_td_ref = seg.k * self.ref.T + self.ref.T1
             return np.array([
