@@ -65,8 +65,10 @@ Centre of pressure
 
 from __future__ import annotations
 
+import copy
 import math
 import time
+from bisect import bisect_left
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -118,6 +120,8 @@ class SlipslReference:
         Single stance, double stance and step duration [s].
     L : float
         Step length [m].
+    samples : int
+        Samples per phase of the tables.
     """
 
     def __init__(self, entry: Entry, samples: int = 4001) -> None:
@@ -136,6 +140,7 @@ class SlipslReference:
         p = model_params(res)
         self.L = step_length(res)
         ss, ds = res.phases
+        self.samples = int(samples)
         self.T1, self.T2 = float(ss.T), float(ds.T)
         self.T = self.T1 + self.T2
         t1 = np.linspace(ss.t0, ss.t0 + ss.T, samples)
@@ -158,10 +163,13 @@ class SlipslReference:
         self.foot = np.hstack([foot, vfoot, afoot])  # (n, 6), stance foot at x = 0
         self.metrics = {k: entry.metrics.get(k) for k in ("cot", "avg_speed", "step_length",
                                                           "step_time", "t_ss", "t_ds")}
+        # the time grids as Python lists: bisect on them is the searchsorted of a lookup
+        # without NumPy's per-call overhead (the reference is read at every evaluation)
+        self._grid = {"ss": self.t_ss.tolist(), "ds": self.t_ds.tolist()}
 
     @staticmethod
-    def _interp(tq: float, tg: NDArray[np.float64], tab: NDArray[np.float64]) -> NDArray:
-        i = int(np.clip(np.searchsorted(tg, tq) - 1, 0, tg.size - 2))
+    def _interp(tq: float, tg: list[float], tab: NDArray[np.float64]) -> NDArray:
+        i = min(max(bisect_left(tg, tq) - 1, 0), len(tg) - 2)
         a = (tq - tg[i]) / (tg[i + 1] - tg[i])
         return (1.0 - a) * tab[i] + a * tab[i + 1]
 
@@ -176,10 +184,9 @@ class SlipslReference:
         j = math.floor(t / self.T)
         tau = t - j * self.T
         if tau < self.T1:
-            out = self._interp(tau, self.t_ss, self.com_ss)
+            out = self._interp(tau, self._grid["ss"], self.com_ss)
         else:
-            out = self._interp(tau - self.T1, self.t_ds, self.com_ds)
-        out = out.copy()
+            out = self._interp(tau - self.T1, self._grid["ds"], self.com_ds)
         out[0] += j * self.L
         return out
 
@@ -191,7 +198,7 @@ class SlipslReference:
         (module docstring)."""
         tau = t - k * self.T
         if tau <= self.T1:
-            out = self._interp(max(tau, 0.0), self.t_ss, self.foot).copy()
+            out = self._interp(max(tau, 0.0), self._grid["ss"], self.foot)
         else:
             td = self.foot[-1]
             dt = tau - self.T1
@@ -333,7 +340,7 @@ def compiled(model: FiveLinkModel) -> dict[str, Any]:
         fns = task_fl.build_task_fl(model)
         names = ["ss_rhs", "ds_rhs", "ss_aux", "ds_aux", "ss_guard", "ds_guard", "ds_rhs_u",
                  "ds_aux_u", "ds_guard_u", "ds_family", "ss_rhs_u", "ss_aux_u", "ss_guard_u",
-                 "ss_family"]
+                 "ss_family", "ss_alloc", "ds_alloc", "ds_alloc_friction"]
         comp = compile_functions([fns[k] for k in names])
         out: dict[str, Any] = dict(zip(names, comp, strict=True))
         out["gamma"], out["task_ss"] = fns["gamma"], fns["task_ss"]
@@ -388,11 +395,16 @@ class TrackingLoop:
         Gains, W, limits.
     options : SimOptions, optional
         Integrator settings (default :data:`DEFAULT_OPTIONS`).
+    compiled_allocation : bool
+        Solve the allocations' QPs in generated code (``ss_alloc``/``ds_alloc`` of
+        :func:`bipedcli.control.task_fl.build_task_fl`), falling back to the Python
+        allocation where that needs two or more active rows or a relaxed level; False:
+        the Python allocation at every evaluation (the previous engine, for comparisons).
     """
 
     def __init__(self, model: FiveLinkModel, reference: SlipslReference,
                  settings: TrackingSettings | None = None,
-                 options: SimOptions | None = None) -> None:
+                 options: SimOptions | None = None, compiled_allocation: bool = True) -> None:
         task_fl.check_model(model)
         self.model = model
         self.ref = reference
@@ -408,6 +420,27 @@ class TrackingLoop:
         self._progress: Callable[[float, float], Any] | None = None
         self._duration = 0.0
         self._last_torques: tuple[tuple, tuple[NDArray[np.float64], int]] | None = None
+        self.compiled_allocation = compiled_allocation
+        s = self.s
+        #: settings of the compiled allocations (:data:`bipedcli.control.task_fl.Q_LAYOUT`)
+        self.Q = np.zeros(task_fl.N_Q)
+        self.Q[task_fl.Q_LAYOUT["heel"]] = -s.ankle_position + s.cop_margin
+        self.Q[task_fl.Q_LAYOUT["toe"]] = s.foot_length - s.ankle_position - s.cop_margin
+        self.Q[task_fl.Q_LAYOUT["f_min"]] = s.min_normal_force
+        self.Q[task_fl.Q_LAYOUT["u_max"]] = s.torque_limit
+        self.Q[task_fl.Q_LAYOUT["mu"]] = 0.0 if s.friction is None else s.friction
+        self.Q[task_fl.Q_LAYOUT["task_weights"]] = s.task_weights
+        self._alloc = {"ss": self.f["ss_alloc"],
+                       "ds": self.f["ds_alloc" if s.friction is None else "ds_alloc_friction"]}
+        #: evaluations whose allocation ran in generated code / in Python
+        self.alloc_counts = {"compiled": 0, "python": 0}
+        #: Dormand–Prince attempts in one compiled call / redone in Python (an allocation
+        #: outside the compiled QP's reach)
+        self.step_counts = {"compiled": 0, "python": 0}
+        #: ``RK45`` (and ``RK45C``) runs as ``RK45C`` on the compiled closed-loop step (same
+        #: method and step control, equal to round-off; :mod:`bipedcli.simulate.tracking_fns`)
+        self.compiled_step = compiled_allocation and self.options.method in ("RK45", "RK45C")
+        self._bound: list[tuple[list, list]] = []
 
     # -------------------------------------------------------------- reference in P
     def ref_vector(self, t: float, seg: Segment) -> NDArray[np.float64]:
@@ -530,6 +563,12 @@ class TrackingLoop:
     def _torques(self, name: str, x: NDArray[np.float64], P: NDArray[np.float64]
                  ) -> tuple[NDArray[np.float64], int]:
         s = self.s
+        if self.compiled_allocation and self.allocated(name):
+            u, ok = self._alloc[name].fast(x, P, self.Q)
+            if ok[0] > 0.5:  # all constraints met with at most one active row: status 0
+                self.alloc_counts["compiled"] += 1
+                return u.copy(), 0
+        self.alloc_counts["python"] += int(self.allocated(name))
         heel = -s.ankle_position + s.cop_margin
         toe = s.foot_length - s.ankle_position - s.cop_margin
         fam = (np.array(v, dtype=float) for v in self.f[f"{name}_family"].fast(x, P))
@@ -565,6 +604,69 @@ class TrackingLoop:
 
         return rhs
 
+    def _compiled_loop(self) -> dict[str, dict[str, Any]]:
+        """:func:`bipedcli.simulate.tracking_fns.step_functions` of this loop."""
+        from bipedcli.simulate.tracking_fns import step_functions
+
+        return step_functions(self.f, self.ref.samples,
+                              {m: self.allocated(m) for m in ("ss", "ds")},
+                              self.s.friction is not None)
+
+    def _loop_params(self) -> NDArray[np.float64]:
+        """A fresh ``S`` vector of :mod:`bipedcli.simulate.tracking_fns` (k and x_st zero)."""
+        from bipedcli.simulate import tracking_fns as tf
+
+        S = np.zeros(tf.n_s(self.ref.samples))
+        p0 = tf.N_SEG + task_fl.N_P
+        S[tf.N_SEG:p0] = self.P
+        S[p0:p0 + task_fl.N_Q] = self.Q
+        S[p0 + task_fl.N_Q:] = tf.reference_data(self.ref)
+        return S
+
+    def _stepper(self, name: str) -> Any:
+        """``Mode.stepper`` factory of mode ``name``: one compiled call per attempt
+        (:func:`bipedcli.simulate.tracking_fns.step_functions`), the attempt redone in Python
+        (:func:`bipedcli.simulate.rk45c.numpy_stepper`) where the compiled step is not finite
+        (an allocation it does not solve)."""
+        from bipedcli.simulate.rk45c import numpy_stepper
+
+        fn = self._compiled_loop()[name]["step"]
+        rhs = self._rhs(name)
+
+        def factory(rtol: float, atol: float, w: NDArray[np.float64]) -> Any:
+            nx = 10
+            S = self._loop_params()
+            ins = [np.zeros(1), np.zeros(nx), np.zeros(nx), np.zeros(1), S,
+                   np.array([rtol, atol])]
+            outs = [np.zeros(nx), np.zeros(7 * nx), np.zeros(4 * nx), np.zeros(1)]
+            run = copy.copy(fn).bound(outs, *ins)
+            self._bound.append((ins, outs))  # the kernel holds raw pointers to them
+            tb, xb, fb, hb = ins[:4]
+            y_new, K, Qd, err = outs
+            K2, Q2 = K.reshape(7, nx), Qd.reshape(4, nx)
+            python_step = numpy_stepper(lambda t, x: rhs(t, x, w), rtol, atol)
+            counts = self.step_counts
+
+            def step(t: float, x: NDArray[np.float64], f: NDArray[np.float64], h: float
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                NDArray[np.float64], float]:
+                seg = self.seg
+                S[0], S[1] = seg.k, seg.x_st
+                tb[0], hb[0] = t, h
+                xb[:] = x
+                fb[:] = f
+                run()
+                e = err.item()
+                if math.isfinite(e):
+                    counts["compiled"] += 1
+                    return y_new, K2, Q2, e
+                counts["python"] += 1
+                return python_step(t, x, f, h)
+
+            return step
+
+        return factory
+
     def _guard_values(self, name: str, t: float, x: NDArray[np.float64]) -> NDArray:
         P = self._P(t, self.seg)
         if self.allocated(name):
@@ -572,11 +674,36 @@ class TrackingLoop:
                             dtype=float)
         return np.array(self.f[f"{name}_guard"].fast(x, P), dtype=float)
 
+    def _compiled_guards(self, name: str) -> Any:
+        """``(t, x) -> g``: the five guard values of :meth:`_guard_values` in one compiled call
+        (:func:`bipedcli.simulate.tracking_fns.step_functions`), in Python where it is NaN."""
+        fn = copy.copy(self._compiled_loop()[name]["guards"])
+        S = self._loop_params()
+        ins = [np.zeros(1), np.zeros(10), S]
+        out = np.zeros(5)
+        run = fn.bound([out], *ins)
+        self._bound.append((ins, [out]))
+        tb, xb = ins[0], ins[1]
+
+        def values(t: float, x: NDArray[np.float64]) -> NDArray:
+            seg = self.seg
+            S[0], S[1] = seg.k, seg.x_st
+            tb[0] = t
+            xb[:] = x
+            run()
+            if math.isfinite(out[0]):
+                return out
+            return self._guard_values(name, t, x)
+
+        return values
+
     def _guards(self, name: str) -> Any:
         s = self.s
+        values = (self._compiled_guards(name) if self.compiled_step
+                  else lambda t, x: self._guard_values(name, t, x))
 
         def guards(t: float, x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray:
-            g = self._guard_values(name, t, x)
+            g = values(t, x).tolist()  # Python floats: the same arithmetic, less overhead
             seg = self.seg
             t_td_ref = seg.k * self.ref.T + self.ref.T1
             return np.array([
@@ -675,9 +802,10 @@ class TrackingLoop:
             Event(f"{other}_foot_unloaded", 4, "stop", -1,
                   reason=f"{other}-foot normal force below zero in double stance"),
         ]
+        step = self._stepper if self.compiled_step else (lambda name: None)
         return HybridSystem([
-            Mode(SS, self._rhs("ss"), ss_events, guards=self._guards("ss")),
-            Mode(DS, self._rhs("ds"), ds_events, guards=self._guards("ds")),
+            Mode(SS, self._rhs("ss"), ss_events, guards=self._guards("ss"), stepper=step("ss")),
+            Mode(DS, self._rhs("ds"), ds_events, guards=self._guards("ds"), stepper=step("ds")),
         ], on_event=self._on_event)
 
     def _on_event(self, rec: EventRecord) -> str | None:
@@ -696,7 +824,13 @@ class TrackingLoop:
         x0 = self.initial_state()
         self.seg = Segment(0.0, SS, 0, 0.0)
         self.segments = [self.seg]
-        sim = Simulator(self.system(), self.options)
+        options = self.options
+        self._bound.clear()
+        if self.compiled_step:
+            from dataclasses import replace
+
+            options = replace(options, method="RK45C")
+        sim = Simulator(self.system(), options)
         wall0, cpu0 = time.perf_counter(), time.process_time()
         res = sim.run(SS, x0, duration)
         events = [{"name": e.name, "kind": e.kind, "t": float(e.t), "mode": e.mode,
@@ -724,11 +858,12 @@ class TrackingLoop:
             P = self._P(float(t[i]), seg)
             if self.allocated(name):
                 u_c, status = self.torques(name, X[i], P)
-                vals = self.f[f"{name}_aux_u"](X[i], P, u_c)
+                vals = self.f[f"{name}_aux_u"].fast(X[i], P, u_c)
                 out["allocation_status"][i] = status
             else:
-                vals = self.f[f"{name}_aux"](X[i], P)
+                vals = self.f[f"{name}_aux"].fast(X[i], P)
                 out["allocation_status"][i] = -1
+            # the function's own buffers, copied into ``out`` before the next call
             u, u_raw, err, cop, R, lam, com, foot = (np.asarray(v).reshape(-1) for v in vals)
             out["u"][i], out["u_raw"][i], out["error"][i] = u, u_raw, err
             out["cop"][i], out["R_st"][i], out["lam"][i] = cop[0], R, lam
