@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Container, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -568,22 +568,8 @@ class Simulator:
                     notify(EventRecord(ev.name, "stop", t_e, x.copy(), mode, info=info))
                     break
                 # ---- transition
-                out = ev.reset(t_e, x.copy())  # type: ignore[misc]
-                new_mode, x_plus = out[0], np.array(out[1], dtype=float)
-                if len(out) > 2 and out[2]:
-                    info = {**info, **out[2]}
-                if new_mode not in self._modes:
-                    raise ValueError(f"reset of {ev.name!r} returned unknown mode {new_mode!r}")
-                rec = EventRecord(
-                    ev.name,
-                    "transition",
-                    t_e,
-                    x.copy(),
-                    mode,
-                    x_plus=x_plus.copy(),
-                    mode_after=str(new_mode),
-                    info=info,
-                )
+                rec = transition(ev, t_e, x, mode, info, self._modes)
+                new_mode, x_plus = str(rec.mode_after), rec.x_plus.copy()
                 continuous = ev.keep_step  # a reference switch, not a physical transition
                 if continuous:
                     n_cont = n_cont + 1 if t_e - last_cont_t < o.min_dwell else 0
@@ -591,19 +577,12 @@ class Simulator:
                 if continuous and n_cont >= _MAX_CONTINUOUS:
                     events.append(rec)
                     outcome = "failed"
-                    reason = (
-                        f"zeno: {n_cont + 1} continuous transitions {ev.name!r} within "
-                        f"min_dwell={o.min_dwell:g} s at t={t_e:.9g} s (the reset does not "
-                        "clear its guard)"
-                    )
+                    reason = continuous_zeno_reason(n_cont, ev.name, t_e, o.min_dwell)
                     break
                 if not continuous and (t_e - last_tr_t < o.min_dwell or t_e <= last_tr_t):
                     events.append(rec)
                     outcome = "failed"
-                    reason = (
-                        f"zeno: transitions {last_tr_name!r} at t={last_tr_t:.9g} s and "
-                        f"{ev.name!r} at t={t_e:.9g} s are closer than min_dwell={o.min_dwell:g} s"
-                    )
+                    reason = zeno_reason(last_tr_name, last_tr_t, ev.name, t_e, o.min_dwell)
                     break
                 stats.n_transitions += 1
                 if not continuous:
@@ -688,6 +667,52 @@ class Simulator:
         if any(float(b) == t for b in breakpoints):
             stop = stop or notify(EventRecord("breakpoint", "breakpoint", t, x.copy(), mode))
         return stop
+
+
+def transition(ev: Event, t_e: float, x: NDArray[np.float64], mode: str, info: dict[str, Any],
+               modes: Container[str]) -> EventRecord:
+    """Apply a transition event's reset at ``(t_e, x)`` and return its record.
+
+    Parameters
+    ----------
+    ev : Event
+        The transition event.
+    t_e : float
+        Event time [s].
+    x : ndarray
+        State just before the event.
+    mode : str
+        Mode it happened in.
+    info : dict
+        The event's ``info`` facts (the reset's own are merged in).
+    modes : container of str
+        Known mode names (the reset must return one).
+
+    Returns
+    -------
+    EventRecord
+        With ``x_plus`` and ``mode_after`` set.
+    """
+    out = ev.reset(t_e, x.copy())  # type: ignore[misc]
+    new_mode, x_plus = out[0], np.array(out[1], dtype=float)
+    if len(out) > 2 and out[2]:
+        info = {**info, **out[2]}
+    if new_mode not in modes:
+        raise ValueError(f"reset of {ev.name!r} returned unknown mode {new_mode!r}")
+    return EventRecord(ev.name, "transition", t_e, x.copy(), mode, x_plus=x_plus,
+                       mode_after=str(new_mode), info=info)
+
+
+def zeno_reason(last_name: str, last_t: float, name: str, t: float, min_dwell: float) -> str:
+    """The failure reason of two physical transitions closer than ``min_dwell`` [s]."""
+    return (f"zeno: transitions {last_name!r} at t={last_t:.9g} s and {name!r} at t={t:.9g} s "
+            f"are closer than min_dwell={min_dwell:g} s")
+
+
+def continuous_zeno_reason(n_cont: int, name: str, t: float, min_dwell: float) -> str:
+    """The failure reason of keep-step transitions piling up at one instant."""
+    return (f"zeno: {n_cont + 1} continuous transitions {name!r} within "
+            f"min_dwell={min_dwell:g} s at t={t:.9g} s (the reset does not clear its guard)")
 
 
 def simulate(

@@ -122,6 +122,24 @@ def unsupported(cl: ClosedLoop) -> str | None:
     return None
 
 
+def segment_table(cl: ClosedLoop) -> tuple[NDArray[np.float64], NDArray[np.int64],
+                                           NDArray[np.int64]]:
+    """Each reference segment's P values (``s``, ``r``, ``u_ff``, one row per segment) and
+    the offsets and lengths of those three P slots (what ``ClosedLoop._set_segment``
+    writes)."""
+    lay, segs = cl.lay, cl.ctrl.table.segments
+    slots = [lay["s"], lay["r"], lay["u_ff"]]
+    rows = [np.concatenate([np.asarray(seg.s, dtype=float).reshape(-1),
+                            np.asarray(seg.r, dtype=float).reshape(-1),
+                            np.asarray(seg.u_ff, dtype=float).reshape(-1)]) for seg in segs]
+    data = np.ascontiguousarray(np.vstack(rows))
+    off = np.array([sl.start for sl in slots], dtype=np.int64)
+    length = np.array([sl.stop - sl.start for sl in slots], dtype=np.int64)
+    if data.shape[1] != int(length.sum()):
+        raise CodegenUnavailable("segment data does not fill its P slots")
+    return data, off, length
+
+
 def _ptr(a: NDArray[Any] | None) -> int | None:
     return None if a is None else a.ctypes.data
 
@@ -205,19 +223,10 @@ class CompiledLoop:
     # ------------------------------------------------------------------ static setup
     def _segments(self, cl: ClosedLoop) -> None:
         segs = cl.ctrl.table.segments
-        lay = cl.lay
-        slots = [lay["s"], lay["r"], lay["u_ff"]]
-        rows = [np.concatenate([np.asarray(seg.s, dtype=float).reshape(-1),
-                                np.asarray(seg.r, dtype=float).reshape(-1),
-                                np.asarray(seg.u_ff, dtype=float).reshape(-1)]) for seg in segs]
-        self.seg_data = np.ascontiguousarray(np.vstack(rows))
+        self.seg_data, self.slot_off, self.slot_len = segment_table(cl)
         self.seg_lo = np.array([float(seg.lo) for seg in segs])
         self.seg_hi = np.array([float(seg.hi) for seg in segs])
         self._labels = [seg.label for seg in segs]
-        self.slot_off = np.array([s.start for s in slots], dtype=np.int64)
-        self.slot_len = np.array([s.stop - s.start for s in slots], dtype=np.int64)
-        if self.seg_data.shape[1] != int(self.slot_len.sum()):
-            raise CodegenUnavailable("segment data does not fill its P slots")
         c = self.c
         c.n_segs, c.n_slots, c.seg_stride = len(segs), 3, self.seg_data.shape[1]
         for name in ("seg_lo", "seg_hi", "seg_data", "slot_off", "slot_len"):
@@ -295,7 +304,12 @@ class CompiledLoop:
         SimResult
             Samples, events, outcome and counters, as the Python engine returns them.
         """
-        from bipedcli.simulate.hybrid import Simulator
+        from bipedcli.simulate.hybrid import (
+            Simulator,
+            continuous_zeno_reason,
+            transition,
+            zeno_reason,
+        )
 
         wall0 = time.perf_counter()
         cl, c, o = self.cl, self.c, self.cl.options
@@ -359,9 +373,7 @@ class CompiledLoop:
                     break
                 elif ret == RET_ZENO:
                     outcome = "failed"
-                    reason = (f"zeno: {c.n_cont + 1} continuous transitions "
-                              f"{events[-1].name!r} within min_dwell={o.min_dwell:g} s at "
-                              f"t={t:.9g} s (the reset does not clear its guard)")
+                    reason = continuous_zeno_reason(c.n_cont, events[-1].name, t, o.min_dwell)
                     break
                 elif ret == RET_SIGN:
                     raise ValueError("f(a) and f(b) must have different signs")
@@ -375,18 +387,12 @@ class CompiledLoop:
                     outcome, reason = "stopped", ev.stop_reason(t_e, x)
                     notify(EventRecord(ev.name, "stop", t_e, x.copy(), mode, info=info))
                     break
-                out = ev.reset(t_e, x.copy())  # type: ignore[misc]
-                new_mode, x_plus = out[0], np.array(out[1], dtype=float)
-                if len(out) > 2 and out[2]:
-                    info = {**info, **out[2]}
-                rec = EventRecord(ev.name, "transition", t_e, x.copy(), mode,
-                                  x_plus=x_plus.copy(), mode_after=str(new_mode), info=info)
+                rec = transition(ev, t_e, x, mode, info, (mode,))
+                x_plus = rec.x_plus.copy()
                 if t_e - last_tr_t < o.min_dwell or t_e <= last_tr_t:
                     events.append(rec)
                     outcome = "failed"
-                    reason = (f"zeno: transitions {last_tr_name!r} at t={last_tr_t:.9g} s and "
-                              f"{ev.name!r} at t={t_e:.9g} s are closer than "
-                              f"min_dwell={o.min_dwell:g} s")
+                    reason = zeno_reason(last_tr_name, last_tr_t, ev.name, t_e, o.min_dwell)
                     break
                 c.n_transitions += 1
                 last_tr_t, last_tr_name = t_e, ev.name
@@ -493,13 +499,8 @@ def batch_samples(cl: ClosedLoop, t: NDArray[np.float64], X: NDArray[np.float64]
         return None
     U, UR, E = np.zeros((n, n_u)), np.zeros((n, n_u)), np.zeros((n, n_e))
     S, C, PTS = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 12))
-    lay, segs = cl.lay, cl.ctrl.table.segments
-    seg_data = np.ascontiguousarray(np.vstack([np.concatenate([
-        np.asarray(sg.s, dtype=float).reshape(-1), np.asarray(sg.r, dtype=float).reshape(-1),
-        np.asarray(sg.u_ff, dtype=float).reshape(-1)]) for sg in segs]))
-    slots = [lay["s"], lay["r"], lay["u_ff"]]
-    slot_off = np.array([s.start for s in slots], dtype=np.int64)
-    slot_len = np.array([s.stop - s.start for s in slots], dtype=np.int64)
+    lay = cl.lay
+    seg_data, slot_off, slot_len = segment_table(cl)
     st_t = np.array([st.t for st in steps], dtype=float)
     st_remap = np.ascontiguousarray(np.array([st.remap for st in steps], dtype=float))
     st_yg = np.array([st.y_ground for st in steps], dtype=float)
