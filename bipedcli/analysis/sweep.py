@@ -269,9 +269,10 @@ def _search_task(args: tuple[str, Any, tuple[float, float], int, DeltaBarGrid, b
                  ) -> dict[str, Any]:
     """One (grid point, seed) search over rough terrains (delta = 0 walked: the flat run)."""
     root, base, springs, seed, grid, force, keep_runs = args
-    from bipedcli.simulate.runs import simulate_run
+    from bipedcli.simulate.runs import pin_gaits, simulate_run
 
     lib = point_library(open_library(Path(root)), keep_runs)
+    base = pin_gaits(base, lib)  # one gait lookup per search, not per run
     trace: list[tuple[int, int, float | None]] = []
     cached_runs = 0
     sr_at: dict[float, float | None] = {}  # SR [1] of the runs at each amplitude (None: fell)

@@ -121,6 +121,9 @@ class CompiledFunction:
         Disk cache folder requested (kept for pickling; ``None`` is the default folder).
     group : tuple of casadi.Function, optional
         All functions compiled into the same library (kept for pickling).
+    specs : tuple of (list of ArgSpec, list of ArgSpec), optional
+        The inputs' and outputs' layouts when already known (a copy shares them; they are
+        never written).
     """
 
     def __init__(
@@ -131,6 +134,7 @@ class CompiledFunction:
         opt: str = "-O2",
         cache_dir: Path | str | None = None,
         group: tuple[casadi.Function, ...] | None = None,
+        specs: tuple[list[ArgSpec], list[ArgSpec]] | None = None,
     ) -> None:
         self._fn = fn
         self._group = group if group is not None else (fn,)
@@ -138,8 +142,10 @@ class CompiledFunction:
         self._opt = opt
         self._cache_dir = cache_dir
         self._name = fn.name()
-        self._in = [_spec(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
-        self._out = [_spec(fn.name_out(i), fn.sparsity_out(i)) for i in range(fn.n_out())]
+        if specs is None:
+            specs = ([_spec(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())],
+                     [_spec(fn.name_out(i), fn.sparsity_out(i)) for i in range(fn.n_out())])
+        self._in, self._out = specs
         self._in_index = {s.name: i for i, s in enumerate(self._in)}
         self._kernel: CKernel | CasadiKernel = (
             CKernel(lib, export_name(fn), len(self._in), len(self._out))
@@ -545,7 +551,8 @@ class CompiledFunction:
     # ------------------------------------------------------------------ copying, pickling
     def __copy__(self) -> CompiledFunction:
         return CompiledFunction(
-            self._fn, self._lib, opt=self._opt, cache_dir=self._cache_dir, group=self._group
+            self._fn, self._lib, opt=self._opt, cache_dir=self._cache_dir, group=self._group,
+            specs=(self._in, self._out),
         )
 
     def __reduce__(self) -> tuple[Any, ...]:

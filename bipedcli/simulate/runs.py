@@ -367,14 +367,43 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     return Prepared(spec, walk, model, p_model, ctrl, terrain, pushes, options, req)
 
 
-# ---------------------------------------------------------------------- metrics
-def _joint_rates(model: FiveLinkModel, qdot: np.ndarray) -> np.ndarray:
-    import casadi as ca
+def pin_gaits(req: RunRequest, library: Library) -> RunRequest:
+    """The same request with its gait, and the phase controller's ``auto`` stepping-down
+    gait, named by full id: the same canonical spec, without a library listing per run.
 
-    q = ca.SX.sym("q", model.n_q)
-    J = ca.Function("J", [q], [ca.jacobian(model.fn.joint_angles(q, model.p_default), q)])
-    Jm = np.asarray(J(np.zeros(model.n_q)))  # joint angles are linear in q
-    return qdot @ Jm.T
+    A sweep's search simulates several runs of one gait; pinned once per search, each run
+    reads its gaits directly (:func:`bipedcli.simulate.gaits.find_gait`).
+
+    Raises
+    ------
+    InputError, NotFoundError
+        As :func:`prepare` for an unknown gait.
+    """
+    if req.controller not in CONTROLLERS:
+        return req
+    walk = find_gait(library, req.gait)
+    pinned = replace(req, gait=walk.id)
+    if req.controller == "phase" and req.stepdown == "auto":
+        sd = find_stepdown(library, walk)
+        pinned = replace(pinned, stepdown=sd.id if sd is not None else "none")
+    return pinned
+
+
+# ---------------------------------------------------------------------- metrics
+_JOINT_MAPS: dict[str, np.ndarray] = {}
+
+
+def _joint_rates(model: FiveLinkModel, qdot: np.ndarray) -> np.ndarray:
+    """Joint rates [rad/s] from link rates (joint angles are linear in q: one matrix per
+    model, built once per process)."""
+    key = repr(model)
+    if key not in _JOINT_MAPS:
+        import casadi as ca
+
+        q = ca.SX.sym("q", model.n_q)
+        J = ca.Function("J", [q], [ca.jacobian(model.fn.joint_angles(q, model.p_default), q)])
+        _JOINT_MAPS[key] = np.asarray(J(np.zeros(model.n_q)))
+    return qdot @ _JOINT_MAPS[key].T
 
 
 def run_metrics(prep: Prepared, wr: WalkResult, smp: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -560,6 +589,7 @@ __all__ = [
     "find_gait",
     "find_stepdown",
     "make_run_entry",
+    "pin_gaits",
     "prepare",
     "run_metrics",
     "simulate_prepared",

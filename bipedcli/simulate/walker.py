@@ -70,6 +70,7 @@ from bipedcli.simulate.terrain import SOFT_DAMPING, SOFT_TOUCHDOWN, Terrain
 from bipedcli.simulate.walker_fns import (
     build_functions,
     floating_twin,
+    model_function,
     p_layout,
     step_function,
     vlo_function,
@@ -385,11 +386,11 @@ class ClosedLoop:
             1.5, 3.0 * T)
         self._flat = terrain.describe().get("kind") == "flat"
         self._h0 = float(terrain.height(0.0))
-        self._reset_fn = model.fn.reset
+        self._reset_fn = model_function(model, "reset")
         self._edges = [float(e) for e in controller.table.edges]
         self._is_time = controller.name == "ffpd"
         self._l1, self._l2 = float(model.params["l1"]), float(model.params["l2"])
-        self._alpha_fn = model.fn.alpha
+        self._alpha_fn = model_function(model, "alpha")
         self._bind_buffers()
         if engine is None:
             from bipedcli.simulate.walker_loop import requested_engine
@@ -426,7 +427,7 @@ class ClosedLoop:
         self.P[self.lay["u_ff"]] = seg.u_ff
 
     def _start_step(self, t: float, q: NDArray[np.float64]) -> dict[str, Any]:
-        alpha = float(self._alpha_fn(q, self.p_model))
+        alpha = float(self._alpha_fn(q, self.p_model)[0])
         s_raw = self.ctrl.phase_numeric(t, t, alpha, (0.0, 0.0, -1e9))
         plan = self.ctrl.begin_step(s_raw)
         self.t_imp = t

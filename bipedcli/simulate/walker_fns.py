@@ -28,6 +28,7 @@ _N_FIXED = 12  # p (5), w (2), t_imp, remap (3), u_max
 
 _CACHE: dict[tuple[Any, ...], tuple[CompiledFunction, ...]] = {}
 _STEP_CACHE: dict[str, CompiledFunction] = {}
+_MODEL_FN_CACHE: dict[tuple[str, str], CompiledFunction] = {}
 
 
 def p_layout(model: FiveLinkModel, ctrl: Controller, soft: bool = False,
@@ -197,11 +198,37 @@ def floating_twin(model: FiveLinkModel) -> FiveLinkModel:
 _RIGID_KEYS = (*(f"{a}{i}" for a in ("l", "m", "I") for i in range(1, 6)), "g")
 
 
+def _model_tag(model: FiveLinkModel) -> str:
+    return hashlib.sha256(repr(model).encode()).hexdigest()[:10]
+
+
 def vlo_function(model: FiveLinkModel) -> CompiledFunction:
-    """Compiled ``(x, p) -> x_CoM - x_stance`` [m] of the pinned model (cached on disk)."""
-    x = ca.SX.sym("x", 2 * model.n_q)
-    p = ca.SX.sym("p", len(model.p_names))
-    com = model.fn.com(x[:model.n_q], p)
-    f = ca.Function(f"walker_vlo_{hashlib.sha256(repr(model).encode()).hexdigest()[:10]}",
-                    [x, p], [com[0]], ["x", "p"], ["vlo"])
-    return compile_functions([f])[0]
+    """Compiled ``(x, p) -> x_CoM - x_stance`` [m] of the pinned model (cached in memory
+    and on disk)."""
+    key = (repr(model), "vlo")
+    if key not in _MODEL_FN_CACHE:
+        x = ca.SX.sym("x", 2 * model.n_q)
+        p = ca.SX.sym("p", len(model.p_names))
+        com = model.fn.com(x[:model.n_q], p)
+        f = ca.Function(f"walker_vlo_{_model_tag(model)}", [x, p], [com[0]], ["x", "p"],
+                        ["vlo"])
+        _MODEL_FN_CACHE[key] = compile_functions([f])[0]
+    return _MODEL_FN_CACHE[key]
+
+
+def model_function(model: FiveLinkModel, name: str) -> CompiledFunction:
+    """Compiled copy of the model function ``model.fn.<name>`` (``reset``: the impact map
+    of eq. 3.8; ``alpha``: the stance-leg angle [rad]), cached in memory and on disk.
+
+    The touch-downs of a run evaluate these a few times per step; through CasADi's
+    interpreter they cost about 0.1 ms per call, in C a few microseconds. Same inputs and
+    outputs as ``model.fn.<name>`` (arrays instead of DMs).
+    """
+    key = (repr(model), name)
+    if key not in _MODEL_FN_CACHE:
+        fn = getattr(model.fn, name)
+        ins = fn.sx_in()
+        f = ca.Function(f"walker_{name}_{_model_tag(model)}", ins, fn.call(ins),
+                        fn.name_in(), fn.name_out())
+        _MODEL_FN_CACHE[key] = compile_functions([f])[0]
+    return _MODEL_FN_CACHE[key]

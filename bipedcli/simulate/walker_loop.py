@@ -358,7 +358,7 @@ class CompiledLoop:
                     seg0 = c.seg_i
                     c.log_n = 0
                     ret = self.lib.cdll.walker_segment(ctypes.byref(c))
-                    self._drain(events, mode, seg0, notify)
+                    self._drain(events, mode, seg0)
                     if ret != RET_FLUSH:
                         break
                 cl._set_segment(c.seg_i)
@@ -421,25 +421,33 @@ class CompiledLoop:
                          t_end=float(t), x_end=x, mode_end=mode, stats=stats,
                          options=o.describe())
 
-    def _drain(self, events: list[EventRecord], mode: str, seg0: int, notify: Any) -> None:
-        """Turn the C event log (knots, VLO crossings) into the Python engine's records."""
+    def _drain(self, events: list[EventRecord], mode: str, seg0: int) -> None:
+        """Turn the C event log (knots, VLO crossings) into the Python engine's records.
+
+        They are appended without the listener: the closed loop's listener acts on
+        touch-downs only (``ClosedLoop._listener``), so calling it ~1300 times per 10 s walk
+        would only cost time.
+        """
         n = int(self.c.log_n)
         if n == 0:
             return
         labels = self._labels
         cur = seg0
         xs = list(self.log_x[:n].copy())  # one copy, then a view per record
-        for gi, tj, new, xj in zip(self.log_gi[:n].tolist(), self.log_t[:n].tolist(),
-                                   self.log_seg[:n].tolist(), xs, strict=True):
-            ev = self.events[gi]
+        x_after = list(self.log_x[:n].copy())  # the resets' own states (knots keep x)
+        evs = self.events
+        append = events.append
+        for gi, tj, new, xj, xp in zip(self.log_gi[:n].tolist(), self.log_t[:n].tolist(),
+                                       self.log_seg[:n].tolist(), xs, x_after, strict=True):
+            ev = evs[gi]
             if ev.kind == "record":
-                notify(EventRecord(ev.name, "record", tj, xj, mode, info={}))
+                append(EventRecord(ev.name, "record", tj, xj, mode, info={}))
                 continue
             info: dict[str, Any] = {"segment": new}
             if labels[new] != labels[cur]:
                 info["switch"] = f"{labels[cur]}->{labels[new]}"
             cur = new
-            notify(EventRecord(ev.name, "transition", tj, xj, mode, x_plus=xj.copy(),
+            append(EventRecord(ev.name, "transition", tj, xj, mode, x_plus=xp,
                                mode_after=mode, info=info))
 
 
@@ -500,7 +508,9 @@ def batch_samples(cl: ClosedLoop, t: NDArray[np.float64], X: NDArray[np.float64]
     U, UR, E = np.zeros((n, n_u)), np.zeros((n, n_u)), np.zeros((n, n_e))
     S, C, PTS = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 12))
     lay = cl.lay
-    seg_data, slot_off, slot_len = segment_table(cl)
+    loop = cl._loop  # the compiled loop that ran, if any, has the table already
+    seg_data, slot_off, slot_len = ((loop.seg_data, loop.slot_off, loop.slot_len)
+                                    if loop is not None else segment_table(cl))
     st_t = np.array([st.t for st in steps], dtype=float)
     st_remap = np.ascontiguousarray(np.array([st.remap for st in steps], dtype=float))
     st_yg = np.array([st.y_ground for st in steps], dtype=float)
