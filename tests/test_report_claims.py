@@ -136,3 +136,33 @@ def test_cli_bad_executor_options(shipped_library: Path, tmp_library: Path, run_
     res = run_cli("--library", str(tmp_library), "report", "claims", "--chapter", "4", *args)
     assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1
     assert _entries(tmp_library) == []
+
+
+def test_sweeps_beside_runs_on_one_pool_equal_serial(shipped_library: Path,
+                                                    tmp_path: Path) -> None:
+    """The claims' runs and sweeps computed together on two worker processes (the sweeps
+    mapping from threads of this process) give the entries a serial evaluation gives."""
+    from bipedcli.analysis.executors import executor_spec
+    from bipedcli.analysis.sweep import make_grid
+    from bipedcli.simulate.runs import RunRequest
+
+    base = RunRequest("ch6-ba", "phase", duration=2.0)
+    asks = [cl.SweepAsk(base, make_grid("2.2", "0,105", "0:1", delta_max=0.04,
+                                        resolution=0.01)),
+            cl.SweepAsk(base, make_grid("2.2", "105", "0", delta_max=0.04, resolution=0.01,
+                                        search="step")),
+            base, RunRequest("ch6-ba", "phase", duration=2.0, terrain="rough", delta=0.02)]
+    got = {}
+    for kind, workers in (("serial", 1), ("processes", 2)):
+        root = tmp_path / kind
+        got[kind] = cl._compute(list(asks), root, executor_spec(kind, workers), False, None)
+        assert [r[2] for r in got[kind]] == [False] * len(asks)  # all computed
+    for a, b in zip(got["serial"], got["processes"], strict=True):
+        assert a[0] == b[0]  # same entry ids
+    lib_s, lib_p = (open_library(tmp_path / k) for k in ("serial", "processes"))
+    for (eid, _, _), ask in zip(got["serial"], asks, strict=True):
+        if isinstance(ask, cl.SweepAsk):
+            for name in ("delta_bar", "trace/delta", "trace/outcome"):
+                assert (lib_s.get(eid).array(name) == lib_p.get(eid).array(name)).all()
+        else:
+            assert lib_s.get(eid).metrics["t_end"] == lib_p.get(eid).metrics["t_end"]

@@ -15,7 +15,8 @@ Executors
     ``workers`` local processes (:class:`concurrent.futures.ProcessPoolExecutor`, ``spawn``
     start method: no fork of a process holding HDF5 or CasADi state); ``workers = 1`` runs in
     this process (``serial``). The pool is kept for every ``map`` of one ``with`` block, so a
-    multi-stage sweep starts its workers once.
+    multi-stage sweep starts its workers once; ``map`` may be called from several threads at
+    once (``report claims`` runs its sweeps beside its runs on one pool).
 ``dask``
     Dask distributed (optional extra ``bipedcli[distributed]``): a scheduler at ``scheduler``
     (``tcp://host:8786``; its workers must see the same library folder and the same
@@ -28,8 +29,10 @@ in the caller (a Dask task's exception is re-raised as itself).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -175,6 +178,7 @@ class ProcessExecutor(Executor):
     def __init__(self, spec: ExecutorSpec) -> None:
         self.spec = spec
         self._pool: ProcessPoolExecutor | None = None
+        self._start = threading.Lock()  # one pool, whichever thread maps first
 
     def close(self) -> None:
         """Shut the pool down (waits for running tasks)."""
@@ -187,10 +191,12 @@ class ProcessExecutor(Executor):
         """See :meth:`Executor.map`."""
         if not tasks:
             return []
-        if self._pool is None:
-            ctx = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(max_workers=self.spec.workers, mp_context=ctx)
-        futs: dict[Future[R], int] = {self._pool.submit(fn, t): k for k, t in enumerate(tasks)}
+        with self._start:
+            if self._pool is None:
+                ctx = multiprocessing.get_context("spawn")
+                self._pool = ProcessPoolExecutor(max_workers=self.spec.workers, mp_context=ctx)
+            pool = self._pool
+        futs: dict[Future[R], int] = {pool.submit(fn, t): k for k, t in enumerate(tasks)}
         out: list[Any] = [None] * len(tasks)
         pending = set(futs)
         done = 0
@@ -282,5 +288,13 @@ def open_executor(spec: ExecutorSpec) -> Executor:
     return SerialExecutor(spec)
 
 
+def using(executor: ExecutorSpec | Executor) -> contextlib.AbstractContextManager[Executor]:
+    """A context manager giving an executor: a new one for a spec (closed at the end of the
+    block), or an already open one as it is (its owner closes it)."""
+    if isinstance(executor, Executor):
+        return contextlib.nullcontext(executor)
+    return open_executor(executor)
+
+
 __all__ = ["DASK_CONNECT_TIMEOUT", "EXECUTORS", "DaskExecutor", "Executor", "ExecutorSpec",
-           "ProcessExecutor", "SerialExecutor", "executor_spec", "open_executor"]
+           "ProcessExecutor", "SerialExecutor", "executor_spec", "open_executor", "using"]

@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from bipedcli.analysis.executors import ExecutorSpec, executor_spec, open_executor
+from bipedcli.analysis.executors import Executor, ExecutorSpec, executor_spec, using
 from bipedcli.analysis.pushmap import base_key, point_library
 from bipedcli.errors import InputError
 from bipedcli.ranges import grid_value, parse_values
@@ -525,7 +525,7 @@ def sweep_key(base: Any, grid: DeltaBarGrid, library: Library) -> dict[str, Any]
 
 
 def delta_bar_sweep(base: Any, grid: DeltaBarGrid, library: Library, *,
-                    executor: ExecutorSpec | None = None, force: bool = False,
+                    executor: ExecutorSpec | Executor | None = None, force: bool = False,
                     keep_runs: bool = False,
                     progress: Callable[[int, int], Any] | None = None) -> SweepResult:
     """Compute (or read back) the delta-bar sweep of a gait (thesis Figs. 6.10-6.12).
@@ -538,8 +538,9 @@ def delta_bar_sweep(base: Any, grid: DeltaBarGrid, library: Library, *,
         Axes (r [-], kappa_bar [Nm], seeds), delta_max [m], resolution [m], search.
     library : Library
         Where the gait is read and the sweep (and with ``keep_runs`` the runs) stored.
-    executor : ExecutorSpec, optional
-        Where the runs go (default: this process). Not part of the key.
+    executor : ExecutorSpec or Executor, optional
+        Where the runs go (default: this process): a spec (workers started for this sweep)
+        or an open executor shared with other work. Not part of the key.
     force : bool
         Re-simulate every run and recompute the sweep.
     keep_runs : bool
@@ -567,7 +568,7 @@ def delta_bar_sweep(base: Any, grid: DeltaBarGrid, library: Library, *,
             if progress is not None:
                 progress(done, bound)
 
-        with open_executor(executor) as ex:
+        with using(executor) as ex:
             flat = ex.map(_flat_task, [(root, base, (r, kb), force, keep_runs)
                                        for _, _, r, kb in pts], stage1)
             walking = [p for p, f in zip(pts, flat, strict=True) if f["outcome"] == WALKED]
@@ -586,7 +587,7 @@ def delta_bar_sweep(base: Any, grid: DeltaBarGrid, library: Library, *,
             for s_idx in range(len(grid.seeds)):
                 searches[(i, j, s_idx)] = found[k * len(grid.seeds) + s_idx]
         entry = make_entry(spec, grid, pts, flat, searches, time.perf_counter() - t_start)
-        entry.solver.update(executor.describe())
+        entry.solver.update(ex.spec.describe())
         entry.solver["keep_runs"] = keep_runs
         counter["simulated"] = int(entry.solver["simulated"])
         return entry

@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -548,22 +549,41 @@ def evaluate(selected: Sequence[Claim], library_root: Path, executor: Any = None
 
 def _compute(distinct: list[Any], library_root: Path, executor: Any, force: bool,
              progress: Callable[[int, int], Any] | None) -> list[tuple[str, Metrics, bool]]:
-    """Every distinct request, cached or computed (runs on the executor, then the sweeps and
-    the Poincaré analyses, each with its own loop)."""
+    """Every distinct request, cached or computed, on one executor.
+
+    The runs and the template Poincaré analyses are one map (the analyses, each many
+    template runs, first); each delta-bar sweep maps its own tasks on the same workers from
+    a thread of this process, so its runs fill the workers the slow runs leave idle. A serial
+    executor does the same one after the other. Results do not depend on the order.
+    """
     results: list[Any] = [None] * len(distinct)
-    later = (SweepAsk, TemplatePoincareRequest)
-    runs = [i for i, r in enumerate(distinct) if not isinstance(r, later)]
-    with open_executor(executor) as ex:
-        done = ex.map(_run_task, [(str(library_root), distinct[i], force) for i in runs],
-                      progress)
-    for i, result in zip(runs, done, strict=True):
-        results[i] = result
+    sweeps = [i for i, r in enumerate(distinct) if isinstance(r, SweepAsk)]
+    tasks = sorted((i for i, r in enumerate(distinct) if not isinstance(r, SweepAsk)),
+                   key=lambda i: not isinstance(distinct[i], TemplatePoincareRequest))
     lib = open_library(library_root)
-    for i, ask in enumerate(distinct):
-        if isinstance(ask, SweepAsk):
-            results[i] = _sweep(ask, lib, executor, force)
-        elif isinstance(ask, TemplatePoincareRequest):
-            results[i] = _get(ask, lib, force)
+    with open_executor(executor) as ex:
+        def runs() -> list[Any]:
+            return ex.map(_run_task, [(str(library_root), distinct[i], force) for i in tasks],
+                          progress)
+
+        if ex.spec.kind == "serial":
+            done = runs()
+            swept = [_sweep(distinct[i], lib, ex, force) for i in sweeps]
+        else:
+            with ThreadPoolExecutor(max_workers=1 + len(sweeps)) as threads:
+                f_runs = threads.submit(runs)
+                f_sweeps = [threads.submit(_sweep, distinct[i], open_library(library_root),
+                                           ex, force) for i in sweeps]
+                try:
+                    done = f_runs.result()
+                    swept = [f.result() for f in f_sweeps]
+                except BaseException:  # an error or Ctrl-C: stop every map's workers
+                    ex.close()
+                    raise
+    for i, result in zip(tasks, done, strict=True):
+        results[i] = result
+    for i, result in zip(sweeps, swept, strict=True):
+        results[i] = result
     return results
 
 

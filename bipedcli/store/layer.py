@@ -9,6 +9,7 @@ import json
 import os
 import secrets
 import socket
+import threading
 import time
 from collections.abc import Iterator
 from datetime import UTC, datetime
@@ -32,6 +33,7 @@ from bipedcli.store.schema import SCHEMA_VERSION, check_readable, validate_libra
 #: Entries read recently, by file stamp (path, inode, size, mtime, ctime): see Layer.read.
 _READ_MEMO: dict[tuple[Any, ...], Entry] = {}
 _READ_MEMO_SIZE = 16
+_READ_MEMO_LOCK = threading.Lock()  # report claims reads from several threads
 
 
 def _host_tag() -> str:
@@ -265,7 +267,8 @@ class LibraryLayer:
                                              st.st_ctime_ns)
         except OSError:
             stamp = None
-        hit = _READ_MEMO.get(stamp) if stamp is not None else None
+        with _READ_MEMO_LOCK:
+            hit = _READ_MEMO.get(stamp) if stamp is not None else None
         if hit is not None:
             return copy.deepcopy(hit)
         entry = read_entry_file(path, layer=self.name)
@@ -273,9 +276,11 @@ class LibraryLayer:
             raise LibraryError(f"entry file {path} holds entry {str(entry.id)[:12]}: its file "
                                "name does not match its id")
         if stamp is not None:
-            _READ_MEMO[stamp] = copy.deepcopy(entry)
-            while len(_READ_MEMO) > _READ_MEMO_SIZE:
-                _READ_MEMO.pop(next(iter(_READ_MEMO)))
+            kept = copy.deepcopy(entry)
+            with _READ_MEMO_LOCK:
+                _READ_MEMO[stamp] = kept
+                while len(_READ_MEMO) > _READ_MEMO_SIZE:
+                    _READ_MEMO.pop(next(iter(_READ_MEMO)))
         return entry
 
     def summaries(self) -> Iterator[tuple[str, EntrySummary | None, str | None]]:
