@@ -1,7 +1,8 @@
 """The shipped reference gaits and their comparison with the thesis's headline numbers.
 
 :data:`REFERENCE_GAITS` lists every walking gait shipped in ``library/`` (thesis Table 4.1:
-three criteria x nominal/BA; Table 5.3: six wobbling-mass/BA models; chapter 6: the optimized
+three criteria x nominal/BA, under the default readings and, suffix ``-knee5-rel``, the
+previous ones; Table 5.3: six wobbling-mass/BA models; chapter 6: the optimized
 BA gait, the default model and the "robust" springs, each with its stepping-down gait).
 ``python -m bipedcli.report.reference build --library library`` (``make gaits``) regenerates
 them; ``... table`` prints our numbers beside the thesis's (``bipedcli/data/thesis_results.toml``).
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from bipedcli.optimize.gaits.runner import WalkRequest, resolve
+from bipedcli.optimize.gaits.settings import CH4_PREVIOUS_READINGS
 from bipedcli.store import Entry, Library, canonical_json, open_library
 
 
@@ -56,6 +58,15 @@ class Reference:
         return f"reference:{self.name}"
 
 
+#: Chapter 4's reference problems under each reading of eqs. 4.15 and 4.17: (name suffix,
+#: ``--set`` overrides). ``""``: the defaults (stance knee to 0 deg, eq. 4.17 on the absolute
+#: link rates); ``"-knee5-rel"``: the previous readings
+#: (:data:`~bipedcli.optimize.gaits.settings.CH4_PREVIOUS_READINGS`: knee 5 deg, relative
+#: joint rates), shown beside them in ``report table``.
+CH4_READING_REFERENCES: tuple[tuple[str, dict[str, str]], ...] = (
+    ("", {}), ("-knee5-rel", dict(CH4_PREVIOUS_READINGS)))
+
+
 def thesis_results() -> dict[str, Any]:
     """The thesis's headline numbers (copied from ``shared/reference``)."""
     text = resources.files("bipedcli.data").joinpath("thesis_results.toml").read_text()
@@ -70,10 +81,13 @@ def reference_gaits() -> list[Reference]:
     for crit, key in (("min-sr", "min_sr"), ("max-speed", "max_speed"),
                       ("min-torque", "min_torque")):
         for model, ba in (("nominal", False), ("ba", True)):
-            refs.append(Reference(f"ch4-{crit}-{model}",
-                                  WalkRequest(chapter=4, criterion=crit, biarticular=ba),
-                                  dict(ch4[key][model]),
-                                  nominal=f"ch4-{crit}-nominal" if ba else None))
+            # the defaults (the thesis's readings), then the previous readings beside them
+            for suffix, overrides in CH4_READING_REFERENCES:
+                refs.append(Reference(f"ch4-{crit}-{model}{suffix}",
+                                      WalkRequest(chapter=4, criterion=crit, biarticular=ba,
+                                                  overrides=dict(overrides)),
+                                      dict(ch4[key][model]),
+                                      nominal=f"ch4-{crit}-nominal{suffix}" if ba else None))
     models = th["ch5"]["models"]
     for m in models:
         wm = None if m["wm"] == "no" else m["wm"]

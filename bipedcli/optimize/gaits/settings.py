@@ -107,8 +107,7 @@ class GaitSettings:
         coordinates are absolute angles, so this is eq. 4.17 as written), or ``"relative"``,
         the actuators' joint rates (ankle, knee and hip flexion rates: what the motors turn
         at, as eq. 4.17's caption "the angular velocity of motors" says; chapters 5 and 6,
-        whose coordinates are relative angles, and chapter 4's default,
-        :data:`CH4_RATE_BOUND`).
+        whose coordinates are relative angles). Chapter 4's default: :data:`CH4_RATE_BOUND`.
     """
 
     chapter: int
@@ -165,33 +164,34 @@ RATE_BOUNDS = ("absolute", "relative")
 
 #: Readings of eq. 4.15's stance-knee bound "95 deg < theta2 - theta1 < 112.5 deg", stated
 #: "so that they don't bend backwards and gaits are human-like", as knee flexion in our
-#: convention (straight knee = 0), deg. ``offset-90``: the thesis's angles with chapter 4's 90
-#: deg offset, so a 5 deg minimum flexion. ``no-hyperextension``: the upper bound as written,
-#: the lower one read as its stated purpose (the knee does not bend backwards), 0 deg.
-#: Measured (docs/chapter4.md): only the second reproduces Table 4.1's min-torque figure
-#: (BA 4.88 Nm vs 4.6), but with it and eq. 4.17 read on absolute rates the shipped chapter 4
-#: BA solves did not converge to BA optima on 2026-12-21 (BA min-SR 0.0312 above the nominal
-#: 0.0290, BA max-speed failed after 3000 iterations, BA min-torque not built), which breaks
-#: the thesis's main claim that BA beats nominal. So the default stays ``offset-90`` with
-#: relative rates until those solves converge; the alternatives are
-#: ``--set knee_st_min_deg=0`` and ``--set rate_bound=absolute``. Re-measured 2026-12-22 with
-#: the ``continuation`` start (:data:`CH4_PREVIOUS_READINGS`): BA beats nominal under both new
-#: readings on min SR (0.0072 vs 0.0198) and, on N = 24, on min torque (4.69 vs 13.96 Nm, both
-#: re-integrating within tolerance; on N = 12 both are ``inaccurate``), but the BA max-speed
-#: solve fails from every start under the absolute rate bound, so the defaults stay.
+#: convention (straight knee = 0), deg. ``no-hyperextension`` (the default): the upper bound as
+#: written, the lower one read as its stated purpose (the knee does not bend backwards), 0 deg;
+#: it is the reading that reproduces Table 4.1's min-torque figure (BA 4.69 Nm on N = 24 vs
+#: 4.6). ``offset-90``: the thesis's angles with chapter 4's 90 deg offset, so a 5 deg minimum
+#: flexion (``--set knee_st_min_deg=5``; BA min torque 9.18 Nm). Under both readings BA beats
+#: nominal on all three criteria (docs/chapter4.md, measured 2026-12-22).
 CH4_KNEE_ST_READINGS: dict[str, tuple[float, float]] = {
     "no-hyperextension": (0.0, 22.5),
     "offset-90": (5.0, 22.5),
 }
 #: The chapter 4 default reading of eq. 4.15 (see :data:`CH4_KNEE_ST_READINGS`).
-CH4_KNEE_ST_READING = "offset-90"
-#: The chapter 4 default reading of eq. 4.17 (see :data:`RATE_BOUNDS` and the note above).
-CH4_RATE_BOUND = "relative"
-#: Chapter 4's earlier readings (``offset-90`` knee, eq. 4.17 on the relative joint rates) as
-#: ``--set`` overrides: the neighbouring problem the ``continuation`` start solves first, its
-#: optimum then starting the problem under the readings asked for
-#: (:data:`bipedcli.optimize.gaits.runner.STARTS`). Under these readings the chapter 4 solves
-#: converge; the shipped library holds their optima.
+CH4_KNEE_ST_READING = "no-hyperextension"
+#: The chapter 4 default reading of eq. 4.17: ``absolute``, eq. 4.17 as written (chapter 4's
+#: generalized coordinates are absolute link angles; ``--set rate_bound=relative`` bounds the
+#: actuators' joint rates instead, see :data:`RATE_BOUNDS`).
+CH4_RATE_BOUND = "absolute"
+#: Chapter 4's grid of the min-torque problem (nodes N, with d = 3): on the thesis's N = 12 the
+#: min-torque gaits, whose torques sit at the bound for most of the step, re-integrate above
+#: the solve-time tolerance (stored ``inaccurate``); N = 24 is the coarsest grid tried on
+#: which nominal and BA pass (13.96 / 4.69 Nm; docs/chapter4.md). ``--nodes 12`` for the
+#: thesis's grid.
+CH4_MIN_TORQUE_NODES = 24
+#: Chapter 4's previous readings (``offset-90`` knee, eq. 4.17 on the relative joint rates,
+#: the defaults until 2026-12-22) as ``--set`` overrides: the alternative the reference table
+#: shows beside the defaults (``ch4-*-knee5-rel``), and the neighbouring problem the
+#: ``continuation`` start solves first, its optimum then starting the problem under the
+#: readings asked for (:data:`bipedcli.optimize.gaits.runner.STARTS`): under these readings
+#: the chapter 4 solves converge from the default starts.
 CH4_PREVIOUS_READINGS: dict[str, str] = {"knee_st_min_deg": "5", "rate_bound": "relative"}
 
 
@@ -239,8 +239,8 @@ def settings_for(chapter: int, criterion: str | None = None) -> GaitSettings:
         s = GaitSettings(nodes=12, zmp=tuple(b["zmp"]), rate_bound=CH4_RATE_BOUND, **common)
         if criterion == "max-speed":
             s = replace(s, torque_limit=50.0)  # section 4.2.2
-        elif criterion == "min-torque":
-            s = replace(s, torque_limit=50.0, step_time=0.8)  # section 4.2.3
+        elif criterion == "min-torque":  # section 4.2.3; the grid: CH4_MIN_TORQUE_NODES
+            s = replace(s, torque_limit=50.0, step_time=0.8, nodes=CH4_MIN_TORQUE_NODES)
         return s
     end = b["swing_foot_end"]
     s = GaitSettings(
