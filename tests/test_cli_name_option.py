@@ -77,7 +77,8 @@ def test_a_taken_name_is_refused_before_anything_runs(run_cli, shipped_library, 
                    "taken").exit_code == 0
     args = CASES[case][0] if case in CASES else REFUSED_ONLY[case]
     before = _files(tmp_library)
-    for name, holder in (("taken", other), ("ch4-min-sr-ba", "a046c4f6f907")):
+    shipped = lib.get("ch4-min-sr-ba").id  # a name on a shipped entry
+    for name, holder in (("taken", other), ("ch4-min-sr-ba", shipped)):
         res = run_cli("--library", str(tmp_library), *args, "--name", name)
         assert res.exit_code == 2, res.output
         assert res.stderr.strip().splitlines() == [

@@ -8,15 +8,24 @@ import pytest
 
 from bipedcli.errors import InputError
 from bipedcli.optimize.gaits.runner import WalkRequest, contained_request, resolve
+from bipedcli.optimize.gaits.settings import CH4_PREVIOUS_READINGS
 
 
 def test_a_problem_with_optimized_springs_records_its_starts_others_keep_their_ids():
+    # chapter 4's defaults are the thesis's readings: also started from the previous
+    # readings' optimum (continuation)
     ba, _ = resolve(WalkRequest(chapter=4, biarticular=True))
-    assert ba["starts"] == ["default", "contained"]
+    assert ba["starts"] == ["default", "contained", "continuation"]
     nominal, _ = resolve(WalkRequest(chapter=4))
+    assert nominal["starts"] == ["default", "continuation"]
+    previous = dict(CH4_PREVIOUS_READINGS)
+    ba, _ = resolve(WalkRequest(chapter=4, biarticular=True, overrides=previous))
+    assert ba["starts"] == ["default", "contained"]
+    nominal, _ = resolve(WalkRequest(chapter=4, overrides=previous))
     assert "starts" not in nominal  # a single default start: the spec (and id) of before
     one, _ = resolve(WalkRequest(chapter=4, biarticular=True, starts=("default",)))
     assert "starts" not in one
+    assert "starts" not in resolve(WalkRequest(chapter=6))[0]
     fixed, _ = resolve(WalkRequest(chapter=6, biarticular=True, kappa_bar=105.0, r=2.2))
     assert "starts" not in fixed  # fixed springs: nothing is contained
     warm, _ = resolve(WalkRequest(chapter=6, biarticular=True, warm_start="abc"))
@@ -60,9 +69,11 @@ def test_thesis_numbers_are_found_whatever_the_starts():
     from bipedcli.report.reference import thesis_for_spec
 
     for starts in (None, ("default",), ("default", "contained")):
-        spec, _ = resolve(WalkRequest(chapter=4, biarticular=True, criterion="min-sr",
-                                      starts=starts))
-        assert thesis_for_spec(spec)["reference"] == "ch4-min-sr-ba"
+        for overrides, name in (({}, "ch4-min-sr-ba"),
+                                (dict(CH4_PREVIOUS_READINGS), "ch4-min-sr-ba-knee5-rel")):
+            spec, _ = resolve(WalkRequest(chapter=4, biarticular=True, criterion="min-sr",
+                                          starts=starts, overrides=overrides))
+            assert thesis_for_spec(spec)["reference"] == name
 
 
 def test_figure_2_7_steps_cap_trajectories_b_to_d():

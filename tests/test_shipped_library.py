@@ -53,14 +53,45 @@ def test_shipped_library_passes_verify_physics_and_stays_small(shipped_library, 
     assert size < 5e6
 
 
+@pytest.mark.parametrize("suffix", ["", "-knee5-rel"])
 @pytest.mark.parametrize("criterion", ["min-sr", "max-speed", "min-torque"])
 def test_shipped_ba_gaits_beat_nominal_on_their_chapter_4_criterion(shipped_library, tmp_path,
-                                                                     criterion):
-    """BA contains nominal (kappa_bar = 0): its optimum can only be better (thesis Table 4.1)."""
+                                                                     criterion, suffix):
+    """BA contains nominal (kappa_bar = 0): its optimum can only be better (thesis Table 4.1),
+    under the default readings of eqs. 4.15 and 4.17 and under the previous ones."""
     lib = open_library(tmp_path / "user")
-    nominal, ba = (lib.get(f"ch4-{criterion}-{m}") for m in ("nominal", "ba"))
+    nominal, ba = (lib.get(f"ch4-{criterion}-{m}{suffix}") for m in ("nominal", "ba"))
     key = {"min-sr": "sr", "max-speed": "step_time", "min-torque": "torque_limit"}[criterion]
     assert ba.metrics[key] < nominal.metrics[key]
+
+
+@pytest.mark.parametrize("args", [("--biarticular", "--criterion", "min-torque"),
+                                  ("--criterion", "max-speed")])
+def test_plain_chapter_4_commands_return_the_shipped_references(shipped_library, run_cli,
+                                                                tmp_path, args):
+    """From an empty user library the plain command (the thesis's readings; min torque on
+    N = 24) is found in the shipped library: the entry named by its reference."""
+    res = run_cli("--library", str(tmp_path / "user"), "--json", "optimize", "walk",
+                  "--chapter", "4", *args)
+    assert res.exit_code == 0 and "found in the library" in res.stderr
+    out = json.loads(res.stdout[: res.stdout.rindex("}") + 1])
+    crit, model = args[-1], "ba" if "--biarticular" in args else "nominal"
+    entry = open_library(tmp_path / "user").get(f"ch4-{crit}-{model}")
+    assert out["id"] == entry.id and entry.layer == "shipped"
+    st = entry.spec["settings"]
+    assert st["knee_st"][0] == 0.0 and st["rate_bound"] == "absolute"
+    assert st["nodes"] == (24 if crit == "min-torque" else 12)
+
+
+def test_chapter_4_ba_figures_under_the_thesis_readings(shipped_library, tmp_path):
+    """Issue 16: min-torque BA within 10 % of the thesis's 4.6 Nm; the BA max-speed gait
+    within eq. 4.17 as written (absolute link rates; imposed at the collocation points, the
+    dense maximum reaches 10.001 rad/s) and the previous readings' one not (11.5 rad/s)."""
+    lib = open_library(tmp_path / "user")
+    assert lib.get("ch4-min-torque-ba").metrics["torque_limit"] == pytest.approx(4.6, rel=0.1)
+    rate = lib.get("ch4-max-speed-ba").metrics["max_abs_link_rate"]
+    assert rate == pytest.approx(10.0, abs=0.01)
+    assert lib.get("ch4-max-speed-ba-knee5-rel").metrics["max_abs_link_rate"] > 11
 
 
 def test_stepdown_from_a_non_chapter_6_gait_is_refused(shipped_library, run_cli, tmp_path):
