@@ -69,10 +69,12 @@ def run_cli() -> Callable[..., object]:
 def sim_gaits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     """Coarse gaits solved once per session for the simulation tests.
 
-    ``ch4``: fully actuated BA min-SR gait (N = 10); ``ch6``: point-foot BA gait (N = 8) and
-    its stepping-down gait. Returns the library path and the gait ids.
+    ``ch4``: fully actuated BA min-SR gait (N = 10) under chapter 4's previous readings (knee
+    5 deg, relative rate bound: two starts, no continuation cascade); ``ch6``: point-foot BA
+    gait (N = 8) and its stepping-down gait. Returns the library path and the gait ids.
     """
     from bipedcli.optimize.gaits.runner import WalkRequest, optimize_stepdown, optimize_walk
+    from bipedcli.optimize.gaits.settings import CH4_PREVIOUS_READINGS
     from bipedcli.store import open_library
 
     root = tmp_path_factory.mktemp("simgaits")
@@ -83,7 +85,8 @@ def sim_gaits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
         # N = 10: at N = 6 and 8 this coarse optimum's re-integration error (1.1e-3, 1.7e-3
         # rad) fails the solve-time check; at N = 10 it is 1e-4.
         ch4, _ = optimize_walk(WalkRequest(chapter=4, criterion="min-sr", biarticular=True,
-                                           nodes=10), lib)
+                                           nodes=10, overrides=dict(CH4_PREVIOUS_READINGS)),
+                               lib)
         ch6, _ = optimize_walk(WalkRequest(chapter=6, biarticular=True, nodes=8), lib)
         sd, _ = optimize_stepdown(ch6.id, lib)
     assert ch4.status == "ok" and ch6.status == "ok" and sd.status == "ok"

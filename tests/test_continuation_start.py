@@ -14,7 +14,7 @@ from bipedcli.optimize.gaits.runner import WalkRequest, continuation_request, re
 from bipedcli.optimize.gaits.settings import CH4_PREVIOUS_READINGS
 from bipedcli.store import open_library
 
-#: The thesis's readings of eqs. 4.15 and 4.17 (docs/chapter4.md).
+#: The thesis's readings of eqs. 4.15 and 4.17 (docs/chapter4.md; the defaults, given explicitly).
 THESIS_READINGS = ("--set", "knee_st_min_deg=0", "--set", "rate_bound=absolute")
 
 

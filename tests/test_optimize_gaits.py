@@ -108,7 +108,8 @@ def stepdown6(cli, walk6):
 @pytest.fixture(scope="module")
 def walk4(cli, tmp_path_factory):
     """Chapter 4 BA min-sr gait, coarse grid (N = 6, d = 4: at d = 3 its re-integration
-    error is 1.05e-3, just above the tolerance), solved from both starts of its family."""
+    error is 1.05e-3, just above the tolerance), solved from the three starts of its family
+    under the default (thesis's) readings: default, contained, continuation (about 25 s)."""
     return _solve(cli, tmp_path_factory.mktemp("ch4") / "lib", "walk", "--chapter", "4",
                   "--biarticular", "--criterion", "min-sr", "--nodes", "6", "--degree", "4")
 
@@ -480,11 +481,15 @@ def test_ch4_reintegration_ran_at_solve_time_and_matches_verify(walk4):
 
 
 def test_ch4_ba_is_solved_from_the_nominal_optimum_too_and_keeps_the_best(walk4):
-    """BA contains the nominal problem (kappa_bar = 0): both starts are recorded and the kept
-    one is the better."""
+    """BA contains the nominal problem (kappa_bar = 0), and the default readings neighbour the
+    previous ones: every start is recorded and the kept one is the best."""
     sol = walk4.entry.solver
     starts = {s["start"]: s for s in sol["starts"]}
-    assert set(starts) == {"default", "contained"}
+    assert set(starts) == {"default", "contained", "continuation"}
+    previous = open_library(walk4.root).get(starts["continuation"]["from"])
+    assert previous.spec["model"]["biarticular"] and previous.spec["optimize_ba"]
+    assert previous.spec["settings"]["knee_st"][0] == pytest.approx(5 * DEG)
+    assert "rate_bound" not in previous.spec["settings"]  # relative, the legacy value
     ok = [s for s in starts.values() if s.get("status") == "ok"]
     assert sol["start"] == min(ok, key=lambda s: s["quality"])["start"]
     assert sol["objective"] == pytest.approx(min(s["quality"] for s in ok))
