@@ -201,10 +201,13 @@ def walk(
     """Optimize a periodic walking gait (one step, impact + relabelling, eqs. 4.14-4.24).
 
     A gait already in the library is returned without solving (use --force to re-solve).
-    A problem with optimized springs is solved from the default guess and from the optimum
-    of the nominal problem it contains, a chapter 4 problem under other readings than the
-    previous ones (knee_st_min_deg=5, rate_bound=relative) also from that problem's optimum,
-    and the best gait is kept (--starts changes that; every start is recorded in the entry).
+    Chapter 4's defaults are the thesis's readings of eqs. 4.15 and 4.17 (stance knee to 0
+    deg, absolute link rates; min torque on N = 24); --set knee_st_min_deg=5 --set
+    rate_bound=relative gives the previous ones. A problem with optimized springs is solved
+    from the default guess and from the optimum of the nominal problem it contains, a
+    chapter 4 problem under other readings than the previous ones also from that problem's
+    optimum, and the best gait is kept (--starts changes that; every start is recorded in
+    the entry).
     Each solved gait is re-integrated (verify --physics's check) before it is stored.
     Failed, infeasible or inaccurate (re-integration fails) solves are stored too and exit
     with code 1.
@@ -219,7 +222,7 @@ def walk(
       bipedcli optimize walk --chapter 4 --criterion min-sr --family step_length=0.2:0.3:0.05
       bipedcli optimize walk --chapter 6 --set step_length=0.3 --warm-start nearest
       bipedcli optimize walk --chapter 4 --biarticular --starts default,contained,nearest
-      bipedcli optimize walk --chapter 4 --set knee_st_min_deg=0 --set rate_bound=absolute
+      bipedcli optimize walk --chapter 4 --set knee_st_min_deg=5 --set rate_bound=relative
       bipedcli optimize walk --chapter 6 --set step_length=0.3 --name ch6-long-step
     """
     from bipedcli.optimize.gaits.runner import WalkRequest, optimize_walk
