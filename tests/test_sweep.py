@@ -296,3 +296,20 @@ def test_dask_executor_without_distributed_is_a_clear_error(run_cli, shipped_lib
     assert res.exit_code == 2
     assert "pip install 'bipedcli[distributed]'" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and _files(lib) == []
+
+
+def test_wide_sweep_prints_one_row_per_r(cli, shipped_library, tmp_path):
+    """More kappa_bar values than a terminal holds: one row per r with its best point, not
+    a column per kappa_bar; --json keeps every value."""
+    args = ("sweep", "delta-bar", "ch6-ba", "--r", "2.2", "--kappa-bar", "0:120:10",
+            "--seeds", "0", "--resolution", "0.02", "--duration", "1", "--sr-delta", "0")
+    res = cli("--library", str(tmp_path / "lib"), *args)
+    assert res.exit_code == 0, res.output
+    assert "best kappa_bar [Nm]" in res.stdout and "fell on flat ground" in res.stdout
+    assert "120" not in res.stdout.splitlines()[2]  # the header has no column per kappa_bar
+    rows = [ln for ln in res.stdout.splitlines() if ln.strip().startswith("│ 2.2")]
+    assert len(rows) == 1, res.stdout
+    out = json.loads(cli("--library", str(tmp_path / "lib"), "--json", *args).stdout)
+    assert out["cached"] and len(out["kappa_bar"]) == 13
+    best = int(np.argmax(np.array(out["delta_bar_mean"])[0]))
+    assert f"{out['kappa_bar'][best]:g}" in rows[0]

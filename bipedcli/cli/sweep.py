@@ -59,6 +59,14 @@ def summary(res: Any) -> dict[str, Any]:
             "metrics": e.metrics, "solver": e.solver, "spec": e.spec}
 
 
+def _best_caption(res: Any, extra: str) -> str:
+    """The best point of a sweep, ``extra``, and whether it was read back or simulated."""
+    m = res.entry.metrics
+    return escape(f"best: r = {m['best_r']:g}, kappa_bar = {m['best_kappa_bar']:g} Nm, "
+                  f"{100 * m['best_delta_bar_mean']:.3g} cm{extra} "
+                  f"({'cached' if res.cached else f'{res.simulated} runs simulated'})")
+
+
 def render(res: Any) -> None:
     """Print a delta-bar sweep: mean delta-bar [cm] and flat-ground SR, rows r, columns kappa."""
     e = res.entry
@@ -68,18 +76,18 @@ def render(res: Any) -> None:
     if STATE.json:
         emit(summary(res), None)
         return
+    title = (f"delta-bar sweep {e.id[:12]}: mean delta_bar [cm] over {m['n_seeds']} seed(s), "
+             f"search {e.spec['search']}, resolution {100 * e.spec['resolution']:g} cm")
+    if len(kb) > MAX_TABLE_COLUMNS:  # one column per kappa_bar would not fit a terminal
+        _render_by_row(res, title)
+        return
     cols = ["r [-] \\ kappa_bar [Nm]"] + [f"{v:g}" for v in kb]
     rows = [[f"{r[i]:g}"] + [c if wf[i, j] else "fell (flat)" for j, c in
                              enumerate(_cm(mean[i]))] for i in range(len(r))]
-    tab = table(escape(f"delta-bar sweep {e.id[:12]}: mean delta_bar [cm] over "
-                       f"{m['n_seeds']} seed(s), search {e.spec['search']}, resolution "
-                       f"{100 * e.spec['resolution']:g} cm"), cols, rows)
-    tab.caption = escape(f"best: r = {m['best_r']:g}, kappa_bar = {m['best_kappa_bar']:g} Nm, "
-                   f"{100 * m['best_delta_bar_mean']:.3g} cm"
-                   + (f"; default model (kappa_bar = 0): "
-                      f"{100 * m['default_delta_bar_mean']:.3g} cm"
-                      if "default_delta_bar_mean" in m else "")
-                   + f" ({'cached' if res.cached else f'{res.simulated} runs simulated'})")
+    tab = table(escape(title), cols, rows)
+    tab.caption = _best_caption(res, f"; default model (kappa_bar = 0): "
+                                     f"{100 * m['default_delta_bar_mean']:.3g} cm"
+                                if "default_delta_bar_mean" in m else "")
     emit(summary(res), tab)
     sr_rows = [[f"{r[i]:g}"] + [float(v) if np.isfinite(v) else None for v in sr[i]]
                for i in range(len(r))]
@@ -92,6 +100,36 @@ def render(res: Any) -> None:
         stdout_console().print(table(escape(
             f"SR on rough terrain, delta = {100 * m['sr_delta']:g} cm (Fig. 6.12), mean over "
             "the seeds that walked (- none)"), cols, rows_r))
+
+
+#: More kappa_bar values than this: ``render`` prints one row per r with its best point
+#: instead of the full tables (the arrays are in ``--json``, the figures in ``--plot``).
+MAX_TABLE_COLUMNS = 12
+
+
+def _render_by_row(res: Any, title: str) -> None:
+    """A wide sweep in one row per r: delta_bar at kappa_bar = 0, the best kappa_bar there
+    and its delta_bar [cm] and flat-ground SR, and how many points fell on flat ground."""
+    e = res.entry
+    r, kb = e.array("r"), e.array("kappa_bar")
+    mean, sr, wf = e.array("delta_bar_mean"), e.array("sr_flat"), e.array("walks_flat")
+    rows = []
+    for i in range(len(r)):
+        walked = np.flatnonzero(wf[i])
+        if walked.size == 0:
+            rows.append([f"{r[i]:g}", None, None, None, None, f"{len(kb)} of {len(kb)}"])
+            continue
+        j = int(walked[np.argmax(mean[i, walked])])
+        at0 = _cm(mean[i, :1])[0] if wf[i, 0] and kb[0] == 0 else None
+        rows.append([f"{r[i]:g}", at0, f"{kb[j]:g}", _cm(mean[i, j:j + 1])[0],
+                     float(sr[i, j]) if np.isfinite(sr[i, j]) else None,
+                     f"{len(kb) - walked.size} of {len(kb)}"])
+    cols = ["r [-]", "kappa_bar 0 [cm]", "best kappa_bar [Nm]", "best delta_bar [cm]",
+            "SR flat at best", "fell on flat ground"]
+    tab = table(escape(title + f"; {len(kb)} kappa_bar values, best per r"), cols, rows)
+    tab.caption = _best_caption(res, f"; every value: --json, figures: --plot FILE or report "
+                                     f"plot {e.id[:12]}")
+    emit(summary(res), tab)
 
 
 @app.command("delta-bar")
