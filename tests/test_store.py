@@ -487,3 +487,25 @@ def test_reference_names_resolve_like_ids(tmp_library, run_cli):
         lib.get("ch6-ba")
     res = run_cli("--library", str(tmp_library), "library", "show", "ch6-default")
     assert res.exit_code == 0 and other in res.stdout
+
+
+def test_read_only_layer_keeps_its_summaries_index_in_the_user_cache(tmp_path, monkeypatch):
+    """The shipped layer is never written: its summaries cache goes to the user's cache
+    folder, so a second listing reads no entry file's metadata again."""
+    from bipedcli.store import layer as layer_mod
+
+    shipped = tmp_path / "shipped"
+    open_library(shipped).put(make_entry(1))  # built as a user library, then shipped
+    (shipped / ".index.json").unlink(missing_ok=True)  # as in a fresh checkout
+    before = sorted(p.name for p in shipped.rglob("*"))
+    monkeypatch.setenv("BIPEDCLI_SHIPPED_LIBRARY", str(shipped))
+    monkeypatch.setenv("BIPEDCLI_CACHE", str(tmp_path / "cache"))
+    reads = []
+    real = layer_mod.read_metadata
+    monkeypatch.setattr(layer_mod, "read_metadata", lambda p: reads.append(p) or real(p))
+    lib = open_library(tmp_path / "user")
+    assert [s.layer for s in lib.list()] == ["shipped"] and len(reads) == 1
+    assert sorted(p.name for p in shipped.rglob("*")) == before  # nothing written there
+    assert len(list((tmp_path / "cache" / "library-index").glob("*.json"))) == 1
+    assert [s.layer for s in open_library(tmp_path / "user").list()] == ["shipped"]
+    assert len(reads) == 1  # served from the cache

@@ -80,12 +80,9 @@ def default_cache_dir() -> Path:
         ``$BIPEDCLI_CACHE/codegen`` if ``BIPEDCLI_CACHE`` is set, else
         ``$XDG_CACHE_HOME/bipedcli/codegen``, else ``~/.cache/bipedcli/codegen``.
     """
-    root = os.environ.get("BIPEDCLI_CACHE")
-    if root:
-        return Path(root).expanduser() / "codegen"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
-    return base / "bipedcli" / "codegen"
+    from bipedcli.store.paths import cache_root
+
+    return cache_root() / "codegen"
 
 
 def codegen_disabled() -> bool:

@@ -27,7 +27,14 @@ from bipedcli.store.h5io import (
     write_entry_file,
 )
 from bipedcli.store.interrupts import held_interrupt, interrupt_recorded
-from bipedcli.store.paths import ENTRIES_DIR, INDEX_FILE, LOCKS_DIR, ROOT_FILE, TMP_PREFIX
+from bipedcli.store.paths import (
+    ENTRIES_DIR,
+    INDEX_FILE,
+    LOCKS_DIR,
+    ROOT_FILE,
+    TMP_PREFIX,
+    cache_root,
+)
 from bipedcli.store.schema import SCHEMA_VERSION, check_readable, validate_library_root
 
 #: Entries read recently, by file stamp (path, inode, size, mtime, ctime): see Layer.read.
@@ -320,26 +327,45 @@ class LibraryLayer:
         if changed or set(fresh) != set(index):
             self._save_index(fresh)
 
+    def _index_paths(self) -> list[Path]:
+        """Where the summaries cache is kept, the place it is written first.
+
+        A writable layer keeps it in its folder. A read-only one (the shipped library) is
+        never written, so its cache lives in the user's cache folder
+        (``<cache>/library-index/<digest of the folder>.json``; without it every listing
+        would read every shipped file's metadata again); a cache left in the folder (``make
+        gaits`` writes one) is read when that one is missing.
+        """
+        if self.writable:
+            return [self.root / INDEX_FILE]
+        digest = hashlib.sha256(str(self.root.resolve()).encode()).hexdigest()[:16]
+        return [cache_root() / "library-index" / f"{digest}.json", self.root / INDEX_FILE]
+
     def _load_index(self) -> dict[str, Any]:
-        try:
-            data = json.loads((self.root / INDEX_FILE).read_text(encoding="utf-8"))
-        except Exception:  # missing, damaged or crafted cache: rebuild it
-            return {}
-        if not isinstance(data, dict) or data.get("schema_version") != SCHEMA_VERSION:
-            return {}
-        entries = data.get("entries")
-        return entries if isinstance(entries, dict) else {}
+        for path in self._index_paths():
+            try:
+                data = json.loads(path.read_text(encoding="utf-8"))
+            except Exception:  # missing, damaged or crafted cache: the next, or rebuild it
+                continue
+            if not isinstance(data, dict) or data.get("schema_version") != SCHEMA_VERSION:
+                continue
+            entries = data.get("entries")
+            if isinstance(entries, dict):
+                return entries
+        return {}
 
     def _save_index(self, entries: dict[str, Any]) -> None:
-        """Atomically replace the index cache; silently skipped where not writable."""
-        if not self.writable or not (self.root / ROOT_FILE).exists():
+        """Atomically replace the index cache; silently skipped where it cannot be written."""
+        if not (self.root / ROOT_FILE).exists():
             return
+        target = self._index_paths()[0]
         tmp = None
         try:
-            with locked_temp(self.root, ".idx") as tmp:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with locked_temp(target.parent, ".idx") as tmp:
                 tmp.write_text(json.dumps({"schema_version": SCHEMA_VERSION,
                                            "entries": entries}), encoding="utf-8")
-                os.replace(tmp, self.root / INDEX_FILE)
+                os.replace(tmp, target)
         except OSError:
             if tmp is not None:
                 with contextlib.suppress(OSError):

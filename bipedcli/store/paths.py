@@ -25,6 +25,18 @@ OUTCOMES_DIR = "outcomes"
 STALE_OUTCOME_TMP_S = 600.0
 
 
+def cache_root() -> Path:
+    """The user's cache folder for rebuildable files (compiled functions, the read-only
+    shipped library's summaries index): ``$BIPEDCLI_CACHE``, else
+    ``$XDG_CACHE_HOME/bipedcli``, else ``~/.cache/bipedcli``."""
+    root = os.environ.get("BIPEDCLI_CACHE")
+    if root:
+        return Path(root).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
+    return base / "bipedcli"
+
+
 def _package_dir() -> Path:
     return Path(bipedcli.__file__).resolve().parent
 
