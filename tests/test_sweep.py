@@ -305,11 +305,24 @@ def test_wide_sweep_prints_one_row_per_r(cli, shipped_library, tmp_path):
             "--seeds", "0", "--resolution", "0.02", "--duration", "1", "--sr-delta", "0")
     res = cli("--library", str(tmp_path / "lib"), *args)
     assert res.exit_code == 0, res.output
-    assert "best kappa_bar [Nm]" in res.stdout and "fell on flat ground" in res.stdout
-    assert "120" not in res.stdout.splitlines()[2]  # the header has no column per kappa_bar
+    assert "best per r" in res.stdout and "120" not in res.stdout  # no column per kappa_bar
     rows = [ln for ln in res.stdout.splitlines() if ln.strip().startswith("│ 2.2")]
     assert len(rows) == 1, res.stdout
     out = json.loads(cli("--library", str(tmp_path / "lib"), "--json", *args).stdout)
     assert out["cached"] and len(out["kappa_bar"]) == 13
     best = int(np.argmax(np.array(out["delta_bar_mean"])[0]))
     assert f"{out['kappa_bar'][best]:g}" in rows[0]
+
+
+def test_estimate_leaves_out_the_searches_of_points_that_fell_on_flat_ground(cli, serial,
+                                                                            shipped_library):
+    """Once the flat runs are recorded, a point that fell has no searches to estimate: the
+    tiny grid's (r 3, kappa_bar 150) falls, so 3 of its 4 points' seeds are searched."""
+    lib, out = serial
+    res = cli("--library", str(lib), "--json", "sweep", "delta-bar", "ch6-ba", *TINY,
+              "--search", "step", "--dry-run")
+    assert res.exit_code == 0, res.output
+    est = json.loads(res.stdout)["estimate"]
+    fell = sum(not w for row in out["walks_flat"] for w in row)
+    assert fell == 1 and est["points"] == 4 and est["recorded_runs"] == 4
+    assert est["searches"] == 3 and est["runs"] == 4 + round(3 * est["runs_per_search"])

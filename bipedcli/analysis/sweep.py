@@ -315,10 +315,10 @@ class SweepEstimate:
     Attributes
     ----------
     points, searches : int
-        Grid points (flat runs) and (point, seed) searches.
+        Grid points (flat runs) and (point, seed) searches: every seed of each point that
+        walked on flat ground or whose flat run is not recorded yet.
     runs : int
-        Runs of the whole sweep if every point walks on flat ground: ``points + searches x
-        runs_per_search``.
+        ``points + searches x runs_per_search``.
     runs_per_search : float
         ``ceil(log2(n + 1))`` for bisection; ``ASSUMED_DELTA_BAR / resolution + 1`` (capped
         at ``n``) for stepping, an assumption since it depends on the result.
@@ -413,15 +413,16 @@ def estimate_sweep(base: Any, grid: DeltaBarGrid, library: Library,
     executor = executor or executor_spec("serial")
     spec = sweep_key(base, grid, library)
     n_pts = len(grid.r) * len(grid.kappa_bar)
-    n_search = n_pts * len(grid.seeds)
     per = runs_per_search(grid)
-    runs = n_pts + round(n_search * per)
     workers = executor.workers if executor.kind != "serial" else 1
     if not force and library.find("sweep", "delta-bar", spec) is not None:
-        return SweepEstimate(n_pts, n_search, runs, per, 0, 0.0, workers, cached=True)
+        n_search = n_pts * len(grid.seeds)
+        return SweepEstimate(n_pts, n_search, n_pts + round(n_search * per), per, 0, 0.0,
+                             workers, cached=True)
     first = replace(base, terrain="flat", springs=(grid.r[0], grid.kappa_bar[0]))
     kind, subkind, rspec = base_key(first, library)
-    known = [] if force else _flat_runs_known(base, grid, library, (kind, subkind, rspec))
+    known = ([None] * n_pts if force
+             else _flat_runs_known(base, grid, library, (kind, subkind, rspec)))
     rec = read_outcome(library.path, entry_id(kind, subkind, rspec))
     seconds = rec.meta.get("wall_s") if rec is not None else None
     cpu = rec.meta.get("cpu_s") if rec is not None else None
@@ -434,15 +435,20 @@ def estimate_sweep(base: Any, grid: DeltaBarGrid, library: Library,
         rec = read_outcome(library.path, entry_id(kind, subkind, rspec))
         if rec is not None and rec.meta.get("wall_s"):  # the record's figure, as on reuse
             seconds, cpu = rec.meta["wall_s"], rec.meta.get("cpu_s")
-        known[:1] = [True]
-    recorded = 0 if force else sum(known)
+        if rec is not None and not force:
+            known[0] = rec.status == "ok"
+    recorded = sum(k is not None for k in known)
+    # a point whose recorded flat run fell has no searches
+    n_search = sum(k is not False for k in known) * len(grid.seeds)
+    runs = n_pts + round(n_search * per)
     return SweepEstimate(n_pts, n_search, runs, per, recorded, float(seconds), workers,
                          cpu_per_run=None if cpu is None else float(cpu))
 
 
 def _flat_runs_known(base: Any, grid: DeltaBarGrid, library: Library,
-                     key0: tuple[str, str, dict[str, Any]]) -> list[bool]:
-    """Whether the flat run of each point is stored or recorded (row-major points).
+                     key0: tuple[str, str, dict[str, Any]]) -> list[bool | None]:
+    """Whether the flat run of each point walked (True), fell (False) or is neither stored
+    nor recorded yet (None), row-major points.
 
     The flat runs' keys differ only in ``springs``; building each by the run function costs
     about 0.07 s (861 points: a minute), so the first point's key is reused with its
@@ -455,19 +461,20 @@ def _flat_runs_known(base: Any, grid: DeltaBarGrid, library: Library,
     kind, subkind, spec0 = key0
     pts = [(r, kb) for r in grid.r for kb in grid.kappa_bar]
     if not (library.path / OUTCOMES_DIR).is_dir() and not library.list(kind="run"):
-        return [False] * len(pts)  # nothing recorded or stored: a fresh sweep
+        return [None] * len(pts)  # nothing recorded or stored: a fresh sweep
 
     def substituted(r: float, kb: float) -> dict[str, Any]:
         return {**spec0, "springs": {"r": r, "kappa_bar": kb}}
 
     last = base_key(replace(base, terrain="flat", springs=pts[-1]), library)[2]
     exact = entry_id(kind, subkind, last) == entry_id(kind, subkind, substituted(*pts[-1]))
-    out = []
+    out: list[bool | None] = []
     for r, kb in pts:
         spec = substituted(r, kb) if exact else base_key(
             replace(base, terrain="flat", springs=(r, kb)), library)[2]
-        out.append(library.find(kind, subkind, spec) is not None
-                   or read_outcome(library.path, entry_id(kind, subkind, spec)) is not None)
+        got = (library.find(kind, subkind, spec)
+               or read_outcome(library.path, entry_id(kind, subkind, spec)))
+        out.append(None if got is None else got.status == "ok")
     return out
 
 

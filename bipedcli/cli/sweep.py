@@ -124,8 +124,8 @@ def _render_by_row(res: Any, title: str) -> None:
         rows.append([f"{r[i]:g}", at0, f"{kb[j]:g}", _cm(mean[i, j:j + 1])[0],
                      float(sr[i, j]) if np.isfinite(sr[i, j]) else None,
                      f"{len(kb) - walked.size} of {len(kb)}"])
-    cols = ["r [-]", "kappa_bar 0 [cm]", "best kappa_bar [Nm]", "best delta_bar [cm]",
-            "SR flat at best", "fell on flat ground"]
+    cols = ["r [-]", "at kappa_bar 0 [cm]", "best kappa_bar [Nm]", "best [cm]", "its SR (flat)",
+            "fell (flat)"]
     tab = table(escape(title + f"; {len(kb)} kappa_bar values, best per r"), cols, rows)
     tab.caption = _best_caption(res, f"; every value: --json, figures: --plot FILE or report "
                                      f"plot {e.id[:12]}")
