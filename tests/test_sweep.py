@@ -319,10 +319,11 @@ def test_estimate_leaves_out_the_searches_of_points_that_fell_on_flat_ground(cli
     """Once the flat runs are recorded, a point that fell has no searches to estimate: the
     tiny grid's (r 3, kappa_bar 150) falls, so 3 of its 4 points' seeds are searched."""
     lib, out = serial
-    res = cli("--library", str(lib), "--json", "sweep", "delta-bar", "ch6-ba", *TINY,
+    coarser = tuple("0.02" if a == "0.01" else a for a in TINY)  # a sweep not stored yet
+    res = cli("--library", str(lib), "--json", "sweep", "delta-bar", "ch6-ba", *coarser,
               "--search", "step", "--dry-run")
     assert res.exit_code == 0, res.output
     est = json.loads(res.stdout)["estimate"]
     fell = sum(not w for row in out["walks_flat"] for w in row)
-    assert fell == 1 and est["points"] == 4 and est["recorded_runs"] == 4
+    assert fell == 1 and est["points"] == 4 and est["recorded_runs"] == 4 and not est["cached"]
     assert est["searches"] == 3 and est["runs"] == 4 + round(3 * est["runs_per_search"])
