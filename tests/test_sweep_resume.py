@@ -114,3 +114,47 @@ def test_dry_run_prints_the_estimate_and_stores_no_sweep(run_cli, shipped_librar
                     "thesis", "--duration", "1", "--dry-run", "--search", "step")
     est2 = json.loads(again.stdout)["estimate"]
     assert est2["seconds_per_run"] == est["seconds_per_run"] and est2["runs_per_search"] == 31
+
+
+def _children(pid: int) -> list[int]:
+    """Live processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_workers_of_a_killed_sweep_stop(shipped_library, tmp_path):
+    """SIGKILL of a sweep's process leaves no worker computing on its own: each pool worker
+    watches its parent and exits within about a second (it would otherwise finish the
+    searches it holds)."""
+    lib = tmp_path / "lib"
+    cmd = [sys.executable, "-m", "bipedcli", "--library", str(lib), "--json", "sweep",
+           "delta-bar", "ch6-ba", *TINY, "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while len(_records(lib)) < 2 and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    workers = [p for p in _children(proc.pid) if "spawn_main" in
+               Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")]
+    assert proc.poll() is None and workers, "the sweep finished before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    deadline = time.time() + 10
+    while any(_alive(p) for p in workers) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(p) for p in workers)

@@ -32,7 +32,9 @@ from __future__ import annotations
 import contextlib
 import logging
 import multiprocessing
+import os
 import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -172,6 +174,32 @@ class SerialExecutor(Executor):
         return out
 
 
+#: How often a pool worker checks that the process that started it is alive [s].
+PARENT_CHECK_S = 1.0
+
+
+def die_with_parent() -> None:
+    """Make this pool worker exit when the process that started it is gone.
+
+    A worker is spawned by the sweep's (or claims') process; if that process is killed
+    (``kill``, SIGKILL, a batch system's time limit) the worker would otherwise finish the
+    searches it holds: minutes of unowned CPU. A daemon thread compares the parent's pid
+    every :data:`PARENT_CHECK_S` seconds and ends the process when it changes (an orphan is
+    re-parented). Finished runs are recorded atomically, so nothing is lost. (Not Linux's
+    ``PR_SET_PDEATHSIG``: it fires when the *thread* that spawned the worker ends, and
+    ``report claims`` maps from threads.)
+    """
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_CHECK_S)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="bipedcli-parent-watch", daemon=True).start()
+
+
 class ProcessExecutor(Executor):
     """``spec.workers`` spawned local processes, started on the first :meth:`map`."""
 
@@ -194,7 +222,8 @@ class ProcessExecutor(Executor):
         with self._start:
             if self._pool is None:
                 ctx = multiprocessing.get_context("spawn")
-                self._pool = ProcessPoolExecutor(max_workers=self.spec.workers, mp_context=ctx)
+                self._pool = ProcessPoolExecutor(max_workers=self.spec.workers, mp_context=ctx,
+                                                 initializer=die_with_parent)
             pool = self._pool
         futs: dict[Future[R], int] = {pool.submit(fn, t): k for k, t in enumerate(tasks)}
         out: list[Any] = [None] * len(tasks)
