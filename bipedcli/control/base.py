@@ -73,14 +73,20 @@ class ReferenceTable:
         In increasing ``s``; the first and last are constant holds.
     range : tuple of float
         ``(s_first, s_last)`` of the walking reference [unit of s].
+    derived : dict
+        Arrays computed from the segments once per table by their users (the compiled
+        loop's segment rows), by a key of what else they depend on. A table is never
+        changed after it is built (tables are shared between runs of one gait).
     """
 
     segments: list[Segment]
     range: tuple[float, float]
     edges: NDArray[np.float64] = field(init=False)
+    derived: dict[Any, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.edges = np.array([seg.lo for seg in self.segments[1:]])
+        self.derived = {}
 
     @property
     def K(self) -> int:

@@ -17,6 +17,9 @@ Past either end the reference holds its end value.
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -90,9 +93,18 @@ def _alpha_points(model: FiveLinkModel, p_model: NDArray[np.float64], x: NDArray
     return alpha[keep], x[keep]
 
 
+#: Recently built alpha tables by (walk id, stepping-down id, model, parameters): the runs
+#: of a sweep's search share one gait and one spring setting.
+_TABLES: OrderedDict[tuple[Any, ...], ReferenceTable] = OrderedDict()
+_TABLES_SIZE = 8
+
+
 def alpha_table(model: FiveLinkModel, p_model: NDArray[np.float64], walk: Entry,
                 stepdown: Entry | None = None) -> ReferenceTable:
     """Reference ``[q; qdot](alpha)``, linear between the stored points (section 6.3).
+
+    Tables of stored gaits (entries with an id: their content is fixed) are kept for the
+    next run of the same gait, stepping-down gait, model and parameters.
 
     Parameters
     ----------
@@ -110,6 +122,23 @@ def alpha_table(model: FiveLinkModel, p_model: NDArray[np.float64], walk: Entry,
     ReferenceTable
         Segments in alpha [rad]; ``range`` is the walking gait's ``[alpha*(0), alpha*(T)]``.
     """
+    key = None
+    if walk.id and (stepdown is None or stepdown.id):
+        key = (walk.id, stepdown.id if stepdown is not None else None, repr(model),
+               np.asarray(p_model, dtype=float).tobytes())
+        if key in _TABLES:
+            _TABLES.move_to_end(key)
+            return _TABLES[key]
+    table = _build_alpha_table(model, p_model, walk, stepdown)
+    if key is not None:
+        _TABLES[key] = table
+        while len(_TABLES) > _TABLES_SIZE:
+            _TABLES.popitem(last=False)
+    return table
+
+
+def _build_alpha_table(model: FiveLinkModel, p_model: NDArray[np.float64], walk: Entry,
+                       stepdown: Entry | None) -> ReferenceTable:
     a_w, x_w = _alpha_points(model, p_model, _phase(walk)["x"])
     if a_w.size < 2:
         raise InputError(f"gait {walk.id[:12]}: alpha does not increase along the gait")

@@ -127,17 +127,23 @@ def segment_table(cl: ClosedLoop) -> tuple[NDArray[np.float64], NDArray[np.int64
     """Each reference segment's P values (``s``, ``r``, ``u_ff``, one row per segment) and
     the offsets and lengths of those three P slots (what ``ClosedLoop._set_segment``
     writes)."""
-    lay, segs = cl.lay, cl.ctrl.table.segments
+    lay, table = cl.lay, cl.ctrl.table
     slots = [lay["s"], lay["r"], lay["u_ff"]]
-    rows = [np.concatenate([np.asarray(seg.s, dtype=float).reshape(-1),
-                            np.asarray(seg.r, dtype=float).reshape(-1),
-                            np.asarray(seg.u_ff, dtype=float).reshape(-1)]) for seg in segs]
-    data = np.ascontiguousarray(np.vstack(rows))
-    off = np.array([sl.start for sl in slots], dtype=np.int64)
-    length = np.array([sl.stop - sl.start for sl in slots], dtype=np.int64)
-    if data.shape[1] != int(length.sum()):
-        raise CodegenUnavailable("segment data does not fill its P slots")
-    return data, off, length
+    key = ("walker_loop.segment_table", *((sl.start, sl.stop) for sl in slots))
+    if key not in table.derived:  # once per table (a sweep's runs share the gait's table)
+        rows = [np.concatenate([np.asarray(seg.s, dtype=float).reshape(-1),
+                                np.asarray(seg.r, dtype=float).reshape(-1),
+                                np.asarray(seg.u_ff, dtype=float).reshape(-1)])
+                for seg in table.segments]
+        data = np.ascontiguousarray(np.vstack(rows))
+        off = np.array([sl.start for sl in slots], dtype=np.int64)
+        length = np.array([sl.stop - sl.start for sl in slots], dtype=np.int64)
+        if data.shape[1] != int(length.sum()):
+            raise CodegenUnavailable("segment data does not fill its P slots")
+        for a in (data, off, length):
+            a.flags.writeable = False  # shared: read by C only
+        table.derived[key] = (data, off, length)
+    return table.derived[key]
 
 
 def _ptr(a: NDArray[Any] | None) -> int | None:
@@ -508,9 +514,7 @@ def batch_samples(cl: ClosedLoop, t: NDArray[np.float64], X: NDArray[np.float64]
     U, UR, E = np.zeros((n, n_u)), np.zeros((n, n_u)), np.zeros((n, n_e))
     S, C, PTS = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 12))
     lay = cl.lay
-    loop = cl._loop  # the compiled loop that ran, if any, has the table already
-    seg_data, slot_off, slot_len = ((loop.seg_data, loop.slot_off, loop.slot_len)
-                                    if loop is not None else segment_table(cl))
+    seg_data, slot_off, slot_len = segment_table(cl)
     st_t = np.array([st.t for st in steps], dtype=float)
     st_remap = np.ascontiguousarray(np.array([st.remap for st in steps], dtype=float))
     st_yg = np.array([st.y_ground for st in steps], dtype=float)
