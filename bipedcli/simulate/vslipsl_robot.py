@@ -118,6 +118,8 @@ from bipedcli.simulate.sampled import (
     quintic_fade,
     run_entry,
 )
+from bipedcli.simulate.sampled_fns import blend_input, fused_key, push_inputs
+from bipedcli.simulate.walker_loop import requested_engine
 from bipedcli.store import Entry
 
 SS, DS = 0, 1
@@ -310,6 +312,34 @@ def _compiled(model: FiveLinkModel) -> list[Any]:
     return _FNS[key]
 
 
+_FUSED: dict[tuple, Any] = {}
+#: One control instant's recorded values in order (name, length): the aux outputs ``u,
+#: u_raw, R_st, lam, zmp, guard``, the references ``q*, qdot*, qddot*`` and the CoM and
+#: swing foot relative to the stance foot (the fused period's outputs 7-15).
+REC_FIELDS = (("u", 5), ("u_raw", 5), ("R_st", 2), ("lam", 2), ("zmp", 1), ("guard", 3),
+              ("refs", 15), ("com", 2), ("swing_foot", 2))
+_OFF = {name: sum(n for _, n in REC_FIELDS[:i]) for i, (name, _) in enumerate(REC_FIELDS)}
+_GUARD, _R1, _LAM1 = _OFF["guard"], _OFF["R_st"] + 1, _OFF["lam"] + 1
+
+
+def _samples(rows: list[NDArray[np.float64]], t: list[float], x: list[NDArray[np.float64]],
+             mode: list[int], stance: list[float], u_template: list[NDArray[np.float64]]
+             ) -> dict[str, NDArray[np.float64]]:
+    """``RobotRun.samples`` from the recorded rows (:data:`REC_FIELDS`) and columns."""
+    n_rec = sum(n for _, n in REC_FIELDS)
+    R = np.array(rows, dtype=float).reshape(-1, n_rec)
+    col = {name: R[:, _OFF[name]:_OFF[name] + n] for name, n in REC_FIELDS}
+    st = np.asarray(stance, dtype=float)
+    off = np.stack([st, np.zeros_like(st)], axis=1)
+    return {"t": np.asarray(t, dtype=float), "x": np.array(x, dtype=float).reshape(-1, 10),
+            "mode": np.asarray(mode, dtype=float), "u": col["u"], "u_raw": col["u_raw"],
+            "zmp": col["zmp"][:, 0], "R_st": col["R_st"], "lam": col["lam"],
+            "com": col["com"] + off, "swing_foot": col["swing_foot"] + off, "stance": st,
+            "q_ref": col["refs"][:, :5], "qd_ref": col["refs"][:, 5:10],
+            "qdd_ref": col["refs"][:, 10:],
+            "u_template": np.array(u_template, dtype=float).reshape(-1, 5)}
+
+
 class RobotLoop(SampledLoop):
     """The Table 3.2 robot on the VSLIP-SL template (module docstring).
 
@@ -348,6 +378,80 @@ class RobotLoop(SampledLoop):
         self._t_k = 0.0
         self._blend: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
         self.u_template = np.full(5, np.nan)
+        #: run each control period as one generated-code call where it can
+        #: (:mod:`bipedcli.simulate.vslipsl_fns`); False (or ``BIPEDCLI_ENGINE=python``): the
+        #: previous Python engine, for comparisons
+        self.compiled_loop = (requested_engine() != "python"
+                              and reference.derivatives == "dynamics")
+        #: control periods run fused / by the Python code
+        self.tick_counts = {"compiled": 0, "python": 0}
+
+    # ------------------------------------------------------------------ fused periods
+    def _fused_functions(self) -> list[Any]:
+        """The compiled fused periods of both modes (built once per loop configuration)."""
+        from bipedcli.simulate.vslipsl_fns import tick_functions
+
+        key = fused_key(self)
+        if key not in _FUSED:
+            _FUSED[key] = tick_functions(self)
+        fns, self._fin_at, self._fout_at = _FUSED[key]
+        self._fin = np.zeros(self._fin_at[-1].stop)
+        self._fin[self._fin_at[4]] = self.P  # constant parts; the rest is set per period
+        self._fout_rec = slice(self._fout_at[7].start, self._fout_at[15].stop)
+        self._blend_in: tuple[Any, NDArray[np.float64]] = (None, blend_input(None, 0.0))
+        return fns
+
+    def _fused_control(self, fn: Any, mode: int, x: NDArray[np.float64], t: float,
+                       t_end: float, pushes: tuple[Push, ...]) -> Any:
+        """Run one fused period from the control instant ``t`` [s]; apply its control
+        instant as :meth:`references` would and return its outputs (a list of arrays in
+        :mod:`bipedcli.simulate.vslipsl_fns`'s order), or None (the Python code runs the
+        period: no warm start, or a solver left the Python path)."""
+        ed = self.ed
+        if ed._q_prev is None or (mode == SS and ed._qbar_prev is None):
+            self.tick_counts["python"] += 1
+            return None
+        t0 = time.perf_counter()
+        buf, at = self._fin, self._fin_at
+        buf[at[0]] = x
+        buf[at[1].start] = t
+        buf[at[2].start] = t_end
+        if mode == SS:
+            buf[at[3].start:at[3].start + 4] = ed._qbar_prev
+        buf[at[3].start + 4:at[3].stop] = ed._q_prev
+        if self._blend is not self._blend_in[0]:  # a new blend (set at phase switches)
+            self._blend_in = (self._blend, blend_input(self._blend, self.s.switch_blend))
+            buf[at[5]] = self._blend_in[1]
+        if pushes:
+            buf[at[6]], buf[at[7]] = push_inputs(pushes, t, t_end, self.s.dt_control
+                                                 / self.s.substeps, int(self.s.substeps))
+        flat = fn.fast(buf).copy()
+        o = self._fout_at
+        if not flat[o[4].start] > 0.5:
+            self.tick_counts["python"] += 1
+            return None
+        self.tick_counts["compiled"] += 1
+        self._ref_k = flat[o[0]]
+        self._t_k = t
+        ut = np.full(5, np.nan)
+        its = flat[o[6]]
+        if mode == SS:
+            ut[:3] = flat[o[3]]
+            ed._qbar_prev = flat[o[1]]
+            ed.last_iterations["encode"] = int(its[0])
+        else:
+            ut[3:] = flat[o[3].start:o[3].start + 2]
+        self.u_template = ut
+        ed._q_prev = flat[o[2]]
+        ed.last_iterations["decode"] = int(its[1])
+        r = float(flat[o[5].start])
+        if r > ed.decoder_residual_max:
+            ed.decoder_residual_max = r
+        dt = time.perf_counter() - t0  # the whole fused period, reported for both
+        if mode == SS:
+            ed.enc_timer.samples.append(dt)
+        ed.dec_timer.samples.append(dt)
+        return flat
 
     # ------------------------------------------------------------------ control
     def references(self, mode: int, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -468,9 +572,12 @@ class RobotLoop(SampledLoop):
         mode, x_st, t_phase = SS, 0.0, 0.0
         events: list[dict[str, Any]] = [
             {"name": "push_start", "t": p.t0, "fx": p.fx, "fy": p.fy} for p in pushes]
-        rec: dict[str, list[Any]] = {k: [] for k in (
-            "t", "x", "mode", "u", "u_raw", "zmp", "R_st", "lam", "com", "swing_foot",
-            "stance", "q_ref", "qd_ref", "qdd_ref", "u_template")}
+        rows: list[NDArray[np.float64]] = []  # per control instant, REC_FIELDS
+        rec_t: list[float] = []
+        rec_x: list[NDArray[np.float64]] = []
+        rec_mode: list[int] = []
+        rec_stance: list[float] = []
+        rec_ut: list[NDArray[np.float64]] = []
         fall: str | None = None
         wall0, cpu0 = time.perf_counter(), time.process_time()
         n_ticks = math.floor(duration / dt + 1e-9)
@@ -486,33 +593,32 @@ class RobotLoop(SampledLoop):
                 self._blend = (tc, x[:5] - self._ref_k[:5], x[5:] - self._ref_k[5:10])
             return None
 
-        def record(tc: float) -> str | None:
-            w = total_force(pushes, tc) if pushes else np.zeros(2)
-            aux = self._aux_ss if mode == SS else self._aux_ds
-            Pc = self._set_P(tc, w)
-            refs = Pc[0:15].copy()
-            vals = [np.asarray(v, dtype=float).reshape(-1).copy()
-                    for v in aux.fast(x, Pc)]
-            _, u, u_raw, R, lam, zmp, guard = vals
-            com, foot = (np.asarray(a, dtype=float).reshape(-1).copy()
-                         for a in self._kin.fast(x))
-            off = np.array([x_st, 0.0])
-            for k, v in (("t", tc), ("x", x.copy()), ("mode", mode), ("u", u),
-                         ("u_raw", u_raw), ("zmp", float(zmp[0])), ("R_st", R), ("lam", lam),
-                         ("com", com + off), ("swing_foot", foot + off),
-                         ("stance", x_st), ("q_ref", refs[:5]),
-                         ("qd_ref", refs[5:10]), ("qdd_ref", refs[10:]),
-                         ("u_template", self.u_template.copy())):
-                rec[k].append(v)
-            if guard[1] < s.hip_min:
+        def record(tc: float, fused: Any = None) -> str | None:
+            if fused is None:
+                w = total_force(pushes, tc) if pushes else np.zeros(2)
+                aux = self._aux_ss if mode == SS else self._aux_ds
+                Pc = self._set_P(tc, w)
+                vals = [np.asarray(v, dtype=float).reshape(-1) for v in aux.fast(x, Pc)[1:]]
+                row = np.concatenate([*vals, Pc[0:15], *(np.asarray(a, dtype=float).reshape(-1)
+                                                          for a in self._kin.fast(x))])
+            else:  # the fused period's values at tc (vslipsl_fns), in the same layout
+                row = fused[self._fout_rec]
+            rows.append(row)
+            rec_t.append(tc)
+            rec_x.append(x.copy())
+            rec_mode.append(mode)
+            rec_stance.append(x_st)
+            rec_ut.append(self.u_template.copy())
+            if row[_GUARD + 1] < s.hip_min:
                 return f"hip below {s.hip_min:g} m"
-            if abs(guard[2]) > s.torso_max:
+            if abs(row[_GUARD + 2]) > s.torso_max:
                 return f"|theta5| above {s.torso_max:g} rad"
-            if s.unilateral and R[1] < 0 and not (mode == DS and self.liftoff_rule != "template"):
+            if (s.unilateral and row[_R1] < 0
+                    and not (mode == DS and self.liftoff_rule != "template")):
                 return "stance-foot normal force below zero (the foot would lift)"
-            if s.unilateral and mode == DS and lam[1] < 0:
+            if s.unilateral and mode == DS and row[_LAM1] < 0:
                 return "front-foot normal force below zero in double stance"
-            if mode == SS and guard[0] < -0.02:
+            if mode == SS and row[_GUARD] < -0.02:
                 return "swing foot 2 cm below the ground"
             if tc - t_phase > s.max_phase_factor * T:
                 return "phase too long (no touch-down / lift-off)"
@@ -523,8 +629,11 @@ class RobotLoop(SampledLoop):
             w = total_force(pushes, tc) if pushes else np.zeros(2)
             aux = self._aux_ss if mode == SS else self._aux_ds
             vals = aux.fast(x, self._set_P(tc, w))
-            R1 = float(np.asarray(vals[3]).reshape(-1)[1])
-            lam1 = float(np.asarray(vals[4]).reshape(-1)[1])
+            return forces_hold(tc, float(np.asarray(vals[3]).reshape(-1)[1]),
+                               float(np.asarray(vals[4]).reshape(-1)[1]))
+
+        def forces_hold(tc: float, R1: float, lam1: float) -> str | None:
+            """:func:`feet_hold` on the stance foot's and front foot's normal forces [N]."""
             rear_lifts = mode == DS and self.liftoff_rule != "template"  # a lift-off, not a fall
             self.min_forces[0] = min(self.min_forces[0], R1)
             if mode == DS:
@@ -551,19 +660,43 @@ class RobotLoop(SampledLoop):
             return (mode == DS and self.liftoff_rule != "template"
                     and self._event_fn(DS, tc, x, pushes) <= 0)
 
+        def replay(fused: Any) -> str | None:
+            """Take the fused period's steps up to the first event (left to the code below)."""
+            nonlocal x, t
+            o = self._fout_at
+            xs = fused[o[16]].reshape(nsub, 10)
+            ts, g, R1, lam1 = (fused[o[i]] for i in range(17, 21))
+            for i in range(nsub):
+                armed = mode == DS or (t - t_phase) >= s.arm_fraction * T_ss
+                if armed and g[i] > 0 >= g[i + 1]:
+                    return None  # an event in this step: integrated and located below
+                x, t = xs[i].copy(), float(ts[i])
+                fall = forces_hold(t, float(R1[i + 1]), float(lam1[i + 1]))
+                if fall is not None:
+                    return fall
+            return None
+
         self.min_forces = [math.inf, math.inf]
+        fused_fns = self._fused_functions() if self.compiled_loop else None
         for k in range(n_ticks):
             t = k * dt
             if progress is not None and k % PROGRESS_TICKS == 0:
                 progress(t, duration)
-            fall = control(t)
-            if fall is None and unloaded(t):  # the new references unload the rear foot
-                fall = lift_off(t, x)
+            t_end_tick = (k + 1) * dt
+            fused = (self._fused_control(fused_fns[mode], mode, x, t, t_end_tick, pushes)
+                     if fused_fns is not None else None)
+            fall = control(t) if fused is None else None
+            if fall is None and (unloaded(t) if fused is None else
+                                 mode == DS and self.liftoff_rule != "template"
+                                 and fused[self._fout_at[18].start] <= 0):
+                fall = lift_off(t, x)  # the new references unload the rear foot
+                fused = None
             if fall is None:
-                fall = record(t)
+                fall = record(t, fused)
+            if fall is None and fused is not None:
+                fall = replay(fused)
             if fall is not None:
                 break
-            t_end_tick = (k + 1) * dt
             while t < t_end_tick - 1e-12 and fall is None:
                 step = min(h, t_end_tick - t)
                 x_new = self._rk4(mode, t, x, step, pushes)
@@ -606,7 +739,7 @@ class RobotLoop(SampledLoop):
         walked = fall is None
         if fall is not None:
             events.append({"name": "fall", "t": t, "reason": fall})
-        smp = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
+        smp = _samples(rows, rec_t, rec_x, rec_mode, rec_stance, rec_ut)
         return RobotRun(walked, fall, float(t_end if fall is None else t), smp, events, x0,
                         self.ed.timing(), time.perf_counter() - wall0,
                         time.process_time() - cpu0,

@@ -1,0 +1,298 @@
+"""The encoder-decoder's pieces as CasADi expressions, for generated code (issue 18).
+
+:class:`bipedcli.control.encdec.EncoderDecoder` solves its position equations by
+Levenberg-Marquardt in Python and locates the natural trajectory
+(:class:`bipedcli.control.vslipsl.NaturalReference`) by Newton's method in Python; at 1 kHz
+that Python is most of a robot-on-template run. Here the same algorithms are written as
+unrolled symbolic iterations, so a whole control instant compiles into one C function:
+
+* :func:`lm_solve` - :func:`bipedcli.control.encdec.levenberg_marquardt` step for step (same
+  damping, acceptance and stopping rules) for at most :data:`LM_ITER` iterations. It reports
+  whether it stopped as the Python solver would with a residual below the tolerance and
+  without a rejected step; otherwise the caller redoes the instant in Python, so the compiled
+  result is only used where both solvers take the same iterates (to round-off of the small
+  linear solves).
+* :func:`path_point` - ``_PolyPath.locate`` (element by ``searchsorted``, then Newton on
+  the element's ``x`` polynomial with the same stopping rules and the same cap of
+  :data:`NEWTON_ITER` iterations) and the state there, continued past the ends as
+  :func:`bipedcli.simulate.vslipsl_robot.natural_state` does.
+* :func:`reference_jet` - ``NaturalReference.ss`` / ``.ds`` (``derivatives="dynamics"``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+#: Levenberg-Marquardt iterations unrolled (warm-started solves take 3-4, a few 6).
+LM_ITER = 7
+#: Newton iterations unrolled in the path lookup (``_PolyPath.locate``'s own cap: it can end
+#: alternating between two neighbouring floats).
+NEWTON_ITER = 40
+
+
+def _max_abs(v: ca.SX) -> ca.SX:
+    return ca.mmax(ca.fabs(v))
+
+
+def _spd_solve(M: ca.SX, b: ca.SX) -> ca.SX:
+    """Solve ``M y = b`` for a symmetric positive definite ``M`` (Cholesky, no pivoting)."""
+    n = M.shape[0]
+    L = [[ca.SX(0)] * n for _ in range(n)]
+    for j in range(n):
+        s = M[j, j]
+        for k in range(j):
+            s = s - L[j][k] * L[j][k]
+        L[j][j] = ca.sqrt(s)
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for k in range(j):
+                s = s - L[i][k] * L[j][k]
+            L[i][j] = s / L[j][j]
+    z = [ca.SX(0)] * n
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s = s - L[i][k] * z[k]
+        z[i] = s / L[i][i]
+    y = [ca.SX(0)] * n
+    for i in reversed(range(n)):
+        s = z[i]
+        for k in range(i + 1, n):
+            s = s - L[k][i] * y[k]
+        y[i] = s / L[i][i]
+    return ca.vertcat(*y)
+
+
+def lm_solve(res: ca.Function, x0: ca.SX, target: ca.SX, tol: float,
+             n_iter: int = LM_ITER, lam0: float = 1e-3
+             ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """Unrolled :func:`bipedcli.control.encdec.levenberg_marquardt` on ``res(x, target)``.
+
+    Parameters
+    ----------
+    res : casadi.Function
+        ``(x, target) -> (F, J)``, residual (m or rad) and Jacobian.
+    x0 : casadi.SX
+        Warm start.
+    target : casadi.SX
+        Second argument of ``res``.
+    tol : float
+        Residual tolerance (``max |F| < tol``), residual units.
+    n_iter : int
+        Iterations unrolled.
+    lam0 : float
+        Initial damping.
+
+    Returns
+    -------
+    x : casadi.SX
+        Last iterate.
+    ok : casadi.SX
+        1 when the iteration converged (``max |F| < tol``) within ``n_iter`` iterations
+        without a rejected step (the Python solver's path), else 0.
+    residual : casadi.SX
+        ``max |F(x)|``.
+    iterations : casadi.SX
+        Iterations taken.
+    """
+    x = x0
+    F, J = res(x, target)
+    cost = ca.dot(F, F)
+    lam = ca.SX(lam0)
+    done = _max_abs(F) < tol
+    ok = ca.SX(1)
+    its = ca.SX(0)
+    for _ in range(n_iter):
+        JtJ = J.T @ J
+        g = J.T @ F
+        D = ca.diag(ca.fmax(ca.diag(JtJ), 1e-12))
+        dx = -_spd_solve(JtJ + lam * D, g)
+        x_new = x + dx
+        F_new, J_new = res(x_new, target)
+        c_new = ca.dot(F_new, F_new)
+        accept = c_new < cost  # False for NaN: a rejected step
+        active = ca.logic_not(done)
+        ok = ca.if_else(ca.logic_and(active, ca.logic_not(accept)), 0, ok)
+        take = ca.logic_and(active, accept)
+        x = ca.if_else(take, x_new, x)
+        F = ca.if_else(take, F_new, F)
+        J = ca.if_else(take, J_new, J)
+        cost = ca.if_else(take, c_new, cost)
+        lam = ca.if_else(take, ca.fmax(lam / 10.0, 1e-12), lam)
+        its = its + take
+        stop = ca.logic_or(_max_abs(F) < tol, _max_abs(dx) < 1e-15)
+        done = ca.logic_or(done, ca.logic_and(take, stop))
+    r = _max_abs(F)
+    ok = ca.logic_and(ok, r < tol)
+    return x, ok, r, its
+
+
+def _select(values: np.ndarray, ind: list[ca.SX]) -> ca.SX:
+    """``values[k]`` for the one ``k`` whose indicator is 1 (exact: the rest add zeros)."""
+    out = 0
+    for k, w in enumerate(ind):
+        out = out + ca.if_else(w, ca.DM(values[k]), 0)
+    return out
+
+
+def path_locate(path: Any, x: ca.SX) -> tuple[list[ca.SX], ca.SX]:
+    """``_PolyPath.locate(x)``: element indicators and normalised time ``s``.
+
+    Returns
+    -------
+    ind : list of casadi.SX
+        One 0/1 indicator per element (exactly one is 1).
+    s : casadi.SX
+        Normalised time in [0, 1] (Newton's iterate after the Python loop's stopping rules
+        or its :data:`NEWTON_ITER` iterations, whichever comes first).
+    """
+    xc = ca.fmin(ca.fmax(x, path.lo), path.hi)
+    nodes = path.x_nodes
+    n = path.n
+    ind = [ca.logic_and(xc >= nodes[k], xc < nodes[k + 1]) for k in range(n - 1)]
+    ind.append(xc >= nodes[n - 1])
+    a = _select(nodes[:-1], ind)
+    b = _select(nodes[1:], ind)
+    c = [_select(np.array([path.c0[k][j] for k in range(n)]), ind)
+         for j in range(len(path.c0[0]))]
+    s = (xc - a) / (b - a)
+    done = ca.SX(0)
+    for _ in range(NEWTON_ITER):
+        v, dv = ca.SX(0), ca.SX(0)
+        for j in range(len(c) - 1, -1, -1):
+            dv = dv * s + v
+            v = v * s + c[j]
+        flat = dv <= 0
+        s_new = ca.fmin(ca.fmax(s - (v - xc) / dv, 0.0), 1.0)
+        conv = ca.fabs(s_new - s) < 1e-15
+        move = ca.logic_and(ca.logic_not(done), ca.logic_not(flat))
+        s = ca.if_else(move, s_new, s)
+        done = ca.logic_or(done, ca.logic_or(flat, conv))
+    return ind, s
+
+
+def path_value(path: Any, ind: list[ca.SX], s: ca.SX) -> ca.SX:
+    """``_PolyPath.value(k, s)`` for the element of ``ind``."""
+    sp = ca.vertcat(*[s ** j if j > 1 else (s if j == 1 else ca.SX(1))
+                      for j in range(path.c.shape[1])])
+    rows = []
+    for i in range(path.c.shape[2]):
+        rows.append(ca.dot(sp, _select(path.c[:, :, i], ind)))
+    return ca.vertcat(*rows)
+
+
+def path_point(path: Any, x: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """:func:`bipedcli.simulate.vslipsl_robot.natural_state` and the located value.
+
+    Returns
+    -------
+    state : casadi.SX
+        The natural state at ``x`` (continued past the ends at the end velocity).
+    value : casadi.SX
+        The polynomial's value at the clamped ``x`` (what ``NaturalReference`` jets use).
+    """
+    ind, s = path_locate(path, x)
+    v = path_value(path, ind, s)
+    edge = ca.fmin(ca.fmax(x, path.lo), path.hi)
+    m = v.shape[0] // 2
+    dt = (x - edge) / v[m]
+    moved = ca.vertcat(v[:m] + v[m:] * dt, v[m:])
+    return ca.if_else(x != edge, moved, v), v
+
+
+def reference_jet(ref: Any, name: str, x: ca.SX, value: ca.SX) -> ca.SX:
+    """``NaturalReference.ss(x)`` (``name="ss"``) or ``.ds(x)`` from the located value.
+
+    Parameters
+    ----------
+    ref : NaturalReference
+        With ``derivatives="dynamics"``.
+    name : {"ss", "ds"}
+        Phase.
+    x : casadi.SX
+        ``x_M`` (single stance) or ``x_CoM`` (double stance), m.
+    value : casadi.SX
+        :func:`path_point`'s ``value`` at ``x``.
+    """
+    path = ref.ss_path if name == "ss" else ref.ds_path
+    fn = ref._jet_ss if name == "ss" else ref._jet_ds
+    jet_fn = fn.__self__.function  # the CompiledFunction's casadi.Function
+    inside = jet_fn(value)
+    outs = []
+    for edge in (path.lo, path.hi):
+        jet = ca.DM(ref._edge[(name, edge)])
+        m = jet.shape[0] // 3
+        outs.append(ca.vertcat(jet[:m] + jet[m:2 * m] * (x - edge), jet[m:2 * m],
+                               ca.DM.zeros(m)))
+    below = x < path.lo - 1e-9
+    above = x > path.hi + 1e-9
+    return ca.if_else(below, outs[0], ca.if_else(above, outs[1], inside))
+
+
+def robot_kin(ed: Any, q: ca.SX, qd: ca.SX) -> list[ca.SX]:
+    """``EncoderDecoder._robot``: robot CoM and swing foot, their velocity, Jacobian and
+    ``Jdot qdot`` (m, m/s, m/rad, m/s^2)."""
+    return ed._robot_kin.function(q, qd)
+
+
+def tmpl_kin(ed: Any, qb: ca.SX, qbd: ca.SX, u: ca.SX) -> list[ca.SX]:
+    """``EncoderDecoder._tmpl``: template CoM and swing foot, velocity, Jacobian and
+    acceleration under the stiffness inputs ``u``."""
+    return ed._tmpl_kin.function(qb, qbd, u)
+
+
+def encode(ed: Any, q: ca.SX, qd: ca.SX, qbar_prev: ca.SX
+           ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """``EncoderDecoder.encode`` from the warm start ``qbar_prev``.
+
+    Returns
+    -------
+    qbar, qbar_dot : casadi.SX
+        Template state (m, rad; m/s, rad/s).
+    ok : casadi.SX
+        :func:`lm_solve`'s flag.
+    iterations : casadi.SX
+    """
+    pos, vel, _, _ = robot_kin(ed, q, qd)
+    qb, ok, _, its = lm_solve(ed._enc_res.function, qbar_prev, pos, ed.tol)
+    J_t = tmpl_kin(ed, qb, ca.DM.zeros(4), ca.DM.zeros(3))[2]
+    return qb, ca.solve(J_t, vel), ok, its
+
+
+def decode_targets(ed: Any, pos: ca.SX, vel: ca.SX, acc: ca.SX | None, q_prev: ca.SX
+                   ) -> tuple[ca.SX, ca.SX, ca.SX | None, ca.SX, ca.SX, ca.SX]:
+    """``EncoderDecoder._decode_targets`` from the warm start ``q_prev``.
+
+    Parameters
+    ----------
+    pos, vel : casadi.SX
+        CoM and swing foot targets (m) and velocities (m/s).
+    acc : casadi.SX or None
+        Their accelerations (m/s^2); None: ``qddot*`` not formed.
+    q_prev : casadi.SX
+        Warm start (rad).
+
+    Returns
+    -------
+    q, qdot, qddot : casadi.SX
+        ``q*`` (rad), ``qdot*`` (rad/s), ``qddot*`` (rad/s^2; None without ``acc``).
+    ok, residual, iterations : casadi.SX
+        :func:`lm_solve`'s flag, residual (m) and iterations.
+    """
+    target = ca.vertcat(pos, 0.0)
+    q, ok, r, its = lm_solve(ed._dec_res.function, q_prev, target, ed.tol)
+    J_r = robot_kin(ed, q, ca.DM.zeros(5))[2]
+    A = ca.vertcat(J_r, ca.DM([[0, 0, 0, 0, 1]]))
+    qd = ca.solve(A, ca.vertcat(vel, 0.0))
+    if acc is None:
+        return q, qd, None, ok, r, its
+    jdqd = robot_kin(ed, q, qd)[3]
+    qdd = J_r.T @ _spd_solve(J_r @ J_r.T, acc - jdqd)  # pinv(J_r) (acc - jdqd)
+    return q, qd, qdd, ok, r, its
+
+
+__all__ = ["LM_ITER", "NEWTON_ITER", "decode_targets", "encode", "lm_solve", "path_locate",
+           "path_point", "path_value", "reference_jet", "robot_kin", "tmpl_kin"]
