@@ -99,7 +99,9 @@ from bipedcli.simulate.sampled import (
     quintic_fade,
     run_entry,
 )
+from bipedcli.simulate.sampled_fns import blend_input, fused_key, push_inputs
 from bipedcli.simulate.vslipsl_robot import natural_state
+from bipedcli.simulate.walker_loop import requested_engine
 from bipedcli.store import Entry
 
 SS, DS = 0, 1
@@ -285,6 +287,36 @@ class VSBARun:
 
 
 _FNS: dict[tuple, dict[str, Any]] = {}
+_FUSED: dict[tuple, Any] = {}
+#: One control instant's recorded values in order (name, length): the aux outputs ``u,
+#: u_raw, tau, R_st, lam, guard, y`` and the CoM and swing foot relative to the stance foot
+#: (the fused period's outputs 9-17).
+REC_FIELDS = (("u", 4), ("u_raw", 4), ("tau", 5), ("R_st", 2), ("lam", 2), ("guard", 3),
+              ("y", 4), ("com", 2), ("swing_foot", 2))
+_OFF = {name: sum(n for _, n in REC_FIELDS[:i]) for i, (name, _) in enumerate(REC_FIELDS)}
+_GUARD, _R1 = _OFF["guard"], _OFF["R_st"] + 1
+
+
+def _samples(rows: list[NDArray[np.float64]], cols: tuple[list[Any], ...]
+             ) -> dict[str, NDArray[np.float64]]:
+    """``VSBARun.samples`` from the recorded rows (:data:`REC_FIELDS`) and the columns
+    ``t, x, mode, cmode, u_ba, p, stance, references, u_template``."""
+    n_rec = sum(n for _, n in REC_FIELDS)
+    R = np.array(rows, dtype=float).reshape(-1, n_rec)
+    col = {name: R[:, _OFF[name]:_OFF[name] + n] for name, n in REC_FIELDS}
+    t, x, mode, cmode, u_ba, p, stance, refs, u_t = cols
+    st = np.asarray(stance, dtype=float)
+    off = np.stack([st, np.zeros_like(st)], axis=1)
+    refs_a = np.array(refs, dtype=float).reshape(-1, 10)
+    return {"t": np.asarray(t, dtype=float), "x": np.array(x, dtype=float).reshape(-1, 10),
+            "mode": np.asarray(mode, dtype=float), "cmode": np.asarray(cmode, dtype=float),
+            "u": col["u"], "u_raw": col["u_raw"],
+            "u_ba": np.array(u_ba, dtype=float).reshape(-1, 2),
+            "p": np.array(p, dtype=float).reshape(-1, 2), "tau": col["tau"],
+            "R_st": col["R_st"], "lam": col["lam"], "com": col["com"] + off,
+            "swing_foot": col["swing_foot"] + off, "stance": st, "q_ref": refs_a[:, :5],
+            "qd_ref": refs_a[:, 5:], "y": col["y"],
+            "u_template": np.array(u_t, dtype=float).reshape(-1, 5)}
 #: Phases of the loop: plant contact and control law.
 PHASES = ("ss", "ds", "ds_fl")  # single stance; double stance; both feet down, SS control
 
@@ -411,6 +443,82 @@ class VSBALoop(SampledLoop):
         self._blend: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
         self.u_template = np.full(5, np.nan)
         self.ratios = np.full(2, np.nan)
+        #: run each control period as one generated-code call where it can
+        #: (:mod:`bipedcli.simulate.vsba_fns`; not with contact limits, whose QPs fall back
+        #: to Python); False (or ``BIPEDCLI_ENGINE=python``): the previous Python engine
+        self.compiled_loop = (requested_engine() != "python" and not self.s.contact
+                              and reference.derivatives == "dynamics")
+        #: control periods run fused / by the Python code
+        self.tick_counts = {"compiled": 0, "python": 0}
+
+    # ------------------------------------------------------------------ fused periods
+    def _fused_functions(self) -> dict[str, Any]:
+        """The compiled fused periods by plant phase (built once per configuration)."""
+        from bipedcli.simulate.vsba_fns import tick_functions
+
+        key = fused_key(self)
+        if key not in _FUSED:
+            _FUSED[key] = tick_functions(self)
+        fns, self._fin_at, self._fout_at = _FUSED[key]
+        self._fin = np.zeros(self._fin_at[-1].stop)
+        self._fin[self._fin_at[4]] = self.P  # constant parts; the rest is set per period
+        self._fout_rec = slice(self._fout_at[9].start, self._fout_at[17].stop)
+        self._blend_in: tuple[Any, NDArray[np.float64]] = (None, blend_input(None, 0.0))
+        return fns
+
+    def _fused_control(self, fn: Any, cmode: int, x: NDArray[np.float64], t: float,
+                       t_end: float, pushes: tuple[Push, ...]) -> Any:
+        """Run one fused period from the control instant ``t`` [s]; apply its control
+        instant as :meth:`control` would and return its outputs (one array,
+        :mod:`bipedcli.simulate.vsba_fns`'s layout), or None (the Python code runs the
+        period: no warm start, or a solver left the Python path)."""
+        ed = self.ed
+        if ed._q_prev is None or (cmode == SS and ed._qbar_prev is None):
+            self.tick_counts["python"] += 1
+            return None
+        t0 = time.perf_counter()
+        buf, at = self._fin, self._fin_at
+        buf[at[0]] = x
+        buf[at[1].start] = t
+        buf[at[2].start] = t_end
+        if cmode == SS:
+            buf[at[3].start:at[3].start + 4] = ed._qbar_prev
+        buf[at[3].start + 4:at[3].stop] = ed._q_prev
+        if self._blend is not self._blend_in[0]:  # a new blend (set at phase switches)
+            self._blend_in = (self._blend, blend_input(self._blend, self.s.switch_blend))
+            buf[at[5]] = self._blend_in[1]
+        if pushes:
+            buf[at[6]], buf[at[7]] = push_inputs(pushes, t, t_end, self.s.dt_control
+                                                 / self.s.substeps, int(self.s.substeps))
+        flat = fn.fast(buf).copy()
+        o = self._fout_at
+        if not flat[o[4].start] > 0.5:
+            self.tick_counts["python"] += 1
+            return None
+        self.tick_counts["compiled"] += 1
+        self._ref_k = flat[o[0]]
+        self._t_k = t
+        ut = np.full(5, np.nan)
+        its = flat[o[6]]
+        if cmode == SS:
+            ut[:3] = flat[o[3]]
+            ed._qbar_prev = flat[o[1]]
+            ed.last_iterations["encode"] = int(its[0])
+        else:
+            ut[3:] = flat[o[3].start:o[3].start + 2]
+        self.u_template = ut
+        ed._q_prev = flat[o[2]]
+        ed.last_iterations["decode"] = int(its[1])
+        r = float(flat[o[5].start])
+        if r > ed.decoder_residual_max:
+            ed.decoder_residual_max = r
+        self._u_ba = flat[o[7]]
+        self.ratios = flat[o[8]]
+        dt = time.perf_counter() - t0  # the whole fused period, reported for both
+        if cmode == SS:
+            ed.enc_timer.samples.append(dt)
+        ed.dec_timer.samples.append(dt)
+        return flat
 
     # ------------------------------------------------------------------ control
     def _kinematics(self, x: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
@@ -548,9 +656,9 @@ class VSBALoop(SampledLoop):
         mode, cmode, x_st, t_phase = SS, SS, 0.0, 0.0
         events: list[dict[str, Any]] = [
             {"name": "push_start", "t": p.t0, "fx": p.fx, "fy": p.fy} for p in pushes]
-        rec: dict[str, list[Any]] = {k: [] for k in (
-            "t", "x", "mode", "cmode", "u", "u_raw", "u_ba", "p", "tau", "R_st", "lam", "com",
-            "swing_foot", "stance", "q_ref", "qd_ref", "y", "u_template")}
+        rows: list[NDArray[np.float64]] = []  # per control instant, REC_FIELDS
+        #: t, x, mode, cmode, u_ba, p, stance, references, u_template per control instant
+        cols: tuple[list[Any], ...] = tuple([] for _ in range(9))
         wall0, cpu0 = time.perf_counter(), time.process_time()
         n_ticks = math.floor(duration / dt + 1e-9)
         t = 0.0
@@ -584,8 +692,11 @@ class VSBALoop(SampledLoop):
             """The stance foot's normal force between control instants (after every
             integration step and right after every event)."""
             w = total_force(pushes, tc) if pushes else np.zeros(2)
-            R_y = float(np.asarray(self._aux[phase()].fast(x, self._set_P(tc, w))[4]
-                                   ).reshape(-1)[1])
+            return force_hold(tc, float(np.asarray(self._aux[phase()].fast(
+                x, self._set_P(tc, w))[4]).reshape(-1)[1]))
+
+        def force_hold(tc: float, R_y: float) -> str | None:
+            """:func:`feet_hold` on the stance foot's normal force ``R_y`` [N]."""
             self.min_normal_force = min(self.min_normal_force, R_y)
             if R_y < 0 and self.first_pull_time is None:
                 self.first_pull_time = tc  # a pinned stance foot pulled (reported)
@@ -594,29 +705,27 @@ class VSBALoop(SampledLoop):
                         "lift)")
             return None
 
-        def record(tc: float) -> str | None:
-            w = total_force(pushes, tc) if pushes else np.zeros(2)
-            vals = [np.asarray(v, dtype=float).reshape(-1).copy()
-                    for v in self._aux[phase()].fast(x, self._set_P(tc, w))]
-            _, u, u_raw, tau, R, lam, guard, y = vals
-            com, foot, _ = self._kinematics(x)
-            off = np.array([x_st, 0.0])
-            for k, v in (("t", tc), ("x", x.copy()), ("mode", mode), ("cmode", cmode),
-                         ("u", u), ("u_raw", u_raw), ("u_ba", self._u_ba.copy()),
-                         ("p", self.ratios.copy()), ("tau", tau), ("R_st", R), ("lam", lam),
-                         ("com", com + off), ("swing_foot", foot + off), ("stance", x_st),
-                         ("q_ref", self._ref_k[:5].copy()), ("qd_ref", self._ref_k[5:].copy()),
-                         ("y", y), ("u_template", self.u_template.copy())):
-                rec[k].append(v)
-            if guard[1] < s.hip_min:
+        def record(tc: float, fused: Any = None) -> str | None:
+            if fused is None:
+                w = total_force(pushes, tc) if pushes else np.zeros(2)
+                vals = [np.asarray(v, dtype=float).reshape(-1)
+                        for v in self._aux[phase()].fast(x, self._set_P(tc, w))[1:]]
+                row = np.concatenate([*vals, *self._kinematics(x)[:2]])
+            else:  # the fused period's values at tc (vsba_fns), in the same layout
+                row = fused[self._fout_rec]
+            rows.append(row)
+            for col, v in zip(cols, (tc, x.copy(), mode, cmode, self._u_ba, self.ratios, x_st,
+                                     self._ref_k, self.u_template), strict=True):
+                col.append(v)
+            if row[_GUARD + 1] < s.hip_min:
                 return f"hip below {s.hip_min:g} m"
-            if abs(guard[2]) > s.torso_max:
+            if abs(row[_GUARD + 2]) > s.torso_max:
                 return f"|theta5| above {s.torso_max:g} rad"
-            if R[1] < 0 and self.first_pull_time is None:
+            if row[_R1] < 0 and self.first_pull_time is None:
                 self.first_pull_time = tc  # a pinned stance foot pulled (reported)
-            if s.unilateral and R[1] < 0:
+            if s.unilateral and row[_R1] < 0:
                 return "stance-foot normal force below zero (the foot would lift)"
-            if mode == SS and guard[0] < -0.02:
+            if mode == SS and row[_GUARD] < -0.02:
                 return "swing foot 2 cm below the ground"
             if tc - t_phase > s.max_phase_factor * T:
                 return "phase too long (no touch-down / lift-off)"
@@ -637,19 +746,47 @@ class VSBALoop(SampledLoop):
         self.min_normal_force = math.inf
         #: first time the stance foot's normal force was below zero (s; None: never)
         self.first_pull_time: float | None = None
+        def replay(fused: Any) -> str | None:
+            """Take the fused period's steps up to the first event (left to the code below)."""
+            nonlocal x, t
+            o = self._fout_at
+            xs = fused[o[18]].reshape(nsub, 10)
+            ts, g, R_y = (fused[o[i]] for i in range(19, 22))
+            for i in range(nsub):
+                armed = mode == DS or (t - t_phase) >= s.arm_fraction * T_ss
+                if armed and g[i] > 0 >= g[i + 1]:
+                    return None  # an event in this step: integrated and located below
+                x, t = xs[i].copy(), float(ts[i])
+                fall = force_hold(t, float(R_y[i + 1]))
+                if fall is not None:
+                    return fall
+            return None
+
+        fused_fns = self._fused_functions() if self.compiled_loop else None
         for k in range(n_ticks):
             t = k * dt
             if progress is not None and k % PROGRESS_TICKS == 0:
                 progress(t, duration)
-            fall = control(t)
-            if fall is None and mode == DS and self._event_fn(phase(), t, x, pushes) <= 0:
+            t_end_tick = (k + 1) * dt
+            fused = None
+            if fused_fns is not None and not (mode == DS and cmode == DS
+                                              and s.liftoff == "template"
+                                              and self.template_lifted(x)):
+                fused = self._fused_control(fused_fns[phase()], cmode, x, t, t_end_tick,
+                                            pushes)
+            fall = control(t) if fused is None else None
+            if fall is None and mode == DS and (
+                    self._event_fn(phase(), t, x, pushes) <= 0 if fused is None
+                    else fused[self._fout_at[20].start] <= 0):
                 sw = lift_off(t, immediate=False)  # new inputs unload the rear foot: it leaves
                 fall = control(t, switch=sw)
+                fused = None
             if fall is None:
-                fall = record(t)
+                fall = record(t, fused)
+            if fall is None and fused is not None:
+                fall = replay(fused)
             if fall is not None:
                 break
-            t_end_tick = (k + 1) * dt
             while t < t_end_tick - 1e-12 and fall is None:
                 step = min(h, t_end_tick - t)
                 ph = phase()
@@ -695,7 +832,7 @@ class VSBALoop(SampledLoop):
         walked = fall is None
         if fall is not None:
             events.append({"name": "fall", "t": t, "reason": fall})
-        smp = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
+        smp = _samples(rows, cols)
         return VSBARun(walked, fall, float(min(t, duration) if walked else t), smp, events, x0,
                        self.ed.timing(), time.perf_counter() - wall0,
                        time.process_time() - cpu0)
