@@ -13,9 +13,8 @@ unrolled symbolic iterations, so a whole control instant compiles into one C fun
   result is only used where both solvers take the same iterates (to round-off of the small
   linear solves).
 * :func:`path_point` - ``_PolyPath.locate`` (element by ``searchsorted``, then Newton on
-  the element's ``x`` polynomial with the same stopping rules and the same cap of
-  :data:`NEWTON_ITER` iterations) and the state there, continued past the ends as
-  :func:`bipedcli.simulate.vslipsl_robot.natural_state` does.
+  the element's ``x`` polynomial with the same stopping rules and cap) and the state there,
+  continued past the ends as :func:`bipedcli.simulate.vslipsl_robot.natural_state` does.
 * :func:`reference_jet` - ``NaturalReference.ss`` / ``.ds`` (``derivatives="dynamics"``).
 """
 
@@ -26,12 +25,15 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-#: Levenberg-Marquardt iterations unrolled (warm-started solves take 3-4, a few 6).
-LM_ITER = 7
-#: Newton iterations unrolled in the path lookup (``_PolyPath.locate``'s own cap: it can end
-#: alternating between two neighbouring floats).
+#: Levenberg-Marquardt iterations unrolled (warm-started solves take 3-4, one in 2000 six).
+LM_ITER = 5
+#: Newton iterations of ``_PolyPath.locate`` (its own cap). On the double stance paths
+#: Newton's round-off (about 2e-15 in ``s``) often exceeds the loop's 1e-15 test, so it ends
+#: alternating between two neighbouring floats after all 40; unrolling all of them keeps
+#: the lookup the Python one (about 1000 operations per lookup).
 NEWTON_ITER = 40
-
+#: ``_PolyPath.locate``'s iteration cap.
+_LOCATE_CAP = 40
 
 def _max_abs(v: ca.SX) -> ca.SX:
     return ca.mmax(ca.fabs(v))
@@ -138,16 +140,18 @@ def _select(values: np.ndarray, ind: list[ca.SX]) -> ca.SX:
     return out
 
 
-def path_locate(path: Any, x: ca.SX) -> tuple[list[ca.SX], ca.SX]:
-    """``_PolyPath.locate(x)``: element indicators and normalised time ``s``.
+def path_locate(path: Any, x: ca.SX) -> tuple[list[ca.SX], ca.SX, ca.SX]:
+    """``_PolyPath.locate(x)``: element indicators, normalised time ``s`` and a flag.
 
     Returns
     -------
     ind : list of casadi.SX
         One 0/1 indicator per element (exactly one is 1).
     s : casadi.SX
-        Normalised time in [0, 1] (Newton's iterate after the Python loop's stopping rules
-        or its :data:`NEWTON_ITER` iterations, whichever comes first).
+        Normalised time in [0, 1].
+    ok : casadi.SX
+        1 when ``s`` is the Python loop's: Newton stopped by its rules within
+        :data:`NEWTON_ITER` iterations, or these are all of the loop's iterations.
     """
     xc = ca.fmin(ca.fmax(x, path.lo), path.hi)
     nodes = path.x_nodes
@@ -171,7 +175,7 @@ def path_locate(path: Any, x: ca.SX) -> tuple[list[ca.SX], ca.SX]:
         move = ca.logic_and(ca.logic_not(done), ca.logic_not(flat))
         s = ca.if_else(move, s_new, s)
         done = ca.logic_or(done, ca.logic_or(flat, conv))
-    return ind, s
+    return ind, s, (ca.SX(1) if NEWTON_ITER >= _LOCATE_CAP else done)
 
 
 def path_value(path: Any, ind: list[ca.SX], s: ca.SX) -> ca.SX:
@@ -184,7 +188,7 @@ def path_value(path: Any, ind: list[ca.SX], s: ca.SX) -> ca.SX:
     return ca.vertcat(*rows)
 
 
-def path_point(path: Any, x: ca.SX) -> tuple[ca.SX, ca.SX]:
+def path_point(path: Any, x: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
     """:func:`bipedcli.simulate.vslipsl_robot.natural_state` and the located value.
 
     Returns
@@ -193,14 +197,16 @@ def path_point(path: Any, x: ca.SX) -> tuple[ca.SX, ca.SX]:
         The natural state at ``x`` (continued past the ends at the end velocity).
     value : casadi.SX
         The polynomial's value at the clamped ``x`` (what ``NaturalReference`` jets use).
+    ok : casadi.SX
+        :func:`path_locate`'s flag.
     """
-    ind, s = path_locate(path, x)
+    ind, s, ok = path_locate(path, x)
     v = path_value(path, ind, s)
     edge = ca.fmin(ca.fmax(x, path.lo), path.hi)
     m = v.shape[0] // 2
     dt = (x - edge) / v[m]
     moved = ca.vertcat(v[:m] + v[m:] * dt, v[m:])
-    return ca.if_else(x != edge, moved, v), v
+    return ca.if_else(x != edge, moved, v), v, ok
 
 
 def reference_jet(ref: Any, name: str, x: ca.SX, value: ca.SX) -> ca.SX:

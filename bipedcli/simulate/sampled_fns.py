@@ -54,8 +54,8 @@ def quintic_fade(tau: ca.SX, blend: ca.SX) -> tuple[ca.SX, tuple[ca.SX, ...]]:
 
 
 def rk4_substeps(rhs: Callable[[Any, Any], Any], P_of: Callable[[Any, Any], Any],
-                 x: Any, t0: Any, t_end: Any, h: float, nsub: int, w_mid: Any
-                 ) -> tuple[list[Any], list[Any]]:
+                 x: Any, t0: Any, t_end: Any, h: float, nsub: int, w_mid: Any,
+                 at_start: Callable[[int, Any, Any], Any]) -> tuple[list[Any], list[Any]]:
     """``SampledLoop._rk4`` for the steps of one control period, as the loops take them.
 
     Parameters
@@ -72,6 +72,11 @@ def rk4_substeps(rhs: Callable[[Any, Any], Any], P_of: Callable[[Any, Any], Any]
         Steps.
     w_mid : casadi.MX
         Push force at each step's midpoint (``2 nsub``), N.
+    at_start : callable
+        ``at_start(i, x_i, t_i) -> xdot``: the right-hand side at the start of step ``i``
+        as the loop evaluates it for its guards anyway (the aux functions' first output),
+        used as the first stage; valid when the push force at the step's start equals the
+        one at its midpoint (the caller checks).
 
     Returns
     -------
@@ -87,7 +92,7 @@ def rk4_substeps(rhs: Callable[[Any, Any], Any], P_of: Callable[[Any, Any], Any]
         def F(tt: Any, xx: Any, w: Any = w) -> Any:
             return rhs(xx, P_of(tt, w))
 
-        k1 = F(t, x)
+        k1 = at_start(i, x, t)
         k2 = F(t + 0.5 * step, x + 0.5 * step * k1)
         k3 = F(t + 0.5 * step, x + 0.5 * step * k2)
         k4 = F(t + step, x + step * k3)
@@ -110,10 +115,13 @@ def blend_input(blend: tuple[float, NDArray[np.float64], NDArray[np.float64]] | 
 def push_inputs(pushes: tuple[Push, ...], t0: float, t_end: float, h: float, nsub: int
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``w_mid`` and ``w_b`` of a period (push forces at the loops' step midpoints and
-    boundaries, N), for the steps :func:`rk4_substeps` takes from ``t0`` to ``t_end`` [s]."""
+    boundaries, N), for the steps :func:`rk4_substeps` takes from ``t0`` to ``t_end`` [s].
+    Where a step's start and midpoint forces differ (a push edge in it) the fused period is
+    not valid: the loops then run the period in Python (:func:`pushes_fused`)."""
     if not pushes:
         return np.zeros(2 * nsub), np.zeros(2 * (nsub + 1))
-    w_mid, w_b = [], [total_force(pushes, t0)]
+    w_mid: list[NDArray[np.float64]] = []
+    w_b = [total_force(pushes, t0)]
     t = t0
     for _ in range(nsub):
         step = min(h, t_end - t)
@@ -121,6 +129,12 @@ def push_inputs(pushes: tuple[Push, ...], t0: float, t_end: float, h: float, nsu
         t = t + step
         w_b.append(total_force(pushes, t))
     return np.concatenate(w_mid), np.concatenate(w_b)
+
+
+def pushes_fused(w_mid: NDArray[np.float64], w_b: NDArray[np.float64]) -> bool:
+    """Whether every step's start force equals its midpoint force (:func:`rk4_substeps`)."""
+    n = w_mid.size
+    return bool(np.array_equal(w_mid, w_b[:n]))
 
 
 def fused_key(loop: Any) -> tuple:
@@ -167,5 +181,5 @@ def symbols(n_warm: int, n_p: int, nsub: int) -> list[ca.MX]:
             ca.MX.sym("w_mid", 2 * nsub), ca.MX.sym("w_b", 2 * (nsub + 1))]
 
 
-__all__ = ["N_BLEND", "blend_input", "fused_key", "packed", "push_inputs", "quintic_fade",
-           "rk4_substeps", "symbols"]
+__all__ = ["N_BLEND", "blend_input", "fused_key", "packed", "push_inputs", "pushes_fused",
+           "quintic_fade", "rk4_substeps", "symbols"]

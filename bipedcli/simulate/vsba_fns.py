@@ -10,7 +10,8 @@ Inputs: :func:`bipedcli.simulate.sampled_fns.symbols` with ``warm = [qbar_prev (
 or ``u4, u5, 0``), ``ok``, ``r_dec`` (m), ``its`` (2), ``u_ba`` (2, N/m), ``ratios`` (2),
 the aux outputs at ``t0`` (``u, u_raw, tau, R, lam, guard, y``), ``com``, ``foot`` (m),
 ``xs`` (``10 substeps``), ``ts`` (s), and at the ``substeps + 1`` boundaries ``g`` (the
-guard: swing foot height, m, or the rear foot's vertical force, N) and ``R_y`` (N).
+guard: swing foot height, m, or the rear foot's vertical force, N) and ``R_y`` (N), and
+``lifted`` (``VSBALoop.template_lifted`` at ``t0``).
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def control_ss(loop: Any) -> ca.Function:
     x = ca.SX.sym("x", 10)
     warm = ca.SX.sym("warm", 9)
     qbar, qbd, ok_e, its_e = ef.encode(ed, x[:5], x[5:], warm[:4])  # eqs. 7.22-7.23
-    nat, val = ef.path_point(ref.ss_path, qbar[0])
+    nat, val, ok_p = ef.path_point(ref.ss_path, qbar[0])
     rho = ef.reference_jet(ref, "ss", qbar[0], val)
     u = loop.ctrl.fns["ss"](ca.vertcat(qbar, qbd), rho, loop.ctrl.p)[0]  # eq. 3.14
     pos, vel = ef.tmpl_kin(ed, nat[:4], nat[4:], ca.DM.zeros(3))[0:2]
@@ -82,7 +83,7 @@ def control_ss(loop: Any) -> ca.Function:
     p_sw = _ratio(0.5 * (k_leg + u[1]) * dth**2 + 0.5 * (k_foot + u[2]) * dr**2,
                   0.5 * k_leg * dth**2 + 0.5 * k_foot * dr**2, eps)
     return ca.Function("vsba_ctrl_ss", [x, warm], [
-        ca.vertcat(q_s, qd_s), qbar, q_s, u, ca.logic_and(ok_e, ok_d), r,
+        ca.vertcat(q_s, qd_s), qbar, q_s, u, ok_e * ok_d * ok_p, r,
         ca.vertcat(its_e, its_d), _stiffness(loop, p_st, p_sw), ca.vertcat(p_st, p_sw)])
 
 
@@ -95,7 +96,7 @@ def control_ds(loop: Any) -> ca.Function:
     com, foot, vcom = loop._kin.function(x)
     x_rear = foot[0]
     z0 = com[0] - x_rear
-    nat, val = ef.path_point(ref.ds_path, z0)
+    nat, val, ok_p = ef.path_point(ref.ds_path, z0)
     rho = ef.reference_jet(ref, "ds", z0, val)
     u = loop.ctrl.fns["ds"](ca.vertcat(z0, com[1], vcom), rho, ca.vertcat(0.0 - x_rear, 0.0),
                             loop.ctrl.p)[0]  # eq. 3.19
@@ -109,7 +110,7 @@ def control_ds(loop: Any) -> ca.Function:
     p_st = _ratio(0.5 * (k + u[0]) * dl_st**2, 0.5 * k * dl_st**2, eps)  # eqs. 7.29-7.35
     p_sw = _ratio(0.5 * (k + u[1]) * dl_sw**2, 0.5 * k * dl_sw**2, eps)
     return ca.Function("vsba_ctrl_ds", [x, warm], [
-        ca.vertcat(q_s, qd_s), ca.DM.zeros(4), q_s, ca.vertcat(u, 0.0), ok_d, r,
+        ca.vertcat(q_s, qd_s), ca.DM.zeros(4), q_s, ca.vertcat(u, 0.0), ok_d * ok_p, r,
         ca.vertcat(0, its_d), _stiffness(loop, p_st, p_sw), ca.vertcat(p_st, p_sw)])
 
 
@@ -126,20 +127,23 @@ def tick_function(loop: Any, cmode: int, phase: str) -> ca.Function:
         return _P_of(loop, Pbase, ref, u_ba, t, t0, blend, w)
 
     rhs, aux, kin = loop._rhs[phase].function, loop._aux[phase].function, loop._kin.function
-    xs, ts = sf.rk4_substeps(rhs, P_of, x, t0, t_end, h, nsub, w_mid)
-    g, R_y = [], []
-    aux0 = None
-    for i, (xi, ti) in enumerate(zip([x, *xs], [t0, *ts], strict=True)):
+    g, R_y, auxs = [], [], []
+
+    def at_boundary(i: int, xi: Any, ti: Any) -> Any:
         P = P_of(ti, w_b[2 * i:2 * i + 2])
         vals = aux(xi, P)
-        if i == 0:
-            aux0 = vals
+        auxs.append(vals)
         R_y.append(vals[4][1])
         g.append(kin(xi)[1][1] if phase == "ss" else loop._lam[phase].function(xi, P))
+        return vals[0]
+
+    xs, ts = sf.rk4_substeps(rhs, P_of, x, t0, t_end, h, nsub, w_mid, at_boundary)
+    at_boundary(nsub, xs[-1], ts[-1])
+    aux0 = auxs[0]
     com0, foot0, _ = kin(x)
-    assert aux0 is not None
+    lifted = ca.hypot(com0[0] - foot0[0], com0[1] - foot0[1]) >= loop.L0_ds
     outs = [ref, qbar, q_s, u_t, ok, r, its, u_ba, ratios, *aux0[1:8], com0, foot0,
-            ca.vertcat(*xs), ca.vertcat(*ts), ca.vertcat(*g), ca.vertcat(*R_y)]
+            ca.vertcat(*xs), ca.vertcat(*ts), ca.vertcat(*g), ca.vertcat(*R_y), lifted]
     return ca.Function(f"vsba_tick_{phase}", [x, t0, t_end, warm, Pbase, blend, w_mid, w_b],
                        outs)
 
@@ -150,7 +154,7 @@ def tick_functions(loop: Any) -> tuple[dict[str, Any], list[slice], list[slice]]
     from bipedcli.codegen import compile_functions
 
     packed = [sf.packed(tick_function(loop, c, ph)) for c, ph in COMBOS]
-    fns = compile_functions([p[0] for p in packed])
+    fns = compile_functions([p[0] for p in packed], opt="-O3")
     return ({ph: fn for (_, ph), fn in zip(COMBOS, fns, strict=True)}, packed[0][1],
             packed[0][2])
 

@@ -74,6 +74,7 @@ Run entries: ``kind = "run"``, ``subkind = "vs-ba"`` (docs/vsba.md).
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -99,7 +100,7 @@ from bipedcli.simulate.sampled import (
     quintic_fade,
     run_entry,
 )
-from bipedcli.simulate.sampled_fns import blend_input, fused_key, push_inputs
+from bipedcli.simulate.sampled_fns import blend_input, fused_key, push_inputs, pushes_fused
 from bipedcli.simulate.vslipsl_robot import natural_state
 from bipedcli.simulate.walker_loop import requested_engine
 from bipedcli.store import Entry
@@ -288,6 +289,7 @@ class VSBARun:
 
 _FNS: dict[tuple, dict[str, Any]] = {}
 _FUSED: dict[tuple, Any] = {}
+_NAN5 = np.full(5, np.nan)
 #: One control instant's recorded values in order (name, length): the aux outputs ``u,
 #: u_raw, tau, R_st, lam, guard, y`` and the CoM and swing foot relative to the stance foot
 #: (the fused period's outputs 9-17).
@@ -453,7 +455,8 @@ class VSBALoop(SampledLoop):
 
     # ------------------------------------------------------------------ fused periods
     def _fused_functions(self) -> dict[str, Any]:
-        """The compiled fused periods by plant phase (built once per configuration)."""
+        """The compiled fused periods by plant phase (built once per configuration), bound
+        to this loop's input and output buffers (zero-argument calls)."""
         from bipedcli.simulate.vsba_fns import tick_functions
 
         key = fused_key(self)
@@ -462,16 +465,20 @@ class VSBALoop(SampledLoop):
         fns, self._fin_at, self._fout_at = _FUSED[key]
         self._fin = np.zeros(self._fin_at[-1].stop)
         self._fin[self._fin_at[4]] = self.P  # constant parts; the rest is set per period
+        self._fout = np.zeros(self._fout_at[-1].stop)
+        # private copies bound to this loop's buffers: one ctypes call per period
+        runs = {k: copy.copy(fn).bound([self._fout], self._fin) for k, fn in fns.items()}
         self._fout_rec = slice(self._fout_at[9].start, self._fout_at[17].stop)
         self._blend_in: tuple[Any, NDArray[np.float64]] = (None, blend_input(None, 0.0))
-        return fns
+        return runs
 
     def _fused_control(self, fn: Any, cmode: int, x: NDArray[np.float64], t: float,
-                       t_end: float, pushes: tuple[Push, ...]) -> Any:
+                       t_end: float, pushes: tuple[Push, ...], lift_check: bool) -> Any:
         """Run one fused period from the control instant ``t`` [s]; apply its control
         instant as :meth:`control` would and return its outputs (one array,
         :mod:`bipedcli.simulate.vsba_fns`'s layout), or None (the Python code runs the
-        period: no warm start, or a solver left the Python path)."""
+        period: no warm start, a solver left the Python path, or with ``lift_check`` the
+        template has lifted off, :meth:`template_lifted`)."""
         ed = self.ed
         if ed._q_prev is None or (cmode == SS and ed._qbar_prev is None):
             self.tick_counts["python"] += 1
@@ -488,17 +495,22 @@ class VSBALoop(SampledLoop):
             self._blend_in = (self._blend, blend_input(self._blend, self.s.switch_blend))
             buf[at[5]] = self._blend_in[1]
         if pushes:
-            buf[at[6]], buf[at[7]] = push_inputs(pushes, t, t_end, self.s.dt_control
-                                                 / self.s.substeps, int(self.s.substeps))
-        flat = fn.fast(buf).copy()
+            w_mid, w_b = push_inputs(pushes, t, t_end, self.s.dt_control / self.s.substeps,
+                                     int(self.s.substeps))
+            if not pushes_fused(w_mid, w_b):  # a push edge within a step
+                self.tick_counts["python"] += 1
+                return None
+            buf[at[6]], buf[at[7]] = w_mid, w_b
+        fn()
+        flat = self._fout.copy()
         o = self._fout_at
-        if not flat[o[4].start] > 0.5:
+        if not flat[o[4].start] > 0.5 or (lift_check and flat[o[22].start] > 0.5):
             self.tick_counts["python"] += 1
             return None
         self.tick_counts["compiled"] += 1
         self._ref_k = flat[o[0]]
         self._t_k = t
-        ut = np.full(5, np.nan)
+        ut = _NAN5.copy()
         its = flat[o[6]]
         if cmode == SS:
             ut[:3] = flat[o[3]]
@@ -714,7 +726,7 @@ class VSBALoop(SampledLoop):
             else:  # the fused period's values at tc (vsba_fns), in the same layout
                 row = fused[self._fout_rec]
             rows.append(row)
-            for col, v in zip(cols, (tc, x.copy(), mode, cmode, self._u_ba, self.ratios, x_st,
+            for col, v in zip(cols, (tc, x, mode, cmode, self._u_ba, self.ratios, x_st,
                                      self._ref_k, self.u_template), strict=True):
                 col.append(v)
             if row[_GUARD + 1] < s.hip_min:
@@ -751,12 +763,12 @@ class VSBALoop(SampledLoop):
             nonlocal x, t
             o = self._fout_at
             xs = fused[o[18]].reshape(nsub, 10)
-            ts, g, R_y = (fused[o[i]] for i in range(19, 22))
+            ts, g, R_y = fused[o[19]], fused[o[20]], fused[o[21]]
             for i in range(nsub):
-                armed = mode == DS or (t - t_phase) >= s.arm_fraction * T_ss
-                if armed and g[i] > 0 >= g[i + 1]:
+                if ((mode == DS or (t - t_phase) >= s.arm_fraction * T_ss)
+                        and g[i] > 0 >= g[i + 1]):
                     return None  # an event in this step: integrated and located below
-                x, t = xs[i].copy(), float(ts[i])
+                x, t = xs[i], float(ts[i])
                 fall = force_hold(t, float(R_y[i + 1]))
                 if fall is not None:
                     return fall
@@ -769,11 +781,10 @@ class VSBALoop(SampledLoop):
                 progress(t, duration)
             t_end_tick = (k + 1) * dt
             fused = None
-            if fused_fns is not None and not (mode == DS and cmode == DS
-                                              and s.liftoff == "template"
-                                              and self.template_lifted(x)):
-                fused = self._fused_control(fused_fns[phase()], cmode, x, t, t_end_tick,
-                                            pushes)
+            if fused_fns is not None:
+                fused = self._fused_control(
+                    fused_fns[phase()], cmode, x, t, t_end_tick, pushes,
+                    lift_check=mode == DS and cmode == DS and s.liftoff == "template")
             fall = control(t) if fused is None else None
             if fall is None and mode == DS and (
                     self._event_fn(phase(), t, x, pushes) <= 0 if fused is None

@@ -60,7 +60,7 @@ def control_ss(loop: Any) -> ca.Function:
     warm = ca.SX.sym("warm", 9)
     q, qd = x[:5], x[5:]
     qbar, qbd, ok_e, its_e = ef.encode(ed, q, qd, warm[:4])  # eqs. 3.29-3.30
-    nat, val = ef.path_point(ref.ss_path, qbar[0])
+    nat, val, ok_p = ef.path_point(ref.ss_path, qbar[0])
     rho = ef.reference_jet(ref, "ss", qbar[0], val)
     u = loop.ctrl.fns["ss"](ca.vertcat(qbar, qbd), rho, loop.ctrl.p)[0]  # eq. 3.14
     pos, vel = ef.tmpl_kin(ed, nat[:4], nat[4:], ca.DM.zeros(3))[0:2]
@@ -77,7 +77,7 @@ def control_ss(loop: Any) -> ca.Function:
         qd_s = ca.if_else(late > 0, qd_l, qd_s)
     qdd_s = _torso(loop, q_s, qdd_s)
     return ca.Function("vslipsl_ctrl_ss", [x, warm], [
-        ca.vertcat(q_s, qd_s, qdd_s), qbar, q_s, u, ca.logic_and(ok_e, ok_d), r,
+        ca.vertcat(q_s, qd_s, qdd_s), qbar, q_s, u, ok_e * ok_d * ok_p, r,
         ca.vertcat(its_e, its_d)])
 
 
@@ -91,7 +91,7 @@ def control_ds(loop: Any) -> ca.Function:
     com, foot = loop._kin.function(x)
     vcom = model.fn.com_velocity(q, qd, model.p_default)
     feet = ca.vertcat(foot[0], 0.0)
-    nat, val = ef.path_point(ref.ds_path, com[0])
+    nat, val, ok_p = ef.path_point(ref.ds_path, com[0])
     rho = ef.reference_jet(ref, "ds", com[0], val)
     u = loop.ctrl.fns["ds"](ca.vertcat(com, vcom), rho, feet, loop.ctrl.p)[0]  # eq. 3.19
     a = ed._ds_acc.function(com, vcom, u, feet)
@@ -101,8 +101,8 @@ def control_ds(loop: Any) -> ca.Function:
     q_s, qd_s, qdd_s, ok_d, r, its_d = ef.decode_targets(ed, pos, vel, acc, warm[4:])
     qdd_s = _torso(loop, q_s, qdd_s)
     return ca.Function("vslipsl_ctrl_ds", [x, warm], [
-        ca.vertcat(q_s, qd_s, qdd_s), ca.DM.zeros(4), q_s, ca.vertcat(u, 0.0), ok_d, r,
-        ca.vertcat(0, its_d)])
+        ca.vertcat(q_s, qd_s, qdd_s), ca.DM.zeros(4), q_s, ca.vertcat(u, 0.0), ok_d * ok_p,
+        r, ca.vertcat(0, its_d)])
 
 
 def tick_function(loop: Any, mode: int) -> ca.Function:
@@ -121,25 +121,27 @@ def tick_function(loop: Any, mode: int) -> ca.Function:
     aux = (loop._aux_ss if mode == SS else loop._aux_ds).function
     kin = loop._kin.function
     weight = loop.model.mass * loop.model.params["g"]
-    xs, ts = sf.rk4_substeps(rhs, P_of, x, t0, t_end, h, nsub, w_mid)
-    g, R1, lam1 = [], [], []
-    aux0 = None
-    for i, (xi, ti) in enumerate(zip([x, *xs], [t0, *ts], strict=True)):
+    g, R1, lam1, auxs = [], [], [], []
+
+    def at_boundary(i: int, xi: Any, ti: Any) -> Any:
         vals = aux(xi, P_of(ti, w_b[2 * i:2 * i + 2]))
-        if i == 0:
-            aux0 = vals
+        auxs.append(vals)
         R1.append(vals[3][1])
         lam1.append(vals[4][1])
         com, foot = kin(xi)
         if mode == SS:
             g.append(foot[1])
-            continue
-        g_leg = loop.L0_ds - ca.hypot(com[0], com[1])
-        g_force = vals[3][1] / weight
-        g.append({"template": g_leg, "force": g_force}.get(loop.liftoff_rule,
-                                                           ca.fmin(g_leg, g_force)))
+        else:
+            g_leg = loop.L0_ds - ca.hypot(com[0], com[1])
+            g_force = vals[3][1] / weight
+            g.append({"template": g_leg, "force": g_force}.get(loop.liftoff_rule,
+                                                               ca.fmin(g_leg, g_force)))
+        return vals[0]
+
+    xs, ts = sf.rk4_substeps(rhs, P_of, x, t0, t_end, h, nsub, w_mid, at_boundary)
+    at_boundary(nsub, xs[-1], ts[-1])
+    aux0 = auxs[0]
     com0, foot0 = kin(x)
-    assert aux0 is not None
     refs0 = P_of(t0, w_b[0:2])[0:15]
     outs = [ref, qbar, q_s, u_t, ok, r, its, *aux0[1:7], refs0, com0, foot0, ca.vertcat(*xs),
             ca.vertcat(*ts), ca.vertcat(*g), ca.vertcat(*R1), ca.vertcat(*lam1)]
@@ -154,7 +156,7 @@ def tick_functions(loop: Any) -> tuple[list[Any], list[slice], list[slice]]:
     from bipedcli.codegen import compile_functions
 
     (f_ss, ins, outs), (f_ds, _, _) = (sf.packed(tick_function(loop, m)) for m in (SS, DS))
-    return compile_functions([f_ss, f_ds]), ins, outs
+    return compile_functions([f_ss, f_ds], opt="-O3"), ins, outs
 
 
 __all__ = ["control_ds", "control_ss", "tick_function", "tick_functions"]

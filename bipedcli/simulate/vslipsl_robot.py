@@ -93,6 +93,7 @@ Run entries: ``kind = "run"``, ``subkind = "vslipsl-robot"`` (docs/library-forma
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -118,7 +119,7 @@ from bipedcli.simulate.sampled import (
     quintic_fade,
     run_entry,
 )
-from bipedcli.simulate.sampled_fns import blend_input, fused_key, push_inputs
+from bipedcli.simulate.sampled_fns import blend_input, fused_key, push_inputs, pushes_fused
 from bipedcli.simulate.walker_loop import requested_engine
 from bipedcli.store import Entry
 
@@ -313,6 +314,7 @@ def _compiled(model: FiveLinkModel) -> list[Any]:
 
 
 _FUSED: dict[tuple, Any] = {}
+_NAN5 = np.full(5, np.nan)
 #: One control instant's recorded values in order (name, length): the aux outputs ``u,
 #: u_raw, R_st, lam, zmp, guard``, the references ``q*, qdot*, qddot*`` and the CoM and
 #: swing foot relative to the stance foot (the fused period's outputs 7-15).
@@ -388,18 +390,23 @@ class RobotLoop(SampledLoop):
 
     # ------------------------------------------------------------------ fused periods
     def _fused_functions(self) -> list[Any]:
-        """The compiled fused periods of both modes (built once per loop configuration)."""
+        """The compiled fused periods of both modes (built once per loop configuration),
+        bound to this loop's input and output buffers (zero-argument calls)."""
         from bipedcli.simulate.vslipsl_fns import tick_functions
 
         key = fused_key(self)
         if key not in _FUSED:
             _FUSED[key] = tick_functions(self)
-        fns, self._fin_at, self._fout_at = _FUSED[key]
+        fns_list, self._fin_at, self._fout_at = _FUSED[key]
+        fns = dict(enumerate(fns_list))
         self._fin = np.zeros(self._fin_at[-1].stop)
         self._fin[self._fin_at[4]] = self.P  # constant parts; the rest is set per period
+        self._fout = np.zeros(self._fout_at[-1].stop)
+        # private copies bound to this loop's buffers: one ctypes call per period
+        runs = {k: copy.copy(fn).bound([self._fout], self._fin) for k, fn in fns.items()}
         self._fout_rec = slice(self._fout_at[7].start, self._fout_at[15].stop)
         self._blend_in: tuple[Any, NDArray[np.float64]] = (None, blend_input(None, 0.0))
-        return fns
+        return [runs[SS], runs[DS]]
 
     def _fused_control(self, fn: Any, mode: int, x: NDArray[np.float64], t: float,
                        t_end: float, pushes: tuple[Push, ...]) -> Any:
@@ -423,9 +430,14 @@ class RobotLoop(SampledLoop):
             self._blend_in = (self._blend, blend_input(self._blend, self.s.switch_blend))
             buf[at[5]] = self._blend_in[1]
         if pushes:
-            buf[at[6]], buf[at[7]] = push_inputs(pushes, t, t_end, self.s.dt_control
-                                                 / self.s.substeps, int(self.s.substeps))
-        flat = fn.fast(buf).copy()
+            w_mid, w_b = push_inputs(pushes, t, t_end, self.s.dt_control / self.s.substeps,
+                                     int(self.s.substeps))
+            if not pushes_fused(w_mid, w_b):  # a push edge within a step
+                self.tick_counts["python"] += 1
+                return None
+            buf[at[6]], buf[at[7]] = w_mid, w_b
+        fn()
+        flat = self._fout.copy()
         o = self._fout_at
         if not flat[o[4].start] > 0.5:
             self.tick_counts["python"] += 1
@@ -433,7 +445,7 @@ class RobotLoop(SampledLoop):
         self.tick_counts["compiled"] += 1
         self._ref_k = flat[o[0]]
         self._t_k = t
-        ut = np.full(5, np.nan)
+        ut = _NAN5.copy()
         its = flat[o[6]]
         if mode == SS:
             ut[:3] = flat[o[3]]
@@ -605,7 +617,7 @@ class RobotLoop(SampledLoop):
                 row = fused[self._fout_rec]
             rows.append(row)
             rec_t.append(tc)
-            rec_x.append(x.copy())
+            rec_x.append(x)  # never changed in place
             rec_mode.append(mode)
             rec_stance.append(x_st)
             rec_ut.append(self.u_template.copy())
@@ -665,12 +677,12 @@ class RobotLoop(SampledLoop):
             nonlocal x, t
             o = self._fout_at
             xs = fused[o[16]].reshape(nsub, 10)
-            ts, g, R1, lam1 = (fused[o[i]] for i in range(17, 21))
+            ts, g, R1, lam1 = fused[o[17]], fused[o[18]], fused[o[19]], fused[o[20]]
             for i in range(nsub):
-                armed = mode == DS or (t - t_phase) >= s.arm_fraction * T_ss
-                if armed and g[i] > 0 >= g[i + 1]:
+                if ((mode == DS or (t - t_phase) >= s.arm_fraction * T_ss)
+                        and g[i] > 0 >= g[i + 1]):
                     return None  # an event in this step: integrated and located below
-                x, t = xs[i].copy(), float(ts[i])
+                x, t = xs[i], float(ts[i])
                 fall = forces_hold(t, float(R1[i + 1]), float(lam1[i + 1]))
                 if fall is not None:
                     return fall
