@@ -68,15 +68,16 @@ def _spd_solve(M: ca.SX, b: ca.SX) -> ca.SX:
     return ca.vertcat(*y)
 
 
-def lm_solve(res: ca.Function, x0: ca.SX, target: ca.SX, tol: float,
+def lm_solve(res: Any, x0: ca.SX, target: ca.SX, tol: float,
              n_iter: int = LM_ITER, lam0: float = 1e-3
              ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     """Unrolled :func:`bipedcli.control.encdec.levenberg_marquardt` on ``res(x, target)``.
 
     Parameters
     ----------
-    res : casadi.Function
-        ``(x, target) -> (F, J)``, residual (m or rad) and Jacobian.
+    res : callable
+        ``res(x, target) -> (F, J)``, residual (m or rad) and Jacobian (e.g. a
+        :class:`casadi.Function`).
     x0 : casadi.SX
         Warm start.
     target : casadi.SX
@@ -132,15 +133,87 @@ def lm_solve(res: ca.Function, x0: ca.SX, target: ca.SX, tol: float,
     return x, ok, r, its
 
 
-def _select(values: np.ndarray, ind: list[ca.SX]) -> ca.SX:
+def _select(values: list[Any], ind: list[ca.SX]) -> ca.SX:
     """``values[k]`` for the one ``k`` whose indicator is 1 (exact: the rest add zeros)."""
     out = 0
     for k, w in enumerate(ind):
-        out = out + ca.if_else(w, ca.DM(values[k]), 0)
+        out = out + ca.if_else(w, values[k], 0)
     return out
 
 
-def path_locate(path: Any, x: ca.SX) -> tuple[list[ca.SX], ca.SX, ca.SX]:
+class SymPath:
+    """A ``_PolyPath``'s numbers as symbols: the slice ``sym`` of a gait vector.
+
+    Parameters
+    ----------
+    path : _PolyPath
+        Gives the sizes (elements, degree, state length) and, by :meth:`values`, the numbers.
+    sym : casadi.SX
+        :meth:`size` symbols: coefficients ``c`` (element-major), ``x_nodes``, the two edge
+        jets (``NaturalReference._edge``, low then high).
+    n_jet : int
+        Length of a jet (9 single, 6 double stance).
+    """
+
+    def __init__(self, path: Any, sym: ca.SX, n_jet: int) -> None:
+        self.n, self.d1, self.m = path.c.shape
+        nc = self.n * self.d1 * self.m
+        c = sym[:nc]
+        #: c[k][j]: the coefficient vector of s^j on element k
+        self.c = [[c[(k * self.d1 + j) * self.m:(k * self.d1 + j + 1) * self.m]
+                   for j in range(self.d1)] for k in range(self.n)]
+        self.x_nodes = [sym[nc + k] for k in range(self.n + 1)]
+        self.lo, self.hi = self.x_nodes[0], self.x_nodes[-1]
+        off = nc + self.n + 1
+        self.edges = (sym[off:off + n_jet], sym[off + n_jet:off + 2 * n_jet])
+
+    @staticmethod
+    def size(path: Any, n_jet: int) -> int:
+        """Symbols a path takes."""
+        n, d1, m = path.c.shape
+        return n * d1 * m + n + 1 + 2 * n_jet
+
+    @staticmethod
+    def values(ref: Any, name: str) -> np.ndarray:
+        """The numbers of ``ref``'s ``name`` (``"ss"``/``"ds"``) path in :meth:`size` order."""
+        path = ref.ss_path if name == "ss" else ref.ds_path
+        return np.concatenate([path.c.reshape(-1), path.x_nodes,
+                               ref._edge[(name, path.lo)], ref._edge[(name, path.hi)]])
+
+
+class GaitSymbols:
+    """The gait's numbers a fused period needs, as one symbolic vector ``sym``.
+
+    Layout: the template parameters ``p`` (the gait's ``p_model``), the step length ``L``
+    (m), the single and double stance paths (:class:`SymPath`), then ``extra`` loop
+    constants (e.g. the natural touch-down speed, m/s). :meth:`values` gives the numbers, so
+    one compiled library serves every gait with the same collocation sizes.
+    """
+
+    def __init__(self, ref: Any, extra: tuple[str, ...] = ()) -> None:
+        n_p = len(ref.p)
+        jets = {k: ref._edge[(k, path.lo)].size
+                for k, path in (("ss", ref.ss_path), ("ds", ref.ds_path))}
+        sizes = [n_p, 1, SymPath.size(ref.ss_path, jets["ss"]),
+                 SymPath.size(ref.ds_path, jets["ds"]), len(extra)]
+        self.sym = ca.SX.sym("gait", sum(sizes))
+        off = np.cumsum([0, *sizes])
+        v = self.sym
+        self.p = v[off[0]:off[1]]
+        self.L = v[off[1]]
+        self.ss = SymPath(ref.ss_path, v[off[2]:off[3]], jets["ss"])
+        self.ds = SymPath(ref.ds_path, v[off[3]:off[4]], jets["ds"])
+        self.extra = {name: v[off[4] + i] for i, name in enumerate(extra)}
+        self.extra_names = extra
+
+    def values(self, ref: Any, extra: dict[str, float]) -> np.ndarray:
+        """The numbers of ``ref`` (and the ``extra`` constants by name)."""
+        return np.concatenate([np.asarray(ref.p, dtype=float), [float(ref.L)],
+                               SymPath.values(ref, "ss"), SymPath.values(ref, "ds"),
+                               [float(extra[k]) for k in self.extra_names]])
+
+
+def path_locate(path: SymPath, x: ca.SX) -> tuple[list[ca.SX], ca.SX, ca.SX]:
     """``_PolyPath.locate(x)``: element indicators, normalised time ``s`` and a flag.
 
     Returns
@@ -160,8 +233,7 @@ def path_locate(path: Any, x: ca.SX) -> tuple[list[ca.SX], ca.SX, ca.SX]:
     ind.append(xc >= nodes[n - 1])
     a = _select(nodes[:-1], ind)
     b = _select(nodes[1:], ind)
-    c = [_select(np.array([path.c0[k][j] for k in range(n)]), ind)
-         for j in range(len(path.c0[0]))]
+    c = [_select([path.c[k][j][0] for k in range(n)], ind) for j in range(path.d1)]
     s = (xc - a) / (b - a)
     done = ca.SX(0)
     for _ in range(NEWTON_ITER):
@@ -178,17 +250,16 @@ def path_locate(path: Any, x: ca.SX) -> tuple[list[ca.SX], ca.SX, ca.SX]:
     return ind, s, (ca.SX(1) if NEWTON_ITER >= _LOCATE_CAP else done)
 
 
-def path_value(path: Any, ind: list[ca.SX], s: ca.SX) -> ca.SX:
+def path_value(path: SymPath, ind: list[ca.SX], s: ca.SX) -> ca.SX:
     """``_PolyPath.value(k, s)`` for the element of ``ind``."""
-    sp = ca.vertcat(*[s ** j if j > 1 else (s if j == 1 else ca.SX(1))
-                      for j in range(path.c.shape[1])])
-    rows = []
-    for i in range(path.c.shape[2]):
-        rows.append(ca.dot(sp, _select(path.c[:, :, i], ind)))
-    return ca.vertcat(*rows)
+    out = 0
+    for j in range(path.d1):
+        sj = s ** j if j > 1 else (s if j == 1 else ca.SX(1))
+        out = out + sj * _select([path.c[k][j] for k in range(path.n)], ind)
+    return out
 
 
-def path_point(path: Any, x: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+def path_point(path: SymPath, x: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
     """:func:`bipedcli.simulate.vslipsl_robot.natural_state` and the located value.
 
     Returns
@@ -209,13 +280,29 @@ def path_point(path: Any, x: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
     return ca.if_else(x != edge, moved, v), v, ok
 
 
-def reference_jet(ref: Any, name: str, x: ca.SX, value: ca.SX) -> ca.SX:
+def _jet(gs: GaitSymbols, name: str, value: ca.SX) -> ca.SX:
+    """``NaturalReference``'s ``nat_jet_ss`` / ``nat_jet_ds`` ("dynamics" derivatives)."""
+    from bipedcli.models import slipsl
+
+    fn = slipsl().fn
+    if name == "ss":
+        q, qd = value[:4], value[4:]
+        a = fn.forward_dynamics(q, qd, 0.0, gs.p)
+        return ca.vertcat(q[1:4], qd[1:4] / qd[0],
+                          (a[1:4] * qd[0] - qd[1:4] * a[0]) / qd[0] ** 3)
+    z, zd = value[:2], value[2:]
+    ad = fn.ds_forward_dynamics(z, zd, ca.vertcat(gs.L, 0.0), gs.p)
+    return ca.vertcat(z[1], zd[0], zd[1] / zd[0], ad[0] / zd[0],
+                      (ad[1] * zd[0] - zd[1] * ad[0]) / zd[0] ** 3, 0.0)
+
+
+def reference_jet(gs: GaitSymbols, name: str, x: ca.SX, value: ca.SX) -> ca.SX:
     """``NaturalReference.ss(x)`` (``name="ss"``) or ``.ds(x)`` from the located value.
 
     Parameters
     ----------
-    ref : NaturalReference
-        With ``derivatives="dynamics"``.
+    gs : GaitSymbols
+        The gait (a reference with ``derivatives="dynamics"``).
     name : {"ss", "ds"}
         Phase.
     x : casadi.SX
@@ -223,13 +310,10 @@ def reference_jet(ref: Any, name: str, x: ca.SX, value: ca.SX) -> ca.SX:
     value : casadi.SX
         :func:`path_point`'s ``value`` at ``x``.
     """
-    path = ref.ss_path if name == "ss" else ref.ds_path
-    fn = ref._jet_ss if name == "ss" else ref._jet_ds
-    jet_fn = fn.__self__.function  # the CompiledFunction's casadi.Function
-    inside = jet_fn(value)
+    path = gs.ss if name == "ss" else gs.ds
+    inside = _jet(gs, name, value)
     outs = []
-    for edge in (path.lo, path.hi):
-        jet = ca.DM(ref._edge[(name, edge)])
+    for edge, jet in zip((path.lo, path.hi), path.edges, strict=True):
         m = jet.shape[0] // 3
         outs.append(ca.vertcat(jet[:m] + jet[m:2 * m] * (x - edge), jet[m:2 * m],
                                ca.DM.zeros(m)))
@@ -238,21 +322,49 @@ def reference_jet(ref: Any, name: str, x: ca.SX, value: ca.SX) -> ca.SX:
     return ca.if_else(below, outs[0], ca.if_else(above, outs[1], inside))
 
 
+def _template_kin(ed: Any) -> ca.Function:
+    """``EncoderDecoder._tmpl_kin`` with the template parameters as a fourth input."""
+    ft = ed.template.fn
+    qb, qbd = ca.SX.sym("qb", 4), ca.SX.sym("qbd", 4)
+    u, p = ca.SX.sym("u", 3), ca.SX.sym("p", len(ed.p_t))
+    pos = ca.vertcat(ft.com(qb, p), ft.swing_foot(qb, p))
+    J = ca.jacobian(pos, qb)
+    qbdd = ft.forward_dynamics(qb, qbd, u, 0.0, p)  # eq. 3.1 with the inputs u_ss
+    return ca.Function("encdec_tmpl_kin_p", [qb, qbd, u, p],
+                       [pos, J @ qbd, J, J @ qbdd + ca.jtimes(J @ qbd, qb, qbd)])
+
+
+def template_kin(ed: Any, p: ca.SX, qb: ca.SX, qbd: ca.SX, u: ca.SX) -> list[ca.SX]:
+    """``EncoderDecoder._tmpl`` with the template parameters ``p``: CoM and swing foot,
+    velocity, Jacobian and acceleration under the stiffness inputs ``u``."""
+    return _template_kin(ed)(qb, qbd, u, p)
+
+
+def ds_acc(ed: Any, p: ca.SX, z: ca.SX, zd: ca.SX, u: ca.SX, feet: ca.SX) -> ca.SX:
+    """``EncoderDecoder._ds_acc`` with the template parameters ``p`` (eq. 3.2), m/s^2."""
+    return ed.template.fn.ds_forward_dynamics(z, zd, u, feet, p)
+
+
 def robot_kin(ed: Any, q: ca.SX, qd: ca.SX) -> list[ca.SX]:
     """``EncoderDecoder._robot``: robot CoM and swing foot, their velocity, Jacobian and
     ``Jdot qdot`` (m, m/s, m/rad, m/s^2)."""
     return ed._robot_kin.function(q, qd)
 
 
-def tmpl_kin(ed: Any, qb: ca.SX, qbd: ca.SX, u: ca.SX) -> list[ca.SX]:
-    """``EncoderDecoder._tmpl``: template CoM and swing foot, velocity, Jacobian and
-    acceleration under the stiffness inputs ``u``."""
-    return ed._tmpl_kin.function(qb, qbd, u)
+def _enc_res(ed: Any) -> ca.Function:
+    """``EncoderDecoder._enc_res`` with the template parameters as a third input."""
+    ft = ed.template.fn
+    qb = ca.SX.sym("qb", 4)
+    target = ca.SX.sym("target", 4)
+    p = ca.SX.sym("p", len(ed.p_t))
+    res = ca.vertcat(ft.com(qb, p), ft.swing_foot(qb, p)) - target  # eq. 3.29
+    return ca.Function("encdec_enc_res_p", [qb, target, p], [res, ca.jacobian(res, qb)])
 
 
-def encode(ed: Any, q: ca.SX, qd: ca.SX, qbar_prev: ca.SX
+def encode(ed: Any, p: ca.SX, q: ca.SX, qd: ca.SX, qbar_prev: ca.SX
            ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """``EncoderDecoder.encode`` from the warm start ``qbar_prev``.
+    """``EncoderDecoder.encode`` from the warm start ``qbar_prev`` (template parameters
+    ``p``).
 
     Returns
     -------
@@ -263,8 +375,9 @@ def encode(ed: Any, q: ca.SX, qd: ca.SX, qbar_prev: ca.SX
     iterations : casadi.SX
     """
     pos, vel, _, _ = robot_kin(ed, q, qd)
-    qb, ok, _, its = lm_solve(ed._enc_res.function, qbar_prev, pos, ed.tol)
-    J_t = tmpl_kin(ed, qb, ca.DM.zeros(4), ca.DM.zeros(3))[2]
+    res = _enc_res(ed)
+    qb, ok, _, its = lm_solve(lambda x, tg: res(x, tg, p), qbar_prev, pos, ed.tol)
+    J_t = template_kin(ed, p, qb, ca.DM.zeros(4), ca.DM.zeros(3))[2]
     return qb, ca.solve(J_t, vel), ok, its
 
 
@@ -300,5 +413,6 @@ def decode_targets(ed: Any, pos: ca.SX, vel: ca.SX, acc: ca.SX | None, q_prev: c
     return q, qd, qdd, ok, r, its
 
 
-__all__ = ["LM_ITER", "NEWTON_ITER", "decode_targets", "encode", "lm_solve", "path_locate",
-           "path_point", "path_value", "reference_jet", "robot_kin", "tmpl_kin"]
+__all__ = ["LM_ITER", "NEWTON_ITER", "GaitSymbols", "SymPath", "decode_targets", "ds_acc", "encode",
+           "lm_solve", "path_locate", "path_point", "path_value", "reference_jet", "robot_kin",
+           "template_kin"]

@@ -10,7 +10,8 @@ could not follow).
 Inputs of every fused tick function: ``x`` (10), ``t0``, ``t_end`` (s), ``warm`` (the
 solvers' warm starts), ``Pbase`` (the loop's parameter vector), ``blend`` (:data:`N_BLEND`:
 ``[on, t_switch, T, e_q (5), e_v (5)]``), ``w_mid`` (``2 substeps``: push force at each
-step's midpoint, N) and ``w_b`` (``2 (substeps + 1)``: at the step boundaries, N).
+step's midpoint, N), ``w_b`` (``2 (substeps + 1)``: at the step boundaries, N) and ``gait``
+(:class:`bipedcli.control.encdec_fns.GaitSymbols`: the gait's numbers).
 """
 
 from __future__ import annotations
@@ -138,12 +139,12 @@ def pushes_fused(w_mid: NDArray[np.float64], w_b: NDArray[np.float64]) -> bool:
 
 
 def fused_key(loop: Any) -> tuple:
-    """What a loop's fused functions depend on: model, settings and the gait's reference."""
+    """What a loop's fused functions depend on: model, settings and the sizes of the gait's
+    reference (its numbers are an input, so one library serves every gait of those sizes)."""
     ref = loop.ref
     return (type(loop).__name__, repr(loop.model.variant),
-            tuple(sorted(loop.model.params.items())), repr(loop.s),
-            np.asarray(ref.p, dtype=float).tobytes(), ref.ss_path.c.tobytes(),
-            ref.ds_path.c.tobytes(), ref.derivatives, float(ref.L))
+            tuple(sorted(loop.model.params.items())), repr(loop.s), len(ref.p),
+            ref.ss_path.c.shape, ref.ds_path.c.shape, ref.derivatives, loop.ed.tol)
 
 
 def packed(fn: ca.Function) -> tuple[ca.Function, list[slice], list[slice]]:

@@ -44,84 +44,99 @@ def _P_of(loop: Any, Pbase: Any, ref: Any, u_ba: Any, t: Any, t_k: Any, blend: A
                       Pbase[lay["u_qp"]])
 
 
-def _stiffness(loop: Any, p_st: Any, p_sw: Any) -> Any:
-    """:func:`bipedcli.control.vs_ba.stiffness_inputs` (eq. 7.36), zero without control."""
+def _stiffness(loop: Any, gs: ef.GaitSymbols, p_st: Any, p_sw: Any) -> Any:
+    """:func:`bipedcli.control.vs_ba.stiffness_inputs` (eq. 7.36); zero without stiffness
+    control (an input, so that both settings share one library)."""
     s = loop.s
-    if not s.stiffness_control:
-        return ca.DM.zeros(2)
     p = ca.vertcat(p_st, p_sw)
     u = s.c * (p - 1.0) * s.kappa if s.law == "deviation" else s.c * p * s.kappa
-    return ca.fmin(ca.fmax(u, -s.kappa), float(s.stiffness_max) - s.kappa)
+    u = ca.fmin(ca.fmax(u, -s.kappa), float(s.stiffness_max) - s.kappa)
+    return ca.if_else(gs.extra["stiffness_control"] > 0.5, u, ca.DM.zeros(2))
 
 
-def _par(loop: Any, name: str) -> float:
-    return vs_ba._p(loop.template, loop.p_t, name)
+def _par(loop: Any, gs: ef.GaitSymbols, name: str) -> Any:
+    """A template parameter of the gait (symbolic)."""
+    return gs.p[list(loop.template.p_names).index(name)]
+
+
+def gait_symbols(loop: Any) -> ef.GaitSymbols:
+    """The gait vector's symbols for ``loop``'s reference (and its stiffness control
+    switch, 1 or 0)."""
+    return ef.GaitSymbols(loop.ref, ("stiffness_control",))
+
+
+def gait_values(loop: Any) -> Any:
+    """The gait vector of ``loop`` (:func:`gait_symbols`' order)."""
+    return gait_symbols(loop).values(loop.ref,
+                                     {"stiffness_control": float(loop.s.stiffness_control)})
 
 
 def _ratio(var: Any, nom: Any, eps: float) -> Any:
     return (var + eps) / (nom + eps)
 
 
-def control_ss(loop: Any) -> ca.Function:
-    """``VSBALoop.control`` in single stance: ``(x, warm) -> (ref, qbar, q, u, ok, r, its,
-    u_ba, ratios)``."""
-    ed, ref = loop.ed, loop.ref
+def control_ss(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
+    """``VSBALoop.control`` in single stance: ``(x, warm, gait) -> (ref, qbar, q, u, ok, r,
+    its, u_ba, ratios)``."""
+    ed = loop.ed
     x = ca.SX.sym("x", 10)
     warm = ca.SX.sym("warm", 9)
-    qbar, qbd, ok_e, its_e = ef.encode(ed, x[:5], x[5:], warm[:4])  # eqs. 7.22-7.23
-    nat, val, ok_p = ef.path_point(ref.ss_path, qbar[0])
-    rho = ef.reference_jet(ref, "ss", qbar[0], val)
-    u = loop.ctrl.fns["ss"](ca.vertcat(qbar, qbd), rho, loop.ctrl.p)[0]  # eq. 3.14
-    pos, vel = ef.tmpl_kin(ed, nat[:4], nat[4:], ca.DM.zeros(3))[0:2]
+    qbar, qbd, ok_e, its_e = ef.encode(ed, gs.p, x[:5], x[5:], warm[:4])  # eqs. 7.22-7.23
+    nat, val, ok_p = ef.path_point(gs.ss, qbar[0])
+    rho = ef.reference_jet(gs, "ss", qbar[0], val)
+    u = loop.ctrl.fns["ss"](ca.vertcat(qbar, qbd), rho, gs.p)[0]  # eq. 3.14
+    pos, vel = ef.template_kin(ed, gs.p, nat[:4], nat[4:], ca.DM.zeros(3))[0:2]
     q_s, qd_s, _, ok_d, r, its_d = ef.decode_targets(ed, pos, vel, None, warm[4:])
     eps = loop.s.pe_eps
-    k_st, k_leg, k_foot = (_par(loop, n) for n in ("k0_ss", "k_swLeg", "k_swFoot"))
-    dl = _par(loop, "L0_ss") - ca.hypot(qbar[0], qbar[1])
-    dth = _par(loop, "theta0") - qbar[2]
-    dr = _par(loop, "r0") - qbar[3]
+    k_st, k_leg, k_foot = (_par(loop, gs, n) for n in ("k0_ss", "k_swLeg", "k_swFoot"))
+    dl = _par(loop, gs, "L0_ss") - ca.hypot(qbar[0], qbar[1])
+    dth = _par(loop, gs, "theta0") - qbar[2]
+    dr = _par(loop, gs, "r0") - qbar[3]
     p_st = _ratio(0.5 * (k_st + u[0]) * dl**2, 0.5 * k_st * dl**2, eps)  # eqs. 7.27-7.35
     p_sw = _ratio(0.5 * (k_leg + u[1]) * dth**2 + 0.5 * (k_foot + u[2]) * dr**2,
                   0.5 * k_leg * dth**2 + 0.5 * k_foot * dr**2, eps)
-    return ca.Function("vsba_ctrl_ss", [x, warm], [
+    return ca.Function("vsba_ctrl_ss", [x, warm, gs.sym], [
         ca.vertcat(q_s, qd_s), qbar, q_s, u, ok_e * ok_d * ok_p, r,
-        ca.vertcat(its_e, its_d), _stiffness(loop, p_st, p_sw), ca.vertcat(p_st, p_sw)])
+        ca.vertcat(its_e, its_d), _stiffness(loop, gs, p_st, p_sw), ca.vertcat(p_st, p_sw)])
 
 
-def control_ds(loop: Any) -> ca.Function:
-    """``VSBALoop.control`` in double stance: ``(x, warm) -> (ref, qbar (zeros), q,
+def control_ds(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
+    """``VSBALoop.control`` in double stance: ``(x, warm, gait) -> (ref, qbar (zeros), q,
     [u, 0], ok, r, its, u_ba, ratios)``."""
-    ed, ref = loop.ed, loop.ref
+    ed = loop.ed
     x = ca.SX.sym("x", 10)
     warm = ca.SX.sym("warm", 9)
     com, foot, vcom = loop._kin.function(x)
     x_rear = foot[0]
     z0 = com[0] - x_rear
-    nat, val, ok_p = ef.path_point(ref.ds_path, z0)
-    rho = ef.reference_jet(ref, "ds", z0, val)
+    nat, val, ok_p = ef.path_point(gs.ds, z0)
+    rho = ef.reference_jet(gs, "ds", z0, val)
     u = loop.ctrl.fns["ds"](ca.vertcat(z0, com[1], vcom), rho, ca.vertcat(0.0 - x_rear, 0.0),
-                            loop.ctrl.p)[0]  # eq. 3.19
+                            gs.p)[0]  # eq. 3.19
     pos = ca.vertcat(nat[0] + x_rear, nat[1] + 0.0, x_rear, 0.0)
     vel = ca.vertcat(nat[2:], 0.0, 0.0)
     q_s, qd_s, _, ok_d, r, its_d = ef.decode_targets(ed, pos, vel, None, warm[4:])
     eps = loop.s.pe_eps
-    k, L0 = _par(loop, "k0_ds"), _par(loop, "L0_ds")
+    k, L0 = _par(loop, gs, "k0_ds"), _par(loop, gs, "L0_ds")
     dl_st = L0 - ca.hypot(com[0] - 0.0, com[1])
     dl_sw = L0 - ca.hypot(com[0] - x_rear, com[1])
     p_st = _ratio(0.5 * (k + u[0]) * dl_st**2, 0.5 * k * dl_st**2, eps)  # eqs. 7.29-7.35
     p_sw = _ratio(0.5 * (k + u[1]) * dl_sw**2, 0.5 * k * dl_sw**2, eps)
-    return ca.Function("vsba_ctrl_ds", [x, warm], [
+    return ca.Function("vsba_ctrl_ds", [x, warm, gs.sym], [
         ca.vertcat(q_s, qd_s), ca.DM.zeros(4), q_s, ca.vertcat(u, 0.0), ok_d * ok_p, r,
-        ca.vertcat(0, its_d), _stiffness(loop, p_st, p_sw), ca.vertcat(p_st, p_sw)])
+        ca.vertcat(0, its_d), _stiffness(loop, gs, p_st, p_sw), ca.vertcat(p_st, p_sw)])
 
 
-def tick_function(loop: Any, cmode: int, phase: str) -> ca.Function:
-    """The fused control period of ``loop`` (module docstring)."""
+def tick_function(loop: Any, cmode: int, phase: str, ctrl: ca.Function) -> ca.Function:
+    """The fused control period of ``loop`` (module docstring) with the control instant
+    ``ctrl`` (:func:`control_ss` or :func:`control_ds`, shared between the phases so that
+    its code is generated once)."""
     s = loop.s
     nsub = int(s.substeps)
     h = s.dt_control / nsub
     x, t0, t_end, warm, Pbase, blend, w_mid, w_b = sf.symbols(9, vs_ba.N_P, nsub)
-    ctrl = control_ss(loop) if cmode == SS else control_ds(loop)
-    ref, qbar, q_s, u_t, ok, r, its, u_ba, ratios = ctrl(x, warm)
+    gait = ca.MX.sym("gait", ctrl.numel_in(2))
+    ref, qbar, q_s, u_t, ok, r, its, u_ba, ratios = ctrl(x, warm, gait)
 
     def P_of(t: Any, w: Any) -> Any:
         return _P_of(loop, Pbase, ref, u_ba, t, t0, blend, w)
@@ -141,11 +156,12 @@ def tick_function(loop: Any, cmode: int, phase: str) -> ca.Function:
     at_boundary(nsub, xs[-1], ts[-1])
     aux0 = auxs[0]
     com0, foot0, _ = kin(x)
-    lifted = ca.hypot(com0[0] - foot0[0], com0[1] - foot0[1]) >= loop.L0_ds
+    L0_ds = gait[list(loop.template.p_names).index("L0_ds")]  # the gait vector starts with p
+    lifted = ca.hypot(com0[0] - foot0[0], com0[1] - foot0[1]) >= L0_ds
     outs = [ref, qbar, q_s, u_t, ok, r, its, u_ba, ratios, *aux0[1:8], com0, foot0,
             ca.vertcat(*xs), ca.vertcat(*ts), ca.vertcat(*g), ca.vertcat(*R_y), lifted]
-    return ca.Function(f"vsba_tick_{phase}", [x, t0, t_end, warm, Pbase, blend, w_mid, w_b],
-                       outs)
+    return ca.Function(f"vsba_tick_{phase}",
+                       [x, t0, t_end, warm, Pbase, blend, w_mid, w_b, gait], outs)
 
 
 def tick_functions(loop: Any) -> tuple[dict[str, Any], list[slice], list[slice]]:
@@ -153,7 +169,9 @@ def tick_functions(loop: Any) -> tuple[dict[str, Any], list[slice], list[slice]]
     layouts (the same for all)."""
     from bipedcli.codegen import compile_functions
 
-    packed = [sf.packed(tick_function(loop, c, ph)) for c, ph in COMBOS]
+    gs = gait_symbols(loop)
+    ctrl = {SS: control_ss(loop, gs), DS: control_ds(loop, gs)}
+    packed = [sf.packed(tick_function(loop, c, ph, ctrl[c])) for c, ph in COMBOS]
     fns = compile_functions([p[0] for p in packed], opt="-O3")
     return ({ph: fn for (_, ph), fn in zip(COMBOS, fns, strict=True)}, packed[0][1],
             packed[0][2])

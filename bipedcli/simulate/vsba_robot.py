@@ -457,7 +457,7 @@ class VSBALoop(SampledLoop):
     def _fused_functions(self) -> dict[str, Any]:
         """The compiled fused periods by plant phase (built once per configuration), bound
         to this loop's input and output buffers (zero-argument calls)."""
-        from bipedcli.simulate.vsba_fns import tick_functions
+        from bipedcli.simulate.vsba_fns import gait_values, tick_functions
 
         key = fused_key(self)
         if key not in _FUSED:
@@ -465,6 +465,7 @@ class VSBALoop(SampledLoop):
         fns, self._fin_at, self._fout_at = _FUSED[key]
         self._fin = np.zeros(self._fin_at[-1].stop)
         self._fin[self._fin_at[4]] = self.P  # constant parts; the rest is set per period
+        self._fin[self._fin_at[8]] = gait_values(self)
         self._fout = np.zeros(self._fout_at[-1].stop)
         # private copies bound to this loop's buffers: one ctypes call per period
         runs = {k: copy.copy(fn).bound([self._fout], self._fin) for k, fn in fns.items()}

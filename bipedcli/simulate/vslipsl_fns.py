@@ -52,23 +52,37 @@ def _torso(loop: Any, q_s: Any, qdd_s: Any) -> Any:
     return qdd_s
 
 
-def control_ss(loop: Any) -> ca.Function:
-    """``RobotLoop.references`` in single stance: ``(x, warm) -> (ref, qbar, q, u, ok, r,
-    its)``."""
-    ed, ref = loop.ed, loop.ref
+#: Loop constants in the gait vector (:class:`bipedcli.control.encdec_fns.GaitSymbols`).
+EXTRA = ("vx_td", "L0_ds")
+
+
+def gait_symbols(loop: Any) -> ef.GaitSymbols:
+    """The gait vector's symbols for ``loop``'s reference."""
+    return ef.GaitSymbols(loop.ref, EXTRA)
+
+
+def gait_values(loop: Any) -> Any:
+    """The gait vector of ``loop`` (:func:`gait_symbols`' order)."""
+    return gait_symbols(loop).values(loop.ref, {"vx_td": loop._vx_td, "L0_ds": loop.L0_ds})
+
+
+def control_ss(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
+    """``RobotLoop.references`` in single stance: ``(x, warm, gait) -> (ref, qbar, q, u, ok,
+    r, its)``."""
+    ed = loop.ed
     x = ca.SX.sym("x", 10)
     warm = ca.SX.sym("warm", 9)
     q, qd = x[:5], x[5:]
-    qbar, qbd, ok_e, its_e = ef.encode(ed, q, qd, warm[:4])  # eqs. 3.29-3.30
-    nat, val, ok_p = ef.path_point(ref.ss_path, qbar[0])
-    rho = ef.reference_jet(ref, "ss", qbar[0], val)
-    u = loop.ctrl.fns["ss"](ca.vertcat(qbar, qbd), rho, loop.ctrl.p)[0]  # eq. 3.14
-    pos, vel = ef.tmpl_kin(ed, nat[:4], nat[4:], ca.DM.zeros(3))[0:2]
-    acc = ef.tmpl_kin(ed, qbar, qbd, u)[3]
+    qbar, qbd, ok_e, its_e = ef.encode(ed, gs.p, q, qd, warm[:4])  # eqs. 3.29-3.30
+    nat, val, ok_p = ef.path_point(gs.ss, qbar[0])
+    rho = ef.reference_jet(gs, "ss", qbar[0], val)
+    u = loop.ctrl.fns["ss"](ca.vertcat(qbar, qbd), rho, gs.p)[0]  # eq. 3.14
+    pos, vel = ef.template_kin(ed, gs.p, nat[:4], nat[4:], ca.DM.zeros(3))[0:2]
+    acc = ef.template_kin(ed, gs.p, qbar, qbd, u)[3]
     q_s, qd_s, qdd_s, ok_d, r, its_d = ef.decode_targets(ed, pos, vel, acc, warm[4:])
     if loop.s.landing_speed > 0:
-        late = qbar[0] - ref.ss_path.hi
-        tau = late / loop._vx_td
+        late = qbar[0] - gs.ss.hi
+        tau = late / gs.extra["vx_td"]
         A = ca.vertcat(ca.reshape(loop._jac.function(q_s), 4, 5), ca.DM([[0, 0, 0, 0, 1]]))
         v = loop.s.landing_speed
         q_l = q_s + ca.solve(A, ca.vertcat(0.0, 0.0, 0.0, -v * tau, 0.0))
@@ -76,31 +90,31 @@ def control_ss(loop: Any) -> ca.Function:
         q_s = ca.if_else(late > 0, q_l, q_s)
         qd_s = ca.if_else(late > 0, qd_l, qd_s)
     qdd_s = _torso(loop, q_s, qdd_s)
-    return ca.Function("vslipsl_ctrl_ss", [x, warm], [
+    return ca.Function("vslipsl_ctrl_ss", [x, warm, gs.sym], [
         ca.vertcat(q_s, qd_s, qdd_s), qbar, q_s, u, ok_e * ok_d * ok_p, r,
         ca.vertcat(its_e, its_d)])
 
 
-def control_ds(loop: Any) -> ca.Function:
-    """``RobotLoop.references`` in double stance: ``(x, warm) -> (ref, qbar (zeros), q,
-    [u, 0], ok, r, its)``."""
-    ed, ref, model = loop.ed, loop.ref, loop.model
+def control_ds(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
+    """``RobotLoop.references`` in double stance: ``(x, warm, gait) -> (ref, qbar (zeros),
+    q, [u, 0], ok, r, its)``."""
+    ed, model = loop.ed, loop.model
     x = ca.SX.sym("x", 10)
     warm = ca.SX.sym("warm", 9)
     q, qd = x[:5], x[5:]
     com, foot = loop._kin.function(x)
     vcom = model.fn.com_velocity(q, qd, model.p_default)
     feet = ca.vertcat(foot[0], 0.0)
-    nat, val, ok_p = ef.path_point(ref.ds_path, com[0])
-    rho = ef.reference_jet(ref, "ds", com[0], val)
-    u = loop.ctrl.fns["ds"](ca.vertcat(com, vcom), rho, feet, loop.ctrl.p)[0]  # eq. 3.19
-    a = ed._ds_acc.function(com, vcom, u, feet)
+    nat, val, ok_p = ef.path_point(gs.ds, com[0])
+    rho = ef.reference_jet(gs, "ds", com[0], val)
+    u = loop.ctrl.fns["ds"](ca.vertcat(com, vcom), rho, feet, gs.p)[0]  # eq. 3.19
+    a = ef.ds_acc(ed, gs.p, com, vcom, u, feet)
     pos = ca.vertcat(nat[:2], foot)
     vel = ca.vertcat(nat[2:], 0.0, 0.0)
     acc = ca.vertcat(a, 0.0, 0.0)
     q_s, qd_s, qdd_s, ok_d, r, its_d = ef.decode_targets(ed, pos, vel, acc, warm[4:])
     qdd_s = _torso(loop, q_s, qdd_s)
-    return ca.Function("vslipsl_ctrl_ds", [x, warm], [
+    return ca.Function("vslipsl_ctrl_ds", [x, warm, gs.sym], [
         ca.vertcat(q_s, qd_s, qdd_s), ca.DM.zeros(4), q_s, ca.vertcat(u, 0.0), ok_d * ok_p,
         r, ca.vertcat(0, its_d)])
 
@@ -110,9 +124,11 @@ def tick_function(loop: Any, mode: int) -> ca.Function:
     s = loop.s
     nsub = int(s.substeps)
     h = s.dt_control / nsub
+    gs = gait_symbols(loop)
     x, t0, t_end, warm, Pbase, blend, w_mid, w_b = sf.symbols(9, joint_fl.N_P, nsub)
-    ctrl = control_ss(loop) if mode == SS else control_ds(loop)
-    ref, qbar, q_s, u_t, ok, r, its = ctrl(x, warm)
+    gait = ca.MX.sym("gait", gs.sym.numel())
+    ctrl = control_ss(loop, gs) if mode == SS else control_ds(loop, gs)
+    ref, qbar, q_s, u_t, ok, r, its = ctrl(x, warm, gait)
 
     def P_of(t: Any, w: Any) -> Any:
         return _P_of(Pbase, ref, t, t0, blend, w)
@@ -132,7 +148,7 @@ def tick_function(loop: Any, mode: int) -> ca.Function:
         if mode == SS:
             g.append(foot[1])
         else:
-            g_leg = loop.L0_ds - ca.hypot(com[0], com[1])
+            g_leg = gait[gait.numel() - 1] - ca.hypot(com[0], com[1])  # L0_ds (EXTRA)
             g_force = vals[3][1] / weight
             g.append({"template": g_leg, "force": g_force}.get(loop.liftoff_rule,
                                                                ca.fmin(g_leg, g_force)))
@@ -146,7 +162,7 @@ def tick_function(loop: Any, mode: int) -> ca.Function:
     outs = [ref, qbar, q_s, u_t, ok, r, its, *aux0[1:7], refs0, com0, foot0, ca.vertcat(*xs),
             ca.vertcat(*ts), ca.vertcat(*g), ca.vertcat(*R1), ca.vertcat(*lam1)]
     return ca.Function(f"vslipsl_tick_{'ss' if mode == SS else 'ds'}",
-                       [x, t0, t_end, warm, Pbase, blend, w_mid, w_b], outs)
+                       [x, t0, t_end, warm, Pbase, blend, w_mid, w_b, gait], outs)
 
 
 def tick_functions(loop: Any) -> tuple[list[Any], list[slice], list[slice]]:

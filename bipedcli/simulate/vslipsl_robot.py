@@ -392,7 +392,7 @@ class RobotLoop(SampledLoop):
     def _fused_functions(self) -> list[Any]:
         """The compiled fused periods of both modes (built once per loop configuration),
         bound to this loop's input and output buffers (zero-argument calls)."""
-        from bipedcli.simulate.vslipsl_fns import tick_functions
+        from bipedcli.simulate.vslipsl_fns import gait_values, tick_functions
 
         key = fused_key(self)
         if key not in _FUSED:
@@ -401,6 +401,7 @@ class RobotLoop(SampledLoop):
         fns = dict(enumerate(fns_list))
         self._fin = np.zeros(self._fin_at[-1].stop)
         self._fin[self._fin_at[4]] = self.P  # constant parts; the rest is set per period
+        self._fin[self._fin_at[8]] = gait_values(self)
         self._fout = np.zeros(self._fout_at[-1].stop)
         # private copies bound to this loop's buffers: one ctypes call per period
         runs = {k: copy.copy(fn).bound([self._fout], self._fin) for k, fn in fns.items()}
