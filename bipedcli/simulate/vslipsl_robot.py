@@ -706,10 +706,12 @@ class RobotLoop(SampledLoop):
                 fused = None
             if fall is None:
                 fall = record(t, fused)
-            if fall is None and fused is not None:
-                fall = replay(fused)
             if fall is not None:
                 break
+            if fused is not None:
+                # a foot-force fall in a step ends the period here, as feet_hold's does in
+                # the loop below (and, as there, the next control instant resets it)
+                fall = replay(fused)
             while t < t_end_tick - 1e-12 and fall is None:
                 step = min(h, t_end_tick - t)
                 x_new = self._rk4(mode, t, x, step, pushes)
