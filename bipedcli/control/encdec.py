@@ -174,6 +174,11 @@ class EncoderDecoder:
         self._q_prev: np.ndarray | None = None
         self.enc_timer, self.dec_timer = _Timer(), _Timer()
         self.last_iterations = {"encode": 0, "decode": 0}
+        #: Levenberg-Marquardt in generated code for ``"encode"`` (target: CoM and swing
+        #: foot, then the template parameters) and ``"decode"``
+        #: (:func:`bipedcli.control.encdec_fns.lm_machine`); empty: NumPy (the default; the
+        #: fused robot loops set it)
+        self.lm_compiled: dict[str, Any] = {}
         fr, ft = self.robot.fn, self.template.fn
         pr, pt = ca.DM(self.p_r), ca.DM(self.p_t)
 
@@ -220,6 +225,18 @@ class EncoderDecoder:
         self._theta0 = float(self.p_t[list(self.template.p_names).index("theta0")])
 
     # ------------------------------------------------------------------ helpers
+    def _solve(self, which: str, fun: Any, x0: np.ndarray, target: np.ndarray
+               ) -> tuple[np.ndarray, int, float]:
+        """:func:`levenberg_marquardt` on ``fun``, or the same solver in generated code
+        (:attr:`lm_compiled`, ``(x0, target) -> (x, iterations, residual, done)``) when
+        set and it finishes."""
+        fast = self.lm_compiled.get(which)
+        if fast is not None:
+            x, it, r, done = fast.fast(x0, target)
+            if done[0] > 0.5:
+                return x.copy(), int(it[0]), float(r[0])
+        return levenberg_marquardt(fun, x0, self.tol)
+
     def _robot(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, ...]:
         pos, vel, J, jdqd = self._robot_kin.fast(q, qd)
         return pos.ravel().copy(), vel.ravel().copy(), J.copy(), jdqd.ravel().copy()
@@ -285,7 +302,7 @@ class EncoderDecoder:
             F, J = res(x, pos)
             return F.ravel().copy(), J.copy()
 
-        qb, it, r = levenberg_marquardt(fun, x0, self.tol)
+        qb, it, r = self._solve("encode", fun, x0, np.concatenate([pos, self.p_t]))
         if not r < max(1e3 * self.tol, 1e-9):
             raise JobFailedError(f"encoder did not converge (residual {r:.3g} m)")
         _, _, J_t, _ = self._tmpl(qb, np.zeros(4), np.zeros(3))
@@ -306,7 +323,7 @@ class EncoderDecoder:
             F, J = res(x, target)
             return F.ravel().copy(), J.copy()
 
-        q, it, r = levenberg_marquardt(fun, x0, self.tol)
+        q, it, r = self._solve("decode", fun, x0, target)
         if not r < max(1e3 * self.tol, 1e-9):
             if not r <= self.decoder_accept:
                 raise JobFailedError(f"decoder did not converge (residual {r:.3g} m): the "

@@ -133,6 +133,79 @@ def lm_solve(res: Any, x0: ca.SX, target: ca.SX, tol: float,
     return x, ok, r, its
 
 
+#: Trial steps of :func:`lm_machine` (accepted plus rejected; the decoder's failing solves
+#: near the robot's reach take up to about 100).
+LM_MACHINE_STEPS = 160
+
+
+def lm_machine(res: ca.Function, tol: float, max_iter: int = 50, lam0: float = 1e-3,
+               steps: int = LM_MACHINE_STEPS) -> ca.Function:
+    """:func:`bipedcli.control.encdec.levenberg_marquardt` as a fold of trial steps.
+
+    Each step is one trial of the Python solver (solve with the current damping, evaluate,
+    accept and divide the damping by 10, or reject and multiply it by 10), with its stopping
+    rules (``max |F| < tol``, ``max_iter`` iterations, a step below 1e-15, damping above
+    1e12), so the result is the Python solver's (to round-off of the linear solves) whenever
+    it stops within ``steps`` trials; unlike :func:`lm_solve` it follows rejected steps and
+    unconverged solves.
+
+    Parameters
+    ----------
+    res : casadi.Function
+        ``(x, target) -> (F, J)``.
+    tol : float
+        Residual tolerance, residual units.
+    max_iter : int
+        The Python solver's iteration limit.
+    lam0 : float
+        Initial damping.
+    steps : int
+        Trials folded.
+
+    Returns
+    -------
+    casadi.Function
+        ``(x0, target) -> (x, iterations, residual, done)``; ``done = 0``: the Python solver
+        would take more than ``steps`` trials.
+    """
+    n = res.numel_in(0)
+    target = ca.SX.sym("target", res.numel_in(1))
+    x = ca.SX.sym("x", n)
+    F0, J0 = res(x, target)
+    nf = F0.numel()
+    # state: x, F, J, cost, lam, it, done
+    st = ca.SX.sym("st", n + nf + nf * n + 4)
+    xs, F = st[:n], st[n:n + nf]
+    J = ca.reshape(st[n + nf:n + nf + nf * n], nf, n)
+    cost, lam, it, done = (st[n + nf + nf * n + i] for i in range(4))
+    JtJ = J.T @ J
+    g = J.T @ F
+    D = ca.diag(ca.fmax(ca.diag(JtJ), 1e-12))
+    dx = -_spd_solve(JtJ + lam * D, g)
+    x_new = xs + dx
+    F_new, J_new = res(x_new, target)
+    c_new = ca.dot(F_new, F_new)
+    accept = c_new < cost
+    stop = ca.logic_or(ca.logic_or(_max_abs(dx) < 1e-15, _max_abs(F_new) < tol),
+                       it >= max_iter)
+    lam_rej = lam * 10.0
+    acc_state = ca.vertcat(x_new, F_new, ca.vec(J_new), c_new, ca.fmax(lam / 10.0, 1e-12),
+                           ca.if_else(stop, it, it + 1), stop)
+    rej_state = ca.vertcat(xs, F, ca.vec(J), cost, lam_rej, it, lam_rej > 1e12)
+    nxt = ca.if_else(done > 0.5, st, ca.if_else(accept, acc_state, rej_state))
+    step = ca.Function("lm_trial", [st, target], [nxt]).fold(steps)
+    cost0 = ca.dot(F0, F0)
+    runs = _max_abs(F0) >= tol if max_iter > 0 else ca.SX(0)  # the while loop's first test
+    st0 = ca.vertcat(x, F0, ca.vec(J0), cost0, lam0, runs, ca.logic_not(runs))
+    xm, tm = ca.MX.sym("x0", n), ca.MX.sym("target", target.numel())
+    init = ca.Function("lm_init", [x, target], [st0])
+    out = step(init(xm, tm), tm)
+    Ff = out[n:n + nf]
+    return ca.Function(f"{res.name()}_lm", [xm, tm], [
+        out[:n], out[n + nf + nf * n + 2], ca.mmax(ca.fabs(Ff)), out[n + nf + nf * n + 3]],
+        ["x0", "target"], ["x", "iterations", "residual", "done"])
+
+
 def _select(values: list[Any], ind: list[ca.SX]) -> ca.SX:
     """``values[k]`` for the one ``k`` whose indicator is 1 (exact: the rest add zeros)."""
     out = 0
@@ -361,6 +434,17 @@ def _enc_res(ed: Any) -> ca.Function:
     return ca.Function("encdec_enc_res_p", [qb, target, p], [res, ca.jacobian(res, qb)])
 
 
+def machines(ed: Any) -> list[ca.Function]:
+    """:func:`lm_machine` of the encoder (target: CoM and swing foot, then the template
+    parameters) and the decoder, for :attr:`EncoderDecoder.lm_compiled`."""
+    enc = _enc_res(ed)
+    x = ca.SX.sym("qb", 4)
+    tp = ca.SX.sym("target_p", 4 + enc.numel_in(2))
+    F, J = enc(x, tp[:4], tp[4:])
+    enc_t = ca.Function("encdec_enc_res_t", [x, tp], [F, J])
+    return [lm_machine(enc_t, ed.tol), lm_machine(ed._dec_res.function, ed.tol)]
+
+
 def encode(ed: Any, p: ca.SX, q: ca.SX, qd: ca.SX, qbar_prev: ca.SX
            ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     """``EncoderDecoder.encode`` from the warm start ``qbar_prev`` (template parameters
@@ -413,6 +497,7 @@ def decode_targets(ed: Any, pos: ca.SX, vel: ca.SX, acc: ca.SX | None, q_prev: c
     return q, qd, qdd, ok, r, its
 
 
-__all__ = ["LM_ITER", "NEWTON_ITER", "GaitSymbols", "SymPath", "decode_targets", "ds_acc", "encode",
-           "lm_solve", "path_locate", "path_point", "path_value", "reference_jet", "robot_kin",
+__all__ = ["LM_ITER", "LM_MACHINE_STEPS", "NEWTON_ITER", "GaitSymbols", "SymPath",
+           "decode_targets", "ds_acc", "encode", "lm_machine", "lm_solve", "machines",
+           "path_locate", "path_point", "path_value", "reference_jet", "robot_kin",
            "template_kin"]

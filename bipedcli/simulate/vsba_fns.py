@@ -164,17 +164,19 @@ def tick_function(loop: Any, cmode: int, phase: str, ctrl: ca.Function) -> ca.Fu
                        [x, t0, t_end, warm, Pbase, blend, w_mid, w_b, gait], outs)
 
 
-def tick_functions(loop: Any) -> tuple[dict[str, Any], list[slice], list[slice]]:
+def tick_functions(loop: Any) -> tuple[dict[str, Any], list[slice], list[slice],
+                                        dict[str, Any]]:
     """The fused functions by plant phase, packed and compiled, with their input and output
-    layouts (the same for all)."""
+    layouts (the same for all) and the encoder-decoder's compiled solvers
+    (:func:`bipedcli.control.encdec_fns.machines`, for the periods run in Python)."""
     from bipedcli.codegen import compile_functions
 
     gs = gait_symbols(loop)
     ctrl = {SS: control_ss(loop, gs), DS: control_ds(loop, gs)}
     packed = [sf.packed(tick_function(loop, c, ph, ctrl[c])) for c, ph in COMBOS]
-    fns = compile_functions([p[0] for p in packed], opt="-O3")
-    return ({ph: fn for (_, ph), fn in zip(COMBOS, fns, strict=True)}, packed[0][1],
-            packed[0][2])
+    fns = compile_functions([*(p[0] for p in packed), *ef.machines(loop.ed)], opt="-O3")
+    return ({ph: fn for (_, ph), fn in zip(COMBOS, fns, strict=False)}, packed[0][1],
+            packed[0][2], dict(zip(("encode", "decode"), fns[len(COMBOS):], strict=True)))
 
 
 __all__ = ["COMBOS", "control_ds", "control_ss", "tick_function", "tick_functions"]

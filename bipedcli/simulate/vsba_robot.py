@@ -462,7 +462,7 @@ class VSBALoop(SampledLoop):
         key = fused_key(self)
         if key not in _FUSED:
             _FUSED[key] = tick_functions(self)
-        fns, self._fin_at, self._fout_at = _FUSED[key]
+        fns, self._fin_at, self._fout_at, self.ed.lm_compiled = _FUSED[key]
         self._fin = np.zeros(self._fin_at[-1].stop)
         self._fin[self._fin_at[4]] = self.P  # constant parts; the rest is set per period
         self._fin[self._fin_at[8]] = gait_values(self)

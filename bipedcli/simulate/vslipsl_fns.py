@@ -165,14 +165,16 @@ def tick_function(loop: Any, mode: int) -> ca.Function:
                        [x, t0, t_end, warm, Pbase, blend, w_mid, w_b, gait], outs)
 
 
-def tick_functions(loop: Any) -> tuple[list[Any], list[slice], list[slice]]:
+def tick_functions(loop: Any) -> tuple[list[Any], list[slice], list[slice], dict[str, Any]]:
     """Both modes' fused functions, packed (:func:`bipedcli.simulate.sampled_fns.packed`)
     and compiled (:func:`bipedcli.codegen.compile_functions`), with the input and output
-    layouts (the same for both modes)."""
+    layouts (the same for both modes) and the encoder-decoder's compiled solvers
+    (:func:`bipedcli.control.encdec_fns.machines`, for the periods run in Python)."""
     from bipedcli.codegen import compile_functions
 
     (f_ss, ins, outs), (f_ds, _, _) = (sf.packed(tick_function(loop, m)) for m in (SS, DS))
-    return compile_functions([f_ss, f_ds], opt="-O3"), ins, outs
+    fns = compile_functions([f_ss, f_ds, *ef.machines(loop.ed)], opt="-O3")
+    return fns[:2], ins, outs, dict(zip(("encode", "decode"), fns[2:], strict=True))
 
 
 __all__ = ["control_ds", "control_ss", "tick_function", "tick_functions"]

@@ -397,7 +397,7 @@ class RobotLoop(SampledLoop):
         key = fused_key(self)
         if key not in _FUSED:
             _FUSED[key] = tick_functions(self)
-        fns_list, self._fin_at, self._fout_at = _FUSED[key]
+        fns_list, self._fin_at, self._fout_at, self.ed.lm_compiled = _FUSED[key]
         fns = dict(enumerate(fns_list))
         self._fin = np.zeros(self._fin_at[-1].stop)
         self._fin[self._fin_at[4]] = self.P  # constant parts; the rest is set per period
