@@ -454,15 +454,19 @@ class VSBALoop(SampledLoop):
         self.tick_counts = {"compiled": 0, "python": 0}
 
     # ------------------------------------------------------------------ fused periods
-    def _fused_functions(self) -> dict[str, Any]:
+    def _fused_functions(self) -> dict[str, Any] | None:
         """The compiled fused periods by plant phase (built once per configuration), bound
-        to this loop's input and output buffers (zero-argument calls)."""
+        to this loop's input and output buffers (zero-argument calls); None without generated
+        code (``BIPEDCLI_NO_CODEGEN``, no compiler)."""
         from bipedcli.simulate.vsba_fns import gait_values, tick_functions
 
         key = fused_key(self)
         if key not in _FUSED:
             _FUSED[key] = tick_functions(self)
-        fns, self._fin_at, self._fout_at, self.ed.lm_compiled = _FUSED[key]
+        fns, self._fin_at, self._fout_at, lm = _FUSED[key]
+        if any(fn.backend != "c" for fn in fns.values()):
+            return None  # no C compiler: CasADi's interpreter is no faster than Python
+        self.ed.lm_compiled = lm
         self._fin = np.zeros(self._fin_at[-1].stop)
         self._fin[self._fin_at[4]] = self.P  # constant parts; the rest is set per period
         self._fin[self._fin_at[8]] = gait_values(self)

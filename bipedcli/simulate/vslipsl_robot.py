@@ -389,15 +389,19 @@ class RobotLoop(SampledLoop):
         self.tick_counts = {"compiled": 0, "python": 0}
 
     # ------------------------------------------------------------------ fused periods
-    def _fused_functions(self) -> list[Any]:
+    def _fused_functions(self) -> list[Any] | None:
         """The compiled fused periods of both modes (built once per loop configuration),
-        bound to this loop's input and output buffers (zero-argument calls)."""
+        bound to this loop's input and output buffers (zero-argument calls); None without
+        generated code (``BIPEDCLI_NO_CODEGEN``, no compiler)."""
         from bipedcli.simulate.vslipsl_fns import gait_values, tick_functions
 
         key = fused_key(self)
         if key not in _FUSED:
             _FUSED[key] = tick_functions(self)
-        fns_list, self._fin_at, self._fout_at, self.ed.lm_compiled = _FUSED[key]
+        fns_list, self._fin_at, self._fout_at, lm = _FUSED[key]
+        if any(fn.backend != "c" for fn in fns_list):
+            return None  # no C compiler: CasADi's interpreter is no faster than Python
+        self.ed.lm_compiled = lm
         fns = dict(enumerate(fns_list))
         self._fin = np.zeros(self._fin_at[-1].stop)
         self._fin[self._fin_at[4]] = self.P  # constant parts; the rest is set per period
