@@ -19,11 +19,11 @@ Printed per case: CPU time [s] and real-time factor (simulated time, up to a fal
 time) of both, the speed-up, the largest state
 difference between them (robots on VSLIP-SL: also up to 0.1 s before a fall, the largest
 relative difference of the metrics, whether the events agree and by how much in time, and
-the periods run fused / in Python) and, for task-fl, the previous engine's own round-off
-sensitivity
+the periods run fused / in Python) and the previous engine's own round-off sensitivity
 (the largest state difference after scaling its initial state by ``1 + 1e-13``): on gaits
-whose allocations switch active sets at grazing contacts that sensitivity is as large as the
-difference between the engines.
+whose allocations switch active sets at grazing contacts, and on the robots on VSLIP-SL whose
+walks diverge towards a fall (vs-ba on slipsl-vsba: x10 per 0.75 s), that sensitivity is as
+large as the difference between the engines.
 
 Run as a script::
 
@@ -75,8 +75,8 @@ VARIANTS = {"contact": {"contact_limits": True, "ds_control": "pd-gravity"},
 _TIMING = ("encode_", "decode_", "real_time_factor")
 
 
-def _on_vslipsl(run_type: str, gait: str, duration: float, compiled: bool
-                ) -> tuple[float, np.ndarray, str, dict[str, Any], float]:
+def _on_vslipsl(run_type: str, gait: str, duration: float, compiled: bool,
+                scale: float = 1.0) -> tuple[float, np.ndarray, str, dict[str, Any], float]:
     from bipedcli.control.vslipsl import NaturalReference
     from bipedcli.optimize.slipsl.trajectory import result_from_entry
     from bipedcli.simulate.runs import RunRequest
@@ -95,6 +95,9 @@ def _on_vslipsl(run_type: str, gait: str, duration: float, compiled: bool
                               torque_limit=200.0, **VARIANTS.get(variant, {})), open_library())
     loop = Loop(NaturalReference(result_from_entry(prep.gait)), prep.settings)
     loop.compiled_loop = compiled and loop.compiled_loop  # False: the Python loop
+    if scale != 1.0:
+        x0 = loop.initial_state()
+        loop.initial_state = lambda: x0 * scale  # type: ignore[method-assign]
     for table in ("_rhs", "_aux", "_lam"):  # vs-ba contact QPs (_ContactTorques)
         for fn in getattr(loop, table, {}).values():
             if hasattr(fn, "alloc"):
@@ -153,6 +156,10 @@ def measure(case: str, duration: float, repeat: int) -> dict[str, Any]:
         xp = _taskfl(gait, duration, False, 1.0 + 1e-13)[1]
         m = min(len(x0), len(xp))
         out["own_sensitivity"] = float(np.max(np.abs(x0[:m] - xp[:m])))
+    else:
+        _, xp, _, ip, _ = _on_vslipsl(run_type, gait, duration, False, 1.0 + 1e-13)
+        out["own_sensitivity"] = _before_last_event(x0, xp, i0["events"])
+        out["own_metric_rel"] = _metric_difference(i0["metrics"], ip["metrics"])
     return out
 
 
@@ -182,9 +189,12 @@ def main() -> None:
                 else f"  previous vs previous(x0*(1+1e-13)) {r['own_sensitivity']:.1e}")
         steps = f"  steps {r['steps']}" if r["steps"] else ""
         if "metric_rel" in r:
+            sens = ""  # printed below with the robots' other differences
             steps += (f"  metrics rel {r['metric_rel']:.1e}  events same {r['events_same']}"
                       f" (dt {r['event_dt']:.1e} s)  max|dx| before the fall "
-                      f"{r['max_dx_before']:.1e}")
+                      f"{r['max_dx_before']:.1e}  previous vs previous(x0*(1+1e-13)): "
+                      f"max|dx| before the fall {r['own_sensitivity']:.1e}, metrics rel "
+                      f"{r['own_metric_rel']:.1e}")
         print(f"{r['case']:<22} previous {r['previous_cpu']:7.3f} s ({r['previous_rtf']:5.1f}x RT)"
               f"  current {r['current_cpu']:7.3f} s ({r['current_rtf']:5.1f}x RT)"
               f"  x{r['speedup']:.2f}  max|dx| {r['max_dx']:.1e}{sens}"

@@ -30,6 +30,17 @@ N_BLEND = 13
 _NO_BLEND = np.zeros(N_BLEND)
 
 
+class _NoPush(dict):
+    """Zero push inputs by number of steps (read only)."""
+
+    def __missing__(self, nsub: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        self[nsub] = (np.zeros(2 * nsub), np.zeros(2 * (nsub + 1)))
+        return self[nsub]
+
+
+_NO_PUSH = _NoPush()
+
+
 def quintic_fade(tau: ca.SX, blend: ca.SX) -> tuple[ca.SX, tuple[ca.SX, ...]]:
     """:func:`bipedcli.simulate.sampled.quintic_fade` of ``tau = t - t_switch`` [s].
 
@@ -114,13 +125,16 @@ def blend_input(blend: tuple[float, NDArray[np.float64], NDArray[np.float64]] | 
 
 
 def push_inputs(pushes: tuple[Push, ...], t0: float, t_end: float, h: float, nsub: int
-                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
     """``w_mid`` and ``w_b`` of a period (push forces at the loops' step midpoints and
     boundaries, N), for the steps :func:`rk4_substeps` takes from ``t0`` to ``t_end`` [s].
-    Where a step's start and midpoint forces differ (a push edge in it) the fused period is
-    not valid: the loops then run the period in Python (:func:`pushes_fused`)."""
-    if not pushes:
-        return np.zeros(2 * nsub), np.zeros(2 * (nsub + 1))
+
+    Returns None where a step's start and midpoint forces differ (a push edge in it): the
+    fused period is not valid there (:func:`rk4_substeps`' first stage), the loops run the
+    period in Python.
+    """
+    if not pushes or all(t_end < p.t0 or t0 >= p.t1 for p in pushes):
+        return _NO_PUSH[nsub]  # no push window meets [t0, t_end] (windows are [t0, t1))
     w_mid: list[NDArray[np.float64]] = []
     w_b = [total_force(pushes, t0)]
     t = t0
@@ -129,13 +143,9 @@ def push_inputs(pushes: tuple[Push, ...], t0: float, t_end: float, h: float, nsu
         w_mid.append(total_force(pushes, t + 0.5 * step))
         t = t + step
         w_b.append(total_force(pushes, t))
+    if any(not np.array_equal(m, b) for m, b in zip(w_mid, w_b, strict=False)):
+        return None
     return np.concatenate(w_mid), np.concatenate(w_b)
-
-
-def pushes_fused(w_mid: NDArray[np.float64], w_b: NDArray[np.float64]) -> bool:
-    """Whether every step's start force equals its midpoint force (:func:`rk4_substeps`)."""
-    n = w_mid.size
-    return bool(np.array_equal(w_mid, w_b[:n]))
 
 
 def fused_key(loop: Any) -> tuple:
@@ -182,5 +192,5 @@ def symbols(n_warm: int, n_p: int, nsub: int) -> list[ca.MX]:
             ca.MX.sym("w_mid", 2 * nsub), ca.MX.sym("w_b", 2 * (nsub + 1))]
 
 
-__all__ = ["N_BLEND", "blend_input", "fused_key", "packed", "push_inputs", "pushes_fused",
+__all__ = ["N_BLEND", "blend_input", "fused_key", "packed", "push_inputs",
            "quintic_fade", "rk4_substeps", "symbols"]

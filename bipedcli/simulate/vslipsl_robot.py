@@ -119,7 +119,7 @@ from bipedcli.simulate.sampled import (
     quintic_fade,
     run_entry,
 )
-from bipedcli.simulate.sampled_fns import blend_input, fused_key, push_inputs, pushes_fused
+from bipedcli.simulate.sampled_fns import blend_input, fused_key, push_inputs
 from bipedcli.simulate.walker_loop import requested_engine
 from bipedcli.store import Entry
 
@@ -435,12 +435,12 @@ class RobotLoop(SampledLoop):
             self._blend_in = (self._blend, blend_input(self._blend, self.s.switch_blend))
             buf[at[5]] = self._blend_in[1]
         if pushes:
-            w_mid, w_b = push_inputs(pushes, t, t_end, self.s.dt_control / self.s.substeps,
-                                     int(self.s.substeps))
-            if not pushes_fused(w_mid, w_b):  # a push edge within a step
+            w = push_inputs(pushes, t, t_end, self.s.dt_control / self.s.substeps,
+                            int(self.s.substeps))
+            if w is None:  # a push edge within a step
                 self.tick_counts["python"] += 1
                 return None
-            buf[at[6]], buf[at[7]] = w_mid, w_b
+            buf[at[6]], buf[at[7]] = w  # (zeros outside the push windows)
         fn()
         flat = self._fout.copy()
         o = self._fout_at
