@@ -277,6 +277,8 @@ class GaitSymbols:
         self.ss = SymPath(ref.ss_path, v[off[2]:off[3]], jets["ss"])
         self.ds = SymPath(ref.ds_path, v[off[3]:off[4]], jets["ds"])
         self.extra = {name: v[off[4] + i] for i, name in enumerate(extra)}
+        #: where each extra constant sits in the vector
+        self.extra_at = {name: int(off[4]) + i for i, name in enumerate(extra)}
         self.extra_names = extra
 
     def values(self, ref: Any, extra: dict[str, float]) -> np.ndarray:

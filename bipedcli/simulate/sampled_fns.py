@@ -148,13 +148,15 @@ def push_inputs(pushes: tuple[Push, ...], t0: float, t_end: float, h: float, nsu
     return np.concatenate(w_mid), np.concatenate(w_b)
 
 
-def fused_key(loop: Any) -> tuple:
-    """What a loop's fused functions depend on: model, settings and the sizes of the gait's
-    reference (its numbers are an input, so one library serves every gait of those sizes)."""
+def fused_key(loop: Any, baked: tuple = ()) -> tuple:
+    """What a loop's fused functions depend on: the model, the control period and steps,
+    the ``baked`` settings and the sizes of the gait's reference (its numbers and the other
+    settings are inputs, so one library serves every gait of those sizes)."""
     ref = loop.ref
     return (type(loop).__name__, repr(loop.model.variant),
-            tuple(sorted(loop.model.params.items())), repr(loop.s), len(ref.p),
-            ref.ss_path.c.shape, ref.ds_path.c.shape, ref.derivatives, loop.ed.tol)
+            tuple(sorted(loop.model.params.items())), loop.s.dt_control, loop.s.substeps,
+            baked, len(ref.p), ref.ss_path.c.shape, ref.ds_path.c.shape, ref.derivatives,
+            loop.ed.tol)
 
 
 def packed(fn: ca.Function) -> tuple[ca.Function, list[slice], list[slice]]:

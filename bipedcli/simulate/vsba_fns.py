@@ -29,29 +29,30 @@ SS, DS = 0, 1
 COMBOS = ((SS, "ss"), (SS, "ds_fl"), (DS, "ds"))
 
 
-def _P_of(loop: Any, Pbase: Any, ref: Any, u_ba: Any, t: Any, t_k: Any, blend: Any,
-          w: Any) -> Any:
-    """``VSBALoop._set_P``."""
+def _P_of(gravity_fade: Any, Pbase: Any, ref: Any, u_ba: Any, t: Any, t_k: Any,
+          blend: Any, w: Any) -> Any:
+    """``VSBALoop._set_P`` (``gravity_fade``: the setting, 1 or 0)."""
     q = ref[0:5] + ref[5:10] * (t - t_k)
     v = ref[5:10]
     active, (h, h1, _, g, g1, _) = sf.quintic_fade(t - blend[1], blend)
     e_q, e_v = blend[3:8], blend[8:13]
     q = ca.if_else(active, q + (e_q * h + e_v * g), q)
     v = ca.if_else(active, v + (e_q * h1 + e_v * g1), v)
-    g_scale = ca.if_else(active, 1.0 - h, 1.0) if loop.s.gravity_fade else 1.0
+    g_scale = ca.if_else(ca.logic_and(active, gravity_fade > 0.5), 1.0 - h, 1.0)
     lay = vs_ba.P_LAYOUT
     return ca.vertcat(q, v, Pbase[lay["kp"].start:lay["u_ba"].start], u_ba, w, g_scale,
                       Pbase[lay["u_qp"]])
 
 
-def _stiffness(loop: Any, gs: ef.GaitSymbols, p_st: Any, p_sw: Any) -> Any:
+def _stiffness(gs: ef.GaitSymbols, p_st: Any, p_sw: Any) -> Any:
     """:func:`bipedcli.control.vs_ba.stiffness_inputs` (eq. 7.36); zero without stiffness
-    control (an input, so that both settings share one library)."""
-    s = loop.s
+    control."""
+    e = gs.extra
+    c, kappa = e["c"], e["kappa"]
     p = ca.vertcat(p_st, p_sw)
-    u = s.c * (p - 1.0) * s.kappa if s.law == "deviation" else s.c * p * s.kappa
-    u = ca.fmin(ca.fmax(u, -s.kappa), float(s.stiffness_max) - s.kappa)
-    return ca.if_else(gs.extra["stiffness_control"] > 0.5, u, ca.DM.zeros(2))
+    u = ca.if_else(e["law_deviation"] > 0.5, c * (p - 1.0) * kappa, c * p * kappa)
+    u = ca.fmin(ca.fmax(u, -kappa), e["stiffness_max"] - kappa)
+    return ca.if_else(e["stiffness_control"] > 0.5, u, ca.DM.zeros(2))
 
 
 def _par(loop: Any, gs: ef.GaitSymbols, name: str) -> Any:
@@ -59,16 +60,27 @@ def _par(loop: Any, gs: ef.GaitSymbols, name: str) -> Any:
     return gs.p[list(loop.template.p_names).index(name)]
 
 
+#: Settings in the gait vector (:class:`bipedcli.control.encdec_fns.GaitSymbols`), so that
+#: one library serves them all: ``stiffness_control``, ``law == "deviation"``, ``c``,
+#: ``kappa`` (N/m), ``stiffness_max`` (N/m; inf: unbounded), ``pe_eps`` (J),
+#: ``gravity_fade``.
+EXTRA = ("stiffness_control", "law_deviation", "c", "kappa", "stiffness_max", "pe_eps",
+         "gravity_fade")
+
+
 def gait_symbols(loop: Any) -> ef.GaitSymbols:
-    """The gait vector's symbols for ``loop``'s reference (and its stiffness control
-    switch, 1 or 0)."""
-    return ef.GaitSymbols(loop.ref, ("stiffness_control",))
+    """The gait vector's symbols for ``loop``'s reference and settings."""
+    return ef.GaitSymbols(loop.ref, EXTRA)
 
 
 def gait_values(loop: Any) -> Any:
     """The gait vector of ``loop`` (:func:`gait_symbols`' order)."""
-    return gait_symbols(loop).values(loop.ref,
-                                     {"stiffness_control": float(loop.s.stiffness_control)})
+    s = loop.s
+    return gait_symbols(loop).values(loop.ref, {
+        "stiffness_control": float(s.stiffness_control),
+        "law_deviation": float(s.law == "deviation"), "c": s.c, "kappa": s.kappa,
+        "stiffness_max": float(s.stiffness_max), "pe_eps": s.pe_eps,
+        "gravity_fade": float(s.gravity_fade)})
 
 
 def _ratio(var: Any, nom: Any, eps: float) -> Any:
@@ -87,7 +99,7 @@ def control_ss(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
     u = loop.ctrl.fns["ss"](ca.vertcat(qbar, qbd), rho, gs.p)[0]  # eq. 3.14
     pos, vel = ef.template_kin(ed, gs.p, nat[:4], nat[4:], ca.DM.zeros(3))[0:2]
     q_s, qd_s, _, ok_d, r, its_d = ef.decode_targets(ed, pos, vel, None, warm[4:])
-    eps = loop.s.pe_eps
+    eps = gs.extra["pe_eps"]
     k_st, k_leg, k_foot = (_par(loop, gs, n) for n in ("k0_ss", "k_swLeg", "k_swFoot"))
     dl = _par(loop, gs, "L0_ss") - ca.hypot(qbar[0], qbar[1])
     dth = _par(loop, gs, "theta0") - qbar[2]
@@ -97,7 +109,7 @@ def control_ss(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
                   0.5 * k_leg * dth**2 + 0.5 * k_foot * dr**2, eps)
     return ca.Function("vsba_ctrl_ss", [x, warm, gs.sym], [
         ca.vertcat(q_s, qd_s), qbar, q_s, u, ok_e * ok_d * ok_p, r,
-        ca.vertcat(its_e, its_d), _stiffness(loop, gs, p_st, p_sw), ca.vertcat(p_st, p_sw)])
+        ca.vertcat(its_e, its_d), _stiffness(gs, p_st, p_sw), ca.vertcat(p_st, p_sw)])
 
 
 def control_ds(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
@@ -116,7 +128,7 @@ def control_ds(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
     pos = ca.vertcat(nat[0] + x_rear, nat[1] + 0.0, x_rear, 0.0)
     vel = ca.vertcat(nat[2:], 0.0, 0.0)
     q_s, qd_s, _, ok_d, r, its_d = ef.decode_targets(ed, pos, vel, None, warm[4:])
-    eps = loop.s.pe_eps
+    eps = gs.extra["pe_eps"]
     k, L0 = _par(loop, gs, "k0_ds"), _par(loop, gs, "L0_ds")
     dl_st = L0 - ca.hypot(com[0] - 0.0, com[1])
     dl_sw = L0 - ca.hypot(com[0] - x_rear, com[1])
@@ -124,10 +136,11 @@ def control_ds(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
     p_sw = _ratio(0.5 * (k + u[1]) * dl_sw**2, 0.5 * k * dl_sw**2, eps)
     return ca.Function("vsba_ctrl_ds", [x, warm, gs.sym], [
         ca.vertcat(q_s, qd_s), ca.DM.zeros(4), q_s, ca.vertcat(u, 0.0), ok_d * ok_p, r,
-        ca.vertcat(0, its_d), _stiffness(loop, gs, p_st, p_sw), ca.vertcat(p_st, p_sw)])
+        ca.vertcat(0, its_d), _stiffness(gs, p_st, p_sw), ca.vertcat(p_st, p_sw)])
 
 
-def tick_function(loop: Any, cmode: int, phase: str, ctrl: ca.Function) -> ca.Function:
+def tick_function(loop: Any, cmode: int, phase: str, ctrl: ca.Function,
+                  gs: ef.GaitSymbols) -> ca.Function:
     """The fused control period of ``loop`` (module docstring) with the control instant
     ``ctrl`` (:func:`control_ss` or :func:`control_ds`, shared between the phases so that
     its code is generated once)."""
@@ -139,7 +152,7 @@ def tick_function(loop: Any, cmode: int, phase: str, ctrl: ca.Function) -> ca.Fu
     ref, qbar, q_s, u_t, ok, r, its, u_ba, ratios = ctrl(x, warm, gait)
 
     def P_of(t: Any, w: Any) -> Any:
-        return _P_of(loop, Pbase, ref, u_ba, t, t0, blend, w)
+        return _P_of(gait[gs.extra_at["gravity_fade"]], Pbase, ref, u_ba, t, t0, blend, w)
 
     rhs, aux, kin = loop._rhs[phase].function, loop._aux[phase].function, loop._kin.function
     g, R_y, auxs = [], [], []
@@ -173,7 +186,7 @@ def tick_functions(loop: Any) -> tuple[dict[str, Any], list[slice], list[slice],
 
     gs = gait_symbols(loop)
     ctrl = {SS: control_ss(loop, gs), DS: control_ds(loop, gs)}
-    packed = [sf.packed(tick_function(loop, c, ph, ctrl[c])) for c, ph in COMBOS]
+    packed = [sf.packed(tick_function(loop, c, ph, ctrl[c], gs)) for c, ph in COMBOS]
     fns = compile_functions([*(p[0] for p in packed), *ef.machines(loop.ed)], opt="-O3")
     return ({ph: fn for (_, ph), fn in zip(COMBOS, fns, strict=False)}, packed[0][1],
             packed[0][2], dict(zip(("encode", "decode"), fns[len(COMBOS):], strict=True)))

@@ -460,7 +460,7 @@ class VSBALoop(SampledLoop):
         code (``BIPEDCLI_NO_CODEGEN``, no compiler)."""
         from bipedcli.simulate.vsba_fns import gait_values, tick_functions
 
-        key = fused_key(self)
+        key = fused_key(self, (self.s.ds_control,))
         if key not in _FUSED:
             _FUSED[key] = tick_functions(self)
         fns, self._fin_at, self._fout_at, lm = _FUSED[key]

@@ -41,19 +41,22 @@ def _P_of(Pbase: Any, ref: Any, t: Any, t_k: Any, blend: Any, w: Any) -> Any:
     return ca.vertcat(q, v, a, Pbase[lay["kp"].start:lay["push"].start], w)
 
 
-def _torso(loop: Any, q_s: Any, qdd_s: Any) -> Any:
-    s = loop.s
-    if s.torso_acc == "consistent":
-        J = ca.reshape(loop._jac.function(q_s), 4, 5)
-        n = ca.vertcat(ca.solve(J[:, :4], -J[:, 4]), 1.0)  # J n = 0, n[4] = 1
-        qdd_s = qdd_s - qdd_s[4] * n
-    if not s.template_response:
-        qdd_s = ca.DM.zeros(5)  # eq. 3.35
-    return qdd_s
+def _torso(loop: Any, gs: ef.GaitSymbols, q_s: Any, qdd_s: Any) -> Any:
+    J = ca.reshape(loop._jac.function(q_s), 4, 5)
+    n = ca.vertcat(ca.solve(J[:, :4], -J[:, 4]), 1.0)  # J n = 0, n[4] = 1
+    qdd_s = ca.if_else(gs.extra["torso_consistent"] > 0.5, qdd_s - qdd_s[4] * n, qdd_s)
+    return ca.if_else(gs.extra["template_response"] > 0.5, qdd_s, ca.DM.zeros(5))  # 3.35
 
 
-#: Loop constants in the gait vector (:class:`bipedcli.control.encdec_fns.GaitSymbols`).
-EXTRA = ("vx_td", "L0_ds")
+#: Loop constants and settings in the gait vector
+#: (:class:`bipedcli.control.encdec_fns.GaitSymbols`), so that one library serves them all:
+#: the natural touch-down speed (m/s), the settings ``landing_speed`` (m/s),
+#: ``template_response``, ``torso_acc == "consistent"``, the lift-off rule in effect (index
+#: in :data:`LIFTOFF_CODES`) and ``L0_ds`` (m).
+EXTRA = ("vx_td", "landing_speed", "template_response", "torso_consistent", "liftoff",
+         "L0_ds")
+#: Codes of ``RobotLoop.liftoff_rule`` in the gait vector.
+LIFTOFF_CODES = ("template", "force", "first")
 
 
 def gait_symbols(loop: Any) -> ef.GaitSymbols:
@@ -63,7 +66,12 @@ def gait_symbols(loop: Any) -> ef.GaitSymbols:
 
 def gait_values(loop: Any) -> Any:
     """The gait vector of ``loop`` (:func:`gait_symbols`' order)."""
-    return gait_symbols(loop).values(loop.ref, {"vx_td": loop._vx_td, "L0_ds": loop.L0_ds})
+    s = loop.s
+    return gait_symbols(loop).values(loop.ref, {
+        "vx_td": loop._vx_td, "landing_speed": s.landing_speed,
+        "template_response": float(s.template_response),
+        "torso_consistent": float(s.torso_acc == "consistent"),
+        "liftoff": float(LIFTOFF_CODES.index(loop.liftoff_rule)), "L0_ds": loop.L0_ds})
 
 
 def control_ss(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
@@ -80,16 +88,16 @@ def control_ss(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
     pos, vel = ef.template_kin(ed, gs.p, nat[:4], nat[4:], ca.DM.zeros(3))[0:2]
     acc = ef.template_kin(ed, gs.p, qbar, qbd, u)[3]
     q_s, qd_s, qdd_s, ok_d, r, its_d = ef.decode_targets(ed, pos, vel, acc, warm[4:])
-    if loop.s.landing_speed > 0:
-        late = qbar[0] - gs.ss.hi
-        tau = late / gs.extra["vx_td"]
-        A = ca.vertcat(ca.reshape(loop._jac.function(q_s), 4, 5), ca.DM([[0, 0, 0, 0, 1]]))
-        v = loop.s.landing_speed
-        q_l = q_s + ca.solve(A, ca.vertcat(0.0, 0.0, 0.0, -v * tau, 0.0))
-        qd_l = qd_s + ca.solve(A, ca.DM([0.0, 0.0, 0.0, -v, 0.0]))
-        q_s = ca.if_else(late > 0, q_l, q_s)
-        qd_s = ca.if_else(late > 0, qd_l, qd_s)
-    qdd_s = _torso(loop, q_s, qdd_s)
+    late = qbar[0] - gs.ss.hi
+    tau = late / gs.extra["vx_td"]
+    A = ca.vertcat(ca.reshape(loop._jac.function(q_s), 4, 5), ca.DM([[0, 0, 0, 0, 1]]))
+    v = gs.extra["landing_speed"]
+    lower = ca.logic_and(late > 0, v > 0)
+    q_l = q_s + ca.solve(A, ca.vertcat(0.0, 0.0, 0.0, -v * tau, 0.0))
+    qd_l = qd_s + ca.solve(A, ca.vertcat(0.0, 0.0, 0.0, -v, 0.0))
+    q_s = ca.if_else(lower, q_l, q_s)
+    qd_s = ca.if_else(lower, qd_l, qd_s)
+    qdd_s = _torso(loop, gs, q_s, qdd_s)
     return ca.Function("vslipsl_ctrl_ss", [x, warm, gs.sym], [
         ca.vertcat(q_s, qd_s, qdd_s), qbar, q_s, u, ok_e * ok_d * ok_p, r,
         ca.vertcat(its_e, its_d)])
@@ -113,7 +121,7 @@ def control_ds(loop: Any, gs: ef.GaitSymbols) -> ca.Function:
     vel = ca.vertcat(nat[2:], 0.0, 0.0)
     acc = ca.vertcat(a, 0.0, 0.0)
     q_s, qd_s, qdd_s, ok_d, r, its_d = ef.decode_targets(ed, pos, vel, acc, warm[4:])
-    qdd_s = _torso(loop, q_s, qdd_s)
+    qdd_s = _torso(loop, gs, q_s, qdd_s)
     return ca.Function("vslipsl_ctrl_ds", [x, warm, gs.sym], [
         ca.vertcat(q_s, qd_s, qdd_s), ca.DM.zeros(4), q_s, ca.vertcat(u, 0.0), ok_d * ok_p,
         r, ca.vertcat(0, its_d)])
@@ -148,10 +156,11 @@ def tick_function(loop: Any, mode: int) -> ca.Function:
         if mode == SS:
             g.append(foot[1])
         else:
-            g_leg = gait[gait.numel() - 1] - ca.hypot(com[0], com[1])  # L0_ds (EXTRA)
+            g_leg = gait[gs.extra_at["L0_ds"]] - ca.hypot(com[0], com[1])
             g_force = vals[3][1] / weight
-            g.append({"template": g_leg, "force": g_force}.get(loop.liftoff_rule,
-                                                               ca.fmin(g_leg, g_force)))
+            rule = gait[gs.extra_at["liftoff"]]
+            g.append(ca.if_else(rule == 0, g_leg,
+                                ca.if_else(rule == 1, g_force, ca.fmin(g_leg, g_force))))
         return vals[0]
 
     xs, ts = sf.rk4_substeps(rhs, P_of, x, t0, t_end, h, nsub, w_mid, at_boundary)
