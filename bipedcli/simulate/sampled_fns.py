@@ -1,8 +1,9 @@
 """Generated-code pieces shared by the sampled robot-on-template loops (issue 18).
 
 A control period of :class:`bipedcli.simulate.sampled.SampledLoop` - the control instant,
-the values its record needs, the ``substeps`` Runge-Kutta steps and the guard and foot-force
-values after each - becomes one compiled call (:func:`tick_outputs`). The loops replay the
+the values its record needs, the ``substeps`` Runge-Kutta steps (:func:`rk4_substeps`) and
+the guard and foot-force values after each - becomes one compiled call
+(:mod:`bipedcli.simulate.vslipsl_fns`, :mod:`bipedcli.simulate.vsba_fns`). The loops replay the
 Python decisions on the returned values and fall back to their Python code for the rest of a
 period whenever something happens in it (an event, a fall, a solver the unrolled iterations
 could not follow).

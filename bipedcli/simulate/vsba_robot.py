@@ -482,8 +482,8 @@ class VSBALoop(SampledLoop):
         """Run one fused period from the control instant ``t`` [s]; apply its control
         instant as :meth:`control` would and return its outputs (one array,
         :mod:`bipedcli.simulate.vsba_fns`'s layout), or None (the Python code runs the
-        period: no warm start, a solver left the Python path, or with ``lift_check`` the
-        template has lifted off, :meth:`template_lifted`)."""
+        period: no warm start, a push edge within a step, a solver left the Python path, or
+        with ``lift_check`` the template has lifted off, :meth:`template_lifted`)."""
         ed = self.ed
         if ed._q_prev is None or (cmode == SS and ed._qbar_prev is None):
             self.tick_counts["python"] += 1

@@ -416,9 +416,10 @@ class RobotLoop(SampledLoop):
     def _fused_control(self, fn: Any, mode: int, x: NDArray[np.float64], t: float,
                        t_end: float, pushes: tuple[Push, ...]) -> Any:
         """Run one fused period from the control instant ``t`` [s]; apply its control
-        instant as :meth:`references` would and return its outputs (a list of arrays in
-        :mod:`bipedcli.simulate.vslipsl_fns`'s order), or None (the Python code runs the
-        period: no warm start, or a solver left the Python path)."""
+        instant as :meth:`references` would and return its outputs (one array,
+        :mod:`bipedcli.simulate.vslipsl_fns`'s layout), or None (the Python code runs the
+        period: no warm start, a push edge within a step, or a solver left the Python
+        path)."""
         ed = self.ed
         if ed._q_prev is None or (mode == SS and ed._qbar_prev is None):
             self.tick_counts["python"] += 1
