@@ -338,3 +338,41 @@ def test_unrolled_solvers_follow_the_python_ones(shipped_library):
         else:  # the Python solver needed more iterations (or rejected a step)
             assert ed.last_iterations["encode"] >= ef.LM_ITER
     assert flags[0] and not all(flags)
+
+
+def test_levenberg_marquardt_fold_is_the_python_solver(shipped_library):
+    """The decoder's Levenberg-Marquardt as a fold of trial steps in generated code (used in
+    the periods the fused loops leave to Python) is the Python solver: the same iterations
+    where it converges; on unreachable targets (50 iterations, rejected steps) the same
+    least-squares point, the iteration count equal unless the steps' cost changes there are
+    round-off (measured 15 against 19, the points 9e-9 apart)."""
+    from bipedcli.codegen import compile_functions
+    from bipedcli.control import encdec_fns as ef
+    from bipedcli.control.encdec import EncoderDecoder, levenberg_marquardt
+
+    ed = EncoderDecoder()
+    fold = compile_functions([ef.lm_machine(ed._dec_res.function, ed.tol)])[0]
+    q = np.array([0.1, -0.1, 0.1, 0.3, 0.0])
+    pos = np.asarray(ed._robot_kin.fast(q, np.zeros(5))[0]).ravel().copy()
+    rng = np.random.default_rng(0)
+    unconverged = matched = 0
+    for k in range(10):
+        target = np.concatenate([pos + (0.01 if k < 5 else 0.4) * rng.normal(size=4), [0.0]])
+        q0 = q + 0.05 * rng.normal(size=5)
+
+        def fun(x, target=target):
+            F, J = ed._dec_res.fast(x, target)
+            return F.ravel().copy(), J.copy()
+
+        x_py, it_py, r_py = levenberg_marquardt(fun, q0, ed.tol)
+        x, it, r, done = (np.asarray(v).ravel() for v in fold(q0, target))
+        assert done[0] == 1
+        if r_py < 1e-9:
+            assert int(it[0]) == it_py
+            np.testing.assert_allclose(x, x_py, rtol=0, atol=1e-13)
+        else:
+            unconverged += 1
+            matched += int(it[0]) == it_py
+            np.testing.assert_allclose(x, x_py, rtol=0, atol=1e-7)
+            np.testing.assert_allclose(r[0], r_py, rtol=1e-7)
+    assert unconverged >= 5 and matched >= 4
