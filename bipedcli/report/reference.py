@@ -275,8 +275,13 @@ SLIPSL_EXTRA: dict[str, tuple[str, float, dict[str, str], str]] = {
                "task-fl"),
     "ch3": ("avg_speed", 0.31, {"y_com_max": "0.99"},
             "slow gait the Table 3.2 robot walks on (--controller vslipsl)"),
-    "vsba": ("avg_speed", 0.33, {"step_length_max": "0.3"},
-             "slow gait the chapter 7 robot walks on (--controller vs-ba)"),
+    # the gait of the chapter 7 gait search (`sweep vsba-gaits`, docs/vsba.md) on which the
+    # thesis's controller reproduces section 7.3: walks the push with stiffness control,
+    # falls after it without
+    "vsba": ("avg_speed", 0.30, {"step_length_max": "0.34"},
+             "chapter 7 gait (--controller vs-ba): found by the gait search"),
+    "vsba-first": ("avg_speed", 0.33, {"step_length_max": "0.3"},
+                   "the first chapter 7 gait (before the gait search; both variants fall)"),
     **{f"{n}-speed-only": ("avg_speed", v, {},
                            f"trajectory {n} under section 2.4's literal reading (speed only, "
                            "no step cap): a long-step optimum")
