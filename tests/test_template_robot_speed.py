@@ -277,7 +277,8 @@ def test_fused_periods_run_compiled_and_fall_back_per_period(shipped_library, fu
     from bipedcli.simulate.runs import RunRequest
     from bipedcli.simulate.vsba_robot import VSBALoop, prepare_vsba
 
-    prep = prepare_vsba(RunRequest(gait="slipsl-vsba", controller="vs-ba", duration=1.0,
+    # the first chapter 7 gait lifts off within the first second (0.61 s single stance)
+    prep = prepare_vsba(RunRequest(gait="slipsl-vsba-first", controller="vs-ba", duration=1.0,
                                    torque_limit=200.0), open_library())
     ref = NaturalReference(result_from_entry(prep.gait))
     loops, runs = [], []
