@@ -179,6 +179,56 @@ def test_delta_bar_criterion_is_minus_the_amplitude_walked(cli, shipped_library,
     assert out["spec"]["criterion"]["terrain_seeds"] == [0]
 
 
+def test_task_goal_is_the_worst_task_error_over_its_goal(cli, shipped_library, tmp_path):
+    lib = tmp_path / "lib"
+    out = _tune(cli, lib, "tune", "slipsl-A", "--controller", "task-fl", "--criterion",
+                "task-goal", "--duration", "0.6", "--budget", "2", "--pop", "2",
+                "--executor", "serial")
+    h, e = out["history"], open_library(lib).get(out["id"])
+    assert e.unit("history/value") == "1" and e.unit("history/swing_rms") == "m"
+    assert out["spec"]["criterion"]["goal"] == {"com_rms": 0.01, "swing_rms": 0.03,
+                                                "trunk_rms": 0.02}
+    for m, value in zip(e.meta["runs"], h["value"], strict=True):
+        run = open_library(lib).get(m).metrics
+        if run["outcome"] != "walked":
+            assert value > FALL_PENALTY
+            continue
+        worst = max(run["com_rms"] / 0.01, run["swing_rms"] / 0.03, run["trunk_rms"] / 0.02)
+        assert value == pytest.approx(worst + (100.0 if run["cop_violation"] else 0.0))
+        i = e.meta["runs"].index(m)
+        assert h["com_rms"][i] == run["com_rms"] and h["trunk_rms"][i] == run["trunk_rms"]
+    base = out["baselines"]["table-2.2"]
+    run = open_library(lib).get(base["run"]).metrics
+    assert base["outcome"] == 1 and base["swing_rms"] == run["swing_rms"]
+    assert base["value"] == pytest.approx(max(run["com_rms"] / 0.01, run["swing_rms"] / 0.03,
+                                              run["trunk_rms"] / 0.02)
+                                          + (100.0 if run["cop_violation"] else 0.0))
+    png = tmp_path / "tune.png"  # with the trade-off panel (three panels: wider)
+    res = cli("--library", str(lib), "report", "plot", out["id"][:12], "-o", str(png))
+    assert res.exit_code == 0, res.output
+    from PIL import Image
+
+    assert Image.open(png).size[0] > 1.4 * Image.open(
+        _convergence_only(cli, tmp_path)).size[0]
+
+
+def _convergence_only(cli, tmp_path: Path) -> Path:
+    """The shipped task-fl tune (no per-task history) drawn: two panels."""
+    png = tmp_path / "shipped.png"
+    res = cli("--library", str(tmp_path / "lib"), "report", "plot", "slipsl-a-taskfl-pso",
+              "-o", str(png))
+    assert res.exit_code == 0, res.output
+    return png
+
+
+def test_pareto_mask_keeps_the_non_dominated_points():
+    from bipedcli.report.tune_plots import pareto_mask
+
+    a = np.array([1.0, 2.0, 3.0, 2.5, np.nan, 1.0])
+    b = np.array([3.0, 2.0, 1.0, 2.5, 0.0, 3.5])
+    assert pareto_mask(a, b).tolist() == [True, True, True, False, False, False]
+
+
 @pytest.mark.slow
 def test_a_killed_tune_resumes_from_its_stored_runs(shipped_library, tmp_path):
     lib = tmp_path / "lib"
@@ -212,6 +262,7 @@ def test_a_killed_tune_resumes_from_its_stored_runs(shipped_library, tmp_path):
     (("--bounds", "Kp0:1"), "must be NAME=LO:HI"),
     (("--criterion", "speed"), "--criterion 'speed' unknown"),
     (("--controller", "vs-ba"), "cannot be tuned; allowed: ffpd, phase, task-fl"),
+    (("--criterion", "task-goal"), "--criterion task-goal: only with --controller task-fl"),
     (("--executor", "mpi"), "--executor 'mpi' unknown"),
 ])
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(run_cli, shipped_library, tmp_path,

@@ -75,7 +75,9 @@ def tune(
              "(KP_G,KD_G,KP_sw,KD_sw,KP_T,KD_T, eqs. 2.32/2.40).")] = "ffpd",
     criterion: Annotated[str, typer.Option(
         help="Minimized: sr (eq. 4.24, the thesis's) | cot | tracking (tracking_rms) | "
-             "delta-bar (largest rough amplitude walked, maximized; ffpd, phase).")] = "sr",
+             "task-goal (task-fl: worst of CoM/10 mm, swing foot/30 mm, trunk/20 mrad RMS; "
+             "+100 if the CoP leaves the foot) | delta-bar (largest rough amplitude walked, "
+             "maximized; ffpd, phase).")] = "sr",
     method: Annotated[str, typer.Option(
         help="pso (particle swarm, pymoo; the thesis's) | cma (CMA-ES, cma).")] = "pso",
     budget: Annotated[int, typer.Option(

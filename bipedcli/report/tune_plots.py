@@ -5,6 +5,10 @@ generation; falls: crosses on the top edge, their penalty is off the scale), the
 so far, and the named gain sets evaluated beside the search (dashed). Right: the best
 point so far in the unit box of the search, ``(gain - lower) / (upper - lower)``, one line
 per gain: where the swarm or the CMA-ES mean settled, and which gains sit on a bound.
+A task-fl tune (history ``com_rms``, ``swing_rms``, ``trunk_rms``) adds a third panel, the
+trade-off: CoM against swing-foot RMS error of every walking evaluation (colour: trunk RMS;
+open markers: the CoP left the foot in some sample), the non-dominated ones joined, the
+named gain sets and issue 16's goal box (:data:`bipedcli.tune.problem.TASK_GOAL`).
 """
 
 from __future__ import annotations
@@ -51,7 +55,9 @@ def plot_tune(entry: Entry, path: Path) -> Path:
     crit = entry.metrics["criterion"]
     walked = outcome == 1
     k = np.arange(value.size)
-    fig, (ax_v, ax_z) = plt.subplots(1, 2, figsize=(11.5, 4.3))
+    tasks = "history/com_rms" in entry.arrays
+    fig, axes = plt.subplots(1, 3 if tasks else 2, figsize=(17.0 if tasks else 11.5, 4.3))
+    ax_v, ax_z = axes[0], axes[1]
     if walked.any():
         sc = ax_v.scatter(k[walked], value[walked], c=gen[walked], s=12, cmap="viridis",
                           label="evaluation (walked)")
@@ -96,7 +102,54 @@ def plot_tune(entry: Entry, path: Path) -> Path:
     ax_z.set_ylabel("best gains so far, (g - lower) / (upper - lower)")
     ax_z.set_title("where the best point sits in the box")
     ax_z.legend(fontsize=7, ncol=2, loc="best")
+    if tasks:
+        _tradeoff(fig, axes[2], entry)
     return _save(fig, path)
 
 
-__all__ = ["plot_tune"]
+def pareto_mask(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Points not dominated in (a, b), both minimized (NaN: never on the front)."""
+    ok = np.isfinite(a) & np.isfinite(b)
+    front = np.zeros(a.size, dtype=bool)
+    for i in np.flatnonzero(ok):
+        worse = ok & (a <= a[i]) & (b <= b[i]) & ((a < a[i]) | (b < b[i]))
+        front[i] = not worse.any()
+    return front
+
+
+def _tradeoff(fig: object, ax: object, entry: Entry) -> None:
+    """Third panel of a task-fl tune: CoM vs swing-foot RMS [mm] (module docstring)."""
+    from bipedcli.tune.problem import TASK_GOAL
+
+    com = 1e3 * entry.array("history/com_rms")
+    sw = 1e3 * entry.array("history/swing_rms")
+    tr = 1e3 * entry.array("history/trunk_rms")
+    inside = entry.array("history/cop_violation_fraction") == 0
+    ok = np.isfinite(com) & np.isfinite(sw)
+    vmax = float(np.nanmax(tr[ok])) if ok.any() else 1.0
+    if (ok & inside).any():
+        sc = ax.scatter(sw[ok & inside], com[ok & inside], c=tr[ok & inside], s=22,
+                        cmap="plasma", vmin=0.0, vmax=vmax, label="walked, CoP in the foot")
+        fig.colorbar(sc, ax=ax, label="trunk RMS [mrad]")
+    if (ok & ~inside).any():
+        ax.scatter(sw[ok & ~inside], com[ok & ~inside], s=22, facecolors="none",
+                   edgecolors="0.4", label="walked, CoP left the foot")
+    front = pareto_mask(sw, com)
+    order = np.flatnonzero(front)[np.argsort(sw[front])]
+    ax.plot(sw[order], com[order], "-", color="k", lw=0.8, label="non-dominated")
+    for i, (name, b) in enumerate(entry.meta.get("baselines", {}).items()):
+        if b.get("com_rms") is not None:
+            ax.plot(1e3 * b["swing_rms"], 1e3 * b["com_rms"], "*", ms=11, color=f"C{i + 1}",
+                    label=f"{name} (trunk {1e3 * b['trunk_rms']:.1f} mrad)")
+    gx, gy = 1e3 * TASK_GOAL["swing_rms"], 1e3 * TASK_GOAL["com_rms"]
+    ax.fill_between([0.0, gx], 0.0, gy, color="C2", alpha=0.15,
+                    label=f"goal (and trunk <= {1e3 * TASK_GOAL['trunk_rms']:.0f} mrad)")
+    ax.set_xlim(left=0.0)
+    ax.set_ylim(bottom=0.0)
+    ax.set_xlabel("swing-foot RMS error [mm]")
+    ax.set_ylabel("CoM RMS error [mm]")
+    ax.set_title("trade-off of the walking evaluations")
+    ax.legend(fontsize=7, loc="upper right")
+
+
+__all__ = ["pareto_mask", "plot_tune"]

@@ -28,6 +28,14 @@ Criteria (minimized)
 ``tracking``
     The run's ``tracking_rms`` (ffpd: link angles [rad]; phase: eq. 6.17 outputs [rad];
     task-fl: the task errors, m and rad mixed as stored).
+``task-goal`` (task-fl only)
+    The worst ratio of the run's three task errors to issue 16's tracking goal,
+    ``max(com_rms / 0.010 m, swing_rms / 0.030 m, trunk_rms / 0.020 rad)`` (:data:`TASK_GOAL`):
+    at most 1 when all three are met, and unlike ``tracking`` it does not trade metres of CoM
+    error for metres of swing-foot error one to one. The goal also asks for the CoP inside the
+    foot: a walking run with the ankle-actuated foot's CoP outside it in any sample
+    (``cop_violation``) gets ``COP_PENALTY`` added (a reading: every run that keeps the foot
+    ranks first, and among the others the tracking still orders them).
 ``delta-bar``
     Minus the mean over ``terrain_seeds`` of the largest rough-terrain amplitude walked
     (section 6.4.3's delta-bar [m], searched by bisection on ``k * resolution`` as in
@@ -56,7 +64,13 @@ import numpy as np
 from bipedcli.errors import InputError
 
 CONTROLLERS = ("ffpd", "phase", "task-fl")
-CRITERIA = ("sr", "cot", "tracking", "delta-bar")
+CRITERIA = ("sr", "cot", "tracking", "task-goal", "delta-bar")
+#: Issue 16's task-fl tracking goal: RMS bounds of the CoM [m], swing foot [m], trunk [rad].
+TASK_GOAL = {"com_rms": 0.010, "swing_rms": 0.030, "trunk_rms": 0.020}
+#: Added to ``task-goal`` for a walking run whose CoP leaves the foot (below FALL_PENALTY).
+COP_PENALTY = 100.0
+#: Per-task metrics of a task-fl run recorded in a tune's history (m, m, rad, fraction).
+TASK_METRICS = ("com_rms", "swing_rms", "trunk_rms", "cop_violation_fraction")
 #: Value of an infeasible point below which every walking criterion lies (see module doc).
 FALL_PENALTY = 1000.0
 #: Outcome codes of the history (as in ``bipedcli.analysis.sweep``).
@@ -200,6 +214,8 @@ class Criterion:
     def describe(self) -> dict[str, Any]:
         """Canonical JSON-able form (part of the tune's key)."""
         d: dict[str, Any] = {"name": self.name, "fall_penalty": FALL_PENALTY}
+        if self.name == "task-goal":
+            d.update(goal=dict(TASK_GOAL), cop_penalty=COP_PENALTY)
         if self.name == "delta-bar":
             d.update(terrain_seeds=list(self.terrain_seeds), delta_max=self.delta_max,
                      resolution=self.resolution, search="bisect")
@@ -217,6 +233,9 @@ def make_criterion(name: str, controller: str, terrain_seeds: str = "0",
     """
     if name not in CRITERIA:
         raise InputError(f"--criterion {name!r} unknown; allowed: {', '.join(CRITERIA)}")
+    if name == "task-goal" and controller != "task-fl":
+        raise InputError("--criterion task-goal: only with --controller task-fl (issue 16's "
+                         "CoM, swing-foot and trunk goal)")
     if name != "delta-bar":
         return Criterion(name)
     if controller == "task-fl":
@@ -244,6 +263,22 @@ def penalty(outcome: int, fall_time: float | None, duration: float) -> float:
     return FALL_PENALTY + max(0.0, duration - float(fall_time))
 
 
+def task_goal(metrics: dict[str, Any]) -> float:
+    """The ``task-goal`` criterion of a walking task-fl run's metrics (module docstring).
+
+    Returns
+    -------
+    float
+        ``max_k rms_k / goal_k`` [-], plus :data:`COP_PENALTY` if the CoP left the foot; NaN
+        when a task error is missing (e.g. no single-stance sample for the swing foot).
+    """
+    vals = [metrics.get(k) for k in TASK_GOAL]
+    if any(v is None or not math.isfinite(float(v)) for v in vals):
+        return math.nan
+    worst = max(float(v) / TASK_GOAL[k] for k, v in zip(TASK_GOAL, vals, strict=True))
+    return worst + (COP_PENALTY if metrics.get("cop_violation") else 0.0)
+
+
 def _outcome(status: str) -> int:
     return {"ok": WALKED, "fell": FELL}.get(status, FAILED)
 
@@ -267,7 +302,8 @@ def evaluate(args: tuple[str, Any, str, Criterion, bool]) -> dict[str, Any]:
         ``value`` (criterion or penalty), ``outcome`` (1 walked, 0 fell, -1 failed),
         ``fall_time`` [s] or None, ``run`` (id of the flat run), ``sr``, ``avg_speed``,
         ``runs`` simulated and ``cached`` read back, ``delta_bar`` [m] (delta-bar only),
-        ``cpu_s`` CPU time of this evaluation in its process [s].
+        ``cpu_s`` CPU time of this evaluation in its process [s]; task-fl also
+        :data:`TASK_METRICS` (None unless the run walked).
     """
     root, base, gains, crit, keep_runs = args
     import time
@@ -294,6 +330,8 @@ def evaluate(args: tuple[str, Any, str, Criterion, bool]) -> dict[str, Any]:
     out: dict[str, Any] = {"run": entry.id, "outcome": outcome, "fall_time": fall_time,
                            "sr": m.get("sr"), "avg_speed": m.get("avg_speed"),
                            "delta_bar": None}
+    if base.controller == "task-fl":  # the tasks one by one (the trade-off of docs/tune.md)
+        out.update({k: (m.get(k) if outcome == WALKED else None) for k in TASK_METRICS})
     if outcome != WALKED:
         value = penalty(outcome, fall_time, float(base.duration))
     elif crit.name == "delta-bar":
@@ -308,7 +346,7 @@ def evaluate(args: tuple[str, Any, str, Criterion, bool]) -> dict[str, Any]:
         out["delta_bar"] = float(np.mean(found))
         value = -out["delta_bar"]
     else:
-        v = m.get(_METRIC[crit.name])
+        v = task_goal(m) if crit.name == "task-goal" else m.get(_METRIC[crit.name])
         value = float(v) if v is not None and math.isfinite(float(v)) else math.nan
         if not math.isfinite(value):  # walked without moving forward: infeasible
             value = penalty(FELL, float(base.duration), float(base.duration))
@@ -317,5 +355,6 @@ def evaluate(args: tuple[str, Any, str, Criterion, bool]) -> dict[str, Any]:
     return {**out, **counts}
 
 
-__all__ = ["CONTROLLERS", "CRITERIA", "FAILED", "FALL_PENALTY", "FELL", "WALKED", "Criterion",
-           "GainSpace", "evaluate", "gain_space", "make_criterion", "penalty"]
+__all__ = ["CONTROLLERS", "COP_PENALTY", "CRITERIA", "FAILED", "FALL_PENALTY", "FELL",
+           "TASK_GOAL", "TASK_METRICS", "WALKED", "Criterion", "GainSpace", "evaluate",
+           "gain_space", "make_criterion", "penalty", "task_goal"]

@@ -39,6 +39,7 @@ from bipedcli.store import Entry, Library
 from bipedcli.tune.optimizers import make_optimizer, settings
 from bipedcli.tune.problem import (
     FALL_PENALTY,
+    TASK_METRICS,
     WALKED,
     Criterion,
     GainSpace,
@@ -50,7 +51,10 @@ BASELINES = {"ffpd": ("550-40", "table-4.3"), "phase": ("default",), "task-fl": 
 #: Most evaluations of one tune.
 MAX_BUDGET = 10_000
 _GAIN_KEYS = {"gains", "kp", "kd", "KP_G", "KD_G", "KP_sw", "KD_sw", "KP_T", "KD_T"}
-_VALUE_UNIT = {"sr": "1", "cot": "1", "tracking": "rad", "delta-bar": "m"}
+_VALUE_UNIT = {"sr": "1", "cot": "1", "tracking": "rad", "task-goal": "1", "delta-bar": "m"}
+#: Units of the per-task history of a task-fl tune (:data:`TASK_METRICS`).
+_TASK_UNITS = {"com_rms": "m", "swing_rms": "m", "trunk_rms": "rad",
+               "cop_violation_fraction": "1"}
 
 
 @dataclass(frozen=True)
@@ -284,6 +288,10 @@ def make_entry(spec: dict[str, Any], space: GainSpace, crit: Criterion,
         "history/sr": (np.array([np.nan if r["sr"] is None or r["outcome"] != WALKED
                                  else float(r["sr"]) for r in rows]), "1"),
     }
+    for k in TASK_METRICS:  # task-fl: each task's error, NaN where the run did not walk
+        if any(k in r for r in rows):
+            arrays[f"history/{k}"] = (np.array([np.nan if r.get(k) is None else float(r[k])
+                                                for r in rows]), _TASK_UNITS[k])
     if crit.name == "delta-bar":
         arrays["history/delta_bar"] = (np.array([np.nan if r["delta_bar"] is None
                                                  else r["delta_bar"] for r in rows]), "m")
@@ -298,7 +306,8 @@ def make_entry(spec: dict[str, Any], space: GainSpace, crit: Criterion,
         "gain_names": list(space.names), "gain_units": list(space.units),
         "runs": [r["run"] for r in rows],
         "baselines": {n: {k: r[k] for k in ("value", "outcome", "run", "sr", "avg_speed",
-                                            "fall_time", "delta_bar")}
+                                            "fall_time", "delta_bar", *TASK_METRICS)
+                          if k in r}
                       for n, r in baselines.items()},
         "layout": "history/*[m]: the m-th evaluation in the order asked (generation-major); "
                   "z: the point in the unit box; gains = lower + z (upper - lower), rounded "
