@@ -758,3 +758,22 @@ def test_bad_settings_raise(kw):
 
     with pytest.raises(InputError):
         TrackingSettings(**kw)
+
+
+@pytest.mark.slow
+def test_slow_optimum_meets_the_tracking_goal_with_the_tuned_gains(run_cli, shipped_library,
+                                                                    tmp_library):
+    """Issue 16's goal on trajectory A's slow optimum (docs/simulate-taskfl.md, "Tracking:
+    what the limits allow"): with the PSO gains of ``slipsl-a-taskfl-pso`` the robot walks
+    10 s with CoM <= 10 mm, swing foot <= 30 mm, trunk <= 20 mrad RMS, the CoP in the foot
+    in every sample and |u| <= 200 Nm (measured 6.3 mm, 18.7 mm, 3.8 mrad, 180 Nm)."""
+    res = run_cli("--library", str(tmp_library), "--json", "simulate", "slipsl-A-slow",
+                  "--controller", "task-fl", "--gains", "tune:slipsl-a-taskfl-pso",
+                  "--duration", "10")
+    assert res.exit_code == 0, res.output
+    m = json.loads(res.stdout)["metrics"]
+    assert m["outcome"] == "walked" and m["t_end"] == pytest.approx(10.0)
+    assert m["com_rms"] <= 0.010 and m["swing_rms"] <= 0.030 and m["trunk_rms"] <= 0.020
+    assert not m["cop_violation"] and m["cop_violation_fraction"] == 0.0
+    assert m["max_abs_u"] <= 200.0 and m["saturated_fraction"] == 0.0
+    assert m["ss_allocation_relaxed_fraction"] == 0.0 == m["ds_allocation_relaxed_fraction"]

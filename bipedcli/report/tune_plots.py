@@ -7,7 +7,8 @@ point so far in the unit box of the search, ``(gain - lower) / (upper - lower)``
 per gain: where the swarm or the CMA-ES mean settled, and which gains sit on a bound.
 A task-fl tune (history ``com_rms``, ``swing_rms``, ``trunk_rms``) adds a third panel, the
 trade-off: CoM against swing-foot RMS error of every walking evaluation (colour: trunk RMS;
-open markers: the CoP left the foot in some sample), the non-dominated ones joined, the
+open markers: the CoP left the foot in some sample), the non-dominated ones of those that
+keep the CoP in the foot joined, the
 named gain sets and issue 16's goal box (:data:`bipedcli.tune.problem.TASK_GOAL`).
 """
 
@@ -134,9 +135,11 @@ def _tradeoff(fig: object, ax: object, entry: Entry) -> None:
     if (ok & ~inside).any():
         ax.scatter(sw[ok & ~inside], com[ok & ~inside], s=22, facecolors="none",
                    edgecolors="0.4", label="walked, CoP left the foot")
-    front = pareto_mask(sw, com)
+    keep = ok & inside  # the goal asks for the CoP in the foot: the front of those runs
+    front = pareto_mask(np.where(keep, sw, np.nan), np.where(keep, com, np.nan))
     order = np.flatnonzero(front)[np.argsort(sw[front])]
-    ax.plot(sw[order], com[order], "-", color="k", lw=0.8, label="non-dominated")
+    ax.plot(sw[order], com[order], "-", color="k", lw=0.8,
+            label="non-dominated (CoP in the foot)")
     for i, (name, b) in enumerate(entry.meta.get("baselines", {}).items()):
         if b.get("com_rms") is not None:
             ax.plot(1e3 * b["swing_rms"], 1e3 * b["com_rms"], "*", ms=11, color=f"C{i + 1}",
