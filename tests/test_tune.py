@@ -179,6 +179,7 @@ def test_delta_bar_criterion_is_minus_the_amplitude_walked(cli, shipped_library,
     assert out["spec"]["criterion"]["terrain_seeds"] == [0]
 
 
+@pytest.mark.slow
 def test_task_goal_is_the_worst_task_error_over_its_goal(cli, shipped_library, tmp_path):
     lib = tmp_path / "lib"
     out = _tune(cli, lib, "tune", "slipsl-A", "--controller", "task-fl", "--criterion",
@@ -203,22 +204,13 @@ def test_task_goal_is_the_worst_task_error_over_its_goal(cli, shipped_library, t
     assert base["value"] == pytest.approx(max(run["com_rms"] / 0.01, run["swing_rms"] / 0.03,
                                               run["trunk_rms"] / 0.02)
                                           + (100.0 if run["cop_violation"] else 0.0))
-    png = tmp_path / "tune.png"  # with the trade-off panel (three panels: wider)
+    png = tmp_path / "tune.png"  # with the trade-off panel: three panels, 17 x 4.3 in
     res = cli("--library", str(lib), "report", "plot", out["id"][:12], "-o", str(png))
     assert res.exit_code == 0, res.output
     from PIL import Image
 
-    assert Image.open(png).size[0] > 1.4 * Image.open(
-        _convergence_only(cli, tmp_path)).size[0]
-
-
-def _convergence_only(cli, tmp_path: Path) -> Path:
-    """The shipped task-fl tune (no per-task history) drawn: two panels."""
-    png = tmp_path / "shipped.png"
-    res = cli("--library", str(tmp_path / "lib"), "report", "plot", "slipsl-a-taskfl-pso",
-              "-o", str(png))
-    assert res.exit_code == 0, res.output
-    return png
+    w, h_px = Image.open(png).size
+    assert w / h_px > 3.5  # the two-panel figure is 11.5 x 4.3 in (2.7)
 
 
 def test_pareto_mask_keeps_the_non_dominated_points():
