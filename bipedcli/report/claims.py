@@ -181,7 +181,9 @@ def _ch3(t: dict[str, Any]) -> list[Claim]:
     def timing(m: dict[str, Metrics]) -> tuple[str, bool | None]:
         w = m["walk"]
         return (f"encode {w['encode_mean_s']:.1e} / {w['encode_max_s']:.1e} s, decode "
-                f"{w['decode_mean_s']:.1e} / {w['decode_max_s']:.1e} s (Python, this machine)",
+                f"{w['decode_mean_s']:.1e} / {w['decode_max_s']:.1e} s (this machine; where "
+                "a control period runs as one compiled call, each figure is that whole "
+                "period: encoder, controller, decoder and RK4 steps)",
                 None)
 
     def orbits(m: dict[str, Metrics]) -> tuple[str, bool | None]:
