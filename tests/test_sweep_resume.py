@@ -47,8 +47,11 @@ def test_outcome_record_round_trip_and_damaged_records_count_as_missing(tmp_path
 
 @pytest.mark.slow
 def test_sweep_killed_with_sigkill_resumes_without_recomputing(run_cli, shipped_library,
-                                                              tmp_path):
+                                                              tmp_path, monkeypatch):
     lib = tmp_path / "lib"
+    # the Python engine (3 s walks in about 0.2 s, not 0.01 s): the kill lands mid-sweep on any
+    # machine; the rerun and the reference sweep below use it too
+    monkeypatch.setenv("BIPEDCLI_ENGINE", "python")
     env = dict(os.environ)
     cmd = [sys.executable, "-m", "bipedcli", "--library", str(lib), "--json", "sweep",
            "delta-bar", "ch6-ba", *TINY, "--executor", "serial"]
@@ -145,7 +148,8 @@ def test_workers_of_a_killed_sweep_stop(shipped_library, tmp_path):
     lib = tmp_path / "lib"
     cmd = [sys.executable, "-m", "bipedcli", "--library", str(lib), "--json", "sweep",
            "delta-bar", "ch6-ba", *TINY, "--workers", "2"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=dict(os.environ, BIPEDCLI_ENGINE="python"))  # slow runs
     deadline = time.time() + 120
     while len(_records(lib)) < 2 and proc.poll() is None and time.time() < deadline:
         time.sleep(0.05)

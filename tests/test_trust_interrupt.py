@@ -79,10 +79,16 @@ def test_sigint_during_ipopt_exits_130_and_stores_nothing(tmp_path, tmp_library)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("delay", [0.3, 0.8])  # 0.3-0.8 s in: lazy imports, whose weakref
-def test_sigint_during_simulation_exits_130_and_stores_nothing(tmp_library, delay):
-    # callbacks swallowed the KeyboardInterrupt ("Exception ignored in _get_module_lock")
-    proc = spawn("simulate", "ch6-ba", "--duration", "60", library=tmp_library, shipped=True)
+@pytest.mark.parametrize(("engine", "duration", "delay"), [
+    # 0.3-0.8 s in: lazy imports, whose weakref callbacks swallowed the KeyboardInterrupt
+    # ("Exception ignored in _get_module_lock"); the Python engine walks 60 s in about 4 s
+    ("python", "60", 0.3), ("python", "60", 0.8),
+    # the compiled loop walks 1000 s in about 3 s: the signal lands between its C segments
+    ("compiled", "1000", 0.8)])
+def test_sigint_during_simulation_exits_130_and_stores_nothing(tmp_library, engine, duration,
+                                                               delay):
+    proc = spawn("simulate", "ch6-ba", "--duration", duration, library=tmp_library,
+                 shipped=True, BIPEDCLI_ENGINE=engine)
     locks = tmp_library / "locks"  # get_or_compute takes the key lock right before computing
     _wait_for(lambda: locks.is_dir() and any(locks.iterdir()), proc, 120, "the simulation")
     time.sleep(delay)
