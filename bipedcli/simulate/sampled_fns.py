@@ -149,6 +149,35 @@ def push_inputs(pushes: tuple[Push, ...], t0: float, t_end: float, h: float, nsu
     return np.concatenate(w_mid), np.concatenate(w_b)
 
 
+def fill_inputs(loop: Any, single_stance: bool, x: NDArray[np.float64], t: float,
+                t_end: float, pushes: tuple[Push, ...]) -> bool:
+    """Write one fused period's inputs into ``loop._fin`` (the robot on VSLIP-SL and vs-ba
+    share the layout: state, control instant and period end [s], the encoder's warm starts,
+    the reference blend, the push forces per RK4 substep [N]).
+
+    Returns
+    -------
+    bool
+        False when a push edge falls within a substep (the Python code runs the period).
+    """
+    buf, at, ed, s = loop._fin, loop._fin_at, loop.ed, loop.s
+    buf[at[0]] = x
+    buf[at[1].start] = t
+    buf[at[2].start] = t_end
+    if single_stance:
+        buf[at[3].start:at[3].start + 4] = ed._qbar_prev
+    buf[at[3].start + 4:at[3].stop] = ed._q_prev
+    if loop._blend is not loop._blend_in[0]:  # a new blend (set at phase switches)
+        loop._blend_in = (loop._blend, blend_input(loop._blend, s.switch_blend))
+        buf[at[5]] = loop._blend_in[1]
+    if pushes:
+        w = push_inputs(pushes, t, t_end, s.dt_control / s.substeps, int(s.substeps))
+        if w is None:
+            return False
+        buf[at[6]], buf[at[7]] = w  # (zeros outside the push windows)
+    return True
+
+
 def fused_key(loop: Any, baked: tuple = ()) -> tuple:
     """What a loop's fused functions depend on: the model, the control period and steps,
     the ``baked`` settings and the sizes of the gait's reference (its numbers and the other
@@ -195,5 +224,5 @@ def symbols(n_warm: int, n_p: int, nsub: int) -> list[ca.MX]:
             ca.MX.sym("w_mid", 2 * nsub), ca.MX.sym("w_b", 2 * (nsub + 1))]
 
 
-__all__ = ["N_BLEND", "blend_input", "fused_key", "packed", "push_inputs",
+__all__ = ["N_BLEND", "blend_input", "fill_inputs", "fused_key", "packed", "push_inputs",
            "quintic_fade", "rk4_substeps", "symbols"]

@@ -119,7 +119,7 @@ from bipedcli.simulate.sampled import (
     quintic_fade,
     run_entry,
 )
-from bipedcli.simulate.sampled_fns import blend_input, fused_key, push_inputs
+from bipedcli.simulate.sampled_fns import blend_input, fill_inputs, fused_key
 from bipedcli.simulate.walker_loop import requested_engine
 from bipedcli.store import Entry
 
@@ -425,23 +425,9 @@ class RobotLoop(SampledLoop):
             self.tick_counts["python"] += 1
             return None
         t0 = time.perf_counter()
-        buf, at = self._fin, self._fin_at
-        buf[at[0]] = x
-        buf[at[1].start] = t
-        buf[at[2].start] = t_end
-        if mode == SS:
-            buf[at[3].start:at[3].start + 4] = ed._qbar_prev
-        buf[at[3].start + 4:at[3].stop] = ed._q_prev
-        if self._blend is not self._blend_in[0]:  # a new blend (set at phase switches)
-            self._blend_in = (self._blend, blend_input(self._blend, self.s.switch_blend))
-            buf[at[5]] = self._blend_in[1]
-        if pushes:
-            w = push_inputs(pushes, t, t_end, self.s.dt_control / self.s.substeps,
-                            int(self.s.substeps))
-            if w is None:  # a push edge within a step
-                self.tick_counts["python"] += 1
-                return None
-            buf[at[6]], buf[at[7]] = w  # (zeros outside the push windows)
+        if not fill_inputs(self, mode == SS, x, t, t_end, pushes):  # a push edge within a step
+            self.tick_counts["python"] += 1
+            return None
         fn()
         flat = self._fout.copy()
         o = self._fout_at
