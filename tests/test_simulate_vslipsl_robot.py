@@ -1,6 +1,7 @@
 """The Table 3.2 robot walking on VSLIP-SL's responses (thesis sections 3.2.2-3.2.3).
 
-Gait A (shipped) is too fast for the robot within ±200 Nm (measured below); the closed loop is
+Gait A (shipped) is too fast for the robot within ±200 Nm (measured below: it needs about
+440 Nm, and walks with a 500 Nm limit); the closed loop is
 exercised on a slow SLIP-SL gait at the thesis's 0.31 m/s, optimized once per module
 (``optimize slipsl --avg-speed 0.31 --set y_com_max=0.99``, about 3 s). The feet are
 unilateral (the product default) unless a test says otherwise.
@@ -108,14 +109,34 @@ def test_gait_a_nominal_torques_exceed_the_limit(shipped_library: Path, tmp_libr
     assert peak.max() > 300.0, peak
 
 
-@pytest.mark.xfail(strict=True, reason="gait A is too fast for the Table 3.2 robot within "
-                   "±200 Nm: measured a fall at 0.20 s (front foot pulled after a touch-down at "
-                   "0.12 s with a 0.08 m step; every sample saturated, raw torques up to "
-                   "4.8e3 Nm; with --bilateral-feet the swing foot goes 2 cm into the ground "
-                   "at 0.28 s)")
-def test_walks_on_gait_a(shipped_library: Path, tmp_library: Path) -> None:
-    m = _run(_loop(tmp_library, "slipsl-A"), 2.0)
-    assert m["outcome"] == "walked"
+def test_gait_a_falls_within_200nm_where_the_foot_force_check_finds_it(
+        shipped_library: Path, tmp_library: Path) -> None:
+    """Within ±200 Nm gait A falls after its first touch-down (0.12 s, a 0.08 m step; raw
+    torques up to 4.8e3 Nm): the front foot is pulled in the integration step ending at
+    0.198 s, between two control instants, and the run ends there (loop revision 2; the
+    first loop went on from that truncated period and fell at the 0.202 s record)."""
+    loop = _loop(tmp_library, "slipsl-A")
+    m = _run(loop, 2.0, events=True)
+    assert m["outcome"] == "fell"
+    reason = str(m["fall_reason"])
+    assert reason.startswith("front-foot normal force below zero in double stance at ")
+    t_found = float(reason.rsplit(" at ", 1)[1].split()[0])
+    assert m["t_end"] == pytest.approx(t_found, abs=1e-4)
+    fall = [e for e in m["events"] if e["name"] == "fall"]
+    assert len(fall) == 1 and fall[0]["t"] == pytest.approx(t_found, abs=1e-4)
+
+
+def test_walks_on_gait_a_above_its_torque_needs(shipped_library: Path, tmp_library: Path
+                                                ) -> None:
+    """With the limit above the ~440 Nm gait A needs (500 Nm) the robot walks it at the
+    template's speed without saturating; its ankle torque then puts the ZMP up to 0.8 m ahead
+    of the ankle (no foot carries that; the thesis's run stays in [-0.10, 0.19] m)."""
+    m = _run(_loop(tmp_library, "slipsl-A", torque_limit=500.0), 3.0)
+    assert m["outcome"] == "walked", m["fall_reason"]
+    assert m["steps"] >= 8
+    assert abs(m["avg_speed"] - 0.72) < 0.02
+    assert 400.0 < m["max_abs_u_raw"] < 500.0 and m["saturated_fraction"] == 0.0
+    assert m["zmp_ss_max"] > 0.5
 
 
 # ------------------------------------------------------------------ slow gait

@@ -126,6 +126,8 @@ from bipedcli.store import Entry
 SS, DS = 0, 1
 #: Subkind of the run entries.
 SUBKIND = "vslipsl-robot"
+#: Part of the run spec: bumped when the loop's results change for an unchanged spec.
+LOOP_REVISION = 2
 #: ``RobotSettings.torso_acc`` values (first: default).
 TORSO_ACC = ("consistent", "min-norm")
 #: ``RobotSettings.liftoff`` values (first: default).
@@ -700,8 +702,8 @@ class RobotLoop(SampledLoop):
             if fall is not None:
                 break
             if fused is not None:
-                # a foot-force fall in a step ends the period here, as feet_hold's does in
-                # the loop below (and, as there, the next control instant resets it)
+                # a foot-force fall in a step ends the run there, as feet_hold's does in
+                # the loop below
                 fall = replay(fused)
             while t < t_end_tick - 1e-12 and fall is None:
                 step = min(h, t_end_tick - t)
@@ -741,6 +743,8 @@ class RobotLoop(SampledLoop):
                     fall = lift_off(t, x)
                 if fall is None:
                     fall = feet_hold(t)
+            if fall is not None:
+                break  # a fall between control instants ends the run there
         t_end = min(t, duration) if fall is None else t
         walked = fall is None
         if fall is not None:
@@ -880,6 +884,9 @@ def prepare_vslipsl_robot(req: Any, library: Any) -> Prepared:
                        "max_step": settings.dt_control / settings.substeps},
         "duration": float(req.duration),
         "torque_limit": float(req.torque_limit),
+        # 2: a foot-force fall found between control instants ends the run (revision 1
+        # went on from the truncated period at the next instant), so old runs re-simulate
+        "loop_revision": LOOP_REVISION,
     }
     return Prepared(spec, gait, settings, pushes)
 
