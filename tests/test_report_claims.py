@@ -166,3 +166,20 @@ def test_sweeps_beside_runs_on_one_pool_equal_serial(shipped_library: Path,
                 assert (lib_s.get(eid).array(name) == lib_p.get(eid).array(name)).all()
         else:
             assert lib_s.get(eid).metrics["t_end"] == lib_p.get(eid).metrics["t_end"]
+
+
+def test_trajectory_a_row_reads_both_torque_limits(shipped_library: Path,
+                                                   tmp_library: Path) -> None:
+    """The chapter 3 robot on trajectory A (the reading 'trajectory-a'): the thesis's pushed
+    run within its ±200 Nm and within the 500 Nm above what A needs; the verdict is the run
+    within the thesis's limit, the text names both outcomes and the second run's peak."""
+    claim = next(c for c in cl.claims() if c.key == "ch3-robot-push-trajectory-a")
+    limits = [req.torque_limit for _, req in claim.runs]
+    assert limits == [thesis_results()["ch3"]["torque_limit"], cl.CH3_TRAJECTORY_A_LIMIT]
+    assert {req.gait for _, req in claim.runs} == {cl.CH3_ROBOT_GAITS["trajectory-a"]}
+    (row,) = cl.evaluate([claim], tmp_library)
+    lib = open_library(tmp_library)
+    within, above = (lib.get(row["runs"][label]).metrics for label, _ in claim.runs)
+    assert row["agrees"] is (within["outcome"] == "walked")
+    assert f"peak {above['max_abs_u_raw']:.0f} Nm" in row["ours"]
+    assert ("walks 12 s" in row["ours"]) is (above["outcome"] == "walked")

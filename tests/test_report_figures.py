@@ -175,16 +175,39 @@ def test_delta_bar_figure_every_line_visible_and_empty_sr_explained(run_cli, tmp
         assert svg.count('id="line2d_') >= 4
 
 
-def test_push_map_figure(run_cli, tmp_library, tmp_path):
+def _push_map(out: np.ndarray, controller: dict | None = None) -> Entry:
+    """A push-map entry over fx -100, 0, 100 N and fy 0, 50 N with these outcomes."""
     fx, fy = np.array([-100.0, 0.0, 100.0]), np.array([0.0, 50.0])
-    out = np.array([[0, 1, 1], [0, 0, 1]])
-    e = Entry(kind="sweep", subkind="push-map", spec={
-        "base": {"kind": "run", "subkind": "vslipsl", "spec": {"gait": "1" * 64,
-                                                                "pushes": []}},
+    return Entry(kind="sweep", subkind="push-map", spec={
+        "base": {"kind": "run", "subkind": "vslipsl", "spec": {
+            "gait": "1" * 64, "pushes": [], **({"controller": controller} if controller
+                                              else {})}},
         "grid": {}, "window": {"t0": 2.0, "t1": 2.1}},
-        metrics={"n_points": 6, "n_survived": 3, "survived_area": 15000.0},
+        metrics={"n_points": out.size, "n_survived": int((out == 1).sum()),
+                 "survived_area": 15000.0},
         arrays={"fx": (fx, "N"), "fy": (fy, "N"), "outcome": (out, "1"),
                 "fall_time": (np.where(out == 0, 3.0, np.nan), "s")})
+
+
+def test_push_maps_side_by_side_as_fig_3_11(run_cli, tmp_library, tmp_path):
+    """Two maps, comma-separated: one panel each (without and with the template's
+    responses), each titled with its own count and setting."""
+    off = _put(tmp_library, _push_map(np.array([[0, 0, 0], [0, 1, 0]]),
+                                      {"template_response": False}))
+    on = _put(tmp_library, _push_map(np.array([[1, 1, 1], [0, 1, 1]]),
+                                     {"template_response": True}))
+    path = tmp_path / "p.svg"
+    res = run_cli("--library", str(tmp_library), "report", "plot", f"{off[:12]},{on[:12]}",
+                  "-o", str(path))
+    assert res.exit_code == 0, res.output
+    text = _svg_text(path)
+    assert "1/6 survived" in text and "5/6 survived" in text
+    assert text.count("no template response (eq. 3.35)") == 1
+    assert text.count("F_x push force [N]") == 2
+
+
+def test_push_map_figure(run_cli, tmp_library, tmp_path):
+    e = _push_map(np.array([[0, 1, 1], [0, 0, 1]]))
     eid = _put(tmp_library, e)
     path = tmp_path / "p.svg"
     res = run_cli("--library", str(tmp_library), "report", "plot", eid[:12], "-o", str(path))

@@ -125,7 +125,8 @@ _STYLE_HELP = ("default | paper | a matplotlib style (e.g. seaborn-v0_8-paper, g
 def plot_command(
     entry_id: Annotated[str, typer.Argument(
         metavar="ID", help="Gait id, prefix or name; a run, sweep or poincare id; several "
-                           "SLIP-SL gaits comma-separated (one row each, as Fig. 2.7).")],
+                           "SLIP-SL gaits comma-separated (one row each, as Fig. 2.7) or "
+                           "several push maps (side by side, as Fig. 3.11).")],
     output: Annotated[Path, typer.Option("--output", "-o",
                                          help="Figure file: .png, .pdf or .svg.")],
     snapshots: Annotated[int, typer.Option(help="Gaits: stick figures drawn over the step.")
@@ -151,6 +152,7 @@ def plot_command(
       bipedcli report plot ch6-ba -o ch6-ba.png
       bipedcli report plot ch6-ba-stepdown -o stepdown.pdf --snapshots 9
       bipedcli report plot slipsl-A,slipsl-B,slipsl-C,slipsl-D -o fig2-7.png
+      bipedcli report plot 3c1f0a,9e27d4 -o fig3-11.png
       bipedcli report plot 7843a75 -o fig7-8.png --time-window 9.5:12 --channels x,u_ba
       bipedcli report plot 5e3a9c -o fig6-11.png --style paper --dpi 300
     """
@@ -159,11 +161,15 @@ def plot_command(
 
     opts = PlotOptions(parse_channels(channels), dpi, style, snapshots, window).validate()
     lib = open_library(STATE.library)
-    if "," in entry_id:  # several SLIP-SL gaits in one figure (Fig. 2.7: A-D)
+    if "," in entry_id:  # SLIP-SL gaits (Fig. 2.7: A-D) or push maps (Fig. 3.11) side by side
         from bipedcli.report.gait_plots import plot_slipsl
+        from bipedcli.report.sweep_plots import plot_push_map
 
         entries = [lib.get(part.strip()) for part in entry_id.split(",")]
-        path = plot_slipsl(entries, output, opts)
+        if all((e.kind, e.subkind) == ("sweep", "push-map") for e in entries):
+            path = plot_push_map(entries, output, opts, lib)
+        else:
+            path = plot_slipsl(entries, output, opts)
         emit({"id": [e.id for e in entries], "file": str(path)}, str(path))
         return
     entry = lib.get(entry_id)

@@ -161,13 +161,28 @@ def _ch2(t: dict[str, Any]) -> list[Claim]:
     ]
 
 
+#: Readings of which gait the Table 3.2 robot runs in section 3.3.2 (docs/vslipsl.md, "Which
+#: gait section 3.3.2 runs"): ``thesis-speed`` (the default: its reported reference speed
+#: 0.3061 m/s and CoT 0.1907, our 0.31 m/s optimum) or ``trajectory-a`` (chapter 2's
+#: trajectory A, 0.71 m/s, which section 2.2 names the reference of section 2.4).
+CH3_ROBOT_GAITS = {"thesis-speed": "slipsl-ch3", "trajectory-a": "slipsl-A"}
+#: Torque limit [Nm] of the trajectory-A row: the round figure above the ~440 Nm that A's
+#: natural trajectory needs by inverse dynamics (not a thesis value).
+CH3_TRAJECTORY_A_LIMIT = 500.0
+
+
 def _ch3(t: dict[str, Any]) -> list[Claim]:
     c = t["ch3"]
     sp, fp = c["slipsl_push"], c["fivelink_push"]
     push = _push(sp["t0"], sp["t1"], sp["force"])
-    walk = RunRequest("slipsl-ch3", "vslipsl", duration=12.0)
-    pushed = RunRequest("slipsl-ch3", "vslipsl", duration=12.0,
+    walk = RunRequest(CH3_ROBOT_GAITS["thesis-speed"], "vslipsl", duration=12.0)
+    pushed = RunRequest(CH3_ROBOT_GAITS["thesis-speed"], "vslipsl", duration=12.0,
                     pushes=(_push(fp["t0"], fp["t1"], fp["force"]),))
+    # Which gait section 3.3.2 runs is a reading (CH3_ROBOT_GAITS, docs/vslipsl.md): the same
+    # pushed run on trajectory A within the thesis's limit and above what A needs.
+    gait_a = CH3_ROBOT_GAITS["trajectory-a"]
+    on_a = tuple((f"{lim:g} Nm", dataclasses.replace(pushed, gait=gait_a, torque_limit=lim))
+                 for lim in (c["torque_limit"], CH3_TRAJECTORY_A_LIMIT))
 
     def template(m: dict[str, Metrics], want_walk: bool) -> tuple[str, bool | None]:
         a = m["A"]
@@ -198,6 +213,13 @@ def _ch3(t: dict[str, Any]) -> list[Claim]:
                 "template's lift-off map", s.get("verdict") != "stable"
                 and v.get("verdict") == "stable")
 
+    def trajectory_a(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        within, above = (m[label] for label, _ in on_a)
+        text = (f"±{c['torque_limit']:g} Nm: {_outcome(within)}; ±{CH3_TRAJECTORY_A_LIMIT:g} "
+                f"Nm: {_outcome(above)}, peak {above['max_abs_u_raw']:.0f} Nm, single "
+                f"stance ZMP {_range(above['zmp_ss_min'], above['zmp_ss_max'])}")
+        return text, _walked(within)
+
     enc, dec = c["encode_time_s"], c["decode_time_s"]
     zr = c["zmp_range"]
     return [
@@ -217,6 +239,11 @@ def _ch3(t: dict[str, Any]) -> list[Claim]:
               f"{fp['force']} N at the hip over {fp['t0']}-{fp['t1']} s, 12 s",
               (("push", pushed),), fp["result"],
               lambda m: (_outcome(m["push"]), _walked(m["push"]))),
+        Claim("ch3-robot-push-trajectory-a", 3, "the same pushed run on trajectory A "
+              "(slipsl-A, the reading 'trajectory-a' of which gait section 3.3.2 runs), within "
+              f"±{c['torque_limit']:g} Nm and ±{CH3_TRAJECTORY_A_LIMIT:g} Nm",
+              on_a, f"{fp['result']} (its gait: {c['reference_avg_speed']} m/s, ZMP "
+              f"{_range(zr[0], zr[1])})", trajectory_a),
         Claim("ch3-robot-cot", 3, "its CoT and speed (no push)", (("walk", walk),),
               f"CoT {c['fivelink_cot']} at {c['fivelink_avg_speed']} m/s (reference "
               f"{c['reference_cot']} at {c['reference_avg_speed']} m/s)",

@@ -285,6 +285,8 @@ def run_settings(entry: Entry) -> list[str]:
     ctrl = s.get("controller") or {}
     if ctrl.get("stiffness_control") is False:
         out.append("stiffness control off")
+    if ctrl.get("template_response") is False:
+        out.append("no template response (eq. 3.35)")
     if ctrl.get("gains") and entry.subkind in ("ffpd", "phase"):
         out.append(f"gains {ctrl['gains']}")
     lim = s.get("torque_limit")

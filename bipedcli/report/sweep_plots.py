@@ -8,11 +8,14 @@ sweep's ``sr_delta`` (mean over the seeds that walked) when the sweep measured i
 flat ground; a point with no SR (every run fell) is listed, so an empty panel says why.
 
 Push map (``sweep/push-map``): survived (filled) and fell (cross) over (fx, fy) [N], as
-Fig. 3.11, each point's grid cell coloured (green survived, red fell): the survived area.
+Fig. 3.11, each point's grid cell coloured (green survived, red fell): the survived area;
+several maps side by side, one panel each (Fig. 3.11: without and with the responses).
 """
 
 from __future__ import annotations
 
+import textwrap
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -161,42 +164,55 @@ def _heatmap(ax: Any, fig: Any, r: np.ndarray, kb: np.ndarray, cm: np.ndarray,
     ax.set_title("Fig. 6.10 seen from above: δ̄ mean over (r, κ̄)", fontsize=8, loc="left")
 
 
-def plot_push_map(entry: Entry, path: Path, opts: PlotOptions | None = None,
-                  library: Any = None) -> Path:
-    """Draw a push-map entry as thesis Fig. 3.11: survived/fell over (fx, fy) [N].
+def plot_push_map(entries: Entry | Sequence[Entry], path: Path,
+                  opts: PlotOptions | None = None, library: Any = None) -> Path:
+    """Draw push-map entries as thesis Fig. 3.11: survived/fell over (fx, fy) [N], one panel
+    per map side by side (Fig. 3.11: without and with the template's responses).
 
     Parameters
     ----------
-    entry : Entry
-        A ``sweep`` entry of subkind ``push-map``.
+    entries : Entry or sequence of Entry
+        ``sweep`` entries of subkind ``push-map``.
     path : Path
         Output file.
     opts : PlotOptions, optional
         dpi and style.
     library : Library, optional
-        To name the base run's gait.
+        To name the base runs' gaits.
 
     Returns
     -------
     Path
         The file written.
     """
-    from bipedcli.report.run_plots import run_settings
-
+    maps = [entries] if isinstance(entries, Entry) else list(entries)
     opts = (opts or PlotOptions()).validate()
-    if entry.kind != "sweep" or entry.subkind != "push-map":
-        raise InputError(f"entry {entry.id[:12]} is a {entry.kind}/{entry.subkind}, not a "
-                         "push map")
+    for entry in maps:
+        if entry.kind != "sweep" or entry.subkind != "push-map":
+            raise InputError(f"entry {entry.id[:12]} is a {entry.kind}/{entry.subkind}, not a "
+                             "push map")
     _no_channels(opts, "a push map")
     path = Path(path)
     check_output(path)
     plt = pyplot(opts.style)
-    fx, fy, out = entry.array("fx"), entry.array("fy"), entry.array("outcome")
-    X, Y = np.meshgrid(fx, fy)
-    fig, ax = plt.subplots(figsize=(6.6, 5.0))
+    fig, axes = plt.subplots(1, len(maps), figsize=(0.4 + 4.6 * len(maps) + 1.6, 5.0),
+                             sharey=True, squeeze=False)
+    for ax, entry in zip(axes[0], maps, strict=True):
+        _push_panel(ax, entry, library)
+    axes[0][0].set_ylabel("F_y push force [N] (positive up)")
+    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return _save(fig, path, opts.dpi)
+
+
+def _push_panel(ax: Any, entry: Entry, library: Any) -> None:
+    """One push map on ``ax``: each grid point's cell green survived, red fell, grey failed
+    (the "area" of Fig. 3.11), the run's gait, controller and settings in the title."""
     from matplotlib.colors import ListedColormap
 
-    # each grid point owns its cell: green survived, red fell, grey failed (the "area")
+    from bipedcli.report.run_plots import run_settings
+
+    fx, fy, out = entry.array("fx"), entry.array("fy"), entry.array("outcome")
+    X, Y = np.meshgrid(fx, fy)
     ax.pcolormesh(edges(fx, 50.0), edges(fy, 50.0), out, shading="flat", vmin=-1, vmax=1,
                   cmap=ListedColormap(["0.85", "#f4c7c3", "#b9dcb0"]), zorder=0)
     for code, mk, color, label in ((1, "o", "C2", "survived"), (0, "x", "C3", "fell"),
@@ -205,20 +221,17 @@ def plot_push_map(entry: Entry, path: Path, opts: PlotOptions | None = None,
         if sel.any():
             ax.plot(X[sel], Y[sel], mk, color=color, ms=6, mew=1.5, label=label, ls="none")
     ax.set_xlabel("F_x push force [N] (positive forward)")
-    ax.set_ylabel("F_y push force [N] (positive up)")
     base = entry.spec.get("base", {})
     fake = Entry(kind="run", subkind=base.get("subkind", "run"), spec=base.get("spec", {}))
     w = entry.spec.get("window", {})
     m = entry.metrics
-    settings = run_settings(fake)
+    settings = textwrap.fill("; ".join(run_settings(fake)), 60)
     ax.set_title(f"push map (as Fig. 3.11): {gait_name(fake, library)} under "
-                 f"{base.get('subkind')}{' (' + '; '.join(settings) + ')' if settings else ''}"
-                 f"\npush {w.get('t0', 0):g}-{w.get('t1', 0):g} s: {m.get('n_survived')}/"
+                 f"{base.get('subkind')}" + (f"\n({settings})" if settings else "")
+                 + f"\npush {w.get('t0', 0):g}-{w.get('t1', 0):g} s: {m.get('n_survived')}/"
                  f"{m.get('n_points')} survived, area {m.get('survived_area', 0):.3g} N²",
                  fontsize=8)
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
-    return _save(fig, path, opts.dpi)
 
 
 __all__ = ["plot_delta_bar", "plot_push_map"]
