@@ -183,3 +183,22 @@ def test_trajectory_a_row_reads_both_torque_limits(shipped_library: Path,
     assert row["agrees"] is (within["outcome"] == "walked")
     assert f"peak {above['max_abs_u_raw']:.0f} Nm" in row["ours"]
     assert ("walks 12 s" in row["ours"]) is (above["outcome"] == "walked")
+
+
+def test_chapter_7_longer_runs_report_each_outcome(shipped_library: Path,
+                                                   tmp_library: Path) -> None:
+    """The chapter 7 runs past the thesis's 12 s window: four runs (stiffness control on /
+    off, pushed / unpushed), each outcome in the text as its stored run has it, no verdict."""
+    claim = next(c for c in cl.claims() if c.key == "ch7-longer")
+    reqs = dict(claim.runs)
+    assert {r.duration for r in reqs.values()} == {cl.CH7_LONGER_RUN}
+    assert [bool(r.pushes) for r in reqs.values()] == [True, False, True, False]
+    assert [r.stiffness_control for r in reqs.values()] == [True, True, False, False]
+    (row,) = cl.evaluate([claim], tmp_library)
+    assert row["agrees"] is None
+    lib = open_library(tmp_library)
+    for label in reqs:
+        m = lib.get(row["runs"][label]).metrics
+        said = (f"walks {m['t_end']:g} s" if m["outcome"] == "walked"
+                else f"falls at {m['fall_time']:.2f} s")
+        assert f"{label}: {said}" in row["ours"]

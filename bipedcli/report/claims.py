@@ -374,6 +374,10 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
     ]
 
 
+#: Length [s] of the chapter 7 runs that look past the thesis's 12 s window.
+CH7_LONGER_RUN = 20.0
+
+
 def _ch7(t: dict[str, Any]) -> list[Claim]:
     p = t["ch7"]["push"]
     # "an impulse at the 10 second mark": 0.1 s long, as the section 3.3.2 push (issue #7)
@@ -404,6 +408,20 @@ def _ch7(t: dict[str, Any]) -> list[Claim]:
 
     laws = ("vs-ba defaults = the thesis's controller (eq. 7.18 single stance, eq. 7.21 PD "
             "double stance, Kp 1000, Kd 75, C 0.5, stance foot pinned)")
+    # the thesis's runs end at 12 s; the same runs, and unpushed ones, over a longer window
+    # say whether "recovers" means walking on or a later fall (docs/vsba.md)
+    longer = {**kw, "duration": CH7_LONGER_RUN}
+    unpushed = {**longer, "pushes": ()}
+    longer_runs = (("on, push", RunRequest("slipsl-vsba", "vs-ba", **longer)),
+                   ("on, no push", RunRequest("slipsl-vsba", "vs-ba", **unpushed)),
+                   ("off, push", RunRequest("slipsl-vsba", "vs-ba", stiffness_control=False,
+                                            **longer)),
+                   ("off, no push", RunRequest("slipsl-vsba", "vs-ba",
+                                               stiffness_control=False, **unpushed)))
+
+    def over_longer(m: dict[str, Metrics]) -> tuple[str, bool | None]:
+        return "; ".join(f"{label}: {_outcome(m[label]).split(':')[0]}"
+                         for label, _ in longer_runs), None
     return [
         Claim("ch7-push", 7, f"Table 7.1 robot, {laws}, on slipsl-vsba, push {p['force']} N "
               f"at {p['t0']} s, 12 s", (("on", RunRequest("slipsl-vsba", "vs-ba", **kw)),),
@@ -411,6 +429,9 @@ def _ch7(t: dict[str, Any]) -> list[Claim]:
         Claim("ch7-no-stiffness", 7, "the same without the stiffness controller",
               (("off", RunRequest("slipsl-vsba", "vs-ba", stiffness_control=False, **kw)),),
               p["without"], walks("off", False)),
+        Claim("ch7-longer", 7, f"the same runs over {CH7_LONGER_RUN:g} s, with and without "
+              "the push (stiffness control on / off)", longer_runs,
+              "not reported (its runs end at 12 s)", over_longer),
     ]
 
 
