@@ -37,6 +37,11 @@ class InputError(BipedError, ValueError):
     exit_code = EXIT_USAGE
 
 
+class OutOfReachError(InputError):
+    """A template gait whose start state the robot cannot reach (the decoder fails there):
+    bad input for one run, a point's outcome in a search over gaits."""
+
+
 class NotFoundError(InputError, KeyError):
     """A gait/run id, preset or file that does not exist."""
 

@@ -43,6 +43,30 @@ def test_classify() -> None:
     assert classify(walk, {"outcome": "fell", "fall_time": 5.8}, 10.0) == (
         "off fell before the push")
     assert classify(walk, {"outcome": "fell", "fall_time": 10.7}, 10.0) == "agrees"
+    reach = {"outcome": "out of reach", "fall_time": None}
+    assert classify(reach, reach, 10.0) == "out of reach"
+
+
+@pytest.mark.slow
+def test_a_gait_out_of_reach_is_a_point_not_an_abort(tmp_library, run_cli) -> None:
+    """0.28 m/s with steps up to 0.36 m starts outside the Table 7.1 robot's reach (measured:
+    the decoder does not converge). The search stores the map with that point "out of reach"
+    (code -2, no run entry, the decoder's message kept) instead of failing as `simulate` does."""
+    args = ("--library", str(tmp_library), "--json")
+    res = run_cli(*args, "sweep", "vsba-gaits", "--speeds", "0.28", "--step-lengths", "0.36",
+                  "--duration", "0.8", "--push-times", "0.3")
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    (p,) = d["points"]
+    assert p["outcome"] == "out of reach" and p["on"]["run"] is None
+    assert "reach" in p["on"]["fall_reason"]
+    assert d["metrics"]["n_out_of_reach"] == 1 and d["metrics"]["n_agrees"] == 0
+    lib = open_library(tmp_library)
+    assert lib.get(d["id"]).array("outcome")[0, 0, 0] == -2
+    assert not [s for s in lib.list(kind="run")]  # no run entry for it
+    sim = run_cli("--library", str(tmp_library), "simulate", p["gait"][:12], "--controller",
+                  "vs-ba", "--duration", "0.8")
+    assert sim.exit_code == 2 and "out of the Table 7.1 robot's reach" in sim.output
 
 
 @pytest.mark.slow

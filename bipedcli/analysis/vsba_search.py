@@ -34,14 +34,14 @@ import numpy as np
 
 from bipedcli.analysis.executors import ExecutorSpec, executor_spec, open_executor
 from bipedcli.analysis.pushmap import point_library, point_row, run_request
-from bipedcli.errors import InputError
+from bipedcli.errors import InputError, OutOfReachError
 from bipedcli.store import Entry, Library, open_library
 
 SUBKIND = "vsba-gait-search"
 #: Point codes of the ``outcome`` dataset.
-NO_GAIT, ON_FELL, BOTH_WALK, OFF_FELL_EARLY, AGREES = -1, 0, 1, 2, 3
-CODES = {"no gait": NO_GAIT, "on fell": ON_FELL, "both walk": BOTH_WALK,
-         "off fell before the push": OFF_FELL_EARLY, "agrees": AGREES}
+OUT_OF_REACH, NO_GAIT, ON_FELL, BOTH_WALK, OFF_FELL_EARLY, AGREES = -2, -1, 0, 1, 2, 3
+CODES = {"out of reach": OUT_OF_REACH, "no gait": NO_GAIT, "on fell": ON_FELL,
+         "both walk": BOTH_WALK, "off fell before the push": OFF_FELL_EARLY, "agrees": AGREES}
 
 
 @dataclass(frozen=True)
@@ -124,7 +124,11 @@ def run_requests(gait: str, grid: GaitSearchGrid, t0: float) -> tuple[Any, Any]:
 def _worker(args: tuple[str, Any, bool, bool]) -> dict[str, Any]:
     root, req, force, keep_runs = args
     lib = point_library(open_library(Path(root)), keep_runs)
-    entry, cached = run_request(req, lib, force=force)
+    try:
+        entry, cached = run_request(req, lib, force=force)
+    except OutOfReachError as exc:  # the gait, not the run: a point of the map, no entry
+        return {"run": None, "outcome": "out of reach", "fall_time": None,
+                "fall_reason": str(exc), "t_end": 0.0, "cached": False}
     row = point_row(entry, cached)
     m = entry.metrics
     row.update({k: m.get(k) for k in ("steps", "avg_speed", "stiffness_min", "stiffness_max",
@@ -134,6 +138,8 @@ def _worker(args: tuple[str, Any, bool, bool]) -> dict[str, Any]:
 
 def classify(on: dict[str, Any], off: dict[str, Any], t0: float) -> str:
     """The point's outcome (keys of :data:`CODES`) from its two run rows."""
+    if "out of reach" in (on["outcome"], off["outcome"]):
+        return "out of reach"
     if on["outcome"] != "survived":
         return "on fell"
     if off["outcome"] == "survived":
@@ -238,6 +244,7 @@ def search(grid: GaitSearchGrid, library: Library, *, workers: int = 1, force: b
         n_ok = int(np.sum(outcome == AGREES))
         metrics = {"n_points": int(outcome.size), "n_agrees": n_ok,
                    "n_no_gait": int(np.sum(outcome == NO_GAIT)),
+                   "n_out_of_reach": int(np.sum(outcome == OUT_OF_REACH)),
                    "n_on_fell": int(np.sum(outcome == ON_FELL)),
                    "n_both_walk": int(np.sum(outcome == BOTH_WALK)),
                    "n_off_fell_early": int(np.sum(outcome == OFF_FELL_EARLY))}
@@ -302,7 +309,7 @@ def plot_search(entry: Entry, path: Path) -> Path:
     g = entry.spec["grid"]
     dur = float(g["duration"])
     walked_on = np.where(np.isnan(fon), dur, fon)
-    walked_on = np.where(out == NO_GAIT, np.nan, walked_on)
+    walked_on = np.where(out < 0, np.nan, walked_on)  # no gait, out of reach
     label = {c: {"on fell": "falls with SC", "both walk": "both walk",
                  "off fell before the push": "off falls before push"}.get(n, n)
              for n, c in CODES.items()}
@@ -316,8 +323,8 @@ def plot_search(entry: Entry, path: Path) -> Path:
         ax.axvline(-0.5, color="k", lw=0.5)
         for i in range(len(v)):
             for j in range(len(L)):
-                if out[i, j, k] == NO_GAIT:
-                    txt = "no gait"
+                if out[i, j, k] < 0:
+                    txt = label[int(out[i, j, k])]
                 else:
                     a = "walks" if np.isnan(fon[i, j, k]) else f"{fon[i, j, k]:.2f}"
                     b = "walks" if np.isnan(foff[i, j, k]) else f"{foff[i, j, k]:.2f}"
@@ -340,6 +347,7 @@ def plot_search(entry: Entry, path: Path) -> Path:
     return path
 
 
-__all__ = ["AGREES", "BOTH_WALK", "CODES", "NO_GAIT", "OFF_FELL_EARLY", "ON_FELL", "SUBKIND",
+__all__ = ["AGREES", "BOTH_WALK", "CODES", "NO_GAIT", "OFF_FELL_EARLY", "ON_FELL",
+           "OUT_OF_REACH", "SUBKIND",
            "GaitSearchGrid", "GaitSearchResult", "classify", "gait_request", "plot_search",
            "run_requests", "search"]

@@ -420,12 +420,14 @@ def vsba_gaits(
         res = search(grid, lib, executor=ex, force=force, progress=progress)
     e = res.entry
     rows = []
+    def fall(row: dict) -> str:
+        if row["outcome"] == "survived":
+            return "walks"
+        return "-" if row["fall_time"] is None else f"{row['fall_time']:.2f}"
+
     for p in e.meta["points"]:
-        on, off = p["on"], p["off"]
         rows.append([f"{p['speed']:g}", f"{p['step_length_max']:g}", f"{p['push_t0']:g}",
-                     (p["gait"] or "")[:12], p["outcome"],
-                     "walks" if on["outcome"] == "survived" else f"{on['fall_time']:.2f}",
-                     "walks" if off["outcome"] == "survived" else f"{off['fall_time']:.2f}"])
+                     (p["gait"] or "")[:12], p["outcome"], fall(p["on"]), fall(p["off"])])
     for g in e.meta["gaits"]:
         if g["status"] != "ok":
             rows.append([f"{g['speed']:g}", f"{g['step_length_max']:g}", "", g["gait"][:12],

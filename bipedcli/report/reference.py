@@ -275,11 +275,14 @@ SLIPSL_EXTRA: dict[str, tuple[str, float, dict[str, str], str]] = {
                "task-fl"),
     "ch3": ("avg_speed", 0.31, {"y_com_max": "0.99"},
             "slow gait the Table 3.2 robot walks on (--controller vslipsl)"),
-    # the gait of the chapter 7 gait search (`sweep vsba-gaits`, docs/vsba.md) on which the
-    # thesis's controller reproduces section 7.3: walks the push with stiffness control,
-    # falls after it without
-    "vsba": ("avg_speed", 0.30, {"step_length_max": "0.34"},
-             "chapter 7 gait (--controller vs-ba): found by the gait search"),
+    # the gait of the chapter 7 gait search (`sweep vsba-gaits --duration 20`, docs/vsba.md)
+    # on which the thesis's controller reproduces section 7.3 past the thesis's 12 s window:
+    # walks on after the push with stiffness control, falls after it without (and walks
+    # unpushed without it)
+    "vsba": ("avg_speed", 0.32, {"step_length_max": "0.34"},
+             "chapter 7 gait (--controller vs-ba): found by the 20 s gait search"),
+    "vsba-12s": ("avg_speed", 0.30, {"step_length_max": "0.34"},
+                 "the gait of the 12 s gait search (agrees within 12 s, falls at 12.05 s)"),
     "vsba-first": ("avg_speed", 0.33, {"step_length_max": "0.3"},
                    "the first chapter 7 gait (before the gait search; both variants fall)"),
     **{f"{n}-speed-only": ("avg_speed", v, {},

@@ -87,7 +87,7 @@ from numpy.typing import NDArray
 from bipedcli.control import vs_ba
 from bipedcli.control.encdec import EncoderDecoder
 from bipedcli.control.vslipsl import NaturalReference, VSLIPSLController
-from bipedcli.errors import InputError, JobFailedError
+from bipedcli.errors import InputError, JobFailedError, OutOfReachError
 from bipedcli.models.biped import FiveLinkModel
 from bipedcli.simulate.pushes import Push, total_force
 from bipedcli.simulate.sampled import (
@@ -651,7 +651,7 @@ class VSBALoop(SampledLoop):
         try:
             x = self.initial_state()
         except JobFailedError as exc:
-            raise InputError(f"this gait's start state is out of the Table 7.1 robot's reach "
+            raise OutOfReachError(f"this gait's start state is out of the Table 7.1 robot's reach "
                              f"({exc}); use a slower SLIP-SL gait with shorter steps, e.g. "
                              "optimize slipsl --avg-speed 0.33 --set step_length_max=0.3"
                              ) from None
