@@ -371,8 +371,9 @@ def test_stiffness_control_extends_walking(slow: dict[str, object]) -> None:
     "in the thesis): they fall at the first touch-down (0.526 s, 0.519 s), pd-gravity faded "
     "in at 3.10 s; with pinned feet pd-gravity walks the push but pulls the foot by ~200 N. "
     "With contact-respecting torques (--contact-limits, not in the thesis) eq. 7.21 falls at "
-    "9.89 s and pd-gravity at 11.48 s, after the push; fl (the default) walks it (tested "
-    "separately)"))
+    "9.89 s and pd-gravity at 11.48 s, after the push; fl (the former default) walks it "
+    "(tested separately). All on this module's 0.33 m/s gait; the shipped slipsl-vsba (the "
+    "20 s gait search's) reproduces the claim (report claims --chapter 7)"))
 def test_thesis_push_claim(slow: dict[str, object]) -> None:
     from bipedcli.simulate.pushes import parse_pushes
 
@@ -385,7 +386,7 @@ def test_thesis_push_claim(slow: dict[str, object]) -> None:
     "thesis section 7.3 (the stiffness controller lets the robot survive a [-100, 0] N push) "
     "not reproduced, the opposite is measured: pushes at 2.0-2.1 s and 3.0-3.1 s (single "
     "stance) make the robot fall with the stiffness controller (at 2.873 s and 3.673 s) and "
-    "not without it (5.5 s walked, 4 and 5 steps)"))
+    "not without it (5.5 s walked, 4 and 5 steps), as written on this module's 0.33 m/s gait"))
 def test_early_push_survived_with_stiffness_control(slow: dict[str, object]) -> None:
     from bipedcli.simulate.pushes import parse_pushes
 
@@ -688,7 +689,7 @@ def test_stiffness_inputs_do_not_move_a_compensated_robot(contact_push_runs) -> 
 
 @pytest.mark.xfail(strict=True, reason=(
     "thesis section 7.3 (without the stiffness controller the pushed robot falls) not "
-    "reproduced with the default controller (fl double stance, contact limits): it walks "
+    "reproduced with the former default controller (fl double stance, contact limits): it walks "
     "the push without the stiffness controller too, with identical states, because the "
     "spring torques are compensated in both phases; with eq. 7.21's PD (springs acting) "
     "both variants fall before the push (docs/vsba.md)"))

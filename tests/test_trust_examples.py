@@ -51,7 +51,7 @@ PARSE_ONLY: list[tuple[str, str]] = [
      "a SLIP-SL robot or template simulation (10-60 s)"),
     (r"--physics", "re-integrates every stored gait (minutes)"),
     (r"\bpoincare\b", "12 simulated steps plus the Floquet analysis (about 40 s CPU)"),
-    (r"report (plot|animate) .*(7843a75|5e3a9c)", "draws a run or sweep of the reader's library"),
+    (r"report (plot|animate) .*(7843a75|5e3a9c|3c1f0a)", "draws a run or sweep of the reader's library"),
     (r"--duration 20|--springs|--ground soft|--push |--controller phase --terrain",
      "a further 10-20 s closed-loop run (flat, rough and ffpd runs are executed)"),
     (r"--chapter 4 --markdown|--chapter 2$|report plot ch6-ba-stepdown",
@@ -61,7 +61,7 @@ PARSE_ONLY: list[tuple[str, str]] = [
 #: Parse-only examples that cannot run on their own (the rest are parse-only for their cost
 #: and run for real under ``make test-heavy``, :func:`test_costly_example_runs`).
 NOT_STANDALONE = (r"^make ", r"\bch6-fast\b", r"\btune:kp-kd\b", r"^bipedcli \[",
-                  r"(7843a75|5e3a9c)")
+                  r"(7843a75|5e3a9c|3c1f0a)")
 
 #: Files an example names that a reader would have: made in the temporary folder.
 FILES = {"/tmp/3fa2c81d.h5": "gait.h5"}
