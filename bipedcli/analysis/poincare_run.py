@@ -346,4 +346,7 @@ def run_request_of(run: Entry) -> Any:
         max_step=math.inf if integ.get("max_step", 0) is None else integ.get("max_step"),
         torque_limit=s.get("torque_limit", 200.0), limits=limits_from_spec(s.get("limits")),
         velocity_ref=c.get("velocity", "stored"),
+        springs=(float(s["springs"]["r"]), float(s["springs"]["kappa_bar"]))
+        if "springs" in s else None,
+        controller_springs=c.get("springs", "plant"),
     )

@@ -22,7 +22,8 @@ SIMULATE_SECTIONS: dict[str, tuple[str, ...]] = {
                            "soft_touchdown"),
     "Integrator": ("method", "rtol", "atol", "max_step"),
     "5-link walker (--controller ffpd | phase)": (
-        "interpolation", "stepdown", "springs", "velocity_ref", "fall_rules", "fall_limit"),
+        "interpolation", "stepdown", "springs", "controller_springs", "velocity_ref",
+        "fall_rules", "fall_limit"),
     "Task-space tracking of SLIP-SL (--controller task-fl)": (
         "weights", "feedforward", "ds_allocation", "weighting", "ds_ankle", "friction",
         "ss_allocation", "task_weights"),

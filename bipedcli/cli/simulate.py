@@ -168,6 +168,11 @@ def simulate(
     velocity_ref: Annotated[str, typer.Option(
         help="phase: velocity reference of eq. 6.16, stored (the gait's theta_dot*(alpha)) "
              "| consistent ((d theta*/d alpha) alpha_dot; docs/chapter6.md).")] = "stored",
+    controller_springs: Annotated[str, typer.Option(
+        help="phase with --springs: the springs eq. 6.15 compensates, plant (the robot's "
+             "actual springs, cancelled exactly) | gait (the ones the gait was optimized "
+             "with: a controller that does not know they were swapped; docs/sweep.md).")
+                                  ] = "plant",
     fall_rules: Annotated[str, typer.Option(
         help="5-link: fall-rule set, strict (every rule) | thesis (alpha at lift-off above "
              "alpha*(T), and hip, torso top or a knee on the ground) | knee-stop (strict, "
@@ -301,6 +306,7 @@ def simulate(
       bipedcli simulate slipsl-vsba --controller vs-ba --ds-control fl --contact-limits
       bipedcli simulate ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
       bipedcli simulate ch6-ba --springs 2.2,105 --terrain rough --delta 0.05 --seed 3
+      bipedcli simulate ch6-ba --springs 2.2,105 --controller-springs gait
       bipedcli simulate ch6-ba --fall-rules thesis --terrain rough --delta 0.05 --seed 3
       bipedcli simulate ch6-ba --fall-limit knee_min=-0.2 --terrain rough --delta 0.05
       bipedcli simulate ch6-ba --terrain rough --delta 0.02 --seed 3 --name rough-2cm
@@ -338,7 +344,8 @@ def simulate(
         switch_blend=switch_blend, torso_acc=torso_acc, landing_speed=landing_speed,
         ds_control=ds_control, gravity_fade=gravity_fade, contact_limits=contact_limits,
         springs=parse_springs(springs), limits=fall_limits(fall_rules, fall_limit or ()),
-        velocity_ref=velocity_ref, soft_damping=soft_damping, soft_touchdown=soft_touchdown,
+        velocity_ref=velocity_ref, controller_springs=controller_springs,
+        soft_damping=soft_damping, soft_touchdown=soft_touchdown,
         stiffness_max=stiffness_max, decoder_tolerance=decoder_tolerance, model=model,
     )
     run_type = check_reads(req)  # before any work: options this run type does not read

@@ -174,6 +174,10 @@ def delta_bar(
     fall_limit: Annotated[list[str] | None, typer.Option(
         help="Override one fall limit, NAME=VALUE or NAME=off (e.g. knee_min=-0.2 rad); "
              "repeatable.")] = None,
+    controller_springs: Annotated[str, typer.Option(
+        help="The springs eq. 6.15 compensates: plant (each point's springs, cancelled "
+             "exactly) | gait (the ones the gait was optimized with; docs/sweep.md).")
+                                  ] = "plant",
     force: Annotated[bool, typer.Option(help="Re-simulate and recompute even if stored.")
                      ] = False,
     dry_run: Annotated[bool, typer.Option(
@@ -203,6 +207,7 @@ def delta_bar(
       bipedcli --json sweep delta-bar ch6-ba --r 1,2.2 --kappa-bar 0,105 --executor dask --workers 2
       bipedcli sweep delta-bar ch6-ba --r 2,3 --kappa-bar 0,100 --seeds 0 --plot fig6-11.png
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --seeds 0:9 --fall-rules thesis
+      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --controller-springs gait
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 105 --seeds 0 --name ba-point
     """
     from bipedcli.analysis.executors import executor_spec
@@ -228,7 +233,8 @@ def delta_bar(
 
         check_output(plot)
     base = RunRequest(gait=gait, controller="phase", duration=duration,
-                      limits=fall_limits(fall_rules, fall_limit or ()))
+                      limits=fall_limits(fall_rules, fall_limit or ()),
+                      controller_springs=controller_springs)
     lib = naming_library(open_library(STATE.library), name, "sweep", "delta-bar")
     key = sweep_key(base, grid, lib)  # gait, controller, duration: refused before the first message
     check_name_key(lib, "sweep", "delta-bar", key)  # before the estimate's timing run

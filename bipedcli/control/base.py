@@ -148,11 +148,16 @@ class Controller(ABC):
         The references in the phase variable.
     n_gain : int
         Length of the gain block of ``P``.
+    p_control : ndarray or None
+        Model parameters (``model.p_names``) [SI] of the controller's own model, which its
+        :meth:`law` and :meth:`phase_expr` use; None: the robot's (the closed loop's
+        ``p_model``).
     """
 
     name: str = ""
     table: ReferenceTable
     n_gain: int = 0
+    p_control: NDArray[np.float64] | None = None
 
     @abstractmethod
     def gain_vector(self) -> NDArray[np.float64]:

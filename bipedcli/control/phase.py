@@ -13,6 +13,9 @@ The input linearizes ``T qddot = v`` (eqs. 6.15, 6.16)::
 
     u = (T M^-1 S)^-1 (v + T M^-1 (H - tau)),   v = Kp y + Kd y_dot
 
+with ``tau`` the spring torques of the controller's model: the robot's own springs, or, with
+the robot's springs replaced, optionally the gait's (:data:`CONTROLLER_SPRINGS`).
+
 Step logic (section 6.3):
 
 * alpha at lift-off below the gait's range: the remapped ``alpha_hat = alpha + a alpha + b``
@@ -47,6 +50,13 @@ DEFAULT_KD = 220.0
 #: which agrees with ``stored`` on the gait and does not ask for the gait's speed when the
 #: robot moves slower or faster in alpha.
 VELOCITY_REFS = ("stored", "consistent")
+#: Readings of the springs in eq. 6.15's ``tau`` when the robot's biarticular springs were
+#: replaced (``--springs``; the thesis does not say, section 6.4.3): ``plant`` (default) the
+#: robot's actual springs, which the feedback linearization then cancels exactly; ``gait``
+#: the springs the gait was optimized with (``M`` and ``H`` do not depend on the springs), a
+#: controller that does not know its springs were swapped: the difference acts on the
+#: closed loop as an unmodelled torque.
+CONTROLLER_SPRINGS = ("plant", "gait")
 
 
 def parse_gains(text: str | None) -> tuple[str, float, float]:
@@ -94,20 +104,35 @@ class PhaseController(Controller):
         ``"Kp,Kd"`` (default 9700, 220).
     velocity : {"stored", "consistent"}
         The velocity reference (:data:`VELOCITY_REFS`).
+    springs : {"plant", "gait"}
+        Whose springs eq. 6.15 compensates (:data:`CONTROLLER_SPRINGS`).
+    p_gait : ndarray, optional
+        With ``springs="gait"``: the model parameters with the springs the gait was optimized
+        with (``kappa_bar`` [Nm], ``r`` [-], ...; ``kappa_bar = 0`` for a gait without
+        springs), the controller's :attr:`p_control`.
     """
 
     name = "phase"
 
     def __init__(self, model: FiveLinkModel, p_model: NDArray[np.float64], walk: Entry,
                  stepdown: Entry | None = None, gains: str | None = None,
-                 velocity: str = "stored") -> None:
+                 velocity: str = "stored", springs: str = "plant",
+                 p_gait: NDArray[np.float64] | None = None) -> None:
         if model.n_u != 4 or model.floating_base:
             raise InputError("the phase controller needs the point-foot robot (chapter 6 "
                              "gaits); use --controller ffpd for fully actuated gaits")
         if velocity not in VELOCITY_REFS:
             raise InputError(f"--velocity-ref {velocity!r} unknown; allowed: "
                              f"{', '.join(VELOCITY_REFS)}")
+        if springs not in CONTROLLER_SPRINGS:
+            raise InputError(f"--controller-springs {springs!r} unknown; allowed: "
+                             f"{', '.join(CONTROLLER_SPRINGS)}")
+        if (springs == "gait") != (p_gait is not None):
+            raise InputError("the phase controller's springs 'gait' need the gait's model "
+                             "parameters (p_gait), and only that reading takes them")
         self.velocity = velocity
+        self.springs = springs
+        self.p_control = None if p_gait is None else np.array(p_gait, dtype=float)
         self.gains_label, self.kp, self.kd = parse_gains(gains)
         self.table: ReferenceTable = alpha_table(model, p_model, walk, stepdown)
         self.n_gain = 2
@@ -129,6 +154,8 @@ class PhaseController(Controller):
              "interpolation": "linear", "stepdown": self.stepdown_id}
         if self.velocity != "stored":  # only when not the default: earlier run ids stay
             d["velocity"] = self.velocity
+        if self.springs != "plant":  # likewise
+            d["springs"] = self.springs
         return d
 
     def consistent_reference(self, s: ca.SX, q: ca.SX, qdot: ca.SX, s_pts: list[ca.SX],

@@ -183,6 +183,9 @@ class RunRequest:
     #: phase only: velocity reference of eq. 6.16 (``stored`` | ``consistent``,
     #: :data:`bipedcli.control.phase.VELOCITY_REFS`).
     velocity_ref: str = "stored"
+    #: phase only, with ``springs``: whose springs eq. 6.15 compensates (``plant`` | ``gait``,
+    #: :data:`bipedcli.control.phase.CONTROLLER_SPRINGS`).
+    controller_springs: str = "plant"
     #: soft ground only: readings of section 6.1.2 (``bipedcli.simulate.terrain.SOFT_DAMPING``,
     #: ``SOFT_TOUCHDOWN``): damping ``contact`` | ``always``, touch-down ``stop-x`` | ``stop``
     #: | ``keep``.
@@ -319,6 +322,7 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
         from bipedcli.simulate.springs import check_springs
 
         check_springs(req.springs)
+    check_controller_springs(req)
     walk = find_gait(library, req.gait)
     if walk.subkind != "walk":
         raise InputError(f"gait {walk.id[:12]} is a {walk.subkind} gait; simulate a walking gait")
@@ -341,7 +345,13 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
             sd = library.get(req.stepdown)
             if sd.subkind != "stepdown":
                 raise InputError(f"--stepdown {req.stepdown!r} is not a stepping-down gait")
-        ctrl = PhaseController(model, p_model, walk, sd, req.gains, req.velocity_ref)
+        p_gait = None
+        if req.controller_springs == "gait":
+            from bipedcli.simulate.springs import gait_springs, with_springs
+
+            p_gait = with_springs(p_model, gait_springs(walk))
+        ctrl = PhaseController(model, p_model, walk, sd, req.gains, req.velocity_ref,
+                               req.controller_springs, p_gait)
     tspec = terrain.describe()
     spec = {
         "gait": walk.id,
@@ -365,6 +375,25 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
     if req.springs is not None:  # only when given: the keys of other runs stay as they were
         spec["springs"] = {"r": float(p_model[1]), "kappa_bar": float(p_model[0])}
     return Prepared(spec, walk, model, p_model, ctrl, terrain, pushes, options, req)
+
+
+def check_controller_springs(req: RunRequest) -> None:
+    """Refuse an unknown ``--controller-springs`` and ``gait`` without ``--springs``.
+
+    Raises
+    ------
+    InputError
+        One line naming the value and what is allowed.
+    """
+    from bipedcli.control.phase import CONTROLLER_SPRINGS
+
+    if req.controller_springs not in CONTROLLER_SPRINGS:
+        raise InputError(f"--controller-springs {req.controller_springs!r} unknown; allowed: "
+                         f"{', '.join(CONTROLLER_SPRINGS)}")
+    if req.controller_springs != "plant" and req.springs is None:
+        raise InputError(f"--controller-springs {req.controller_springs}: only with --springs "
+                         "R,KAPPA_BAR (without it the robot has the gait's springs: the same "
+                         "run as plant)")
 
 
 def pin_gaits(req: RunRequest, library: Library) -> RunRequest:

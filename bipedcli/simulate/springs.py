@@ -14,7 +14,11 @@ with the lever-arm ratio ``r = r_h / r_k`` [-] and ``kappa_bar = kappa r_k^2`` [
 
 * the plant has the new springs, and the phase controller's feedback linearization
   (eq. 6.15, ``u = (T M^-1 S)^-1 (v + T M^-1 (H - tau))``) sees the new ``tau``: it
-  compensates the new spring torques, within the actuators' +-200 Nm;
+  compensates the new spring torques, within the actuators' +-200 Nm (the reading
+  ``--controller-springs plant``, the default); with ``--controller-springs gait`` its
+  ``tau`` keeps the springs the gait was optimized with (:func:`gait_springs`), so the
+  difference acts on the closed loop as an unmodelled torque
+  (:data:`bipedcli.control.phase.CONTROLLER_SPRINGS`);
 * ``kappa_bar = 0`` removes the springs exactly ("the default model", ``tau = 0``), whatever
   ``r`` is;
 * a gait optimized without springs can be given springs (its model is built with them);
@@ -33,6 +37,7 @@ import numpy as np
 
 from bipedcli.errors import InputError
 from bipedcli.models.conventions import chapter_bounds
+from bipedcli.store import Entry
 
 #: Allowed lever-arm ratio r = r_h / r_k [-] (section 6.2 optimization bounds).
 R_BOUNDS: tuple[float, float] = tuple(chapter_bounds(6)["r"])  # type: ignore[assignment]
@@ -101,6 +106,25 @@ def parse_springs(text: str | None) -> tuple[float, float] | None:
     return check_springs(values)
 
 
+def gait_springs(walk: Entry) -> tuple[float, float]:
+    """``(r, kappa_bar)`` [-, Nm] a gait was optimized with (its stored ``p_model``).
+
+    Parameters
+    ----------
+    walk : Entry
+        A 5-link gait.
+
+    Returns
+    -------
+    tuple of float
+        Its springs; ``kappa_bar = 0`` (no springs, ``r`` as stored) for a gait optimized
+        without biarticular springs.
+    """
+    p = np.asarray(walk.array("p_model"), dtype=float)
+    kb = float(p[0]) if (walk.spec.get("model") or {}).get("biarticular") else 0.0
+    return float(p[1]), kb
+
+
 def with_springs(p_model: np.ndarray, springs: tuple[float, float]) -> np.ndarray:
     """A copy of a gait's ``p_model`` with ``kappa_bar`` [Nm] and ``r`` [-] replaced.
 
@@ -123,4 +147,5 @@ def with_springs(p_model: np.ndarray, springs: tuple[float, float]) -> np.ndarra
     return p
 
 
-__all__ = ["KAPPA_BAR_BOUNDS", "R_BOUNDS", "check_springs", "parse_springs", "with_springs"]
+__all__ = ["KAPPA_BAR_BOUNDS", "R_BOUNDS", "check_springs", "gait_springs", "parse_springs",
+           "with_springs"]

@@ -362,6 +362,9 @@ class ClosedLoop:
         self.lay = p_layout(model, controller, self.soft, stop)
         self.P = np.zeros(self.lay["n"].stop)
         self.P[self.lay["p"]] = self.p_model
+        # the controller's model: the robot's unless the controller keeps other springs
+        p_ctrl = controller.p_control
+        self.P[self.lay["p_ctrl"]] = self.p_model if p_ctrl is None else p_ctrl
         self.P[self.lay["u_max"]] = self.torque_limit
         self.P[self.lay["gains"]] = controller.gain_vector()
         if stop:

@@ -4,7 +4,11 @@
 caches the right-hand side (controller law + saturation + dynamics + push), the per-sample
 outputs and the guard geometry of a model and controller *structure*; everything that varies
 (model parameters, push force, active reference segment, gains, step data, soft-ground
-constants) is in the flat parameter vector ``P`` laid out by :func:`p_layout`.
+constants, the controller's own model parameters) is in the flat parameter vector ``P`` laid
+out by :func:`p_layout`. The plant reads the model parameters ``P[lay["p"]]``, the
+controller's law (and phase) ``P[lay["p_ctrl"]]``: the same values unless the controller's
+model keeps the springs the gait was optimized with while the robot's were replaced
+(:data:`bipedcli.control.phase.CONTROLLER_SPRINGS`).
 ``step_function(rhs)`` compiles, on first use, the one-call Dormand–Prince step of that
 right-hand side (:mod:`bipedcli.simulate.dopri`) for ``SimOptions(method="RK45C")``.
 """
@@ -24,6 +28,8 @@ from bipedcli.models.chain import spd_solve
 from bipedcli.simulate.dopri import dopri_step_function
 
 _N_FIXED = 12  # p (5), w (2), t_imp, remap (3), u_max
+#: Version of the ``P`` layout in the functions' cache key (2: ``p_ctrl`` added).
+_LAYOUT = 2
 
 
 _CACHE: dict[tuple[Any, ...], tuple[CompiledFunction, ...]] = {}
@@ -34,7 +40,8 @@ _MODEL_FN_CACHE: dict[tuple[str, str], CompiledFunction] = {}
 def p_layout(model: FiveLinkModel, ctrl: Controller, soft: bool = False,
              knee_stop: bool = False) -> dict[str, slice]:
     """Slices of the flat parameter vector ``P`` (``soft``: plus k, d, ground height;
-    ``knee_stop``: plus the stop's stiffness, damping and angle)."""
+    ``knee_stop``: plus the stop's stiffness, damping and angle; last, ``p_ctrl``: the model
+    parameters the controller's law uses, same names as ``p``)."""
     K = ctrl.table.K
     nr = 2 * model.n_q
     off = _N_FIXED
@@ -53,6 +60,8 @@ def p_layout(model: FiveLinkModel, ctrl: Controller, soft: bool = False,
     if knee_stop:  # stiffness [Nm/rad], damping [Nm s/rad], stop angle (knee flexion) [rad]
         lay["knee_stop"] = slice(off, off + 3)
         off += 3
+    lay["p_ctrl"] = slice(off, off + 5)  # kappa_bar, r, phi_h0, phi_k0, r_h of the law
+    off += 5
     lay["n"] = slice(0, off)
     return lay
 
@@ -92,10 +101,13 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False,
 
     With ``knee_stop=True`` both knees have a mechanical stop (:func:`knee_stop_torque`;
     its constants are in ``P``); without it the functions are exactly the stop-free ones.
+
+    The controller's law and phase read the model parameters ``P[lay["p_ctrl"]]``, the
+    dynamics ``P[lay["p"]]`` (:func:`p_layout`).
     """
     K = ctrl.table.K
     key = (repr(model.variant), tuple(sorted(model.params.items())), type(ctrl).__name__, K,
-           ctrl.n_gain, soft, getattr(ctrl, "velocity", "stored"), knee_stop)
+           ctrl.n_gain, soft, getattr(ctrl, "velocity", "stored"), knee_stop, _LAYOUT)
     if key in _CACHE:
         return _CACHE[key]
     n = model.n_q
@@ -106,17 +118,18 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False,
     P = ca.SX.sym("P", lay["n"].stop)
     qf, qdf = x[: n + nb], x[n + nb:]
     q, qd = qf[nb:], qdf[nb:]
-    p = P[lay["p"]]
+    p = P[lay["p"]]  # the robot's (plant's) model parameters
+    p_c = P[lay["p_ctrl"]]  # the controller's
     w = P[lay["w"]]
     nr = 2 * n
     s_pts = [P[lay["s"].start + j] for j in range(K)]
     r0 = lay["r"].start
     r_pts = [P[r0 + j * nr: r0 + (j + 1) * nr] for j in range(K)]
-    s = ctrl.phase_expr(model, t, q, p, P[lay["t_imp"]][0], P[lay["remap"]])
+    s = ctrl.phase_expr(model, t, q, p_c, P[lay["t_imp"]][0], P[lay["remap"]])
     ref = lagrange_eval(s, s_pts, r_pts)
     if getattr(ctrl, "velocity", "stored") == "consistent":  # PhaseController.VELOCITY_REFS
         ref = ctrl.consistent_reference(s, q, qd, s_pts, r_pts)
-    u_raw, e = ctrl.law(model, q, qd, p, ref, P[lay["u_ff"]], P[lay["gains"]])
+    u_raw, e = ctrl.law(model, q, qd, p_c, ref, P[lay["u_ff"]], P[lay["gains"]])
     u_max = P[lay["u_max"]][0]
     u = ca.fmin(ca.fmax(u_raw, -u_max), u_max)
     pts = model.fn.points(q, p)  # relative to the stance foot
