@@ -307,7 +307,8 @@ class ClosedLoop:
     model : FiveLinkModel
         Pinned single-stance model (the gait's).
     p_model : ndarray
-        Model parameter vector (``model.p_names``) [SI].
+        Model parameter vector (``model.p_names``) [SI] of the robot; the controller's law
+        uses it too unless the controller has its own (``controller.p_control``).
     controller : Controller
         The controller with its references.
     terrain : Terrain
