@@ -307,7 +307,8 @@ class ClosedLoop:
     model : FiveLinkModel
         Pinned single-stance model (the gait's).
     p_model : ndarray
-        Model parameter vector (``model.p_names``) [SI].
+        Model parameter vector (``model.p_names``) [SI] of the robot; the controller's law
+        uses it too unless the controller has its own (``controller.p_control``).
     controller : Controller
         The controller with its references.
     terrain : Terrain
@@ -362,6 +363,9 @@ class ClosedLoop:
         self.lay = p_layout(model, controller, self.soft, stop)
         self.P = np.zeros(self.lay["n"].stop)
         self.P[self.lay["p"]] = self.p_model
+        # the controller's model: the robot's unless the controller keeps other springs
+        p_ctrl = controller.p_control
+        self.P[self.lay["p_ctrl"]] = self.p_model if p_ctrl is None else p_ctrl
         self.P[self.lay["u_max"]] = self.torque_limit
         self.P[self.lay["gains"]] = controller.gain_vector()
         if stop:
