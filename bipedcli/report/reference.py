@@ -3,7 +3,8 @@
 :data:`REFERENCE_GAITS` lists every walking gait shipped in ``library/`` (thesis Table 4.1:
 three criteria x nominal/BA, under the default readings and, suffix ``-knee5-rel``, the
 previous ones; Table 5.3: six wobbling-mass/BA models; chapter 6: the optimized
-BA gait, the default model and the "robust" springs, each with its stepping-down gait).
+BA gait, the default model and the "robust" springs, each with its stepping-down gait, and
+``ch6-ba-default-start``, the optimized BA problem's other local optimum).
 ``python -m bipedcli.report.reference build --library library`` (``make gaits``) regenerates
 them; ``... table`` prints our numbers beside the thesis's (``bipedcli/data/thesis_results.toml``).
 The SLIP-SL trajectories A-D of Figure 2.7 (:data:`SLIPSL_REFERENCES`) have their own actions,
@@ -103,6 +104,14 @@ def reference_gaits() -> list[Reference]:
         Reference("ch6-ba", WalkRequest(chapter=6, biarticular=True),
                   {**ch6["optimized_ba"], "sr": ch6["sr_flat"]["optimized_ba"]}, stepdown=True,
                   nominal="ch6-default"),
+        # the same problem solved from the default guess only, as a single-start solver
+        # returns it: the other local optimum (kappa_bar 79.3 Nm, r 2.03, effort 685.5
+        # against ch6-ba's 657.9), the gait on which section 6.4.3's gain of the springs
+        # reproduces under the strict fall rules (docs/chapter6.md, "Which local optimum")
+        Reference("ch6-ba-default-start",
+                  WalkRequest(chapter=6, biarticular=True, starts=("default",)),
+                  {**ch6["optimized_ba"], "sr": ch6["sr_flat"]["optimized_ba"]}, stepdown=True,
+                  nominal="ch6-default"),
         Reference("ch6-robust", WalkRequest(chapter=6, biarticular=True, kappa_bar=105.0, r=2.2),
                   {"sr": ch6["sr_flat"]["robust_ba"]}, stepdown=True),
     ]
@@ -127,15 +136,19 @@ def thesis_for_spec(spec: dict[str, Any]) -> dict[str, Any] | None:
     """The thesis's numbers for the reference problem a gait spec solves (any start).
 
     Returns ``{"reference": name, **numbers}`` or ``None`` when the spec is not one of the
-    reference problems (another grid, other settings...).
+    reference problems (another grid, other settings...). The reference with the spec's own
+    starts is named if there is one (``ch6-ba-default-start`` for the default guess only),
+    else the first with the same problem.
     """
-    def key(s: dict[str, Any]) -> str:
-        return canonical_json({k: v for k, v in s.items() if k not in ("warm_start", "starts")})
+    def key(s: dict[str, Any], skip: tuple[str, ...]) -> str:
+        return canonical_json({k: v for k, v in s.items() if k not in skip})
 
-    want = key(spec)
-    for ref in reference_gaits():
-        if key(resolve(ref.request)[0]) == want:
-            return {"reference": ref.name, **ref.thesis}
+    specs = [(ref, resolve(ref.request)[0]) for ref in reference_gaits()]
+    for skip in (("warm_start",), ("warm_start", "starts")):
+        want = key(spec, skip)
+        for ref, ref_spec in specs:
+            if key(ref_spec, skip) == want:
+                return {"reference": ref.name, **ref.thesis}
     return None
 
 
