@@ -291,6 +291,12 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
               for name in FALL_RULES}
     stepping = SweepAsk(RunRequest("ch6-ba", "phase"),
                         DeltaBarGrid(**springs_axis, seeds=all_seeds, search="step"))
+    # the same two searches on the problem's other local optimum, the solve from the default
+    # guess alone (reference ch6-ba-default-start; docs/chapter6.md "Which local optimum")
+    other = RunRequest("ch6-ba-default-start", "phase")
+    other_sweeps = (("sweep", SweepAsk(other, DeltaBarGrid(**springs_axis, seeds=all_seeds))),
+                    ("step", SweepAsk(other, DeltaBarGrid(**springs_axis, seeds=all_seeds,
+                                                          search="step"))))
 
     def delta_bar(m: dict[str, Metrics], rules: str) -> tuple[str, bool | None]:
         d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
@@ -337,6 +343,12 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
               "mechanical knee stop instead of the knee rule)",
               (("sweep", sweeps["knee-stop"]),), thesis_db,
               lambda m: delta_bar(m, "knee-stop")),
+        Claim("ch6-delta-bar-default-start", 6, db_claim + " (fall rules 'strict') on the "
+              "other reading of 'the' optimized BA gait: ch6-ba-default-start, the same problem "
+              "solved from the default guess only, as a single-start solver returns it (a "
+              "higher-effort local optimum with stiffer springs than the thesis's; the "
+              "reference ch6-ba is the best of two starts)", other_sweeps, thesis_db,
+              lambda m: delta_bar(m, "strict")),
         Claim("ch6-soft-works", 6, f"soft ground k = {works['k']:g} N/m, d = {works['d']:g} "
               "N s/m, 10 s",
               (("soft", RunRequest("ch6-ba", "phase", ground="soft", k=works["k"],
