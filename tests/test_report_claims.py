@@ -78,22 +78,28 @@ def test_cli_chapter_4_runs_once_then_reads_the_library(shipped_library: Path,
     assert _entries(tmp_library) == files
 
 
-@pytest.mark.heavy  # four delta-bar sweeps of the 0.41 s gait (one by stepping): minutes
+@pytest.mark.heavy  # six delta-bar sweeps of the 0.41 s gaits (two by stepping): minutes
 def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_library: Path,
                                                 run_cli) -> None:
-    """Rough ground, soft ground, springs replaced and a delta-bar sweep: one run (or sweep)
-    per distinct request; a claim's verdict is its runs' outcome against the thesis's (walks /
-    falls), none for the delta-bar numbers."""
+    """Rough ground, soft ground, springs replaced and delta-bar sweeps (of ch6-ba and of
+    ch6-ba-default-start): one run (or sweep) per distinct request; a claim's verdict is its
+    runs' outcome against the thesis's (walks / falls), none for the delta-bar numbers."""
     res = run_cli("--library", str(tmp_library), "--json", "report", "claims", "--chapter",
                   "6", "--workers", "2")
     assert res.exit_code == 0, res.output
     rows = {r["key"]: r for r in json.loads(res.stdout)}
     assert set(rows) == {"ch6-flat", "ch6-sr-flat", "ch6-rough", "ch6-delta-bar",
                          "ch6-delta-bar-thesis-rules", "ch6-delta-bar-knee-stop",
-                         "ch6-soft-works", "ch6-soft-fails"}
+                         "ch6-delta-bar-default-start", "ch6-soft-works", "ch6-soft-fails"}
     assert rows.pop("ch6-delta-bar-thesis-rules")["agrees"] is None
     assert rows.pop("ch6-delta-bar-knee-stop")["agrees"] is None
     lib = open_library(tmp_library)
+    other = rows.pop("ch6-delta-bar-default-start")
+    assert other["agrees"] is None and set(other["runs"]) == {"sweep", "step"}
+    for label, search in (("sweep", "bisect"), ("step", "step")):
+        sw = lib.get(other["runs"][label])
+        assert sw.spec["search"] == search
+        assert sw.spec["base"]["spec"]["gait"] == lib.get("ch6-ba-default-start").id
     db = rows.pop("ch6-delta-bar")
     sweep = lib.get(db["runs"]["sweep"])
     assert (sweep.kind, sweep.subkind) == ("sweep", "delta-bar")
@@ -113,8 +119,9 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     assert len({json.dumps(s["springs"], sort_keys=True) for s in specs}) == 3  # springs differ
     n_runs = len({eid for r in rows.values() for eid in r["runs"].values()})
     assert n_runs == 1 + 3 + 4 + 2
-    # and the four sweeps (strict, thesis, knee-stop; strict by stepping), runs not stored
-    assert len(_entries(tmp_library)) == n_runs + 4
+    # and the six sweeps (strict, thesis, knee-stop; strict by stepping; ch6-ba-default-start
+    # strict by bisection and by stepping), runs not stored
+    assert len(_entries(tmp_library)) == n_runs + 6
 
 
 def test_cli_markdown_and_bad_chapter(shipped_library: Path, tmp_library: Path,
