@@ -26,7 +26,7 @@ demo: $(STAMP)
 	$(BIN)/bipedcli --library $(DEMO_LIB) poincare ch6-ba --plot $(DEMO_LIB)/ch6-ba-poincare.png
 	$(BIN)/bipedcli report table
 
-## The thesis's closed-loop claims beside ours (docs/claims.md): about 2.5 min cold
+## The thesis's closed-loop claims beside ours (docs/claims.md): about 1.7 min cold
 ## of CPU cold, instant once the runs are in $(DEMO_LIB).
 claims: $(STAMP)
 	$(BIN)/bipedcli --library $(DEMO_LIB) report claims --workers 2 --markdown
