@@ -327,3 +327,28 @@ def test_estimate_leaves_out_the_searches_of_points_that_fell_on_flat_ground(cli
     fell = sum(not w for row in out["walks_flat"] for w in row)
     assert fell == 1 and est["points"] == 4 and est["recorded_runs"] == 4 and not est["cached"]
     assert est["searches"] == 3 and est["runs"] == 4 + round(3 * est["runs_per_search"])
+
+
+def test_stepping_estimate_uses_the_delta_bar_measured_on_this_gait(cli, serial,
+                                                                    shipped_library):
+    """The stepping search costs delta_bar / resolution + 1 runs per search: the estimate
+    takes delta_bar from the stored sweeps of the same gait and settings (the tiny bisection
+    sweep here, over its points that walked on flat ground), and says so; other settings (a
+    longer walk) have no such sweep, so the assumed 3 cm is used and named."""
+    import math
+
+    lib, out = serial
+    coarser = tuple("0.02" if a == "0.01" else a for a in TINY)
+    est = json.loads(cli("--library", str(lib), "--json", "sweep", "delta-bar", "ch6-ba",
+                         *coarser, "--search", "step", "--dry-run").stdout)["estimate"]
+    d = np.array(out["delta_bar"], dtype=float)
+    walked = d[np.array(out["walks_flat"], dtype=bool)]
+    want = min(5, math.floor(walked.mean() / 0.02 + 1e-9) + 1)  # delta_max 0.1 m / 0.02 m
+    extra = 1 if walked.mean() < 0.025 else 0  # the sr_delta run when not on the path
+    assert est["runs_per_search"] == want + extra
+    assert "measured on this gait" in est["runs_per_search_basis"]
+    assert out["id"][:12] in est["runs_per_search_basis"]
+    other = tuple("6" if a == "5" else a for a in coarser)  # --duration 6: another base
+    est2 = json.loads(cli("--library", str(lib), "--json", "sweep", "delta-bar", "ch6-ba",
+                          *other, "--search", "step", "--dry-run").stdout)["estimate"]
+    assert "assumed" in est2["runs_per_search_basis"]

@@ -320,8 +320,11 @@ class SweepEstimate:
     runs : int
         ``points + searches x runs_per_search``.
     runs_per_search : float
-        ``ceil(log2(n + 1))`` for bisection; ``ASSUMED_DELTA_BAR / resolution + 1`` (capped
-        at ``n``) for stepping, an assumption since it depends on the result.
+        ``ceil(log2(n + 1))`` for bisection; ``delta_bar / resolution + 1`` (capped at ``n``)
+        for stepping, with the mean delta_bar of the stored sweeps of the same gait and
+        settings (:func:`measured_delta_bar`), else ``ASSUMED_DELTA_BAR``.
+    runs_per_search_basis : str or None
+        Stepping: where its delta_bar came from (measured by which sweeps, or assumed).
     recorded : int
         Runs of the sweep already in the library (flat runs checked one by one; the
         searches' runs are read back when met, not counted here).
@@ -344,6 +347,7 @@ class SweepEstimate:
     workers: int
     cached: bool = False
     cpu_per_run: float | None = None
+    runs_per_search_basis: str | None = None
 
     @property
     def seconds(self) -> float:
@@ -357,20 +361,43 @@ class SweepEstimate:
         return {"points": self.points, "searches": self.searches, "runs": self.runs,
                 "runs_per_search": self.runs_per_search, "recorded_runs": self.recorded,
                 "seconds_per_run": self.seconds_per_run, "cpu_per_run": self.cpu_per_run,
+                "runs_per_search_basis": self.runs_per_search_basis,
                 "workers": self.workers,
                 "cached": self.cached, "estimated_seconds": self.seconds}
 
 
-def runs_per_search(grid: DeltaBarGrid) -> float:
-    """Expected runs of one (point, seed) search (see :class:`SweepEstimate`)."""
+def runs_per_search(grid: DeltaBarGrid, delta_bar: float = ASSUMED_DELTA_BAR) -> float:
+    """Expected runs of one (point, seed) search (see :class:`SweepEstimate`); for stepping
+    ``delta_bar`` [m] is the expected result (measured or :data:`ASSUMED_DELTA_BAR`)."""
     n = grid.n
     if grid.search == "bisect":
         k = math.ceil(math.log2(n + 1)) if n > 0 else 0
         on_path = grid.sr_delta is None or _on_bisect_path(grid, grid.sr_delta)
         return float(k + (0 if on_path else 1))
-    k = min(n, math.floor(ASSUMED_DELTA_BAR / grid.resolution + 1e-9) + 1)
-    extra = 0 if grid.sr_delta is None or grid.sr_delta <= ASSUMED_DELTA_BAR else 1
+    k = min(n, math.floor(delta_bar / grid.resolution + 1e-9) + 1)
+    extra = 0 if grid.sr_delta is None or grid.sr_delta <= delta_bar else 1
     return float(k + extra)
+
+
+def measured_delta_bar(spec: dict[str, Any], library: Library) -> tuple[float, str] | None:
+    """The mean delta_bar [m] of the stored delta-bar sweeps with the same base run (same gait,
+    controller, fall rules, duration...: ``spec["base"]``), any grid or search, over their
+    searches of points that walked on flat ground, and the sweeps' short ids; None if none."""
+    values: list[float] = []
+    ids: list[str] = []
+    for summary in library.list(kind="sweep", subkind="delta-bar"):
+        entry = library.get(summary.id)
+        if entry.spec.get("base") != spec["base"] or entry.status != "ok":
+            continue
+        d = np.asarray(entry.array("delta_bar"), dtype=float)  # (r, kappa_bar, seed)
+        walks = np.asarray(entry.array("walks_flat"), dtype=bool)
+        sel = d[walks]
+        if sel.size:
+            values.extend(sel.ravel().tolist())
+            ids.append(entry.id[:12])
+    if not values:
+        return None
+    return float(np.mean(values)), ", ".join(ids)
 
 
 def _on_bisect_path(grid: DeltaBarGrid, delta: float) -> bool:
@@ -413,12 +440,21 @@ def estimate_sweep(base: Any, grid: DeltaBarGrid, library: Library,
     executor = executor or executor_spec("serial")
     spec = sweep_key(base, grid, library)
     n_pts = len(grid.r) * len(grid.kappa_bar)
-    per = runs_per_search(grid)
+    per, basis = runs_per_search(grid), None
     workers = executor.workers if executor.kind != "serial" else 1
     if not force and library.find("sweep", "delta-bar", spec) is not None:
         n_search = n_pts * len(grid.seeds)
         return SweepEstimate(n_pts, n_search, n_pts + round(n_search * per), per, 0, 0.0,
                              workers, cached=True)
+    if grid.search == "step":
+        measured = measured_delta_bar(spec, library)
+        if measured is not None:
+            per = runs_per_search(grid, measured[0])
+            basis = (f"delta_bar {100 * measured[0]:.2f} cm measured on this gait and "
+                     f"settings by sweep(s) {measured[1]}")
+        else:
+            basis = (f"delta_bar {100 * ASSUMED_DELTA_BAR:g} cm assumed (no sweep of this "
+                     "gait and settings stored)")
     first = replace(base, terrain="flat", springs=(grid.r[0], grid.kappa_bar[0]))
     kind, subkind, rspec = base_key(first, library)
     known = ([None] * n_pts if force
@@ -442,7 +478,8 @@ def estimate_sweep(base: Any, grid: DeltaBarGrid, library: Library,
     n_search = sum(k is not False for k in known) * len(grid.seeds)
     runs = n_pts + round(n_search * per)
     return SweepEstimate(n_pts, n_search, runs, per, recorded, float(seconds), workers,
-                         cpu_per_run=None if cpu is None else float(cpu))
+                         cpu_per_run=None if cpu is None else float(cpu),
+                         runs_per_search_basis=basis)
 
 
 def _flat_runs_known(base: Any, grid: DeltaBarGrid, library: Library,

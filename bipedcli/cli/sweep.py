@@ -256,7 +256,8 @@ def delta_bar(
                 f"~{est.runs_per_search:g}; {est.recorded} flat run(s) already recorded) x "
                 f"{est.seconds_per_run:.2f} s per run (measured"
                 + ("" if est.cpu_per_run is None else f", {est.cpu_per_run:.2f} s CPU")
-                + f") / {est.workers} worker(s) = about {format_duration(est.seconds)}")
+                + f") / {est.workers} worker(s) = about {format_duration(est.seconds)}"
+                + (f" ({est.runs_per_search_basis})" if est.runs_per_search_basis else ""))
     if dry_run:
         if STATE.json:
             emit({"dry_run": True, "estimate": est.describe()}, None)
