@@ -209,3 +209,19 @@ def test_chapter_7_longer_runs_report_each_outcome(shipped_library: Path,
         said = (f"walks {m['t_end']:g} s" if m["outcome"] == "walked"
                 else f"falls at {m['fall_time']:.2f} s")
         assert f"{label}: {said}" in row["ours"]
+
+
+def test_chapter_7_claim_holds_on_the_shipped_gait(shipped_library: Path,
+                                                   tmp_library: Path) -> None:
+    """Section 7.3 on the shipped slipsl-vsba with the thesis's controller: the pushed robot
+    walks the 12 s with stiffness control and falls after the push without it (measured
+    2026-12-22: walks; falls at 11.48 s), each run read from its stored entry."""
+    selected = [c for c in cl.claims() if c.key in ("ch7-push", "ch7-no-stiffness")]
+    rows = {r["key"]: r for r in cl.evaluate(selected, tmp_library)}
+    lib = open_library(tmp_library)
+    on = lib.get(rows["ch7-push"]["runs"]["on"]).metrics
+    off = lib.get(rows["ch7-no-stiffness"]["runs"]["off"]).metrics
+    assert on["outcome"] == "walked" and rows["ch7-push"]["agrees"] is True
+    assert off["outcome"] == "fell" and off["fall_time"] > 10.0
+    assert rows["ch7-no-stiffness"]["agrees"] is True
+    assert 0.0 <= on["stiffness_min"] <= on["stiffness_max"] <= 150e3  # physical range
