@@ -314,8 +314,8 @@ def plot_search(entry: Entry, path: Path) -> Path:
                  "off fell before the push": "off falls before push"}.get(n, n)
              for n, c in CODES.items()}
     nt = len(t0)
-    fig, axes = plt.subplots(1, nt, figsize=(2.2 + 2.3 * len(L) * nt, 1.6 + 0.8 * len(v)),
-                             squeeze=False)
+    fig, axes = plt.subplots(1, nt, figsize=(2.2 + 2.3 * len(L) * nt, 2.6 + 0.8 * len(v)),
+                             squeeze=False, sharey=True, layout="constrained")
     im = None
     for k, ax in enumerate(axes[0]):
         im = ax.imshow(walked_on[:, :, k], cmap="RdYlGn", vmin=0.0, vmax=dur, origin="lower",
@@ -331,13 +331,13 @@ def plot_search(entry: Entry, path: Path) -> Path:
                     txt = f"{label[int(out[i, j, k])]}\non {a}\noff {b}"
                 ax.text(j, i, txt, ha="center", va="center", fontsize=7)
         ax.set_xticks(range(len(L)), [f"{x:g}" for x in L])
-        ax.set_yticks(range(len(v)), [f"{x:g}" for x in v])
         ax.set_xlabel("step length bound L [m]")
         if k == 0:
+            ax.set_yticks(range(len(v)), [f"{x:g}" for x in v])
             ax.set_ylabel("template speed V [m/s]")
         ax.set_title(f"push at {t0[k]:g} s")
     fig.suptitle(f"Chapter 7 gait search: push {g['force']} N for {g['push_length']:g} s, "
-                 f"{g['duration']:g} s runs; on / off: fall time with / without stiffness "
+                 f"{g['duration']:g} s runs;\non / off: fall time with / without stiffness "
                  "control [s]", fontsize=9)
     fig.colorbar(im, ax=axes[0].tolist(), label="walked with stiffness control [s]",
                  shrink=0.9)
