@@ -121,8 +121,6 @@ class TemplateStepMap:
         return np.asarray(self.loop.initial_state()[:8], dtype=float)
 
     def __call__(self, z: NDArray[np.float64]) -> NDArray[np.float64] | None:
-        from bipedcli.simulate.hybrid import Simulator
-
         self.calls += 1
         y = np.zeros(self.loop.initial_state().size)
         y[:8] = z
@@ -134,7 +132,7 @@ class TemplateStepMap:
                 return "__liftoff__"
             return None
 
-        sim = Simulator(self.loop.system, self.loop.options)
+        sim = self.loop.simulator()
         base, sim.system.on_event = sim.system.on_event, at_liftoff
         try:
             sim.run("ss", y, self.horizon)

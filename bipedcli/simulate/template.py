@@ -49,7 +49,9 @@ from bipedcli.simulate.events import Event, EventRecord
 from bipedcli.simulate.hybrid import HybridSystem, Mode, SimOptions, Simulator
 from bipedcli.simulate.pushes import Push, parse_pushes
 from bipedcli.simulate.result import SimResult
+from bipedcli.simulate.template_fns import ModeCalls, compiled_functions, parameters
 from bipedcli.simulate.validate import check_run_length
+from bipedcli.simulate.walker_loop import requested_engine
 from bipedcli.store import Entry, Library
 
 #: Template models ``--model`` accepts for SLIP-SL gaits.
@@ -157,6 +159,61 @@ class TemplateRun:
 
 
 # ---------------------------------------------------------------------------- loop
+def closed_loop_expressions(model: SLIPSLModel, fns: dict[str, ca.Function] | None, p: Any,
+                            mode: str, z: ca.SX, rho: ca.SX, w: ca.SX, feet: ca.SX | None = None
+                            ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """The template's closed-loop dynamics in one mode (stance / trailing foot at x = 0).
+
+    Parameters
+    ----------
+    model : SLIPSLModel
+        The template.
+    fns : dict or None
+        The controller's functions (:func:`bipedcli.control.vslipsl.build_functions`); None:
+        constant stiffness.
+    p : casadi.DM or casadi.SX
+        Template parameters.
+    mode : {"ss", "ds"}
+        Single (``z`` 8, ``rho`` 9) or double stance (``z`` 4, ``rho`` 6, ``feet`` 2).
+    z, rho, w, feet
+        State, reference jet (:class:`bipedcli.control.vslipsl.NaturalReference`), push
+        force (N) and feet (m).
+
+    Returns
+    -------
+    tuple of casadi.SX
+        ``(zdot, u, h, detA)``.
+    """
+    fn = model.fn
+    if mode == "ss":
+        q, qd = z[:4], z[4:]
+        M = fn.mass_matrix(q, p)
+        Q_push = ca.vertcat(w, 0, 0)  # push on the main mass: J_M^T w
+        if fns is not None:
+            u, h, _, det_a = fns["ss"](z, rho, p)
+            qdd = fn.forward_dynamics(q, qd, u, 0.0, p)
+        else:
+            u, det_a = ca.SX.zeros(3), ca.SX(0)
+            uz = [ca.DM.zeros(3)] if model.variable_stiffness else []
+            qdd = fn.forward_dynamics(q, qd, *uz, 0.0, p)
+            ref = rho[0:3]
+            foot = fn.swing_foot(q, p)
+            foot_ref = fn.swing_foot(ca.vertcat(q[0], ref), p)
+            h = ca.vertcat(q[1] - ref[0], foot[0] - foot_ref[0], foot[1] - foot_ref[1])
+        qdd = qdd + ca.solve(M, Q_push)
+        return ca.vertcat(qd, qdd), u, h, det_a
+    if fns is not None:
+        ud, hd, _, det_d = fns["ds"](z, rho, feet, p)
+        zdd = fn.ds_forward_dynamics(z[:2], z[2:], ud, feet, p)
+    else:
+        ud, det_d = ca.SX.zeros(2), ca.SX(0)
+        uz = [ca.DM.zeros(2)] if model.variable_stiffness else []
+        zdd = fn.ds_forward_dynamics(z[:2], z[2:], *uz, feet, p)
+        hd = ca.vertcat(z[1] - rho[0], z[2] - rho[1])
+    zdd = zdd + w / model.mass
+    return ca.vertcat(z[2:], zdd), ud, hd, det_d
+
+
 def _closed_loop_functions(model: SLIPSLModel, ctrl: VSLIPSLController | None, p: np.ndarray
                            ) -> tuple[Any, Any]:
     """Compiled ``ss(x8, rho9, w) -> (xdot, u, h, detA)`` and
@@ -164,41 +221,19 @@ def _closed_loop_functions(model: SLIPSLModel, ctrl: VSLIPSLController | None, p
     x = 0)."""
     from bipedcli.codegen import compile_functions
 
-    fn = model.fn
     pp = ca.DM(p)
+    fns = ctrl.fns if ctrl is not None else None
     z = ca.SX.sym("x", 8)
     rho = ca.SX.sym("rho", 9)
     w = ca.SX.sym("w", 2)
-    q, qd = z[:4], z[4:]
-    M = fn.mass_matrix(q, pp)
-    Q_push = ca.vertcat(w, 0, 0)  # push on the main mass: J_M^T w
-    if ctrl is not None:
-        u, h, _, det_a = ctrl.fns["ss"](z, rho, pp)
-        qdd = fn.forward_dynamics(q, qd, u, 0.0, pp)
-    else:
-        u, det_a = ca.SX.zeros(3), ca.SX(0)
-        uz = [ca.DM.zeros(3)] if model.variable_stiffness else []
-        qdd = fn.forward_dynamics(q, qd, *uz, 0.0, pp)
-        ref = rho[0:3]
-        foot = fn.swing_foot(q, pp)
-        foot_ref = fn.swing_foot(ca.vertcat(q[0], ref), pp)
-        h = ca.vertcat(q[1] - ref[0], foot[0] - foot_ref[0], foot[1] - foot_ref[1])
-    qdd = qdd + ca.solve(M, Q_push)
-    ss = ca.Function("tmpl_ss", [z, rho, w], [ca.vertcat(qd, qdd), u, h, det_a],
+    ss = ca.Function("tmpl_ss", [z, rho, w],
+                     list(closed_loop_expressions(model, fns, pp, "ss", z, rho, w)),
                      ["x", "rho", "w"], ["xdot", "u", "h", "detA"])
     zd = ca.SX.sym("x", 4)
     rd = ca.SX.sym("rho", 6)
     feet = ca.SX.sym("feet", 2)
-    if ctrl is not None:
-        ud, hd, _, det_d = ctrl.fns["ds"](zd, rd, feet, pp)
-        zdd = fn.ds_forward_dynamics(zd[:2], zd[2:], ud, feet, pp)
-    else:
-        ud, det_d = ca.SX.zeros(2), ca.SX(0)
-        uz = [ca.DM.zeros(2)] if model.variable_stiffness else []
-        zdd = fn.ds_forward_dynamics(zd[:2], zd[2:], *uz, feet, pp)
-        hd = ca.vertcat(zd[1] - rd[0], zd[2] - rd[1])
-    zdd = zdd + w / model.mass
-    ds = ca.Function("tmpl_ds", [zd, rd, feet, w], [ca.vertcat(zd[2:], zdd), ud, hd, det_d],
+    ds = ca.Function("tmpl_ds", [zd, rd, feet, w],
+                     list(closed_loop_expressions(model, fns, pp, "ds", zd, rd, w, feet)),
                      ["x", "rho", "feet", "w"], ["xdot", "u", "h", "detA"])
     c_ss, c_ds = compile_functions([ss, ds])
     return c_ss, c_ds
@@ -221,12 +256,18 @@ class TemplateLoop:
         Integrator settings (default :data:`DEFAULT_OPTIONS`).
     limits : TemplateLimits, optional
         Fall thresholds.
+    compiled : bool, optional
+        Right-hand sides with the reference lookup in generated code and, where ``RK45`` is
+        asked for, each step attempt one compiled call (``RK45C``, same steps;
+        :mod:`bipedcli.simulate.template_fns`); False: the reference lookup in Python and
+        SciPy's integrators (the previous engine, for comparisons). Default: not
+        ``BIPEDCLI_ENGINE=python``. Falls back to the Python path without a C compiler.
     """
 
     def __init__(self, reference: NaturalReference, model_name: str = "vslipsl",
                  control: bool = True, gains: Gains | None = None,
-                 options: SimOptions | None = None, limits: TemplateLimits | None = None
-                 ) -> None:
+                 options: SimOptions | None = None, limits: TemplateLimits | None = None,
+                 compiled: bool | None = None) -> None:
         if model_name not in TEMPLATE_MODELS:
             raise InputError(f"--model {model_name!r} unknown for a SLIP-SL gait; allowed: "
                              f"{', '.join(TEMPLATE_MODELS)}")
@@ -247,7 +288,29 @@ class TemplateLoop:
                                for n in ("k0_ss", "k_swLeg", "k_swFoot", "k0_ds", "k0_ds")])
         self._progress: Callable[[float, float], Any] | None = None
         self._duration = 0.0
+        if compiled is None:
+            compiled = requested_engine() != "python"
+        #: per mode the compiled calls (:class:`bipedcli.simulate.template_fns.ModeCalls`);
+        #: None: the Python path
+        self.calls: dict[str, ModeCalls] | None = None
+        fns = compiled_functions(self) if compiled else None
+        if fns is not None:
+            P = parameters(self)
+            self.calls = {m: ModeCalls(fns[m], P) for m in ("ss", "ds")}
         self.system = HybridSystem(self._modes(), on_event=self._on_event)
+
+    @property
+    def engine(self) -> str:
+        """``"compiled"`` or ``"python"`` (see the ``compiled`` parameter)."""
+        return "python" if self.calls is None else "compiled"
+
+    def simulator(self) -> Simulator:
+        """A :class:`~bipedcli.simulate.hybrid.Simulator` of the loop's system and options
+        (compiled engine: ``RK45`` runs as ``RK45C``, the same method and step control)."""
+        options = self.options
+        if self.calls is not None and options.method == "RK45":
+            options = replace(options, method="RK45C")
+        return Simulator(self.system, options)
 
     # ------------------------------------------------------------------ right-hand sides
     def _eval_ss(self, x: np.ndarray, w: np.ndarray) -> tuple[Any, ...]:
@@ -261,6 +324,12 @@ class TemplateLoop:
         z[0] -= trail
         feet = np.array([x[8] - trail, 0.0])
         return self._f_ds.fast(z, self.ref.ds(z[0]), feet, w)
+
+    def _aux(self, mode: str, x: np.ndarray, w0: np.ndarray) -> tuple[Any, ...]:
+        """``(u, h, detA)`` at ``x`` without a push."""
+        if self.calls is not None:
+            return self.calls[mode].aux(x)
+        return (self._eval_ss if mode == "ss" else self._eval_ds)(x, w0)[1:]
 
     def _rhs_ss(self, _t: float, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         out = np.zeros(NX)
@@ -350,11 +419,14 @@ class TemplateLoop:
             Event("backwards", 3, "stop", -1.0, reason="CoM moving backwards"),
         ]
         f = lm.max_phase_factor
+        c = self.calls
         return [
-            Mode("ss", self._rhs_ss, ss_events, guards=self._guards_ss,
-                 max_dwell=f * self.ref.T_ss),
-            Mode("ds", self._rhs_ds, ds_events, guards=self._guards_ds,
-                 max_dwell=f * self.ref.T_ds),
+            Mode("ss", self._rhs_ss if c is None else c["ss"].rhs, ss_events,
+                 guards=self._guards_ss, max_dwell=f * self.ref.T_ss,
+                 stepper=None if c is None else c["ss"].stepper),
+            Mode("ds", self._rhs_ds if c is None else c["ds"].rhs, ds_events,
+                 guards=self._guards_ds, max_dwell=f * self.ref.T_ds,
+                 stepper=None if c is None else c["ds"].stepper),
         ]
 
     # ------------------------------------------------------------------ run
@@ -384,7 +456,7 @@ class TemplateLoop:
         TemplateRun
         """
         self._progress, self._duration = progress, float(duration)
-        sim = Simulator(self.system, self.options)
+        sim = self.simulator()
         w0, c0 = time.perf_counter(), time.process_time()
         if steps is None:
             res = sim.run("ss", self.initial_state(), duration, pushes=pushes)
@@ -478,7 +550,7 @@ class TemplateLoop:
             mm[ss_idx] = q[:, :2]
             stance[ss_idx] = X[ss_idx, 8]
             for i in ss_idx:
-                _, ui, hi, di = self._eval_ss(X[i], w0)
+                ui, hi, di = self._aux("ss", X[i], w0)
                 u[i, :3] = np.asarray(ui).reshape(-1)
                 h[i, :3] = np.asarray(hi).reshape(-1)
                 det_a[i] = float(np.asarray(di).reshape(-1)[0])
@@ -489,7 +561,7 @@ class TemplateLoop:
             foot[ds_idx, 1] = 0.0
             stance[ds_idx] = X[ds_idx, 8]
             for i in ds_idx:
-                _, ui, hi, di = self._eval_ds(X[i], w0)
+                ui, hi, di = self._aux("ds", X[i], w0)
                 u[i, 3:] = np.asarray(ui).reshape(-1)
                 h[i, :2] = np.asarray(hi).reshape(-1)
                 det_a[i] = float(np.asarray(di).reshape(-1)[0])

@@ -1,0 +1,156 @@
+"""The template closed loop's right-hand sides with the reference lookup in generated code.
+
+:class:`bipedcli.simulate.template.TemplateLoop` (``bipedcli simulate <slipsl-gait> --model
+vslipsl|slipsl``, the template Poincaré map) spent most of its time in
+:meth:`bipedcli.control.vslipsl.NaturalReference.ss` / ``.ds`` - the Newton search for the
+reference's time at ``x`` in Python - and in SciPy's Python Runge-Kutta step around a
+compiled right-hand side. Here the same lookup (the unrolled one of the robots on VSLIP-SL,
+:func:`bipedcli.control.encdec_fns.path_point` and
+:func:`~bipedcli.control.encdec_fns.reference_jet`) sits inside the right-hand side, which
+then is a function of the engine state alone:
+
+* ``rhs(t, x, P) -> xdot`` per mode, ``x`` the loop's 10-state (module docstring of
+  :mod:`bipedcli.simulate.template`), ``P = [w (2, N), gait]`` (``gait``:
+  :class:`bipedcli.control.encdec_fns.GaitSymbols`, the gait's numbers: one compiled library
+  serves every gait of the same collocation sizes);
+* ``step``: one Dormand–Prince attempt of ``rhs`` (:func:`bipedcli.simulate.dopri.
+  dopri_step_function`), the stepper of ``RK45C`` (:mod:`bipedcli.simulate.rk45c`), which
+  the loop runs where ``RK45`` is asked for (same steps and step control, equal to round-off);
+* ``aux(x, P) -> (u, h, detA)``: the stiffness inputs, outputs and ``det A`` the run's
+  samples record.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from bipedcli.control import encdec_fns as ef
+from bipedcli.simulate.dopri import dopri_step_function
+
+#: Compiled functions per (model, controller gains, collocation sizes): built once a process.
+_CACHE: dict[tuple, dict[str, dict[str, Any]]] = {}
+
+
+def _mode_functions(loop: Any, gs: ef.GaitSymbols, mode: str) -> list[ca.Function]:
+    """``rhs``, ``aux`` and ``step`` of ``mode`` (module docstring)."""
+    from bipedcli.simulate.template import closed_loop_expressions
+
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", 10)
+    w = ca.SX.sym("w", 2)
+    P = ca.vertcat(w, gs.sym)
+    fns = loop.controller.fns if loop.controller is not None else None
+    if mode == "ss":
+        z = ca.vertcat(x[0] - x[8], x[1:8])
+        rho = ef.reference_jet(gs, "ss", z[0], ef.path_point(gs.ss, z[0])[1])
+        zdot, u, h, det_a = closed_loop_expressions(loop.model, fns, gs.p, "ss", z, rho, w)
+        xdot = ca.vertcat(zdot, 0.0, 0.0)
+    else:
+        z = ca.vertcat(x[0] - x[9], x[1:4])
+        feet = ca.vertcat(x[8] - x[9], 0.0)
+        rho = ef.reference_jet(gs, "ds", z[0], ef.path_point(gs.ds, z[0])[1])
+        zdot, u, h, det_a = closed_loop_expressions(loop.model, fns, gs.p, "ds", z, rho, w,
+                                                    feet)
+        xdot = ca.vertcat(zdot, ca.DM.zeros(6))
+    rhs = ca.Function(f"tmpl_{mode}_rhs", [t, x, P], [xdot], ["t", "x", "P"], ["xdot"])
+    aux = ca.Function(f"tmpl_{mode}_aux", [x, P], [u, h, det_a], ["x", "P"],
+                      ["u", "h", "detA"])
+    return [rhs, aux, dopri_step_function(rhs, f"tmpl_{mode}_dp5")]
+
+
+def _key(loop: Any) -> tuple:
+    ref = loop.ref
+    gains = loop.controller.gains.describe() if loop.controller is not None else None
+    return (loop.model_name, repr(gains), len(ref.p), ref.ss_path.c.shape,
+            ref.ds_path.c.shape)
+
+
+def compiled_functions(loop: Any) -> dict[str, dict[str, Any]] | None:
+    """The loop's compiled ``rhs``, ``aux`` and ``step`` per mode (``{"ss": {...}, "ds":
+    {...}}``), built once per configuration; None without a C compiler (CasADi's interpreter
+    would be slower than the Python path) or for a reference with ``derivatives !=
+    "dynamics"`` (the unrolled lookup is that one's)."""
+    from bipedcli.codegen import compile_functions
+
+    if loop.ref.derivatives != "dynamics":
+        return None
+    key = _key(loop)
+    if key not in _CACHE:
+        gs = ef.GaitSymbols(loop.ref)
+        fns = [*_mode_functions(loop, gs, "ss"), *_mode_functions(loop, gs, "ds")]
+        c = compile_functions(fns, opt="-O3")
+        _CACHE[key] = {"ss": dict(zip(("rhs", "aux", "step"), c[:3], strict=True)),
+                       "ds": dict(zip(("rhs", "aux", "step"), c[3:], strict=True))}
+    out = _CACHE[key]
+    if any(f.backend != "c" for m in out.values() for f in m.values()):
+        return None
+    return out
+
+
+def parameters(loop: Any) -> NDArray[np.float64]:
+    """A fresh ``P`` of ``loop`` (push force zero, then the gait's numbers)."""
+    gs_values = ef.GaitSymbols(loop.ref).values(loop.ref, {})
+    return np.concatenate([np.zeros(2), gs_values])
+
+
+class ModeCalls:
+    """One mode's compiled calls bound to a loop's parameter vector.
+
+    Parameters
+    ----------
+    fns : dict
+        The mode's ``rhs``, ``aux`` and ``step`` (:func:`compiled_functions`).
+    P : numpy.ndarray
+        The loop's parameter vector (:func:`parameters`); its push force entries are set
+        from the engine's ``w`` before every call.
+    """
+
+    def __init__(self, fns: dict[str, Any], P: NDArray[np.float64]) -> None:
+        self._rhs, self._aux, self._step = fns["rhs"], fns["aux"], fns["step"]
+        self.P = P
+        self._t0 = np.zeros(1)
+        self._keep: list[Any] = []  # buffers the bound kernels point into
+
+    def rhs(self, t: float, x: NDArray[np.float64], w: NDArray[np.float64]
+            ) -> NDArray[np.float64]:
+        """``Mode.rhs``: the state derivative (a fresh array)."""
+        self.P[:2] = w
+        self._t0[0] = t
+        return np.array(self._rhs.fast(self._t0, x, self.P), dtype=float)
+
+    def aux(self, x: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+        """``(u, h, detA)`` at ``x`` without a push (internal buffers)."""
+        self.P[:2] = 0.0
+        return self._aux.fast(x, self.P)
+
+    def stepper(self, rtol: float, atol: float, w: NDArray[np.float64]) -> Any:
+        """``Mode.stepper`` factory: one compiled Dormand–Prince attempt per call."""
+        nx = 10
+        ins = [np.zeros(1), np.zeros(nx), np.zeros(nx), np.zeros(1), self.P,
+               np.array([rtol, atol])]
+        outs = [np.zeros(nx), np.zeros(7 * nx), np.zeros(4 * nx), np.zeros(1)]
+        run = copy.copy(self._step).bound(outs, *ins)
+        self._keep.append((ins, outs))
+        tb, xb, fb, hb, P = ins[:5]
+        y_new, K, Qd, err = outs
+        K2, Q2 = K.reshape(7, nx), Qd.reshape(4, nx)
+
+        def step(t: float, x: NDArray[np.float64], f: NDArray[np.float64], h: float
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                            float]:
+            P[:2] = w
+            tb[0], hb[0] = t, h
+            xb[:] = x
+            fb[:] = f
+            run()
+            return y_new, K2, Q2, float(err[0])
+
+        return step
+
+
+__all__ = ["ModeCalls", "compiled_functions", "parameters"]
