@@ -802,7 +802,7 @@ def make_template_entry(prep: TemplatePrepared, loop: TemplateLoop, run: Templat
     status = "ok" if run.walked else "fell"
     if run.sim.outcome == "failed":
         status = "failed"
-    solver = {"outcome": run.sim.outcome, "reason": run.sim.reason,
+    solver = {"outcome": run.sim.outcome, "reason": run.sim.reason, "engine": loop.engine,
               **run.sim.stats.to_dict(), "sim_wall_time_s": run.wall_time,
               "sim_cpu_time_s": run.cpu_time, "t_total_s": wall_total}
     meta = {

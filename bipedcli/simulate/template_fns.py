@@ -111,17 +111,21 @@ class ModeCalls:
     """
 
     def __init__(self, fns: dict[str, Any], P: NDArray[np.float64]) -> None:
-        self._rhs, self._aux, self._step = fns["rhs"], fns["aux"], fns["step"]
+        self._aux, self._step = fns["aux"], fns["step"]
         self.P = P
-        self._t0 = np.zeros(1)
-        self._keep: list[Any] = []  # buffers the bound kernels point into
+        self._t, self._x, self._xdot = np.zeros(1), np.zeros(10), np.zeros(10)
+        # a private copy bound to these buffers: one ctypes call per evaluation
+        self._rhs = copy.copy(fns["rhs"]).bound([self._xdot], self._t, self._x, P)
+        self._keep: list[Any] = []  # buffers the bound steppers point into
 
     def rhs(self, t: float, x: NDArray[np.float64], w: NDArray[np.float64]
             ) -> NDArray[np.float64]:
         """``Mode.rhs``: the state derivative (a fresh array)."""
         self.P[:2] = w
-        self._t0[0] = t
-        return np.array(self._rhs.fast(self._t0, x, self.P), dtype=float)
+        self._t[0] = t
+        self._x[:] = x
+        self._rhs()
+        return self._xdot.copy()
 
     def aux(self, x: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
         """``(u, h, detA)`` at ``x`` without a push (internal buffers)."""
