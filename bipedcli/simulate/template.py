@@ -280,7 +280,6 @@ class TemplateLoop:
                            if self.controlled else None)
         self.options = options or DEFAULT_OPTIONS
         self.limits = limits or TemplateLimits()
-        self._f_ss, self._f_ds = _closed_loop_functions(self.model, self.controller, self.p)
         names = list(self.model.p_names)
         self.L0_ss = float(self.p[names.index("L0_ss")])
         self.L0_ds = float(self.p[names.index("L0_ds")])
@@ -297,6 +296,9 @@ class TemplateLoop:
         if fns is not None:
             P = parameters(self)
             self.calls = {m: ModeCalls(fns[m], P) for m in ("ss", "ds")}
+        else:  # the Python path's right-hand sides (the reference lookup in Python)
+            self._f_ss, self._f_ds = _closed_loop_functions(self.model, self.controller,
+                                                            self.p)
         self.system = HybridSystem(self._modes(), on_event=self._on_event)
 
     @property
