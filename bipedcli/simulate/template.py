@@ -49,7 +49,12 @@ from bipedcli.simulate.events import Event, EventRecord
 from bipedcli.simulate.hybrid import HybridSystem, Mode, SimOptions, Simulator
 from bipedcli.simulate.pushes import Push, parse_pushes
 from bipedcli.simulate.result import SimResult
-from bipedcli.simulate.template_fns import ModeCalls, compiled_functions, parameters
+from bipedcli.simulate.template_fns import (
+    ModeCalls,
+    closed_loop_expressions,
+    compiled_functions,
+    parameters,
+)
 from bipedcli.simulate.validate import check_run_length
 from bipedcli.simulate.walker_loop import requested_engine
 from bipedcli.store import Entry, Library
@@ -159,61 +164,6 @@ class TemplateRun:
 
 
 # ---------------------------------------------------------------------------- loop
-def closed_loop_expressions(model: SLIPSLModel, fns: dict[str, ca.Function] | None, p: Any,
-                            mode: str, z: ca.SX, rho: ca.SX, w: ca.SX, feet: ca.SX | None = None
-                            ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """The template's closed-loop dynamics in one mode (stance / trailing foot at x = 0).
-
-    Parameters
-    ----------
-    model : SLIPSLModel
-        The template.
-    fns : dict or None
-        The controller's functions (:func:`bipedcli.control.vslipsl.build_functions`); None:
-        constant stiffness.
-    p : casadi.DM or casadi.SX
-        Template parameters.
-    mode : {"ss", "ds"}
-        Single (``z`` 8, ``rho`` 9) or double stance (``z`` 4, ``rho`` 6, ``feet`` 2).
-    z, rho, w, feet
-        State, reference jet (:class:`bipedcli.control.vslipsl.NaturalReference`), push
-        force (N) and feet (m).
-
-    Returns
-    -------
-    tuple of casadi.SX
-        ``(zdot, u, h, detA)``.
-    """
-    fn = model.fn
-    if mode == "ss":
-        q, qd = z[:4], z[4:]
-        M = fn.mass_matrix(q, p)
-        Q_push = ca.vertcat(w, 0, 0)  # push on the main mass: J_M^T w
-        if fns is not None:
-            u, h, _, det_a = fns["ss"](z, rho, p)
-            qdd = fn.forward_dynamics(q, qd, u, 0.0, p)
-        else:
-            u, det_a = ca.SX.zeros(3), ca.SX(0)
-            uz = [ca.DM.zeros(3)] if model.variable_stiffness else []
-            qdd = fn.forward_dynamics(q, qd, *uz, 0.0, p)
-            ref = rho[0:3]
-            foot = fn.swing_foot(q, p)
-            foot_ref = fn.swing_foot(ca.vertcat(q[0], ref), p)
-            h = ca.vertcat(q[1] - ref[0], foot[0] - foot_ref[0], foot[1] - foot_ref[1])
-        qdd = qdd + ca.solve(M, Q_push)
-        return ca.vertcat(qd, qdd), u, h, det_a
-    if fns is not None:
-        ud, hd, _, det_d = fns["ds"](z, rho, feet, p)
-        zdd = fn.ds_forward_dynamics(z[:2], z[2:], ud, feet, p)
-    else:
-        ud, det_d = ca.SX.zeros(2), ca.SX(0)
-        uz = [ca.DM.zeros(2)] if model.variable_stiffness else []
-        zdd = fn.ds_forward_dynamics(z[:2], z[2:], *uz, feet, p)
-        hd = ca.vertcat(z[1] - rho[0], z[2] - rho[1])
-    zdd = zdd + w / model.mass
-    return ca.vertcat(z[2:], zdd), ud, hd, det_d
-
-
 def _closed_loop_functions(model: SLIPSLModel, ctrl: VSLIPSLController | None, p: np.ndarray
                            ) -> tuple[Any, Any]:
     """Compiled ``ss(x8, rho9, w) -> (xdot, u, h, detA)`` and

@@ -18,6 +18,9 @@ then is a function of the engine state alone:
   the loop runs where ``RK45`` is asked for (same steps and step control, equal to round-off);
 * ``aux(x, P) -> (u, h, detA)``: the stiffness inputs, outputs and ``det A`` the run's
   samples record.
+
+The closed-loop dynamics are :func:`closed_loop_expressions`, which the Python path compiles
+too (with the reference as an input and the parameters fixed).
 """
 
 from __future__ import annotations
@@ -30,16 +33,70 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bipedcli.control import encdec_fns as ef
+from bipedcli.models.slip_sl import SLIPSLModel
 from bipedcli.simulate.dopri import dopri_step_function
 
 #: Compiled functions per (model, controller gains, collocation sizes): built once a process.
 _CACHE: dict[tuple, dict[str, dict[str, Any]]] = {}
 
 
+def closed_loop_expressions(model: SLIPSLModel, fns: dict[str, ca.Function] | None, p: Any,
+                            mode: str, z: ca.SX, rho: ca.SX, w: ca.SX, feet: ca.SX | None = None
+                            ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """The template's closed-loop dynamics in one mode (stance / trailing foot at x = 0).
+
+    Parameters
+    ----------
+    model : SLIPSLModel
+        The template.
+    fns : dict or None
+        The controller's functions (:func:`bipedcli.control.vslipsl.build_functions`); None:
+        constant stiffness.
+    p : casadi.DM or casadi.SX
+        Template parameters.
+    mode : {"ss", "ds"}
+        Single (``z`` 8, ``rho`` 9) or double stance (``z`` 4, ``rho`` 6, ``feet`` 2).
+    z, rho, w, feet
+        State, reference jet (:class:`bipedcli.control.vslipsl.NaturalReference`), push
+        force (N) and feet (m).
+
+    Returns
+    -------
+    tuple of casadi.SX
+        ``(zdot, u, h, detA)``.
+    """
+    fn = model.fn
+    if mode == "ss":
+        q, qd = z[:4], z[4:]
+        M = fn.mass_matrix(q, p)
+        Q_push = ca.vertcat(w, 0, 0)  # push on the main mass: J_M^T w
+        if fns is not None:
+            u, h, _, det_a = fns["ss"](z, rho, p)
+            qdd = fn.forward_dynamics(q, qd, u, 0.0, p)
+        else:
+            u, det_a = ca.SX.zeros(3), ca.SX(0)
+            uz = [ca.DM.zeros(3)] if model.variable_stiffness else []
+            qdd = fn.forward_dynamics(q, qd, *uz, 0.0, p)
+            ref = rho[0:3]
+            foot = fn.swing_foot(q, p)
+            foot_ref = fn.swing_foot(ca.vertcat(q[0], ref), p)
+            h = ca.vertcat(q[1] - ref[0], foot[0] - foot_ref[0], foot[1] - foot_ref[1])
+        qdd = qdd + ca.solve(M, Q_push)
+        return ca.vertcat(qd, qdd), u, h, det_a
+    if fns is not None:
+        ud, hd, _, det_d = fns["ds"](z, rho, feet, p)
+        zdd = fn.ds_forward_dynamics(z[:2], z[2:], ud, feet, p)
+    else:
+        ud, det_d = ca.SX.zeros(2), ca.SX(0)
+        uz = [ca.DM.zeros(2)] if model.variable_stiffness else []
+        zdd = fn.ds_forward_dynamics(z[:2], z[2:], *uz, feet, p)
+        hd = ca.vertcat(z[1] - rho[0], z[2] - rho[1])
+    zdd = zdd + w / model.mass
+    return ca.vertcat(z[2:], zdd), ud, hd, det_d
+
+
 def _mode_functions(loop: Any, gs: ef.GaitSymbols, mode: str) -> list[ca.Function]:
     """``rhs``, ``aux`` and ``step`` of ``mode`` (module docstring)."""
-    from bipedcli.simulate.template import closed_loop_expressions
-
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 10)
     w = ca.SX.sym("w", 2)
@@ -111,10 +168,11 @@ class ModeCalls:
     """
 
     def __init__(self, fns: dict[str, Any], P: NDArray[np.float64]) -> None:
-        self._aux, self._step = fns["aux"], fns["step"]
+        # private copies (the compiled functions are shared by the loops of a process, their
+        # buffers are not): the right-hand side bound to these buffers, one ctypes call
+        self._aux, self._step = copy.copy(fns["aux"]), fns["step"]
         self.P = P
         self._t, self._x, self._xdot = np.zeros(1), np.zeros(10), np.zeros(10)
-        # a private copy bound to these buffers: one ctypes call per evaluation
         self._rhs = copy.copy(fns["rhs"]).bound([self._xdot], self._t, self._x, P)
         self._keep: list[Any] = []  # buffers the bound steppers point into
 
@@ -157,4 +215,4 @@ class ModeCalls:
         return step
 
 
-__all__ = ["ModeCalls", "compiled_functions", "parameters"]
+__all__ = ["ModeCalls", "closed_loop_expressions", "compiled_functions", "parameters"]
