@@ -60,8 +60,9 @@ def test_template_run_with_a_push_equals_the_python_engine(shipped_library,
                                                            template_fns_built, run_cli,
                                                            monkeypatch, tmp_path, model):
     """slipsl-A, 2.3 s with the 50 N push at 2.0-2.1 s: same outcome, steps and events
-    (times to 1e-9 s), states to 1e-9 (measured: 1e-11 vslipsl, 1e-12 slipsl), the inputs
-    and outputs to 1e-6 of their scale and the metrics to 1e-6."""
+    (times to 1e-9 s), states to 1e-9 (measured: 1e-11 vslipsl, 1e-12 slipsl), the inputs,
+    outputs and CoM to 1e-9 of their scale (inputs measured 1.4e-6 N/m of 7.9e5) and the
+    metrics to 1e-8 relative."""
     new, old = _both_engines(run_cli, monkeypatch, tmp_path, "slipsl-A", "--model", model,
                              "--duration", "2.3", "--push", "2.0:2.1:50:50")
     for key in ("outcome", "fall_reason", "steps"):
@@ -78,23 +79,25 @@ def test_template_run_with_a_push_equals_the_python_engine(shipped_library,
     for name in ("u", "stiffness", "error", "com"):
         a, b = new.array(name), old.array(name)
         scale = max(float(np.nanmax(np.abs(b))), 1e-12)
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-6 * scale, err_msg=name)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9 * scale, err_msg=name)
     for key in ("distance", "cot", "tracking_rms", "tracking_max", "max_abs_u", "t_end"):
-        np.testing.assert_allclose(new.metrics[key], old.metrics[key], rtol=1e-6,
+        np.testing.assert_allclose(new.metrics[key], old.metrics[key], rtol=1e-8,
                                    atol=1e-12, err_msg=key)
     if model == "vslipsl":
         assert old.metrics["max_abs_u"] > 0  # the controller acted
 
 
-@pytest.mark.parametrize(("model", "atol"), [("slipsl", 1e-9), ("vslipsl", 2e-3)])
+@pytest.mark.parametrize(("model", "atol_map", "atol"), [("slipsl", 1e-9, 1e-9),
+                                                        ("vslipsl", 5e-8, 2e-3)])
 def test_lift_off_map_multipliers_agree_between_engines(shipped_library, template_fns_built,
-                                                        monkeypatch, model, atol):
+                                                        monkeypatch, model, atol_map, atol):
     """The Jacobian of the lift-off map at the gait's lift-off state (the Floquet
     multipliers' matrix, central differences as ``bipedcli poincare``) from both engines.
     SLIP-SL: equal to round-off (measured: identical). VSLIP-SL: its map is only piecewise
     smooth (the inputs jump where ``det A_ss`` changes sign), and a relative change of 1e-13
     in the start state already moves the Python engine's multipliers by 3e-4; the engines
-    differ by 2e-4, within the analysis' own ``refinement`` (about 1e-3)."""
+    differ by 2e-4, within the analysis' own ``refinement`` (about 1e-3); the map itself by
+    2.6e-9 (its own sensitivity to that 1e-13: 4.5e-9 Python, 1.2e-8 compiled)."""
     from bipedcli.analysis.poincare import jacobian
     from bipedcli.analysis.template_poincare import TemplateStepMap
     from bipedcli.simulate.gaits import find_gait
@@ -107,6 +110,6 @@ def test_lift_off_map_multipliers_agree_between_engines(shipped_library, templat
         assert P.loop.engine == engine
         maps[engine] = P(P.z0)
         moduli[engine] = np.sort(np.abs(np.linalg.eigvals(jacobian(P, P.z0, 1e-4))))[::-1]
-    np.testing.assert_allclose(maps["compiled"], maps["python"], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(maps["compiled"], maps["python"], rtol=0, atol=atol_map)
     np.testing.assert_allclose(moduli["compiled"], moduli["python"], rtol=0, atol=atol)
     assert (moduli["python"][0] > 1) == (model == "slipsl")  # the verdicts
