@@ -25,6 +25,12 @@ the ground: a flight phase, which the template does not have), or a phase lastin
 already longer than its free length is not a fall by itself (the stored gait B lands 0.87 mm
 beyond it); the largest such excess is the metric ``max_landing_excess``.
 
+Engines: by default the right-hand sides carry the reference lookup in generated code and
+``RK45`` steps as ``RK45C`` on a compiled Dormand–Prince attempt
+(:mod:`bipedcli.simulate.template_fns`); ``BIPEDCLI_ENGINE=python`` runs the lookup in Python
+under SciPy's integrators (the previous engine). Same spec and run id, results equal to
+round-off; ``solver.engine`` records which ran.
+
 Run entries: ``kind = "run"``, ``subkind = "vslipsl"`` or ``"slipsl"`` (docs/library-format.md,
 'Run entries').
 """
