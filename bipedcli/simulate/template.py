@@ -42,7 +42,7 @@ import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -55,15 +55,11 @@ from bipedcli.simulate.events import Event, EventRecord
 from bipedcli.simulate.hybrid import HybridSystem, Mode, SimOptions, Simulator
 from bipedcli.simulate.pushes import Push, parse_pushes
 from bipedcli.simulate.result import SimResult
-from bipedcli.simulate.template_fns import (
-    ModeCalls,
-    closed_loop_expressions,
-    compiled_functions,
-    parameters,
-)
 from bipedcli.simulate.validate import check_run_length
-from bipedcli.simulate.walker_loop import requested_engine
 from bipedcli.store import Entry, Library
+
+if TYPE_CHECKING:  # the compiled engine's module is imported on use
+    from bipedcli.simulate.template_fns import ModeCalls
 
 #: Template models ``--model`` accepts for SLIP-SL gaits.
 TEMPLATE_MODELS = ("slipsl", "vslipsl")
@@ -176,6 +172,7 @@ def _closed_loop_functions(model: SLIPSLModel, ctrl: VSLIPSLController | None, p
     ``ds(x4, rho6, feet, w) -> (xdot, u, h, detA)`` with ``p`` fixed (stance/trailing foot at
     x = 0)."""
     from bipedcli.codegen import compile_functions
+    from bipedcli.simulate.template_fns import closed_loop_expressions
 
     pp = ca.DM(p)
     fns = ctrl.fns if ctrl is not None else None
@@ -243,7 +240,11 @@ class TemplateLoop:
                                for n in ("k0_ss", "k_swLeg", "k_swFoot", "k0_ds", "k0_ds")])
         self._progress: Callable[[float, float], Any] | None = None
         self._duration = 0.0
+        from bipedcli.simulate.template_fns import ModeCalls, compiled_functions, parameters
+
         if compiled is None:
+            from bipedcli.simulate.walker_loop import requested_engine
+
             compiled = requested_engine() != "python"
         #: per mode the compiled calls (:class:`bipedcli.simulate.template_fns.ModeCalls`);
         #: None: the Python path
