@@ -110,9 +110,12 @@ class TemplateStepMap:
         from bipedcli.simulate.template import TemplateLoop
 
         ref = NaturalReference(result_from_entry(gait))
-        self.loop = TemplateLoop(ref, model, options=SimOptions(
-            method=method, rtol=tol, atol=tol, max_step=math.inf, output_dt=1e-3))
         self.horizon = 3.0 * (ref.T_ss + ref.T_ds)  # one step, with room
+        # the map reads the lift-off state only: no output samples within the step (the
+        # samples do not change the steps, but each one is a dense output, for DOP853 three
+        # more right-hand-side calls)
+        self.loop = TemplateLoop(ref, model, options=SimOptions(
+            method=method, rtol=tol, atol=tol, max_step=math.inf, output_dt=self.horizon))
         self.calls = 0
 
     @property
