@@ -113,3 +113,21 @@ def test_lift_off_map_multipliers_agree_between_engines(shipped_library, templat
     np.testing.assert_allclose(maps["compiled"], maps["python"], rtol=0, atol=atol_map)
     np.testing.assert_allclose(moduli["compiled"], moduli["python"], rtol=0, atol=atol)
     assert (moduli["python"][0] > 1) == (model == "slipsl")  # the verdicts
+
+
+def test_lift_off_map_is_the_same_without_output_samples(shipped_library, template_fns_built):
+    """The map takes no output samples within its step (each is a dense output: three more
+    right-hand-side calls for DOP853); the samples never changed the steps, so the map is
+    bit for bit the one with the simulation's 1 ms samples."""
+    from dataclasses import replace
+
+    from bipedcli.analysis.template_poincare import TemplateStepMap
+    from bipedcli.simulate.gaits import find_gait
+
+    P = TemplateStepMap(find_gait(open_library(shipped_library), "slipsl-A"), "vslipsl")
+    assert P.loop.options.output_dt == P.horizon
+    z = P.z0 * (1 + 1e-3)
+    fast = P(z)
+    P.loop.options = replace(P.loop.options, output_dt=1e-3)
+    assert fast is not None
+    np.testing.assert_array_equal(fast, P(z))
