@@ -13,9 +13,10 @@ then is a function of the engine state alone:
   :mod:`bipedcli.simulate.template`), ``P = [w (2, N), gait]`` (``gait``:
   :class:`bipedcli.control.encdec_fns.GaitSymbols`, the gait's numbers: one compiled library
   serves every gait of the same collocation sizes);
-* ``step``: one Dormand–Prince attempt of ``rhs`` (:func:`bipedcli.simulate.dopri.
-  dopri_step_function`), the stepper of ``RK45C`` (:mod:`bipedcli.simulate.rk45c`), which
-  the loop runs where ``RK45`` is asked for (same steps and step control, equal to round-off);
+* ``step``: one Dormand–Prince attempt of ``rhs``
+  (:func:`~bipedcli.simulate.dopri.dopri_step_function`), the stepper of ``RK45C``
+  (:mod:`bipedcli.simulate.rk45c`), which the loop runs where ``RK45`` is asked for (same
+  steps and step control, equal to round-off);
 * ``aux(x, P) -> (u, h, detA)``: the stiffness inputs, outputs and ``det A`` the run's
   samples record.
 
