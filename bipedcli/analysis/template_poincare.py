@@ -110,9 +110,12 @@ class TemplateStepMap:
         from bipedcli.simulate.template import TemplateLoop
 
         ref = NaturalReference(result_from_entry(gait))
-        self.loop = TemplateLoop(ref, model, options=SimOptions(
-            method=method, rtol=tol, atol=tol, max_step=math.inf, output_dt=1e-3))
         self.horizon = 3.0 * (ref.T_ss + ref.T_ds)  # one step, with room
+        # the map reads the lift-off state only: no output samples within the step (the
+        # samples do not change the steps, but each one is a dense output, for DOP853 three
+        # more right-hand-side calls)
+        self.loop = TemplateLoop(ref, model, options=SimOptions(
+            method=method, rtol=tol, atol=tol, max_step=math.inf, output_dt=self.horizon))
         self.calls = 0
 
     @property
@@ -121,8 +124,6 @@ class TemplateStepMap:
         return np.asarray(self.loop.initial_state()[:8], dtype=float)
 
     def __call__(self, z: NDArray[np.float64]) -> NDArray[np.float64] | None:
-        from bipedcli.simulate.hybrid import Simulator
-
         self.calls += 1
         y = np.zeros(self.loop.initial_state().size)
         y[:8] = z
@@ -134,7 +135,7 @@ class TemplateStepMap:
                 return "__liftoff__"
             return None
 
-        sim = Simulator(self.loop.system, self.loop.options)
+        sim = self.loop.simulator()
         base, sim.system.on_event = sim.system.on_event, at_liftoff
         try:
             sim.run("ss", y, self.horizon)
