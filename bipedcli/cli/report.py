@@ -83,7 +83,7 @@ def claims_command(
 
     Each claim is tested by ordinary runs of the shipped gaits at the package defaults
     (unless the claim names a setting), simulated on first use and then read from the
-    library (25 runs, six delta-bar sweeps and two template Poincaré analyses: about 3.5
+    library (25 runs, six delta-bar sweeps and two template Poincaré analyses: about 3
     minutes of CPU for all, cold).
     "agrees" is about the outcome (walks, falls, recovers), not the numbers beside it; "-"
     for a claim that is only a number. docs/claims.md explains the differences.
