@@ -386,9 +386,9 @@ def measured_delta_bar(spec: dict[str, Any], library: Library) -> tuple[float, s
     values: list[float] = []
     ids: list[str] = []
     for summary in library.list(kind="sweep", subkind="delta-bar"):
+        if summary.spec.get("base") != spec["base"] or summary.status != "ok":
+            continue  # from the summaries index: only matching sweeps are opened
         entry = library.get(summary.id)
-        if entry.spec.get("base") != spec["base"] or entry.status != "ok":
-            continue
         d = np.asarray(entry.array("delta_bar"), dtype=float)  # (r, kappa_bar, seed)
         walks = np.asarray(entry.array("walks_flat"), dtype=bool)
         sel = d[walks]
