@@ -65,6 +65,31 @@ def run_cli() -> Callable[..., object]:
     return _run
 
 
+@pytest.fixture
+def simulate_both_engines(run_cli, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+                          ) -> Callable[..., list[object]]:
+    """``simulate_both_engines(*args)``: the same ``bipedcli --json simulate ARGS`` through the
+    CLI with ``BIPEDCLI_ENGINE=compiled`` and ``=python``, each into its own library; returns
+    the two run entries (compiled first) after checking they have the same id (the spec
+    describes the problem, not the engine)."""
+    import json
+
+    from bipedcli.store import open_library
+
+    def simulate(*args: str) -> list[object]:
+        entries = []
+        for engine in ("compiled", "python"):
+            monkeypatch.setenv("BIPEDCLI_ENGINE", engine)
+            lib = tmp_path / engine
+            res = run_cli("--library", str(lib), "--json", "simulate", *args)
+            assert res.exit_code == 0, res.output
+            entries.append(open_library(lib).get(json.loads(res.stdout)["id"]))
+        assert entries[0].id == entries[1].id
+        return entries
+
+    return simulate
+
+
 @pytest.fixture(scope="session")
 def sim_gaits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     """Coarse gaits solved once per session for the simulation tests.

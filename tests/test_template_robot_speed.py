@@ -191,20 +191,6 @@ def fused_built(tmp_path_factory: pytest.TempPathFactory) -> None:
                  )._fused_functions()
 
 
-def _cli_both_engines(run_cli, monkeypatch, tmp_path, *args: str):
-    """The same ``simulate`` through the CLI with the fused periods and with the Python loop
-    (``BIPEDCLI_ENGINE=python``), each into its own library: the two entries."""
-    entries = []
-    for engine in ("compiled", "python"):
-        monkeypatch.setenv("BIPEDCLI_ENGINE", engine)
-        lib = tmp_path / engine
-        res = run_cli("--library", str(lib), "--json", "simulate", *args)
-        assert res.exit_code == 0, res.output
-        entries.append(open_library(lib).get(json.loads(res.stdout)["id"]))
-    assert entries[0].id == entries[1].id  # the spec describes the problem, not the engine
-    return entries
-
-
 def _assert_same_run(new, old, names: tuple[str, ...], rtol: float = 1e-6) -> None:
     """Same outcome, fall reason, steps and events (times within 1e-9 s); datasets equal to
     ``rtol`` relative to their own scale; the physical metrics too."""
@@ -226,12 +212,12 @@ def _assert_same_run(new, old, names: tuple[str, ...], rtol: float = 1e-6) -> No
                                        atol=1e-12, err_msg=key)
 
 
-def test_vslipsl_fused_period_equals_the_python_loop(shipped_library, fused_built, run_cli,
-                                                    monkeypatch, tmp_path):
+def test_vslipsl_fused_period_equals_the_python_loop(shipped_library, fused_built,
+                                                     simulate_both_engines):
     """The robot on VSLIP-SL (slipsl-ch3: touch-down at 0.94 s, lift-off at 1.24 s): the
     fused control period and the Python loop give the same run (measured: states to 3e-14,
     torques to 2e-10 relative)."""
-    new, old = _cli_both_engines(run_cli, monkeypatch, tmp_path, "slipsl-ch3",
+    new, old = simulate_both_engines("slipsl-ch3",
                                  "--controller", "vslipsl", "--duration", "1.35")
     assert old.metrics["outcome"] == "walked"
     assert [e["name"] for e in old.meta["events"]] == ["touchdown", "liftoff"]
@@ -239,11 +225,11 @@ def test_vslipsl_fused_period_equals_the_python_loop(shipped_library, fused_buil
                                 "qdd_ref", "zmp", "com", "swing_foot"))
 
 
-def test_vslipsl_fused_period_keeps_a_fall(shipped_library, fused_built, run_cli,
-                                          monkeypatch, tmp_path):
+def test_vslipsl_fused_period_keeps_a_fall(shipped_library, fused_built,
+                                           simulate_both_engines):
     """slipsl-A under --controller vslipsl falls (front foot pulled in double stance at
     0.2 s) with either engine, at the same instant for the same reason."""
-    new, old = _cli_both_engines(run_cli, monkeypatch, tmp_path, "slipsl-A",
+    new, old = simulate_both_engines("slipsl-A",
                                  "--controller", "vslipsl", "--duration", "0.5")
     assert old.metrics["outcome"] == "fell"
     _assert_same_run(new, old, ("x", "u", "grf_stance", "q_ref"))
@@ -251,12 +237,12 @@ def test_vslipsl_fused_period_keeps_a_fall(shipped_library, fused_built, run_cli
 
 @pytest.mark.parametrize("extra", [(), ("--no-stiffness-control", "--push", "0.2:0.3:-100:0")],
                          ids=["stiffness-control", "no-stiffness-control-push"])
-def test_vsba_fused_period_equals_the_python_loop(shipped_library, fused_built, run_cli,
-                                                 monkeypatch, tmp_path, extra):
+def test_vsba_fused_period_equals_the_python_loop(shipped_library, fused_built,
+                                                  simulate_both_engines, extra):
     """vs-ba on slipsl-vsba with and without stiffness control (the latter with a 100 N
     push): the fused control period and the Python loop give the same run (a touch-down at
     0.52 s, the controller's and the foot's lift-off at 0.89 s)."""
-    new, old = _cli_both_engines(run_cli, monkeypatch, tmp_path, "slipsl-vsba",
+    new, old = simulate_both_engines("slipsl-vsba",
                                  "--controller", "vs-ba", "--duration", "1.0", *extra)
     assert old.metrics["outcome"] == "walked"
     if extra:

@@ -9,8 +9,6 @@ map's Jacobian (the Floquet multipliers) from both. Timings: bench/bench_templat
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
@@ -40,31 +38,17 @@ def template_fns_built(tmp_path_factory: pytest.TempPathFactory) -> None:
             assert TemplateLoop(ref, model).engine == "compiled"
 
 
-def _both_engines(run_cli, monkeypatch, tmp_path, *args: str):
-    """The same ``simulate`` through the CLI with each engine, each into its own library."""
-    entries = []
-    for engine in ("compiled", "python"):
-        monkeypatch.setenv("BIPEDCLI_ENGINE", engine)
-        lib = tmp_path / engine
-        res = run_cli("--library", str(lib), "--json", "simulate", *args)
-        assert res.exit_code == 0, res.output
-        entry = open_library(lib).get(json.loads(res.stdout)["id"])
-        assert entry.solver["engine"] == engine  # the environment selects the engine
-        entries.append(entry)
-    assert entries[0].id == entries[1].id  # the spec describes the problem, not the engine
-    return entries
-
-
 @pytest.mark.parametrize("model", ["vslipsl", "slipsl"])
 def test_template_run_with_a_push_equals_the_python_engine(shipped_library,
-                                                           template_fns_built, run_cli,
-                                                           monkeypatch, tmp_path, model):
+                                                           template_fns_built,
+                                                           simulate_both_engines, model):
     """slipsl-A, 2.3 s with the 50 N push at 2.0-2.1 s: same outcome, steps and events
     (times to 1e-9 s), states to 1e-9 (measured: 1e-11 vslipsl, 1e-12 slipsl), the inputs,
     outputs and CoM to 1e-9 of their scale (inputs measured 1.4e-6 N/m of 7.9e5) and the
     metrics to 1e-8 relative."""
-    new, old = _both_engines(run_cli, monkeypatch, tmp_path, "slipsl-A", "--model", model,
-                             "--duration", "2.3", "--push", "2.0:2.1:50:50")
+    new, old = simulate_both_engines("slipsl-A", "--model", model, "--duration", "2.3",
+                                     "--push", "2.0:2.1:50:50")
+    assert (new.solver["engine"], old.solver["engine"]) == ("compiled", "python")
     for key in ("outcome", "fall_reason", "steps"):
         assert new.metrics[key] == old.metrics[key], key
     assert old.metrics["steps"] >= 6

@@ -97,12 +97,12 @@ class Claim:
 
 
 # ---------------------------------------------------------------------- wording
-def _outcome(m: Metrics) -> str:
-    """``walks 10 s`` or ``falls at 4.28 s: reason``."""
+def _outcome(m: Metrics, reason: bool = True) -> str:
+    """``walks 10 s`` or ``falls at 4.28 s: reason`` (without ``: reason`` if not ``reason``)."""
     if m.get("outcome") == "walked":
         return f"walks {m['t_end']:g} s"
-    reason = m.get("fall_reason")
-    return f"falls at {m['fall_time']:.2f} s" + (f": {reason}" if reason else "")
+    why = m.get("fall_reason") if reason else None
+    return f"falls at {m['fall_time']:.2f} s" + (f": {why}" if why else "")
 
 
 def _walked(m: Metrics) -> bool:
@@ -432,7 +432,7 @@ def _ch7(t: dict[str, Any]) -> list[Claim]:
                                                stiffness_control=False, **unpushed)))
 
     def over_longer(m: dict[str, Metrics]) -> tuple[str, bool | None]:
-        return "; ".join(f"{label}: {_outcome(m[label]).split(':')[0]}"
+        return "; ".join(f"{label}: {_outcome(m[label], reason=False)}"
                          for label, _ in longer_runs), None
     return [
         Claim("ch7-push", 7, f"Table 7.1 robot, {laws}, on slipsl-vsba, push {p['force']} N "

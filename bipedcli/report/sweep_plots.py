@@ -200,7 +200,12 @@ def plot_push_map(entries: Entry | Sequence[Entry], path: Path,
     for ax, entry in zip(axes[0], maps, strict=True):
         _push_panel(ax, entry, library)
     axes[0][0].set_ylabel("F_y push force [N] (positive up)")
-    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    handles: dict[str, Any] = {}  # every panel's markers (one map may have no falls)
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    axes[0][-1].legend(list(handles.values()), list(handles), fontsize=7, loc="upper left",
+                       bbox_to_anchor=(1.01, 1.0))
     return _save(fig, path, opts.dpi)
 
 
