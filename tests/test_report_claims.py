@@ -9,6 +9,7 @@ import pytest
 
 from bipedcli.report import claims as cl
 from bipedcli.report.reference import thesis_results
+from bipedcli.simulate.walker import FALL_RULES, limits_from_spec
 from bipedcli.store import open_library
 
 
@@ -90,7 +91,9 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     rows = {r["key"]: r for r in json.loads(res.stdout)}
     assert set(rows) == {"ch6-flat", "ch6-sr-flat", "ch6-rough", "ch6-delta-bar",
                          "ch6-delta-bar-thesis-rules", "ch6-delta-bar-knee-stop",
-                         "ch6-delta-bar-default-start", "ch6-soft-works", "ch6-soft-fails"}
+                         "ch6-delta-bar-default-start", "ch6-delta-bar-joints",
+                         "ch6-delta-bar-joints-thesis-rules", "ch6-soft-works",
+                         "ch6-soft-fails"}
     assert rows.pop("ch6-delta-bar-thesis-rules")["agrees"] is None
     assert rows.pop("ch6-delta-bar-knee-stop")["agrees"] is None
     lib = open_library(tmp_library)
@@ -100,6 +103,16 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
         sw = lib.get(other["runs"][label])
         assert sw.spec["search"] == search
         assert sw.spec["base"]["spec"]["gait"] == lib.get("ch6-ba-default-start").id
+    for key, rules in (("ch6-delta-bar-joints", "strict"),
+                       ("ch6-delta-bar-joints-thesis-rules", "thesis")):
+        row = rows.pop(key)
+        assert row["agrees"] is None and set(row["runs"]) == {"sweep", "step"}
+        for label, search in (("sweep", "bisect"), ("step", "step")):
+            sw = lib.get(row["runs"][label])
+            assert sw.spec["search"] == search
+            base = sw.spec["base"]["spec"]
+            assert base["controller"]["outputs"] == "joints"
+            assert limits_from_spec(base["limits"]) == FALL_RULES[rules]
     db = rows.pop("ch6-delta-bar")
     sweep = lib.get(db["runs"]["sweep"])
     assert (sweep.kind, sweep.subkind) == ("sweep", "delta-bar")
@@ -119,9 +132,10 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     assert len({json.dumps(s["springs"], sort_keys=True) for s in specs}) == 3  # springs differ
     n_runs = len({eid for r in rows.values() for eid in r["runs"].values()})
     assert n_runs == 1 + 3 + 4 + 2
-    # and the six sweeps (strict, thesis, knee-stop; strict by stepping; ch6-ba-default-start
-    # strict by bisection and by stepping), runs not stored
-    assert len(_entries(tmp_library)) == n_runs + 6
+    # and the ten sweeps (strict, thesis, knee-stop; strict by stepping; ch6-ba-default-start
+    # strict by bisection and by stepping; joint outputs under strict and thesis rules, each
+    # by both searches), runs not stored
+    assert len(_entries(tmp_library)) == n_runs + 10
 
 
 def test_cli_markdown_and_bad_chapter(shipped_library: Path, tmp_library: Path,

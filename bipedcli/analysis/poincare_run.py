@@ -349,4 +349,5 @@ def run_request_of(run: Entry) -> Any:
         springs=(float(s["springs"]["r"]), float(s["springs"]["kappa_bar"]))
         if "springs" in s else None,
         controller_springs=c.get("springs", "plant"),
+        phase_outputs=c.get("outputs", "torso"),
     )

@@ -23,6 +23,7 @@ SIMULATE_SECTIONS: dict[str, tuple[str, ...]] = {
     "Integrator": ("method", "rtol", "atol", "max_step"),
     "5-link walker (--controller ffpd | phase)": (
         "interpolation", "stepdown", "springs", "controller_springs", "velocity_ref",
+        "phase_outputs",
         "fall_rules", "fall_limit"),
     "Task-space tracking of SLIP-SL (--controller task-fl)": (
         "weights", "feedforward", "ds_allocation", "weighting", "ds_ankle", "friction",

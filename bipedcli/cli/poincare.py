@@ -52,6 +52,9 @@ def poincare(
     fall_limit: Annotated[list[str] | None, typer.Option(
         help="Gait target: override one fall limit, NAME=VALUE or NAME=off; repeatable.")
                           ] = None,
+    phase_outputs: Annotated[str, typer.Option(
+        help="Gait target, phase: the outputs of eq. 6.17, torso | joints "
+             "(docs/chapter6.md).")] = "torso",
     force: Annotated[bool, typer.Option(help="Recompute even if stored.")] = False,
     name: NameOption = None,
 ) -> None:
@@ -119,7 +122,7 @@ def poincare(
     elif entry.kind == "gait":
         request = RunRequest(gait=entry.id, controller=controller, gains=gains,
                              steps=steps, duration=60.0,
-                             limits=limits)
+                             limits=limits, phase_outputs=phase_outputs)
         replace(settings, run=request).validate()
         _check_name_early(lib, replace(settings, run=request))
         run, _ = simulate_run(request, lib)

@@ -173,6 +173,10 @@ def simulate(
              "actual springs, cancelled exactly) | gait (the ones the gait was optimized "
              "with: a controller that does not know they were swapped; docs/sweep.md).")
                                   ] = "plant",
+    phase_outputs: Annotated[str, typer.Option(
+        help="phase: the outputs y of eq. 6.17, torso (the absolute torso angle and three "
+             "joint flexions) | joints (the four actuated joint angles; docs/chapter6.md).")
+                             ] = "torso",
     fall_rules: Annotated[str, typer.Option(
         help="5-link: fall-rule set, strict (every rule) | thesis (alpha at lift-off above "
              "alpha*(T), and hip, torso top or a knee on the ground) | knee-stop (strict, "
@@ -345,7 +349,7 @@ def simulate(
         ds_control=ds_control, gravity_fade=gravity_fade, contact_limits=contact_limits,
         springs=parse_springs(springs), limits=fall_limits(fall_rules, fall_limit or ()),
         velocity_ref=velocity_ref, controller_springs=controller_springs,
-        soft_damping=soft_damping, soft_touchdown=soft_touchdown,
+        phase_outputs=phase_outputs, soft_damping=soft_damping, soft_touchdown=soft_touchdown,
         stiffness_max=stiffness_max, decoder_tolerance=decoder_tolerance, model=model,
     )
     run_type = check_reads(req)  # before any work: options this run type does not read

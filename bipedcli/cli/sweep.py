@@ -178,6 +178,8 @@ def delta_bar(
         help="The springs eq. 6.15 compensates: plant (each point's springs, cancelled "
              "exactly) | gait (the ones the gait was optimized with; docs/sweep.md).")
                                   ] = "plant",
+    phase_outputs: Annotated[str, typer.Option(
+        help="The outputs of eq. 6.17: torso | joints (docs/chapter6.md).")] = "torso",
     force: Annotated[bool, typer.Option(help="Re-simulate and recompute even if stored.")
                      ] = False,
     dry_run: Annotated[bool, typer.Option(
@@ -208,6 +210,7 @@ def delta_bar(
       bipedcli sweep delta-bar ch6-ba --r 2,3 --kappa-bar 0,100 --seeds 0 --plot fig6-11.png
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --seeds 0:9 --fall-rules thesis
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --controller-springs gait
+      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --phase-outputs joints
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 105 --seeds 0 --name ba-point
     """
     from bipedcli.analysis.executors import executor_spec
@@ -234,7 +237,7 @@ def delta_bar(
         check_output(plot)
     base = RunRequest(gait=gait, controller="phase", duration=duration,
                       limits=fall_limits(fall_rules, fall_limit or ()),
-                      controller_springs=controller_springs)
+                      controller_springs=controller_springs, phase_outputs=phase_outputs)
     lib = naming_library(open_library(STATE.library), name, "sweep", "delta-bar")
     key = sweep_key(base, grid, lib)  # gait, controller, duration: refused before the first message
     check_name_key(lib, "sweep", "delta-bar", key)  # before the estimate's timing run

@@ -6,9 +6,14 @@ stored collocation points, linearly interpolated in alpha (the line stance foot 
 
     y = T (q*(alpha_hat) - q),   y_dot = T (qdot*(alpha_hat) - qdot)
 
-with ``T`` the constant 4 x 5 task matrix of our outputs: stance-knee flexion, swing-hip
-flexion, swing-knee flexion and the absolute torso angle theta_5 (the thesis's
-theta_2..theta_5 of chapter 6: relative knee/hip angles and the torso from the horizontal).
+with ``T`` the constant 4 x 5 task matrix of the outputs, one of two readings of the
+thesis's theta_2..theta_5 (:data:`PHASE_OUTPUTS`): ``torso`` stance-knee, swing-hip and
+swing-knee flexion and the absolute torso angle theta_5 (the bound "80 deg < theta_5 < 90 deg,
+upper body straight" of section 6.2 reads theta_5 as the torso from the horizontal);
+``joints`` the four actuated joint angles, knee and hip flexion of both legs (eq. 6.3, the
+same as eqs. 5.8/5.10, gives the thesis's theta_1 no spring torque and puts the stance hip
+spring torque on theta_5 alone: its theta_2..theta_5 are joint angles, and ``T`` "maps the
+generalized coordinates to the actuated ones"; chapter 7's controller reads eq. 7.20 so).
 The input linearizes ``T qddot = v`` (eqs. 6.15, 6.16)::
 
     u = (T M^-1 S)^-1 (v + T M^-1 (H - tau)),   v = Kp y + Kd y_dot
@@ -57,6 +62,11 @@ VELOCITY_REFS = ("stored", "consistent")
 #: controller that does not know its springs were swapped: the difference acts on the
 #: closed loop as an unmodelled torque.
 CONTROLLER_SPRINGS = ("plant", "gait")
+#: Readings of the outputs ``y`` of eq. 6.17, ``theta_i* - theta_i`` for the thesis's
+#: theta_2..theta_5 (see the module docstring): ``torso`` (the absolute torso angle and three
+#: joint flexions; every run before 2026-12-22) or ``joints`` (the four actuated joint angles,
+#: ``T = S^T``).
+PHASE_OUTPUTS = ("torso", "joints")
 
 
 def parse_gains(text: str | None) -> tuple[str, float, float]:
@@ -74,16 +84,35 @@ def parse_gains(text: str | None) -> tuple[str, float, float]:
     return f"{kp:g}-{kd:g}", kp, kd
 
 
-def task_matrix(model: FiveLinkModel) -> ca.DM:
-    """``T``: rows stance-knee, swing-hip, swing-knee flexion and torso angle (eq. 6.17)."""
+def task_matrix(model: FiveLinkModel, outputs: str = "torso") -> ca.DM:
+    """``T`` of eq. 6.17: rows stance-knee, swing-hip, swing-knee flexion, then the torso
+    angle (``outputs="torso"``) or the stance-hip flexion (``"joints"``).
+
+    Parameters
+    ----------
+    model : FiveLinkModel
+        The pinned robot (absolute link angles, docs/conventions.md).
+    outputs : {"torso", "joints"}
+        The reading of the outputs (:data:`PHASE_OUTPUTS`).
+
+    Returns
+    -------
+    casadi.DM
+        4 x 5, constant.
+    """
+    if outputs not in PHASE_OUTPUTS:
+        raise InputError(f"--phase-outputs {outputs!r} unknown; allowed: "
+                         f"{', '.join(PHASE_OUTPUTS)}")
     n = model.n_q
     T = ca.DM.zeros(4, n)
     # joint angles (conventions.md): knee_st = th1 - th2, hip_sw = th5 - th3,
-    # knee_sw = th4 - th3, torso = th5
+    # knee_sw = th4 - th3, hip_st = th5 - th2; torso = th5
     T[0, 0], T[0, 1] = 1.0, -1.0
     T[1, 4], T[1, 2] = 1.0, -1.0
     T[2, 3], T[2, 2] = 1.0, -1.0
     T[3, 4] = 1.0
+    if outputs == "joints":
+        T[3, 1] = -1.0
     return T
 
 
@@ -110,6 +139,8 @@ class PhaseController(Controller):
         With ``springs="gait"``: the model parameters with the springs the gait was optimized
         with (``kappa_bar`` [Nm], ``r`` [-], ...; ``kappa_bar = 0`` for a gait without
         springs), the controller's :attr:`p_control`.
+    outputs : {"torso", "joints"}
+        The outputs of eq. 6.17 (:data:`PHASE_OUTPUTS`).
     """
 
     name = "phase"
@@ -117,7 +148,7 @@ class PhaseController(Controller):
     def __init__(self, model: FiveLinkModel, p_model: NDArray[np.float64], walk: Entry,
                  stepdown: Entry | None = None, gains: str | None = None,
                  velocity: str = "stored", springs: str = "plant",
-                 p_gait: NDArray[np.float64] | None = None) -> None:
+                 p_gait: NDArray[np.float64] | None = None, outputs: str = "torso") -> None:
         if model.n_u != 4 or model.floating_base:
             raise InputError("the phase controller needs the point-foot robot (chapter 6 "
                              "gaits); use --controller ffpd for fully actuated gaits")
@@ -132,6 +163,8 @@ class PhaseController(Controller):
                              "parameters (p_gait), and only that reading takes them")
         self.velocity = velocity
         self.springs = springs
+        self.outputs = outputs
+        self.T = task_matrix(model, outputs)  # refuses an unknown reading
         self.p_control = None if p_gait is None else np.array(p_gait, dtype=float)
         self.gains_label, self.kp, self.kd = parse_gains(gains)
         self.table: ReferenceTable = alpha_table(model, p_model, walk, stepdown)
@@ -156,6 +189,8 @@ class PhaseController(Controller):
             d["velocity"] = self.velocity
         if self.springs != "plant":  # likewise
             d["springs"] = self.springs
+        if self.outputs != "torso":  # likewise (the outputs of every run before 2026-12-22)
+            d["outputs"] = self.outputs
         return d
 
     def consistent_reference(self, s: ca.SX, q: ca.SX, qdot: ca.SX, s_pts: list[ca.SX],
@@ -185,7 +220,7 @@ class PhaseController(Controller):
             u_ff: ca.SX, gains: ca.SX) -> tuple[ca.SX, ca.SX]:
         """Eqs. 6.15-6.17; the error is ``y`` (4 outputs)."""
         n = model.n_q
-        T = ca.SX(task_matrix(model))
+        T = ca.SX(self.T)
         y = ca.mtimes(T, ref[:n] - q)  # eq. 6.17
         yd = ca.mtimes(T, ref[n:] - qdot)
         v = gains[0] * y + gains[1] * yd  # eq. 6.16

@@ -325,6 +325,17 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
                     ("step", SweepAsk(other, DeltaBarGrid(**springs_axis, seeds=all_seeds,
                                                           search="step"))))
 
+    # both searches under the other reading of eq. 6.17's outputs, the four actuated joint
+    # angles (bipedcli.control.phase.PHASE_OUTPUTS), under the default and the thesis's fall
+    # rules (docs/chapter6.md "The outputs of eq. 6.17")
+    joint_sweeps = {
+        name: tuple((label, SweepAsk(RunRequest("ch6-ba", "phase", limits=FALL_RULES[name],
+                                                phase_outputs="joints"),
+                                     DeltaBarGrid(**springs_axis, seeds=all_seeds,
+                                                  search=search)))
+                    for label, search in (("sweep", "bisect"), ("step", "step")))
+        for name in ("strict", "thesis")}
+
     def delta_bar(m: dict[str, Metrics], rules: str) -> tuple[str, bool | None]:
         d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
         mean = [float(row.mean()) for row in d]
@@ -376,6 +387,12 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
               "higher-effort local optimum with stiffer springs than the thesis's; the "
               "reference ch6-ba is the best of two starts)", other_sweeps, thesis_db,
               lambda m: delta_bar(m, "strict")),
+        *(Claim(f"ch6-delta-bar-joints{suffix}", 6, db_claim + f" (fall rules {rules!r}) with "
+                "the other reading of eq. 6.17's outputs: the four actuated joint angles "
+                "(--phase-outputs joints) instead of the absolute torso angle and three joint "
+                "angles", joint_sweeps[rules], thesis_db,
+                lambda m, rules=rules: delta_bar(m, rules))
+          for rules, suffix in (("strict", ""), ("thesis", "-thesis-rules"))),
         Claim("ch6-soft-works", 6, f"soft ground k = {works['k']:g} N/m, d = {works['d']:g} "
               "N s/m, 10 s",
               (("soft", RunRequest("ch6-ba", "phase", ground="soft", k=works["k"],

@@ -186,6 +186,9 @@ class RunRequest:
     #: phase only, with ``springs``: whose springs eq. 6.15 compensates (``plant`` | ``gait``,
     #: :data:`bipedcli.control.phase.CONTROLLER_SPRINGS`).
     controller_springs: str = "plant"
+    #: phase only: the outputs of eq. 6.17 (``torso`` | ``joints``,
+    #: :data:`bipedcli.control.phase.PHASE_OUTPUTS`).
+    phase_outputs: str = "torso"
     #: soft ground only: readings of section 6.1.2 (``bipedcli.simulate.terrain.SOFT_DAMPING``,
     #: ``SOFT_TOUCHDOWN``): damping ``contact`` | ``always``, touch-down ``stop-x`` | ``stop``
     #: | ``keep``.
@@ -351,7 +354,7 @@ def prepare(req: RunRequest, library: Library) -> Prepared:
 
             p_gait = with_springs(p_model, gait_springs(walk))
         ctrl = PhaseController(model, p_model, walk, sd, req.gains, req.velocity_ref,
-                               req.controller_springs, p_gait)
+                               req.controller_springs, p_gait, req.phase_outputs)
     tspec = terrain.describe()
     spec = {
         "gait": walk.id,

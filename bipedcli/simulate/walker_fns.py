@@ -107,7 +107,8 @@ def build_functions(model: FiveLinkModel, ctrl: Controller, soft: bool = False,
     """
     K = ctrl.table.K
     key = (repr(model.variant), tuple(sorted(model.params.items())), type(ctrl).__name__, K,
-           ctrl.n_gain, soft, getattr(ctrl, "velocity", "stored"), knee_stop, _LAYOUT)
+           ctrl.n_gain, soft, getattr(ctrl, "velocity", "stored"),
+           getattr(ctrl, "outputs", "torso"), knee_stop, _LAYOUT)
     if key in _CACHE:
         return _CACHE[key]
     n = model.n_q
