@@ -122,6 +122,8 @@ def test_sweep_delta_bar_under_gait_has_its_own_key(shipped_library, tmp_library
       "--controller-springs", "gait"), "--controller-springs: only with --controller phase"),
     (("sweep", "delta-bar", "ch6-ba", "--r", "2.2", "--kappa-bar", "0", "--controller-springs",
       "both"), "--controller-springs 'both' unknown; allowed: plant, gait"),
+    (("sweep", "push", "ch6-ba", "--push-grid", "fx=-100:100:100", "--controller-springs",
+      "gait"), "--controller-springs gait: only with --springs"),
 ])
 def test_bad_controller_springs_is_one_line_exit_2(shipped_library, tmp_library, run_cli,
                                                    args, needle):

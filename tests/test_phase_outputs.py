@@ -106,6 +106,10 @@ def test_sweep_delta_bar_with_joint_outputs_has_its_own_key(shipped_library, tmp
       "all"), "--phase-outputs 'all' unknown; allowed: torso, joints"),
     (("poincare", "ch6-ba", "--phase-outputs", "hips"),
      "--phase-outputs 'hips' unknown; allowed: torso, joints"),
+    (("sweep", "push", "ch6-ba", "--push-grid", "fx=-100:100:100", "--controller", "ffpd",
+      "--phase-outputs", "joints"), "--phase-outputs: only with --controller phase"),
+    (("sweep", "push", "slipsl-A", "--model", "slipsl", "--push-grid", "fx=-100:100:100",
+      "--phase-outputs", "joints"), "--phase-outputs do(es) not apply to --model slipsl"),
 ])
 def test_bad_phase_outputs_is_one_line_exit_2(shipped_library, tmp_library, run_cli, args,
                                               needle):

@@ -320,6 +320,12 @@ def push(
     springs: Annotated[str | None, typer.Option(
         help="phase, ffpd: the gait's biarticular springs replaced by R,KAPPA_BAR [-, Nm].")
     ] = None,
+    controller_springs: Annotated[str, typer.Option(
+        help="phase with --springs: the springs eq. 6.15 compensates, plant | gait "
+             "(docs/sweep.md).")] = "plant",
+    phase_outputs: Annotated[str, typer.Option(
+        help="phase: the outputs of eq. 6.17, torso | joints (docs/chapter6.md).")
+                             ] = "torso",
     duration: Annotated[float, typer.Option(
         help="Simulated time [s] (default max(10, t1 + 5)).")] = 10.0,
     workers: Annotated[int, typer.Option(help=_WORKERS_HELP)] = 1,
@@ -341,6 +347,7 @@ def push(
       bipedcli sweep push ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
       bipedcli sweep push slipsl-A --model vslipsl --push-grid fx=-150:150:25,fy=-150:150:25
       bipedcli --json sweep push ch6-ba --push-grid fx=-300:0:100 --executor dask --workers 2
+      bipedcli sweep push ch6-ba --push-grid fx=-200:200:100 --phase-outputs joints
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.analysis.pushmap import parse_push_grid, parse_push_window
@@ -357,13 +364,17 @@ def push(
         from bipedcli.simulate.springs import parse_springs
 
         base = RunRequest(gait=gait, controller=controller, gains=gains, duration=duration,
-                          springs=parse_springs(springs))
+                          springs=parse_springs(springs),
+                          controller_springs=controller_springs, phase_outputs=phase_outputs)
     else:
         from bipedcli.simulate.template import TemplateRequest
 
         bad = [flag for flag, given in (("--controller", controller != "phase"),
                                         ("--gains", gains is not None),
-                                        ("--springs", springs is not None)) if given]
+                                        ("--springs", springs is not None),
+                                        ("--controller-springs", controller_springs != "plant"),
+                                        ("--phase-outputs", phase_outputs != "torso"))
+               if given]
         if bad:
             raise InputError(f"{', '.join(bad)} do(es) not apply to --model {model} "
                              "(template runs)")
