@@ -92,8 +92,8 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     assert set(rows) == {"ch6-flat", "ch6-sr-flat", "ch6-rough", "ch6-delta-bar",
                          "ch6-delta-bar-thesis-rules", "ch6-delta-bar-knee-stop",
                          "ch6-delta-bar-default-start", "ch6-delta-bar-joints",
-                         "ch6-delta-bar-joints-thesis-rules", "ch6-soft-works",
-                         "ch6-soft-fails"}
+                         "ch6-delta-bar-joints-thesis-rules", "ch6-delta-bar-joints-knee-stop",
+                         "ch6-soft-works", "ch6-soft-fails"}
     assert rows.pop("ch6-delta-bar-thesis-rules")["agrees"] is None
     assert rows.pop("ch6-delta-bar-knee-stop")["agrees"] is None
     lib = open_library(tmp_library)
@@ -104,7 +104,8 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
         assert sw.spec["search"] == search
         assert sw.spec["base"]["spec"]["gait"] == lib.get("ch6-ba-default-start").id
     for key, rules in (("ch6-delta-bar-joints", "strict"),
-                       ("ch6-delta-bar-joints-thesis-rules", "thesis")):
+                       ("ch6-delta-bar-joints-thesis-rules", "thesis"),
+                       ("ch6-delta-bar-joints-knee-stop", "knee-stop")):
         row = rows.pop(key)
         assert row["agrees"] is None and set(row["runs"]) == {"sweep", "step"}
         for label, search in (("sweep", "bisect"), ("step", "step")):
@@ -132,10 +133,10 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     assert len({json.dumps(s["springs"], sort_keys=True) for s in specs}) == 3  # springs differ
     n_runs = len({eid for r in rows.values() for eid in r["runs"].values()})
     assert n_runs == 1 + 3 + 4 + 2
-    # and the ten sweeps (strict, thesis, knee-stop; strict by stepping; ch6-ba-default-start
-    # strict by bisection and by stepping; joint outputs under strict and thesis rules, each
-    # by both searches), runs not stored
-    assert len(_entries(tmp_library)) == n_runs + 10
+    # and the twelve sweeps (strict, thesis, knee-stop; strict by stepping;
+    # ch6-ba-default-start strict by bisection and by stepping; joint outputs under each
+    # rule set by both searches), runs not stored
+    assert len(_entries(tmp_library)) == n_runs + 12
 
 
 def test_cli_markdown_and_bad_chapter(shipped_library: Path, tmp_library: Path,

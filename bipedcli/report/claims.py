@@ -326,15 +326,15 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
                                                           search="step"))))
 
     # both searches under the other reading of eq. 6.17's outputs, the four actuated joint
-    # angles (bipedcli.control.phase.PHASE_OUTPUTS), under the default and the thesis's fall
-    # rules (docs/chapter6.md "The outputs of eq. 6.17")
+    # angles (bipedcli.control.phase.PHASE_OUTPUTS), under each fall-rule set
+    # (docs/chapter6.md "The outputs of eq. 6.17")
     joint_sweeps = {
         name: tuple((label, SweepAsk(RunRequest("ch6-ba", "phase", limits=FALL_RULES[name],
                                                 phase_outputs="joints"),
                                      DeltaBarGrid(**springs_axis, seeds=all_seeds,
                                                   search=search)))
                     for label, search in (("sweep", "bisect"), ("step", "step")))
-        for name in ("strict", "thesis")}
+        for name in FALL_RULES}
 
     def delta_bar(m: dict[str, Metrics], rules: str) -> tuple[str, bool | None]:
         d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
@@ -392,7 +392,8 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
                 "(--phase-outputs joints) instead of the absolute torso angle and three joint "
                 "angles", joint_sweeps[rules], thesis_db,
                 lambda m, rules=rules: delta_bar(m, rules))
-          for rules, suffix in (("strict", ""), ("thesis", "-thesis-rules"))),
+          for rules, suffix in (("strict", ""), ("thesis", "-thesis-rules"),
+                                ("knee-stop", "-knee-stop"))),
         Claim("ch6-soft-works", 6, f"soft ground k = {works['k']:g} N/m, d = {works['d']:g} "
               "N s/m, 10 s",
               (("soft", RunRequest("ch6-ba", "phase", ground="soft", k=works["k"],
