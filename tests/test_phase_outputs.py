@@ -119,3 +119,18 @@ def test_bad_phase_outputs_is_one_line_exit_2(shipped_library, tmp_library, run_
     assert len(res.stderr.strip().splitlines()) == 1
     assert not (tmp_library / "entries").is_dir() or not any(
         (tmp_library / "entries").iterdir())
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "not traced (2026-12-22): on soft ground with joint outputs the compiled and the Python "
+    "engines part after the first touch-down (states 3.4e-4 apart within 1.5 s); "
+    "with torso outputs on soft ground they agree to 2.5e-10 and with joint outputs on rigid "
+    "ground to 1e-8, and a 1e-6 change of atol moves the compiled run by only 5e-8"))
+def test_both_engines_agree_with_joint_outputs_on_soft_ground(shipped_library,
+                                                              simulate_both_engines):
+    compiled, python = simulate_both_engines(
+        "ch6-ba", "--phase-outputs", "joints", "--ground", "soft", "--k", "90e3",
+        "--duration", "1.5")
+    n = min(compiled.array("x").shape[0], python.array("x").shape[0])
+    np.testing.assert_allclose(python.array("x")[:n], compiled.array("x")[:n], rtol=0,
+                               atol=1e-8)
