@@ -66,6 +66,56 @@ def run_cli() -> Callable[..., object]:
 
 
 @pytest.fixture
+def simulate_ch6_ba(run_cli) -> Callable[..., tuple[dict, object]]:
+    """``simulate_ch6_ba(lib, *options, duration="2")``: ``bipedcli --json simulate ch6-ba``
+    into ``lib``; returns the JSON output and the stored run entry."""
+    import json
+
+    from bipedcli.store import open_library
+
+    def simulate(lib: Path, *extra: str, duration: str = "2") -> tuple[dict, object]:
+        res = run_cli("--library", str(lib), "--json", "simulate", "ch6-ba", "--duration",
+                      duration, *extra)
+        assert res.exit_code == 0, res.output
+        out = json.loads(res.stdout)
+        return out, open_library(lib).get(out["id"])
+
+    return simulate
+
+
+@pytest.fixture
+def tiny_delta_bar(run_cli, tmp_library: Path) -> Callable[..., dict]:
+    """``tiny_delta_bar(*options)``: the JSON of a one-point delta-bar sweep of ch6-ba (r 2.2,
+    no springs, seed 0, a 5 cm grid of 1 s runs, no rough SR) in ``tmp_library``."""
+    import json
+
+    def sweep(*extra: str) -> dict:
+        res = run_cli("--library", str(tmp_library), "--json", "sweep", "delta-bar", "ch6-ba",
+                      "--r", "2.2", "--kappa-bar", "0", "--seeds", "0", "--resolution",
+                      "0.05", "--duration", "1", "--sr-delta", "0", *extra)
+        assert res.exit_code == 0, res.output
+        return json.loads(res.stdout)
+
+    return sweep
+
+
+@pytest.fixture
+def refused(run_cli, tmp_library: Path) -> Callable[..., None]:
+    """``refused(*args, needle=...)``: the command exits 2 with one ``error:`` line naming
+    ``needle`` and writes no entry to ``tmp_library``."""
+
+    def check(*args: str, needle: str) -> None:
+        res = run_cli("--library", str(tmp_library), *args)
+        assert res.exit_code == 2, res.output
+        assert res.stderr.startswith("error:") and needle in res.stderr, res.stderr
+        assert len(res.stderr.strip().splitlines()) == 1
+        assert not (tmp_library / "entries").is_dir() or not any(
+            (tmp_library / "entries").iterdir())
+
+    return check
+
+
+@pytest.fixture
 def simulate_both_engines(run_cli, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
                           ) -> Callable[..., list[object]]:
     """``simulate_both_engines(*args)``: the same ``bipedcli --json simulate ARGS`` through the

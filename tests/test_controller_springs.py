@@ -4,24 +4,15 @@ biarticular springs were replaced (``--springs``), through the real CLI on the s
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from bipedcli.store import Entry, open_library
+from bipedcli.store import open_library
 
 #: Arrays of a run entry that describe the motion and the inputs.
 MOTION = ("t", "x", "u", "phase", "segment", "points", "touchdowns")
-
-
-def _run(run_cli, lib: Path, *extra: str, duration: str = "3") -> tuple[dict, Entry]:
-    res = run_cli("--library", str(lib), "--json", "simulate", "ch6-ba", "--duration",
-                  duration, *extra)
-    assert res.exit_code == 0, res.output
-    out = json.loads(res.stdout)
-    return out, open_library(lib).get(out["id"])
 
 
 def _own_springs(lib: Path) -> str:
@@ -32,36 +23,40 @@ def _own_springs(lib: Path) -> str:
 
 
 def test_with_the_gaits_own_springs_both_readings_are_the_same_run(shipped_library,
-                                                                    tmp_library, run_cli):
+                                                                    tmp_library,
+                                                                    simulate_ch6_ba):
     own = _own_springs(tmp_library)
-    plant, e_plant = _run(run_cli, tmp_library, "--springs", own)
-    gait, e_gait = _run(run_cli, tmp_library, "--springs", own, "--controller-springs", "gait")
+    plant, e_plant = simulate_ch6_ba(tmp_library, "--springs", own, duration="3")
+    gait, e_gait = simulate_ch6_ba(tmp_library, "--springs", own, "--controller-springs",
+                                   "gait", duration="3")
     # the reading is in the key only when not the default: every earlier run keeps its id
     assert "springs" not in plant["spec"]["controller"]
     assert gait["spec"]["controller"]["springs"] == "gait" and gait["id"] != plant["id"]
-    explicit, _ = _run(run_cli, tmp_library, "--springs", own, "--controller-springs", "plant")
+    explicit, _ = simulate_ch6_ba(tmp_library, "--springs", own, "--controller-springs",
+                                  "plant", duration="3")
     assert explicit["id"] == plant["id"]
     for name in MOTION:
         np.testing.assert_array_equal(e_gait.array(name), e_plant.array(name), err_msg=name)
 
 
 def test_under_gait_the_swapped_springs_change_the_motion_without_saturation(
-        shipped_library, tmp_library, run_cli):
+        shipped_library, tmp_library, simulate_ch6_ba):
     # plant: eq. 6.15 cancels any springs exactly, the motion is the same for every set
-    _, e_105 = _run(run_cli, tmp_library, "--springs", "2.2,105")
-    _, e_0 = _run(run_cli, tmp_library, "--springs", "2.2,0")
+    _, e_105 = simulate_ch6_ba(tmp_library, "--springs", "2.2,105", duration="3")
+    _, e_0 = simulate_ch6_ba(tmp_library, "--springs", "2.2,0", duration="3")
     assert e_105.metrics["saturated_fraction"] == 0.0 == e_0.metrics["saturated_fraction"]
     # (to the integrator's tolerance: the link angles agree to 1e-7 rad over 3 s)
     np.testing.assert_allclose(e_105.array("x")[:, :5], e_0.array("x")[:, :5], atol=1e-6)
     # gait: the controller compensates the gait's springs (r 1.82, kappa_bar 29.8 Nm), the
     # robot has none; the mismatch moves the robot though no actuator saturates
-    g0, e_g0 = _run(run_cli, tmp_library, "--springs", "2.2,0", "--controller-springs", "gait")
+    g0, e_g0 = simulate_ch6_ba(tmp_library, "--springs", "2.2,0", "--controller-springs",
+                               "gait", duration="3")
     assert g0["status"] == "ok" and e_g0.metrics["saturated_fraction"] == 0.0
     n = min(e_g0.array("x").shape[0], e_0.array("x").shape[0])
     assert np.max(np.abs(e_g0.array("x")[:n, :5] - e_0.array("x")[:n, :5])) > 1e-2
     assert e_g0.metrics["tracking_rms"] > 1.2 * e_0.metrics["tracking_rms"]
-    _, e_g105 = _run(run_cli, tmp_library, "--springs", "2.2,105", "--controller-springs",
-                     "gait")
+    _, e_g105 = simulate_ch6_ba(tmp_library, "--springs", "2.2,105", "--controller-springs",
+                                "gait", duration="3")
     n = min(e_g105.array("x").shape[0], e_105.array("x").shape[0])
     assert np.max(np.abs(e_g105.array("x")[:n, :5] - e_105.array("x")[:n, :5])) > 1e-2
     # the run records the robot's springs; the controller's are the gait's
@@ -69,12 +64,13 @@ def test_under_gait_the_swapped_springs_change_the_motion_without_saturation(
     assert e_g0.array("p_model")[0] == 0.0
 
 
-def test_both_engines_agree_under_gait(shipped_library, tmp_library, run_cli, monkeypatch):
+def test_both_engines_agree_under_gait(shipped_library, tmp_library, simulate_ch6_ba,
+                                       monkeypatch):
     args = ("--springs", "2.2,105", "--controller-springs", "gait", "--terrain", "rough",
             "--delta", "0.03", "--seed", "2")
-    compiled, e_c = _run(run_cli, tmp_library, *args, duration="1.5")
+    compiled, e_c = simulate_ch6_ba(tmp_library, *args, duration="1.5")
     monkeypatch.setenv("BIPEDCLI_ENGINE", "python")
-    python, e_p = _run(run_cli, tmp_library / "py", *args, duration="1.5")
+    python, e_p = simulate_ch6_ba(tmp_library / "py", *args, duration="1.5")
     assert python["id"] == compiled["id"]  # the engine is not part of the run
     assert e_c.solver["engine"] == "compiled" and e_p.solver["engine"] == "python"
     assert e_p.status == e_c.status and e_p.metrics["steps"] == e_c.metrics["steps"]
@@ -84,12 +80,12 @@ def test_both_engines_agree_under_gait(shipped_library, tmp_library, run_cli, mo
 
 
 def test_poincare_of_a_run_keeps_its_springs_and_reading(shipped_library, tmp_library,
-                                                         run_cli):
+                                                         simulate_ch6_ba):
     from bipedcli.analysis.poincare_run import run_request_of
     from bipedcli.simulate.runs import prepare
 
-    out, entry = _run(run_cli, tmp_library, "--springs", "2.2,105", "--controller-springs",
-                      "gait", duration="1")
+    out, entry = simulate_ch6_ba(tmp_library, "--springs", "2.2,105", "--controller-springs",
+                                 "gait", duration="1")
     req = run_request_of(entry)
     assert (req.springs, req.controller_springs) == ((2.2, 105.0), "gait")
     spec = prepare(req, open_library(tmp_library)).spec
@@ -97,16 +93,9 @@ def test_poincare_of_a_run_keeps_its_springs_and_reading(shipped_library, tmp_li
     assert spec["controller"] == out["spec"]["controller"]
 
 
-def test_sweep_delta_bar_under_gait_has_its_own_key(shipped_library, tmp_library, run_cli):
-    common = ("--library", str(tmp_library), "--json", "sweep", "delta-bar", "ch6-ba",
-              "--r", "2.2", "--kappa-bar", "0", "--seeds", "0", "--resolution", "0.05",
-              "--duration", "1", "--sr-delta", "0")
-    res = run_cli(*common, "--controller-springs", "gait")
-    assert res.exit_code == 0, res.output
-    gait = json.loads(res.stdout)
-    res = run_cli(*common)
-    assert res.exit_code == 0, res.output
-    plant = json.loads(res.stdout)
+def test_sweep_delta_bar_under_gait_has_its_own_key(shipped_library, tiny_delta_bar):
+    gait = tiny_delta_bar("--controller-springs", "gait")
+    plant = tiny_delta_bar()
     assert gait["id"] != plant["id"] and not plant["cached"]
     assert gait["spec"]["base"]["spec"]["controller"]["springs"] == "gait"
     assert "springs" not in plant["spec"]["base"]["spec"]["controller"]
@@ -125,11 +114,5 @@ def test_sweep_delta_bar_under_gait_has_its_own_key(shipped_library, tmp_library
     (("sweep", "push", "ch6-ba", "--push-grid", "fx=-100:100:100", "--controller-springs",
       "gait"), "--controller-springs gait: only with --springs"),
 ])
-def test_bad_controller_springs_is_one_line_exit_2(shipped_library, tmp_library, run_cli,
-                                                   args, needle):
-    res = run_cli("--library", str(tmp_library), *args)
-    assert res.exit_code == 2, res.output
-    assert res.stderr.startswith("error:") and needle in res.stderr, res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1
-    assert not (tmp_library / "entries").is_dir() or not any(
-        (tmp_library / "entries").iterdir())
+def test_bad_controller_springs_is_one_line_exit_2(shipped_library, refused, args, needle):
+    refused(*args, needle=needle)

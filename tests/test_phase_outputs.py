@@ -3,21 +3,10 @@ CLI on the shipped ``ch6-ba`` (short runs, real HDF5 entries) and on the model i
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from bipedcli.store import Entry, open_library
-
-
-def _run(run_cli, lib: Path, *extra: str, duration: str = "2") -> tuple[dict, Entry]:
-    res = run_cli("--library", str(lib), "--json", "simulate", "ch6-ba", "--duration",
-                  duration, *extra)
-    assert res.exit_code == 0, res.output
-    out = json.loads(res.stdout)
-    return out, open_library(lib).get(out["id"])
+from bipedcli.store import open_library
 
 
 def test_joint_outputs_are_the_actuated_joint_angles(shipped_library) -> None:
@@ -38,13 +27,14 @@ def test_joint_outputs_are_the_actuated_joint_angles(shipped_library) -> None:
 
 
 def test_the_reading_is_a_different_run_and_both_cancel_the_springs(shipped_library,
-                                                                      tmp_library, run_cli):
-    torso, e_torso = _run(run_cli, tmp_library)
-    joints, e_joints = _run(run_cli, tmp_library, "--phase-outputs", "joints")
+                                                                      tmp_library,
+                                                                      simulate_ch6_ba):
+    torso, e_torso = simulate_ch6_ba(tmp_library)
+    joints, e_joints = simulate_ch6_ba(tmp_library, "--phase-outputs", "joints")
     # in the key only when not the outputs of the runs before the option existed
     assert "outputs" not in torso["spec"]["controller"]
     assert joints["spec"]["controller"]["outputs"] == "joints" and joints["id"] != torso["id"]
-    explicit, _ = _run(run_cli, tmp_library, "--phase-outputs", "torso")
+    explicit, _ = simulate_ch6_ba(tmp_library, "--phase-outputs", "torso")
     assert explicit["id"] == torso["id"]
     # on the gait both track the same reference; off it (after the first impact's small
     # mismatch) the zero dynamics differ, so the motions part
@@ -53,8 +43,8 @@ def test_the_reading_is_a_different_run_and_both_cancel_the_springs(shipped_libr
     assert e_joints.status == "ok"
     # eq. 6.15 cancels any springs under either reading: without saturation the motion does
     # not depend on them (the springs act only through the torque limit)
-    _, e_105 = _run(run_cli, tmp_library, "--phase-outputs", "joints", "--springs", "2.2,105")
-    _, e_0 = _run(run_cli, tmp_library, "--phase-outputs", "joints", "--springs", "2.2,0")
+    _, e_105 = simulate_ch6_ba(tmp_library, "--phase-outputs", "joints", "--springs", "2.2,105")
+    _, e_0 = simulate_ch6_ba(tmp_library, "--phase-outputs", "joints", "--springs", "2.2,0")
     assert e_105.metrics["saturated_fraction"] == 0.0 == e_0.metrics["saturated_fraction"]
     np.testing.assert_allclose(e_105.array("x")[:, :5], e_0.array("x")[:, :5], atol=1e-6)
     assert not np.allclose(e_105.array("u"), e_0.array("u"), atol=1.0)  # the motors' share
@@ -70,28 +60,20 @@ def test_both_engines_agree_with_joint_outputs(shipped_library, simulate_both_en
     np.testing.assert_allclose(python.array("x"), compiled.array("x"), rtol=0, atol=1e-8)
 
 
-def test_poincare_of_a_run_keeps_its_outputs(shipped_library, tmp_library, run_cli):
+def test_poincare_of_a_run_keeps_its_outputs(shipped_library, tmp_library, simulate_ch6_ba):
     from bipedcli.analysis.poincare_run import run_request_of
     from bipedcli.simulate.runs import prepare
 
-    out, entry = _run(run_cli, tmp_library, "--phase-outputs", "joints", duration="1")
+    out, entry = simulate_ch6_ba(tmp_library, "--phase-outputs", "joints", duration="1")
     req = run_request_of(entry)
     assert req.phase_outputs == "joints"
     assert prepare(req, open_library(tmp_library)).spec["controller"] == out["spec"][
         "controller"]
 
 
-def test_sweep_delta_bar_with_joint_outputs_has_its_own_key(shipped_library, tmp_library,
-                                                            run_cli):
-    common = ("--library", str(tmp_library), "--json", "sweep", "delta-bar", "ch6-ba",
-              "--r", "2.2", "--kappa-bar", "0", "--seeds", "0", "--resolution", "0.05",
-              "--duration", "1", "--sr-delta", "0")
-    res = run_cli(*common, "--phase-outputs", "joints")
-    assert res.exit_code == 0, res.output
-    joints = json.loads(res.stdout)
-    res = run_cli(*common)
-    assert res.exit_code == 0, res.output
-    torso = json.loads(res.stdout)
+def test_sweep_delta_bar_with_joint_outputs_has_its_own_key(shipped_library, tiny_delta_bar):
+    joints = tiny_delta_bar("--phase-outputs", "joints")
+    torso = tiny_delta_bar()
     assert joints["id"] != torso["id"] and not torso["cached"]
     assert joints["spec"]["base"]["spec"]["controller"]["outputs"] == "joints"
     assert "outputs" not in torso["spec"]["base"]["spec"]["controller"]
@@ -111,14 +93,8 @@ def test_sweep_delta_bar_with_joint_outputs_has_its_own_key(shipped_library, tmp
     (("sweep", "push", "slipsl-A", "--model", "slipsl", "--push-grid", "fx=-100:100:100",
       "--phase-outputs", "joints"), "--phase-outputs do(es) not apply to --model slipsl"),
 ])
-def test_bad_phase_outputs_is_one_line_exit_2(shipped_library, tmp_library, run_cli, args,
-                                              needle):
-    res = run_cli("--library", str(tmp_library), *args)
-    assert res.exit_code == 2, res.output
-    assert res.stderr.startswith("error:") and needle in res.stderr, res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1
-    assert not (tmp_library / "entries").is_dir() or not any(
-        (tmp_library / "entries").iterdir())
+def test_bad_phase_outputs_is_one_line_exit_2(shipped_library, refused, args, needle):
+    refused(*args, needle=needle)
 
 
 def test_both_engines_on_soft_ground_agree_to_the_first_touchdown(shipped_library,
