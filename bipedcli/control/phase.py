@@ -103,16 +103,13 @@ def task_matrix(model: FiveLinkModel, outputs: str = "torso") -> ca.DM:
     if outputs not in PHASE_OUTPUTS:
         raise InputError(f"--phase-outputs {outputs!r} unknown; allowed: "
                          f"{', '.join(PHASE_OUTPUTS)}")
-    n = model.n_q
-    T = ca.DM.zeros(4, n)
-    # joint angles (conventions.md): knee_st = th1 - th2, hip_sw = th5 - th3,
-    # knee_sw = th4 - th3, hip_st = th5 - th2; torso = th5
-    T[0, 0], T[0, 1] = 1.0, -1.0
-    T[1, 4], T[1, 2] = 1.0, -1.0
-    T[2, 3], T[2, 2] = 1.0, -1.0
-    T[3, 4] = 1.0
-    if outputs == "joints":
-        T[3, 1] = -1.0
+    # the actuated joint angles' rows, T = S^T (S = d phi / d q^T, constant for absolute link
+    # angles; conventions.md): knee_st = th1 - th2, hip_sw = th5 - th3, knee_sw = th4 - th3,
+    # hip_st = th5 - th2
+    T = ca.DM(np.asarray(model.input_matrix(np.zeros(model.n_q)), dtype=float)[:, :4].T)
+    if outputs == "torso":
+        T[3, :] = 0.0
+        T[3, 4] = 1.0  # the absolute torso angle th5 instead of the stance hip
     return T
 
 
