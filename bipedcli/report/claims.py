@@ -318,23 +318,22 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
               for name in FALL_RULES}
     stepping = SweepAsk(RunRequest("ch6-ba", "phase"),
                         DeltaBarGrid(**springs_axis, seeds=all_seeds, search="step"))
+
+    def searches(req: RunRequest) -> tuple[tuple[str, SweepAsk], ...]:
+        """Bisection (``sweep``) and the thesis's stepping search (``step``) of ``req``."""
+        return tuple((label, SweepAsk(req, DeltaBarGrid(**springs_axis, seeds=all_seeds,
+                                                        search=search)))
+                     for label, search in (("sweep", "bisect"), ("step", "step")))
+
     # the same two searches on the problem's other local optimum, the solve from the default
     # guess alone (reference ch6-ba-default-start; docs/chapter6.md "Which local optimum")
-    other = RunRequest("ch6-ba-default-start", "phase")
-    other_sweeps = (("sweep", SweepAsk(other, DeltaBarGrid(**springs_axis, seeds=all_seeds))),
-                    ("step", SweepAsk(other, DeltaBarGrid(**springs_axis, seeds=all_seeds,
-                                                          search="step"))))
-
-    # both searches under the other reading of eq. 6.17's outputs, the four actuated joint
-    # angles (bipedcli.control.phase.PHASE_OUTPUTS), under each fall-rule set
-    # (docs/chapter6.md "The outputs of eq. 6.17")
-    joint_sweeps = {
-        name: tuple((label, SweepAsk(RunRequest("ch6-ba", "phase", limits=FALL_RULES[name],
-                                                phase_outputs="joints"),
-                                     DeltaBarGrid(**springs_axis, seeds=all_seeds,
-                                                  search=search)))
-                    for label, search in (("sweep", "bisect"), ("step", "step")))
-        for name in FALL_RULES}
+    other_sweeps = searches(RunRequest("ch6-ba-default-start", "phase"))
+    # and under the other reading of eq. 6.17's outputs, the four actuated joint angles
+    # (bipedcli.control.phase.PHASE_OUTPUTS), under each fall-rule set (docs/chapter6.md
+    # "The outputs of eq. 6.17")
+    joint_sweeps = {name: searches(RunRequest("ch6-ba", "phase", limits=FALL_RULES[name],
+                                              phase_outputs="joints"))
+                    for name in FALL_RULES}
 
     def delta_bar(m: dict[str, Metrics], rules: str) -> tuple[str, bool | None]:
         d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
