@@ -70,7 +70,8 @@ def test_simulate_finds_its_own_stepping_down_gait(shipped_library, tmp_library,
 def test_claims_of_chapter_6_list_it_by_both_searches(shipped_library, tmp_library) -> None:
     rows = cl.evaluate(cl.select(6), tmp_library, cached_only=True)  # computes nothing
     keys = [r["key"] for r in rows]
-    assert keys.index("ch6-delta-bar-default-start") == keys.index("ch6-delta-bar-knee-stop") + 1
+    assert keys.index("ch6-delta-bar-default-start") == keys.index(
+        "ch6-delta-bar-torso-thesis-rules") + 1
     row = rows[keys.index("ch6-delta-bar-default-start")]
     assert NAME in row["claim"] and "default guess only" in row["claim"]
     assert row["thesis"] == rows[keys.index("ch6-delta-bar")]["thesis"]
@@ -90,6 +91,6 @@ def test_default_start_claim_reads_both_searches_without_a_verdict() -> None:
     text, agrees = claim.ours({"sweep": {"delta_bar": bis}, "step": {"delta_bar": step}})
     assert agrees is None
     assert text.startswith("2.00 cm / 5.00 cm (+150 %), seeds 0-9, bisection")
-    assert "fall rules 'strict'" in text
+    assert "fall rules 'knee-stop'" in text
     assert "stepping search on seeds 0-9: 2.00 / 4.90 cm" in text
     assert "differs on 1 of 20 searches" in text

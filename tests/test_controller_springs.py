@@ -41,21 +41,23 @@ def test_with_the_gaits_own_springs_both_readings_are_the_same_run(shipped_libra
 
 def test_under_gait_the_swapped_springs_change_the_motion_without_saturation(
         shipped_library, tmp_library, simulate_ch6_ba):
+    torso = ("--phase-outputs", "torso")  # the outputs this was measured with
     # plant: eq. 6.15 cancels any springs exactly, the motion is the same for every set
-    _, e_105 = simulate_ch6_ba(tmp_library, "--springs", "2.2,105", duration="3")
-    _, e_0 = simulate_ch6_ba(tmp_library, "--springs", "2.2,0", duration="3")
+    _, e_105 = simulate_ch6_ba(tmp_library, *torso, "--springs", "2.2,105", duration="3")
+    _, e_0 = simulate_ch6_ba(tmp_library, *torso, "--springs", "2.2,0", duration="3")
     assert e_105.metrics["saturated_fraction"] == 0.0 == e_0.metrics["saturated_fraction"]
     # (to the integrator's tolerance: the link angles agree to 1e-7 rad over 3 s)
     np.testing.assert_allclose(e_105.array("x")[:, :5], e_0.array("x")[:, :5], atol=1e-6)
     # gait: the controller compensates the gait's springs (r 1.82, kappa_bar 29.8 Nm), the
-    # robot has none; the mismatch moves the robot though no actuator saturates
-    g0, e_g0 = simulate_ch6_ba(tmp_library, "--springs", "2.2,0", "--controller-springs",
+    # robot has none; the mismatch moves the robot though no actuator saturates (with the
+    # default joint outputs 0.1 % of the samples saturate)
+    g0, e_g0 = simulate_ch6_ba(tmp_library, *torso, "--springs", "2.2,0", "--controller-springs",
                                "gait", duration="3")
     assert g0["status"] == "ok" and e_g0.metrics["saturated_fraction"] == 0.0
     n = min(e_g0.array("x").shape[0], e_0.array("x").shape[0])
     assert np.max(np.abs(e_g0.array("x")[:n, :5] - e_0.array("x")[:n, :5])) > 1e-2
     assert e_g0.metrics["tracking_rms"] > 1.2 * e_0.metrics["tracking_rms"]
-    _, e_g105 = simulate_ch6_ba(tmp_library, "--springs", "2.2,105", "--controller-springs",
+    _, e_g105 = simulate_ch6_ba(tmp_library, *torso, "--springs", "2.2,105", "--controller-springs",
                                 "gait", duration="3")
     n = min(e_g105.array("x").shape[0], e_105.array("x").shape[0])
     assert np.max(np.abs(e_g105.array("x")[:n, :5] - e_105.array("x")[:n, :5])) > 1e-2

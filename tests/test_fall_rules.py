@@ -50,9 +50,11 @@ def test_bad_fall_rules_are_one_line_errors(rules: str, items: tuple[str, ...]) 
 def test_a_fall_only_the_strict_set_calls(shipped_library, tmp_library, run_cli) -> None:
     """Shipped ch6-ba on rough terrain (delta 7 cm, seed 1): the swing knee passes the strict
     set's -0.1 rad at 0.37 s; the thesis set (no knee-extension rule) walks on."""
-    common = ("--terrain", "rough", "--delta", "0.07", "--seed", "1", "--duration", "1.0")
+    # the outputs these cases were found with (not the default, bipedcli.readings)
+    common = ("--terrain", "rough", "--delta", "0.07", "--seed", "1", "--duration", "1.0",
+              "--phase-outputs", "torso")
     strict = json.loads(run_cli("--library", str(tmp_library), "--json", "simulate", "ch6-ba",
-                                *common).stdout)
+                                *common, "--fall-rules", "strict").stdout)
     thesis = json.loads(run_cli("--library", str(tmp_library), "--json", "simulate", "ch6-ba",
                                 *common, "--fall-rules", "thesis").stdout)
     assert strict["outcome"] == "fell"
@@ -64,7 +66,8 @@ def test_a_fall_only_the_strict_set_calls(shipped_library, tmp_library, run_cli)
     assert thesis["id"] != strict["id"]
     # the knee rule alone decides: strict with the knee limit off walks too
     off = json.loads(run_cli("--library", str(tmp_library), "--json", "simulate", "ch6-ba",
-                             *common, "--fall-limit", "knee_min=off").stdout)
+                             *common, "--fall-rules", "strict", "--fall-limit",
+                             "knee_min=off").stdout)
     assert off["outcome"] == "walked"
 
 
@@ -124,16 +127,17 @@ def test_a_knee_fall_becomes_a_knee_stop(shipped_library, tmp_library, run_cli) 
     from bipedcli.simulate.walker import ClosedLoop
     from bipedcli.store import open_library
 
-    common = ("--terrain", "rough", "--delta", "0.08", "--seed", "0", "--duration", "1.5")
+    common = ("--terrain", "rough", "--delta", "0.08", "--seed", "0", "--duration", "1.5",
+              "--phase-outputs", "torso")
     strict = json.loads(run_cli("--library", str(tmp_library), "--json", "simulate", "ch6-ba",
-                                *common).stdout)
+                                *common, "--fall-rules", "strict").stdout)
     stop = json.loads(run_cli("--library", str(tmp_library), "--json", "simulate", "ch6-ba",
                               *common, "--fall-rules", "knee-stop").stdout)
     assert strict["metrics"]["fall_rule"] == "knee_sw_hyperextended"
     assert stop["outcome"] == "walked" and stop["metrics"]["fall_rules"] == "knee-stop"
     assert stop["spec"]["limits"]["knee_stop"] == 1e4 and stop["id"] != strict["id"]
     prep = prepare(RunRequest(gait="ch6-ba", controller="phase", duration=1.5,
-                              terrain="rough", delta=0.08, seed=0,
+                              terrain="rough", delta=0.08, seed=0, phase_outputs="torso",
                               limits=fall_limits("knee-stop")), open_library())
     runs = {}
     for engine in ("python", "compiled"):

@@ -29,13 +29,14 @@ def test_joint_outputs_are_the_actuated_joint_angles(shipped_library) -> None:
 def test_the_reading_is_a_different_run_and_both_cancel_the_springs(shipped_library,
                                                                       tmp_library,
                                                                       simulate_ch6_ba):
-    torso, e_torso = simulate_ch6_ba(tmp_library)
+    torso, e_torso = simulate_ch6_ba(tmp_library, "--phase-outputs", "torso")
     joints, e_joints = simulate_ch6_ba(tmp_library, "--phase-outputs", "joints")
-    # in the key only when not the outputs of the runs before the option existed
+    # in the key only when not the outputs of the runs before the option existed (torso),
+    # so every earlier run keeps its id; the default is joints (bipedcli.readings)
     assert "outputs" not in torso["spec"]["controller"]
     assert joints["spec"]["controller"]["outputs"] == "joints" and joints["id"] != torso["id"]
-    explicit, _ = simulate_ch6_ba(tmp_library, "--phase-outputs", "torso")
-    assert explicit["id"] == torso["id"]
+    default, _ = simulate_ch6_ba(tmp_library)
+    assert default["id"] == joints["id"]
     # on the gait both track the same reference; off it (after the first impact's small
     # mismatch) the zero dynamics differ, so the motions part
     n = min(e_torso.array("x").shape[0], e_joints.array("x").shape[0])
@@ -72,9 +73,10 @@ def test_poincare_of_a_run_keeps_its_outputs(shipped_library, tmp_library, simul
 
 
 def test_sweep_delta_bar_with_joint_outputs_has_its_own_key(shipped_library, tiny_delta_bar):
+    torso = tiny_delta_bar("--phase-outputs", "torso")
     joints = tiny_delta_bar("--phase-outputs", "joints")
-    torso = tiny_delta_bar()
-    assert joints["id"] != torso["id"] and not torso["cached"]
+    assert joints["id"] != torso["id"] and not joints["cached"]
+    assert tiny_delta_bar()["id"] == joints["id"]  # the default (bipedcli.readings)
     assert joints["spec"]["base"]["spec"]["controller"]["outputs"] == "joints"
     assert "outputs" not in torso["spec"]["base"]["spec"]["controller"]
 
@@ -82,16 +84,16 @@ def test_sweep_delta_bar_with_joint_outputs_has_its_own_key(shipped_library, tin
 @pytest.mark.parametrize("args, needle", [
     (("simulate", "ch6-ba", "--phase-outputs", "torque"),
      "--phase-outputs 'torque' unknown; allowed: torso, joints"),
-    (("simulate", "ch6-ba", "--controller", "ffpd", "--phase-outputs", "joints"),
+    (("simulate", "ch6-ba", "--controller", "ffpd", "--phase-outputs", "torso"),
      "--phase-outputs: only with --controller phase"),
     (("sweep", "delta-bar", "ch6-ba", "--r", "2.2", "--kappa-bar", "0", "--phase-outputs",
       "all"), "--phase-outputs 'all' unknown; allowed: torso, joints"),
     (("poincare", "ch6-ba", "--phase-outputs", "hips"),
      "--phase-outputs 'hips' unknown; allowed: torso, joints"),
     (("sweep", "push", "ch6-ba", "--push-grid", "fx=-100:100:100", "--controller", "ffpd",
-      "--phase-outputs", "joints"), "--phase-outputs: only with --controller phase"),
+      "--phase-outputs", "torso"), "--phase-outputs: only with --controller phase"),
     (("sweep", "push", "slipsl-A", "--model", "slipsl", "--push-grid", "fx=-100:100:100",
-      "--phase-outputs", "joints"), "--phase-outputs do(es) not apply to --model slipsl"),
+      "--phase-outputs", "torso"), "--phase-outputs do(es) not apply to --model slipsl"),
 ])
 def test_bad_phase_outputs_is_one_line_exit_2(shipped_library, refused, args, needle):
     refused(*args, needle=needle)

@@ -67,10 +67,12 @@ def test_gain_sets_give_verdicts_on_the_ch4_gait(shipped_library, run_cli, lib):
 
 
 def test_basin_probe_runs_in_processes(shipped_library, run_cli, lib):
-    # ch6-ba (T = 0.41 s) contracts by its largest multiplier 0.83 per step, so a sample
-    # returns within the probe's 1e-3 after its 10 steps from perturbations below about 0.006
+    # ch6-ba (T = 0.41 s) with the torso outputs contracts by its largest multiplier 0.83 per
+    # step, so a sample returns within the probe's 1e-3 after its 10 steps from perturbations
+    # below about 0.006 (with the default joint outputs 0.89: 0.89**10 = 0.31, a smaller basin
+    # at this tolerance)
     out = _poincare(run_cli, lib, "ch6-ba", "--perturb", "2", "--scale", "0.0005",
-                    "--workers", "2")
+                    "--workers", "2", "--phase-outputs", "torso")
     assert out["metrics"]["basin_fraction"] == 1.0
 
 
@@ -107,8 +109,12 @@ def test_a_run_that_fell_is_rejected_clearly(shipped_library, run_cli, lib):
 def test_zero_dynamics_multiplier_for_phase_control_only(shipped_library, run_cli, lib, tmp_path):
     out = _poincare(run_cli, lib, "ch6-ba", "--zero-dynamics")
     zd = out["metrics"]["zero_dynamics_multiplier"]
-    assert 0 < zd < 1 and out["metrics"]["zero_dynamics_refinement"] < 1e-4
-    assert out["metrics"]["section_converged"] is True
+    m = out["metrics"]
+    assert 0 < zd < 1 and m["zero_dynamics_refinement"] < 1e-4
+    assert m["fixed_point_residual"] < 1e-10 and m["max_modulus"] < 1
+    # the run's own section points approach the fixed point by the largest multiplier per
+    # step (0.89 with the default joint outputs: 12 steps end 2.6e-3 away, not within 1e-3)
+    assert m["section_converged"] is (m["last_distance"] < 1e-3)
     other = tmp_path / "lib"
     res = run_cli("--library", str(other), "poincare", "ch4-min-sr-ba", "--controller", "ffpd",
                   "--zero-dynamics")

@@ -79,7 +79,7 @@ def test_cli_chapter_4_runs_once_then_reads_the_library(shipped_library: Path,
     assert _entries(tmp_library) == files
 
 
-@pytest.mark.heavy  # six delta-bar sweeps of the 0.41 s gaits (two by stepping): minutes
+@pytest.mark.heavy  # fourteen delta-bar sweeps of the 0.41 s gaits (seven by stepping): minutes
 def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_library: Path,
                                                 run_cli) -> None:
     """Rough ground, soft ground, springs replaced and delta-bar sweeps (of ch6-ba and of
@@ -89,13 +89,14 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
                   "6", "--workers", "2")
     assert res.exit_code == 0, res.output
     rows = {r["key"]: r for r in json.loads(res.stdout)}
-    assert set(rows) == {"ch6-flat", "ch6-sr-flat", "ch6-rough", "ch6-delta-bar",
-                         "ch6-delta-bar-thesis-rules", "ch6-delta-bar-knee-stop",
-                         "ch6-delta-bar-default-start", "ch6-delta-bar-joints",
-                         "ch6-delta-bar-joints-thesis-rules", "ch6-delta-bar-joints-knee-stop",
-                         "ch6-soft-works", "ch6-soft-fails"}
-    assert rows.pop("ch6-delta-bar-thesis-rules")["agrees"] is None
-    assert rows.pop("ch6-delta-bar-knee-stop")["agrees"] is None
+    readings = {"ch6-delta-bar": ("joints", "knee-stop"),
+                "ch6-delta-bar-strict": ("joints", "strict"),
+                "ch6-delta-bar-thesis-rules": ("joints", "thesis"),
+                "ch6-delta-bar-torso": ("torso", "knee-stop"),
+                "ch6-delta-bar-torso-strict": ("torso", "strict"),
+                "ch6-delta-bar-torso-thesis-rules": ("torso", "thesis")}
+    assert set(rows) == {"ch6-flat", "ch6-sr-flat", "ch6-rough", "ch6-delta-bar-default-start",
+                         "ch6-soft-works", "ch6-soft-fails", *readings}
     lib = open_library(tmp_library)
     other = rows.pop("ch6-delta-bar-default-start")
     assert other["agrees"] is None and set(other["runs"]) == {"sweep", "step"}
@@ -103,16 +104,14 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
         sw = lib.get(other["runs"][label])
         assert sw.spec["search"] == search
         assert sw.spec["base"]["spec"]["gait"] == lib.get("ch6-ba-default-start").id
-    for key, rules in (("ch6-delta-bar-joints", "strict"),
-                       ("ch6-delta-bar-joints-thesis-rules", "thesis"),
-                       ("ch6-delta-bar-joints-knee-stop", "knee-stop")):
-        row = rows.pop(key)
+    for key, (outputs, rules) in readings.items():
+        row = rows[key] if key == "ch6-delta-bar" else rows.pop(key)
         assert row["agrees"] is None and set(row["runs"]) == {"sweep", "step"}
         for label, search in (("sweep", "bisect"), ("step", "step")):
             sw = lib.get(row["runs"][label])
             assert sw.spec["search"] == search
             base = sw.spec["base"]["spec"]
-            assert base["controller"]["outputs"] == "joints"
+            assert base["controller"].get("outputs", "torso") == outputs
             assert limits_from_spec(base["limits"]) == FALL_RULES[rules]
     db = rows.pop("ch6-delta-bar")
     sweep = lib.get(db["runs"]["sweep"])
@@ -133,10 +132,9 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     assert len({json.dumps(s["springs"], sort_keys=True) for s in specs}) == 3  # springs differ
     n_runs = len({eid for r in rows.values() for eid in r["runs"].values()})
     assert n_runs == 1 + 3 + 4 + 2
-    # and the twelve sweeps (strict, thesis, knee-stop; strict by stepping;
-    # ch6-ba-default-start strict by bisection and by stepping; joint outputs under each
-    # rule set by both searches), runs not stored
-    assert len(_entries(tmp_library)) == n_runs + 12
+    # and the fourteen sweeps (both outputs x three rule sets, ch6-ba-default-start under the
+    # defaults; each by bisection and by stepping), runs not stored
+    assert len(_entries(tmp_library)) == n_runs + 14
 
 
 def test_cli_markdown_and_bad_chapter(shipped_library: Path, tmp_library: Path,

@@ -88,8 +88,8 @@ def test_run_figure_channels_references_limits_events(shipped_library, runs, run
     # the fall rules the run used and the gait's joint bounds, on the panels they bound
     for label in ("knee_st flexion", "knee flexions", "torso bounds (gait)",
                   "knee_st bounds (gait)", "knee_sw bounds (gait)",
-                  "fall rule (strict): |theta5| ≤ 1 rad",
-                  "fall rule (strict): knee flexion ≥ -0.1 rad"):
+                  "fall rule (knee-stop): |theta5| ≤ 1 rad",
+                  "knee stop (10000 Nm/rad) at -0.1 rad"):
         assert label in text, label
     # --channels keeps what it names; the snapshot panel only on request
     res = run_cli("--library", lib, "report", "plot", runs["ffpd"][:10], "-o", str(out),

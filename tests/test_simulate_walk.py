@@ -11,7 +11,7 @@ from bipedcli.control import FFPD, PhaseController
 from bipedcli.simulate import Push, flat, sloped
 from bipedcli.simulate.hybrid import SimOptions
 from bipedcli.simulate.runs import RunRequest, gait_model, prepare, run_metrics
-from bipedcli.simulate.walker import ClosedLoop
+from bipedcli.simulate.walker import FALL_RULES, ClosedLoop
 from bipedcli.store import open_library
 
 
@@ -24,14 +24,15 @@ def gaits(sim_gaits, monkeypatch):
     return lib, sim_gaits
 
 
-def _loop(lib, gid, controller="ffpd", terrain=None, pushes=(), options=None, gains=None):
+def _loop(lib, gid, controller="ffpd", terrain=None, pushes=(), options=None, gains=None,
+          limits=None):
     walk = lib.get(gid)
     model, p_model = gait_model(walk)
     if controller == "ffpd":
         ctrl = FFPD(model, walk, gains)
     else:
         ctrl = PhaseController(model, p_model, walk, None, gains)
-    cl = ClosedLoop(model, p_model, ctrl, terrain or flat(), pushes, options)
+    cl = ClosedLoop(model, p_model, ctrl, terrain or flat(), pushes, options, limits=limits)
     return cl, walk, model, p_model
 
 
@@ -62,7 +63,8 @@ def test_touchdown_on_terrain_and_reset(gaits, terrain):
 
 def test_passive_model_conserves_energy_between_impacts(gaits):
     lib, g = gaits
-    cl, _, model, p_model = _loop(lib, g["ch4"], gains="0,0")
+    # no knee stop (the default set's is damped)
+    cl, _, model, p_model = _loop(lib, g["ch4"], gains="0,0", limits=FALL_RULES["strict"])
     for seg in cl.ctrl.table.segments:
         seg.u_ff[:] = 0.0  # no feed-forward: a passive robot with springs
     opts = SimOptions(rtol=1e-10, atol=1e-10, max_step=math.inf, output_dt=1e-3)

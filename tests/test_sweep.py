@@ -21,8 +21,13 @@ from typer.testing import CliRunner
 from bipedcli.analysis.sweep import bisect_search, step_search
 from bipedcli.store import open_library
 
+# The readings before 2026-12-22 (torso outputs, strict rules): on this grid their outcomes
+# are monotone, so bisection and stepping agree. Under the defaults (joint outputs, knee
+# stop) they are not: at r 1, no springs, seed 0 falls at 7 cm but walks 8 cm (stepping 6 cm,
+# bisection 8 cm).
+READINGS = ("--phase-outputs", "torso", "--fall-rules", "strict")
 TINY = ("--r", "1,3", "--kappa-bar", "0,150", "--seeds", "0", "--resolution", "0.01",
-        "--duration", "5")
+        "--duration", "5", *READINGS)
 
 
 def _files(path: Path) -> list[str]:
@@ -111,16 +116,16 @@ def test_tiny_sweep_bisection_equals_stepping_and_is_cached(cli, serial, shipped
     # every search result agrees with single runs: walks at delta_bar, falls one step above
     for delta, status in ((db[0, 0, 0], "ok"), (db[0, 0, 0] + 0.01, "fell")):
         res = cli("--library", str(tmp_path / "single"), "--json", "simulate", "ch6-ba",
-                  "--springs", "1,0", "--terrain", "rough", "--delta", f"{delta:.3f}",
-                  "--seed", "0", "--duration", "5")
+                  *READINGS, "--springs", "1,0", "--terrain", "rough", "--delta",
+                  f"{delta:.3f}", "--seed", "0", "--duration", "5")
         assert json.loads(res.stdout)["status"] == status
     # Fig. 6.12's SR at delta = 2.5 cm (off the 1 cm grid: one more run per search) is the
     # single run's SR where it walks, NaN (null) where it falls or the point fell on flat
     srr = out["sr_rough"]
     assert out["metrics"]["sr_delta"] == 0.025 and srr[1][1][0] is None
     res = cli("--library", str(tmp_path / "single"), "--json", "simulate", "ch6-ba",
-              "--springs", "1,0", "--terrain", "rough", "--delta", "0.025", "--seed", "0",
-              "--duration", "5")
+              *READINGS, "--springs", "1,0", "--terrain", "rough", "--delta", "0.025",
+              "--seed", "0", "--duration", "5")
     single = json.loads(res.stdout)
     if single["status"] == "ok":
         assert srr[0][0][0] == pytest.approx(single["metrics"]["sr"], rel=1e-12)

@@ -13,6 +13,7 @@ from bipedcli.cli.output import emit, info, table
 from bipedcli.cli.state import STATE
 from bipedcli.cli.units import header, metric_header
 from bipedcli.errors import InputError, JobFailedError
+from bipedcli.readings import DEFAULT_FALL_RULES, DEFAULT_PHASE_OUTPUTS
 from bipedcli.store import Entry, open_library
 
 
@@ -46,15 +47,15 @@ def poincare(
     plot: Annotated[Path | None, typer.Option(
         help="Draw the section points and the multipliers (.png, .pdf, .svg).")] = None,
     fall_rules: Annotated[str, typer.Option(
-        help="Gait target: fall-rule set of its run, strict | thesis | knee-stop "
+        help="Gait target: fall-rule set of its run, knee-stop | strict | thesis "
              "(docs/chapter6.md).")
-                          ] = "strict",
+                          ] = DEFAULT_FALL_RULES,
     fall_limit: Annotated[list[str] | None, typer.Option(
         help="Gait target: override one fall limit, NAME=VALUE or NAME=off; repeatable.")
                           ] = None,
     phase_outputs: Annotated[str, typer.Option(
-        help="Gait target, phase: the outputs of eq. 6.17, torso | joints "
-             "(docs/chapter6.md).")] = "torso",
+        help="Gait target, phase: the outputs of eq. 6.17, joints | torso "
+             "(docs/chapter6.md).")] = DEFAULT_PHASE_OUTPUTS,
     force: Annotated[bool, typer.Option(help="Recompute even if stored.")] = False,
     name: NameOption = None,
 ) -> None:

@@ -13,6 +13,7 @@ from bipedcli.cli.run_report import finish_run
 from bipedcli.cli.state import STATE
 from bipedcli.cli.units import metric_header
 from bipedcli.errors import InputError
+from bipedcli.readings import DEFAULT_FALL_RULES, DEFAULT_PHASE_OUTPUTS
 from bipedcli.store import Entry, open_library
 
 _SUMMARY_KEYS = ("outcome", "fall_reason", "fall_rule", "fall_rules", "fall_time", "t_end",
@@ -174,14 +175,14 @@ def simulate(
              "with: a controller that does not know they were swapped; docs/sweep.md).")
                                   ] = "plant",
     phase_outputs: Annotated[str, typer.Option(
-        help="phase: the outputs y of eq. 6.17, torso (the absolute torso angle and three "
-             "joint flexions) | joints (the four actuated joint angles; docs/chapter6.md).")
-                             ] = "torso",
+        help="phase: the outputs y of eq. 6.17, joints (the four actuated joint angles) | "
+             "torso (the absolute torso angle and three joint flexions; the default before "
+             "2026-12-22; docs/chapter6.md).")] = DEFAULT_PHASE_OUTPUTS,
     fall_rules: Annotated[str, typer.Option(
-        help="5-link: fall-rule set, strict (every rule) | thesis (alpha at lift-off above "
-             "alpha*(T), and hip, torso top or a knee on the ground) | knee-stop (strict, "
-             "but a mechanical knee stop instead of the knee rule; docs/chapter6.md).")
-                          ] = "strict",
+        help="5-link: fall-rule set, knee-stop (every rule, the knees on a mechanical stop "
+             "instead of the knee rule) | strict (every rule; the default before 2026-12-22) "
+             "| thesis (alpha at lift-off above alpha*(T), and hip, torso top or a knee on "
+             "the ground; docs/chapter6.md).")] = DEFAULT_FALL_RULES,
     fall_limit: Annotated[list[str] | None, typer.Option(
         help="5-link: override one limit of the set, NAME=VALUE or NAME=off, e.g. "
              "knee_min=-0.2 (rad), torso_max=off; repeatable.")] = None,

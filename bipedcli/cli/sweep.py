@@ -20,6 +20,7 @@ from bipedcli.cli.output import emit, info, stdout_console, table
 from bipedcli.cli.progress import GridProgress
 from bipedcli.cli.state import STATE
 from bipedcli.errors import InputError, JobFailedError
+from bipedcli.readings import DEFAULT_FALL_RULES, DEFAULT_PHASE_OUTPUTS
 
 app = typer.Typer(help="Grids of closed-loop runs: delta-bar robustness maps (Figs. 6.10-6.12) "
                        "and push maps (Fig. 3.11).", no_args_is_help=True)
@@ -169,8 +170,8 @@ def delta_bar(
         help="Draw delta_bar vs kappa_bar per r (Fig. 6.11) and 1/SR (.png, .pdf, .svg).")
     ] = None,
     fall_rules: Annotated[str, typer.Option(
-        help="Fall-rule set of every run: strict | thesis | knee-stop (docs/chapter6.md).")
-    ] = "strict",
+        help="Fall-rule set of every run: knee-stop | strict | thesis (docs/chapter6.md).")
+    ] = DEFAULT_FALL_RULES,
     fall_limit: Annotated[list[str] | None, typer.Option(
         help="Override one fall limit, NAME=VALUE or NAME=off (e.g. knee_min=-0.2 rad); "
              "repeatable.")] = None,
@@ -179,7 +180,8 @@ def delta_bar(
              "exactly) | gait (the ones the gait was optimized with; docs/sweep.md).")
                                   ] = "plant",
     phase_outputs: Annotated[str, typer.Option(
-        help="The outputs of eq. 6.17: torso | joints (docs/chapter6.md).")] = "torso",
+        help="The outputs of eq. 6.17: joints | torso (docs/chapter6.md).")
+                             ] = DEFAULT_PHASE_OUTPUTS,
     force: Annotated[bool, typer.Option(help="Re-simulate and recompute even if stored.")
                      ] = False,
     dry_run: Annotated[bool, typer.Option(
@@ -324,8 +326,8 @@ def push(
         help="phase with --springs: the springs eq. 6.15 compensates, plant | gait "
              "(docs/sweep.md).")] = "plant",
     phase_outputs: Annotated[str, typer.Option(
-        help="phase: the outputs of eq. 6.17, torso | joints (docs/chapter6.md).")
-                             ] = "torso",
+        help="phase: the outputs of eq. 6.17, joints | torso (docs/chapter6.md).")
+                             ] = DEFAULT_PHASE_OUTPUTS,
     duration: Annotated[float, typer.Option(
         help="Simulated time [s] (default max(10, t1 + 5)).")] = 10.0,
     workers: Annotated[int, typer.Option(help=_WORKERS_HELP)] = 1,
@@ -373,7 +375,8 @@ def push(
                                         ("--gains", gains is not None),
                                         ("--springs", springs is not None),
                                         ("--controller-springs", controller_springs != "plant"),
-                                        ("--phase-outputs", phase_outputs != "torso"))
+                                        ("--phase-outputs",
+                                         phase_outputs != DEFAULT_PHASE_OUTPUTS))
                if given]
         if bad:
             raise InputError(f"{', '.join(bad)} do(es) not apply to --model {model} "

@@ -44,6 +44,7 @@ from bipedcli.control.base import BIG, Controller, ReferenceTable, StepPlan, lag
 from bipedcli.control.reference import alpha_table
 from bipedcli.errors import InputError
 from bipedcli.models.biped import FiveLinkModel
+from bipedcli.readings import DEFAULT_PHASE_OUTPUTS
 from bipedcli.store import Entry
 
 DEFAULT_KP = 9700.0
@@ -145,7 +146,8 @@ class PhaseController(Controller):
     def __init__(self, model: FiveLinkModel, p_model: NDArray[np.float64], walk: Entry,
                  stepdown: Entry | None = None, gains: str | None = None,
                  velocity: str = "stored", springs: str = "plant",
-                 p_gait: NDArray[np.float64] | None = None, outputs: str = "torso") -> None:
+                 p_gait: NDArray[np.float64] | None = None,
+                 outputs: str = DEFAULT_PHASE_OUTPUTS) -> None:
         if model.n_u != 4 or model.floating_base:
             raise InputError("the phase controller needs the point-foot robot (chapter 6 "
                              "gaits); use --controller ffpd for fully actuated gaits")

@@ -33,7 +33,9 @@ from typing import Any
 from bipedcli.analysis.executors import executor_spec, open_executor
 from bipedcli.analysis.sweep import DeltaBarGrid, delta_bar_sweep
 from bipedcli.analysis.template_poincare import TemplatePoincareRequest, analyse_template
+from bipedcli.control.phase import PHASE_OUTPUTS
 from bipedcli.errors import InputError, NotStoredError
+from bipedcli.readings import DEFAULT_FALL_RULES, DEFAULT_PHASE_OUTPUTS
 from bipedcli.report.reference import thesis_results
 from bipedcli.simulate.run_types import simulate_request
 from bipedcli.simulate.runs import RunRequest
@@ -305,19 +307,14 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
 
     works, fails = c["soft_ground"]["works"], c["soft_ground"]["fails"]
     n_terrains = c["grid"]["terrains"]
-    # delta_bar on the thesis's 10 terrains by bisection on its 1 mm grid, under each
-    # fall-rule set (bipedcli.simulate.walker.FALL_RULES), and by the thesis's stepping
-    # search (up from 0 by 1 mm to the first fall) on the same terrains under the default
-    # set: whether the two disagree (non-monotone outcomes). Stepping costs about 10 times
-    # the runs of bisection (1240 runs here, about 2 min on the compiled loop).
+    # delta_bar on the thesis's 10 terrains on its 1 mm grid, by bisection and by the thesis's
+    # stepping search (up from 0 by 1 mm to the first fall: whether the two disagree, i.e.
+    # non-monotone outcomes), under every fall-rule set (bipedcli.simulate.walker.FALL_RULES)
+    # and both readings of eq. 6.17's outputs (bipedcli.control.phase.PHASE_OUTPUTS); the
+    # defaults first (bipedcli.readings). Stepping costs about 10 times the runs of bisection.
     springs_axis = dict(r=(best["r"],), kappa_bar=(0.0, best["kappa_bar"]),
                         resolution=c["grid"]["delta_step"])
     all_seeds = tuple(range(n_terrains))
-    sweeps = {name: SweepAsk(RunRequest("ch6-ba", "phase", limits=FALL_RULES[name]),
-                             DeltaBarGrid(**springs_axis, seeds=all_seeds))
-              for name in FALL_RULES}
-    stepping = SweepAsk(RunRequest("ch6-ba", "phase"),
-                        DeltaBarGrid(**springs_axis, seeds=all_seeds, search="step"))
 
     def searches(req: RunRequest) -> tuple[tuple[str, SweepAsk], ...]:
         """Bisection (``sweep``) and the thesis's stepping search (``step``) of ``req``."""
@@ -325,15 +322,12 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
                                                         search=search)))
                      for label, search in (("sweep", "bisect"), ("step", "step")))
 
-    # the same two searches on the problem's other local optimum, the solve from the default
-    # guess alone (reference ch6-ba-default-start; docs/chapter6.md "Which local optimum")
+    readings = sorted(((o, rules) for o in PHASE_OUTPUTS for rules in FALL_RULES),
+                      key=lambda k: (k[0] != DEFAULT_PHASE_OUTPUTS, k[1] != DEFAULT_FALL_RULES))
+    rule_suffix = {"strict": "-strict", "thesis": "-thesis-rules", "knee-stop": "-knee-stop"}
+    # the problem's other local optimum, the solve from the default guess alone (reference
+    # ch6-ba-default-start; docs/chapter6.md "Which local optimum"), under the defaults
     other_sweeps = searches(RunRequest("ch6-ba-default-start", "phase"))
-    # and under the other reading of eq. 6.17's outputs, the four actuated joint angles
-    # (bipedcli.control.phase.PHASE_OUTPUTS), under each fall-rule set (docs/chapter6.md
-    # "The outputs of eq. 6.17")
-    joint_sweeps = {name: searches(RunRequest("ch6-ba", "phase", limits=FALL_RULES[name],
-                                              phase_outputs="joints"))
-                    for name in FALL_RULES}
 
     def delta_bar(m: dict[str, Metrics], rules: str) -> tuple[str, bool | None]:
         d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
@@ -371,28 +365,20 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
               tuple((f"seed {s}", RunRequest("ch6-ba", "phase", terrain="rough",
                                          delta=c["rough_delta"], seed=s)) for s in seeds),
               f"walks at {c['rough_avg_speed']} m/s", rough),
-        Claim("ch6-delta-bar", 6, db_claim + " (fall rules 'strict', the default)",
-              (("sweep", sweeps["strict"]), ("step", stepping)), thesis_db,
-              lambda m: delta_bar(m, "strict")),
-        Claim("ch6-delta-bar-thesis-rules", 6, db_claim + " (fall rules 'thesis')",
-              (("sweep", sweeps["thesis"]),), thesis_db, lambda m: delta_bar(m, "thesis")),
-        Claim("ch6-delta-bar-knee-stop", 6, db_claim + " (fall rules 'knee-stop': a "
-              "mechanical knee stop instead of the knee rule)",
-              (("sweep", sweeps["knee-stop"]),), thesis_db,
-              lambda m: delta_bar(m, "knee-stop")),
-        Claim("ch6-delta-bar-default-start", 6, db_claim + " (fall rules 'strict') on the "
-              "other reading of 'the' optimized BA gait: ch6-ba-default-start, the same problem "
+        *(Claim("ch6-delta-bar" + ("" if outputs == DEFAULT_PHASE_OUTPUTS else f"-{outputs}")
+                + ("" if rules == DEFAULT_FALL_RULES else rule_suffix[rules]), 6,
+                db_claim + f" (fall rules {rules!r}, outputs {outputs!r}"
+                + (": the defaults)" if (outputs, rules) == readings[0] else ")"),
+                searches(RunRequest("ch6-ba", "phase", limits=FALL_RULES[rules],
+                                    phase_outputs=outputs)), thesis_db,
+                lambda m, rules=rules: delta_bar(m, rules))
+          for outputs, rules in readings),
+        Claim("ch6-delta-bar-default-start", 6, db_claim + " (the defaults) on the other "
+              "reading of 'the' optimized BA gait: ch6-ba-default-start, the same problem "
               "solved from the default guess only, as a single-start solver returns it (a "
               "higher-effort local optimum with stiffer springs than the thesis's; the "
               "reference ch6-ba is the best of two starts)", other_sweeps, thesis_db,
-              lambda m: delta_bar(m, "strict")),
-        *(Claim(f"ch6-delta-bar-joints{suffix}", 6, db_claim + f" (fall rules {rules!r}) with "
-                "the other reading of eq. 6.17's outputs: the four actuated joint angles "
-                "(--phase-outputs joints) instead of the absolute torso angle and three joint "
-                "angles", joint_sweeps[rules], thesis_db,
-                lambda m, rules=rules: delta_bar(m, rules))
-          for rules, suffix in (("strict", ""), ("thesis", "-thesis-rules"),
-                                ("knee-stop", "-knee-stop"))),
+              lambda m: delta_bar(m, DEFAULT_FALL_RULES)),
         Claim("ch6-soft-works", 6, f"soft ground k = {works['k']:g} N/m, d = {works['d']:g} "
               "N s/m, 10 s",
               (("soft", RunRequest("ch6-ba", "phase", ground="soft", k=works["k"],

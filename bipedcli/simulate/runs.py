@@ -36,6 +36,7 @@ from bipedcli.control.reference import INTERPOLATIONS
 from bipedcli.errors import InputError
 from bipedcli.models import five_link
 from bipedcli.models.biped import JOINT_NAMES, FiveLinkModel
+from bipedcli.readings import DEFAULT_FALL_RULES, DEFAULT_PHASE_OUTPUTS
 from bipedcli.simulate import terrain as terrain_mod
 from bipedcli.simulate.gaits import find_gait, find_stepdown
 from bipedcli.simulate.hybrid import SimOptions
@@ -45,6 +46,7 @@ from bipedcli.simulate.terrain import DELTA_MAX, SOFT_DAMPING, SOFT_TOUCHDOWN, T
 from bipedcli.simulate.validate import check_run_length, check_torque_limit
 from bipedcli.simulate.walker import (
     DEFAULT_OPTIONS,
+    FALL_RULES,
     TORQUE_LIMIT,
     ClosedLoop,
     FallLimits,
@@ -129,7 +131,7 @@ class RunRequest:
     ground: str = "rigid"
     k: float = 90e3
     d: float = 10.0
-    limits: FallLimits = field(default_factory=FallLimits)
+    limits: FallLimits = field(default_factory=lambda: FALL_RULES[DEFAULT_FALL_RULES])
     #: task-fl only (``bipedcli.simulate.tracking``): diagonal of W in eq. 2.41 and the
     #: optional template-acceleration feed-forward.
     weights: str | None = None
@@ -188,7 +190,7 @@ class RunRequest:
     controller_springs: str = "plant"
     #: phase only: the outputs of eq. 6.17 (``torso`` | ``joints``,
     #: :data:`bipedcli.control.phase.PHASE_OUTPUTS`).
-    phase_outputs: str = "torso"
+    phase_outputs: str = DEFAULT_PHASE_OUTPUTS
     #: soft ground only: readings of section 6.1.2 (``bipedcli.simulate.terrain.SOFT_DAMPING``,
     #: ``SOFT_TOUCHDOWN``): damping ``contact`` | ``always``, touch-down ``stop-x`` | ``stop``
     #: | ``keep``.

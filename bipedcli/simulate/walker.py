@@ -61,6 +61,7 @@ from numpy.typing import NDArray
 from bipedcli.control.base import Controller, Segment
 from bipedcli.errors import InputError
 from bipedcli.models.biped import FiveLinkModel
+from bipedcli.readings import DEFAULT_FALL_RULES
 from bipedcli.simulate.events import Event, EventRecord
 from bipedcli.simulate.hybrid import HybridSystem, Mode, SimOptions, Simulator
 from bipedcli.simulate.pushes import Push
@@ -176,8 +177,8 @@ _OPTIONAL = ("hip_min", "torso_top_min", "torso_max", "knee_min", "phase_margin"
 _NON_NEGATIVE = ("min_progress", "min_step_time", "max_step_time", "torso_max", "phase_margin",
                  "knee_stop", "knee_stop_damping")
 
-#: Named fall-rule sets. ``strict``: every rule (the default; what all runs used before
-#: 2026-12-21). ``thesis``: only the failure section 6.3 states (alpha at lift-off above
+#: Named fall-rule sets. ``strict``: every rule (the default until 2026-12-22; what all runs
+#: used before 2026-12-21). ``thesis``: only the failure section 6.3 states (alpha at lift-off above
 #: alpha*(T), a controller rule, always on) plus the least needed to see that the robot lies
 #: on the ground: the hip, the torso top or a knee reaching the terrain. The thesis gives no
 #: torso, knee-extension, phase or step-time limit.
@@ -190,6 +191,8 @@ FALL_RULES: dict[str, FallLimits] = {
     # 0.25 kg m^2 shank about the knee); docs/chapter6.md "The knee limit"
     "knee-stop": FallLimits(knee_stop=1e4, knee_stop_damping=100.0),
 }
+# The set a run gets when none is asked for is DEFAULT_FALL_RULES (bipedcli.readings);
+# ``FallLimits()`` stays ``strict`` so every stored spec reads back as it was written.
 
 
 def limits_from_spec(d: dict[str, Any] | None) -> FallLimits:
@@ -197,7 +200,7 @@ def limits_from_spec(d: dict[str, Any] | None) -> FallLimits:
     return replace(FallLimits(), **(d or {}))
 
 
-def fall_limits(rules: str = "strict", overrides: Sequence[str] = ()) -> FallLimits:
+def fall_limits(rules: str = DEFAULT_FALL_RULES, overrides: Sequence[str] = ()) -> FallLimits:
     """A named rule set with ``NAME=VALUE`` overrides (``off`` disables a rule).
 
     Parameters
@@ -353,7 +356,7 @@ class ClosedLoop:
         self.terrain = terrain
         self.pushes = tuple(pushes)
         self.options = options if options is not None else DEFAULT_OPTIONS
-        self.limits = limits if limits is not None else FallLimits()
+        self.limits = limits if limits is not None else FALL_RULES[DEFAULT_FALL_RULES]
         self.torque_limit = float(torque_limit)
         self.soft = ground is not None
         self._qo = 2 if self.soft else 0  # offset of theta_1 in the state
