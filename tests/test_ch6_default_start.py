@@ -90,7 +90,7 @@ def test_default_start_claim_reads_both_searches_without_a_verdict() -> None:
     step[0, 1, 3] = 0.04  # one search stops at an earlier fall
     text, agrees = claim.ours({"sweep": {"delta_bar": bis}, "step": {"delta_bar": step}})
     assert agrees is None
-    assert text.startswith("2.00 cm / 5.00 cm (+150 %), seeds 0-9, bisection")
-    assert "fall rules 'knee-stop'" in text
-    assert "stepping search on seeds 0-9: 2.00 / 4.90 cm" in text
-    assert "differs on 1 of 20 searches" in text
+    # the thesis's search first, bisection beside it
+    assert text.startswith("stepping search (the thesis's) 2.00 / 4.90 cm (+145.0 %); "
+                           "bisection 2.00 / 5.00 cm (+150.0 %), differs on 1 of 20 searches")
+    assert text.endswith("seeds 0-9, 1 mm grid, fall rules 'knee-stop'")

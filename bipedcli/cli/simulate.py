@@ -314,7 +314,7 @@ def simulate(
       bipedcli simulate ch6-ba --springs 2.2,105 --controller-springs gait
       bipedcli simulate ch6-ba --fall-rules thesis --terrain rough --delta 0.05 --seed 3
       bipedcli simulate ch6-ba --fall-limit knee_min=-0.2 --terrain rough --delta 0.05
-      bipedcli simulate ch6-ba --phase-outputs joints --fall-rules knee-stop --terrain rough
+      bipedcli simulate ch6-ba --phase-outputs torso --fall-rules strict --terrain rough
       bipedcli simulate ch6-ba --terrain rough --delta 0.02 --seed 3 --name rough-2cm
     """
     from bipedcli.cli.simulate_template import check_model

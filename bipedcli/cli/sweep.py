@@ -212,7 +212,7 @@ def delta_bar(
       bipedcli sweep delta-bar ch6-ba --r 2,3 --kappa-bar 0,100 --seeds 0 --plot fig6-11.png
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --seeds 0:9 --fall-rules thesis
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --controller-springs gait
-      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --phase-outputs joints
+      bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 0,105 --phase-outputs torso
       bipedcli sweep delta-bar ch6-ba --r 2.2 --kappa-bar 105 --seeds 0 --name ba-point
     """
     from bipedcli.analysis.executors import executor_spec
@@ -349,7 +349,7 @@ def push(
       bipedcli sweep push ch6-ba --push-grid fx=-300:300:100,fy=-300:300:100 --workers 2
       bipedcli sweep push slipsl-A --model vslipsl --push-grid fx=-150:150:25,fy=-150:150:25
       bipedcli --json sweep push ch6-ba --push-grid fx=-300:0:100 --executor dask --workers 2
-      bipedcli sweep push ch6-ba --push-grid fx=-200:200:100 --phase-outputs joints
+      bipedcli sweep push ch6-ba --push-grid fx=-200:200:100 --phase-outputs torso
     """
     from bipedcli.analysis.executors import executor_spec
     from bipedcli.analysis.pushmap import parse_push_grid, parse_push_window

@@ -14,6 +14,7 @@ upper body straight" of section 6.2 reads theta_5 as the torso from the horizont
 same as eqs. 5.8/5.10, gives the thesis's theta_1 no spring torque and puts the stance hip
 spring torque on theta_5 alone: its theta_2..theta_5 are joint angles, and ``T`` "maps the
 generalized coordinates to the actuated ones"; chapter 7's controller reads eq. 7.20 so).
+``joints`` is the default since 2026-12-22 (:data:`bipedcli.readings.DEFAULT_PHASE_OUTPUTS`).
 The input linearizes ``T qddot = v`` (eqs. 6.15, 6.16)::
 
     u = (T M^-1 S)^-1 (v + T M^-1 (H - tau)),   v = Kp y + Kd y_dot
@@ -66,7 +67,7 @@ CONTROLLER_SPRINGS = ("plant", "gait")
 #: Readings of the outputs ``y`` of eq. 6.17, ``theta_i* - theta_i`` for the thesis's
 #: theta_2..theta_5 (see the module docstring): ``torso`` (the absolute torso angle and three
 #: joint flexions; every run before 2026-12-22) or ``joints`` (the four actuated joint angles,
-#: ``T = S^T``).
+#: ``T = S^T``; the default, :data:`bipedcli.readings.DEFAULT_PHASE_OUTPUTS`).
 PHASE_OUTPUTS = ("torso", "joints")
 
 
@@ -85,7 +86,7 @@ def parse_gains(text: str | None) -> tuple[str, float, float]:
     return f"{kp:g}-{kd:g}", kp, kd
 
 
-def task_matrix(model: FiveLinkModel, outputs: str = "torso") -> ca.DM:
+def task_matrix(model: FiveLinkModel, outputs: str) -> ca.DM:
     """``T`` of eq. 6.17: rows stance-knee, swing-hip, swing-knee flexion, then the torso
     angle (``outputs="torso"``) or the stance-hip flexion (``"joints"``).
 

@@ -330,20 +330,21 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
     other_sweeps = searches(RunRequest("ch6-ba-default-start", "phase"))
 
     def delta_bar(m: dict[str, Metrics], rules: str) -> tuple[str, bool | None]:
-        d = m["sweep"]["delta_bar"][0]  # (kappa_bar, seed) at r = best r
-        mean = [float(row.mean()) for row in d]
-        gain = mean[1] / mean[0] - 1 if mean[0] > 0 else float("inf")
-        text = (f"{100 * mean[0]:.2f} cm / {100 * mean[1]:.2f} cm ({100 * gain:+.0f} %), "
-                f"seeds 0-{n_terrains - 1}, bisection on the 1 mm grid, fall rules {rules!r}")
-        if "step" in m:
-            st = m["step"]["delta_bar"][0]
-            b = d[:, :st.shape[1]]
-            differ = int((abs(b - st) > 1e-9).sum())
-            text += (f"; the thesis's stepping search on seeds 0-{st.shape[1] - 1}: "
-                     f"{100 * float(st[0].mean()):.2f} / {100 * float(st[1].mean()):.2f} cm "
-                     f"(bisection there {100 * float(b[0].mean()):.2f} / "
-                     f"{100 * float(b[1].mean()):.2f} cm, differs on {differ} of {st.size} "
-                     "searches)")
+        def means(d: Any) -> str:  # d: (kappa_bar, seed) at r = best r [m]
+            none, springs = (float(row.mean()) for row in d)
+            gain = springs / none - 1 if none > 0 else float("inf")
+            return f"{100 * none:.2f} / {100 * springs:.2f} cm ({100 * gain:+.1f} %)"
+
+        bis = m["sweep"]["delta_bar"][0]
+        where = f"seeds 0-{n_terrains - 1}, 1 mm grid, fall rules {rules!r}"
+        if "step" not in m:
+            return f"bisection {means(bis)}, {where}", None
+        # the thesis's search first (section 6.4.3), bisection beside it on the same seeds
+        st = m["step"]["delta_bar"][0]
+        b = bis[:, :st.shape[1]]
+        differ = int((abs(b - st) > 1e-9).sum())
+        text = (f"stepping search (the thesis's) {means(st)}; bisection {means(b)}, differs on "
+                f"{differ} of {st.size} searches; {where}")
         return text, None  # a number beside the thesis's (+44 %), no verdict
 
     thesis_db = (f"{100 * c['delta_bar_default']:.2f} cm / {100 * best['value']:.2f} cm "
