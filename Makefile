@@ -26,8 +26,8 @@ demo: $(STAMP)
 	$(BIN)/bipedcli --library $(DEMO_LIB) poincare ch6-ba --plot $(DEMO_LIB)/ch6-ba-poincare.png
 	$(BIN)/bipedcli report table
 
-## The thesis's closed-loop claims beside ours (docs/claims.md): about 2.6 min wall cold
-## on 2 workers (5.1 min of CPU), instant once the runs are in $(DEMO_LIB).
+## The thesis's closed-loop claims beside ours (docs/claims.md): about 4.6 min wall cold
+## on 2 workers (8.9 min of CPU), instant once the runs are in $(DEMO_LIB).
 claims: $(STAMP)
 	$(BIN)/bipedcli --library $(DEMO_LIB) report claims --workers 2 --markdown
 

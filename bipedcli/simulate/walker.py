@@ -91,8 +91,10 @@ class FallLimits:
     """Thresholds of the fall and touch-down events (SI units, radians): data the engine's
     guards read, one field per rule. ``None`` (or ``False``) switches a rule off.
 
-    The named rule sets are :data:`FALL_RULES` (``strict``: the default, ``thesis``: only
-    what section 6.3 states plus the robot touching the ground); see docs/chapter6.md.
+    The named rule sets are :data:`FALL_RULES` (``strict``: every rule, what ``FallLimits()``
+    is; ``thesis``: only what section 6.3 states plus the robot touching the ground;
+    ``knee-stop``: strict with a mechanical knee stop, the runs' default,
+    :data:`bipedcli.readings.DEFAULT_FALL_RULES`); see docs/chapter6.md.
 
     Attributes
     ----------
@@ -178,10 +180,11 @@ _NON_NEGATIVE = ("min_progress", "min_step_time", "max_step_time", "torso_max", 
                  "knee_stop", "knee_stop_damping")
 
 #: Named fall-rule sets. ``strict``: every rule (the default until 2026-12-22; what all runs
-#: used before 2026-12-21). ``thesis``: only the failure section 6.3 states (alpha at lift-off above
-#: alpha*(T), a controller rule, always on) plus the least needed to see that the robot lies
-#: on the ground: the hip, the torso top or a knee reaching the terrain. The thesis gives no
-#: torso, knee-extension, phase or step-time limit.
+#: used before 2026-12-21). ``thesis``: only the failure section 6.3 states (alpha at lift-off
+#: above alpha*(T), a controller rule, always on) plus the least needed to see that the robot
+#: lies on the ground: the hip, the torso top or a knee reaching the terrain. The thesis gives
+#: no torso, knee-extension, phase or step-time limit. ``knee-stop``: the default since
+#: 2026-12-22 (:data:`bipedcli.readings.DEFAULT_FALL_RULES`).
 FALL_RULES: dict[str, FallLimits] = {
     "strict": FallLimits(),
     "thesis": FallLimits(hip_min=0.0, torso_top_min=0.0, torso_max=None, knee_min=None,
