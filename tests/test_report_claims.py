@@ -118,7 +118,11 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     assert (sweep.kind, sweep.subkind) == ("sweep", "delta-bar")
     d = sweep.array("delta_bar")
     assert d.shape == (1, 2, 10)  # r 2.2; kappa_bar 0, 105; 10 seeds
-    assert db["ours"].startswith(f"{100 * d[0, 0].mean():.2f} cm / {100 * d[0, 1].mean():.2f} cm")
+    st = lib.get(db["runs"]["step"]).array("delta_bar")
+    # the thesis's stepping search first, bisection beside it
+    assert db["ours"].startswith("stepping search (the thesis's) "
+                                 f"{100 * st[0, 0].mean():.2f} / {100 * st[0, 1].mean():.2f} cm")
+    assert f"bisection {100 * d[0, 0].mean():.2f} / {100 * d[0, 1].mean():.2f} cm" in db["ours"]
     assert db["agrees"] is None
     outcome = {k: {label: lib.get(eid).metrics["outcome"] for label, eid in r["runs"].items()}
                for k, r in rows.items()}
