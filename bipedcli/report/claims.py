@@ -335,16 +335,12 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
             gain = springs / none - 1 if none > 0 else float("inf")
             return f"{100 * none:.2f} / {100 * springs:.2f} cm ({100 * gain:+.1f} %)"
 
-        bis = m["sweep"]["delta_bar"][0]
-        where = f"seeds 0-{n_terrains - 1}, 1 mm grid, fall rules {rules!r}"
-        if "step" not in m:
-            return f"bisection {means(bis)}, {where}", None
         # the thesis's search first (section 6.4.3), bisection beside it on the same seeds
-        st = m["step"]["delta_bar"][0]
-        b = bis[:, :st.shape[1]]
-        differ = int((abs(b - st) > 1e-9).sum())
-        text = (f"stepping search (the thesis's) {means(st)}; bisection {means(b)}, differs on "
-                f"{differ} of {st.size} searches; {where}")
+        st, bis = m["step"]["delta_bar"][0], m["sweep"]["delta_bar"][0]
+        differ = int((abs(bis - st) > 1e-9).sum())
+        text = (f"stepping search (the thesis's) {means(st)}; bisection {means(bis)}, differs "
+                f"on {differ} of {st.size} searches; seeds 0-{n_terrains - 1}, 1 mm grid, fall "
+                f"rules {rules!r}")
         return text, None  # a number beside the thesis's (+44 %), no verdict
 
     thesis_db = (f"{100 * c['delta_bar_default']:.2f} cm / {100 * best['value']:.2f} cm "
