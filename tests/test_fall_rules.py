@@ -104,7 +104,8 @@ def test_consistent_velocity_reference_is_the_stored_one_on_the_gait(shipped_lib
 def test_knee_stop_set_and_its_key() -> None:
     ks = fall_limits("knee-stop")
     assert ks.rule_set == "knee-stop" and not ks.knee_rule and FallLimits().knee_rule
-    assert (ks.knee_stop, ks.knee_stop_damping, ks.knee_min) == (1e4, 100.0, -0.1)
+    # the stop at full extension ("so that they don't bend backwards", sections 4.2-6.2)
+    assert (ks.knee_stop, ks.knee_stop_damping, ks.knee_min) == (1e4, 100.0, 0.0)
     d = ks.describe()
     assert d["knee_stop"] == 1e4 and limits_from_spec(d) == ks
     assert "knee_stop" not in FallLimits().describe()  # strict keys unchanged
@@ -119,8 +120,9 @@ def test_knee_stop_set_and_its_key() -> None:
 @pytest.mark.slow
 def test_a_knee_fall_becomes_a_knee_stop(shipped_library, tmp_library, run_cli) -> None:
     """ch6-ba on rough terrain (delta 8 cm, seed 0): strict calls the swing knee's pass of
-    -0.1 rad at 0.36 s a fall; with the mechanical stop there the knee is held near -0.1 rad
-    and the robot walks on, on both engines alike."""
+    -0.1 rad at 0.36 s a fall; with the mechanical stop there (the knee-stop set with its stop
+    moved to the strict rule's angle) the knee is held near -0.1 rad and the robot walks on,
+    on both engines alike."""
     import numpy as np
 
     from bipedcli.simulate.runs import RunRequest, prepare
@@ -131,14 +133,16 @@ def test_a_knee_fall_becomes_a_knee_stop(shipped_library, tmp_library, run_cli) 
               "--phase-outputs", "torso")
     strict = json.loads(run_cli("--library", str(tmp_library), "--json", "simulate", "ch6-ba",
                                 *common, "--fall-rules", "strict").stdout)
+    at_strict_angle = ("--fall-rules", "knee-stop", "--fall-limit", "knee_min=-0.1")
     stop = json.loads(run_cli("--library", str(tmp_library), "--json", "simulate", "ch6-ba",
-                              *common, "--fall-rules", "knee-stop").stdout)
+                              *common, *at_strict_angle).stdout)
     assert strict["metrics"]["fall_rule"] == "knee_sw_hyperextended"
-    assert stop["outcome"] == "walked" and stop["metrics"]["fall_rules"] == "knee-stop"
+    assert stop["outcome"] == "walked" and stop["metrics"]["fall_rules"] == "custom"
     assert stop["spec"]["limits"]["knee_stop"] == 1e4 and stop["id"] != strict["id"]
     prep = prepare(RunRequest(gait="ch6-ba", controller="phase", duration=1.5,
                               terrain="rough", delta=0.08, seed=0, phase_outputs="torso",
-                              limits=fall_limits("knee-stop")), open_library())
+                              limits=fall_limits("knee-stop", ["knee_min=-0.1"])),
+                   open_library())
     runs = {}
     for engine in ("python", "compiled"):
         cl = ClosedLoop(prep.model, prep.p_model, prep.controller, prep.terrain,

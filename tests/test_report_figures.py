@@ -89,7 +89,7 @@ def test_run_figure_channels_references_limits_events(shipped_library, runs, run
     for label in ("knee_st flexion", "knee flexions", "torso bounds (gait)",
                   "knee_st bounds (gait)", "knee_sw bounds (gait)",
                   "fall rule (knee-stop): |theta5| ≤ 1 rad",
-                  "knee stop (10000 Nm/rad) at -0.1 rad"):
+                  "knee stop (10000 Nm/rad) at 0 rad"):
         assert label in text, label
     # --channels keeps what it names; the snapshot panel only on request
     res = run_cli("--library", lib, "report", "plot", runs["ffpd"][:10], "-o", str(out),

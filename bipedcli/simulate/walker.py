@@ -189,10 +189,13 @@ FALL_RULES: dict[str, FallLimits] = {
     "strict": FallLimits(),
     "thesis": FallLimits(hip_min=0.0, torso_top_min=0.0, torso_max=None, knee_min=None,
                          phase_margin=None, step_timeout=False),
-    # strict's rules, but the knees hyperextend only against a mechanical stop at -0.1 rad:
-    # 1e4 Nm/rad (1 deg of overtravel at 175 Nm), 100 Nm s/rad (about critical for a
-    # 0.25 kg m^2 shank about the knee); docs/chapter6.md "The knee limit"
-    "knee-stop": FallLimits(knee_stop=1e4, knee_stop_damping=100.0),
+    # strict's rules, but the knees end on a mechanical stop at full extension (knee flexion
+    # 0 rad: "so that they don't bend backwards", sections 4.2, 5.2 and 6.2) instead of
+    # falling past -0.1 rad: 1e4 Nm/rad (1 deg of overtravel at 175 Nm), 100 Nm s/rad (about
+    # critical for a 0.25 kg m^2 shank about the knee); until 2026-12-22 15:30 the stop sat at
+    # the strict rule's -0.1 rad (``--fall-limit knee_min=-0.1``); docs/chapter6.md "The knee
+    # limit"
+    "knee-stop": FallLimits(knee_min=0.0, knee_stop=1e4, knee_stop_damping=100.0),
 }
 # The set a run gets when none is asked for is DEFAULT_FALL_RULES (bipedcli.readings);
 # ``FallLimits()`` stays ``strict`` so every stored spec reads back as it was written.
