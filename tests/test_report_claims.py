@@ -130,7 +130,7 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     assert rows["ch6-soft-fails"]["agrees"] is (outcome["ch6-soft-fails"]["soft"] == "fell")
     walked = sum(o == "walked" for o in outcome["ch6-rough"].values())
     assert f"walks on {walked} of 4 terrains" in rows["ch6-rough"]["ours"]
-    assert rows["ch6-rough"]["agrees"] is (walked == 4)
+    assert rows["ch6-rough"]["agrees"] is (walked >= 2)  # the thesis shows one terrain
     assert rows["ch6-sr-flat"]["agrees"] is None and len(rows["ch6-sr-flat"]["runs"]) == 3
     specs = [lib.get(eid).spec for eid in rows["ch6-sr-flat"]["runs"].values()]
     assert len({json.dumps(s["springs"], sort_keys=True) for s in specs}) == 3  # springs differ
@@ -139,6 +139,21 @@ def test_cli_chapter_6_verdicts_follow_the_runs(shipped_library: Path, tmp_libra
     # and the fourteen sweeps (both outputs x three rule sets, ch6-ba-default-start under the
     # defaults; each by bisection and by stepping), runs not stored
     assert len(_entries(tmp_library)) == n_runs + 14
+
+
+@pytest.mark.parametrize(("walked", "agrees", "tail"), [
+    (4, True, ""), (3, True, "; the other falls after 9 steps"),
+    (2, True, "; the others fall after 9-12 steps"), (1, False, "; the others fall")])
+def test_rough_claim_holds_on_at_least_half_the_terrains(walked, agrees, tail) -> None:
+    """The thesis walks the one 5 cm terrain it shows; the verdict asks half of ours."""
+    claim = next(c for c in cl.claims() if c.key == "ch6-rough")
+    steps = [9, 12, 10]
+    m = {f"seed {s}": ({"outcome": "walked", "steps": 24} if s < walked
+                       else {"outcome": "fell", "steps": steps[s - walked]})
+         for s in range(4)}
+    text, verdict = claim.ours(m)
+    assert verdict is agrees and text.startswith(f"walks on {walked} of 4 terrains (seeds 0-3)")
+    assert tail in text
 
 
 def test_cli_markdown_and_bad_chapter(shipped_library: Path, tmp_library: Path,

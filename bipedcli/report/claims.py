@@ -298,9 +298,13 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
         n = sum(_walked(r) for r in runs)
         fell = [r["steps"] for r in runs if not _walked(r)]
         text = f"walks on {n} of {len(runs)} terrains (seeds {seeds[0]}-{seeds[-1]})"
-        if fell:
+        if len(fell) == 1:
+            text += f"; the other falls after {fell[0]} steps"
+        elif fell:
             text += f"; the others fall after {min(fell)}-{max(fell)} steps"
-        return text, n == len(runs)
+        # the thesis walks the one terrain it shows (section 6.4.2), not every terrain: the
+        # claim holds when at least half of the drawn terrains are walked (issue #14)
+        return text, 2 * n >= len(runs)
 
     def soft(m: dict[str, Metrics], want_walk: bool) -> tuple[str, bool | None]:
         return _outcome(m["soft"]), _walked(m["soft"]) == want_walk
