@@ -328,7 +328,6 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
 
     readings = sorted(((o, rules) for o in PHASE_OUTPUTS for rules in FALL_RULES),
                       key=lambda k: (k[0] != DEFAULT_PHASE_OUTPUTS, k[1] != DEFAULT_FALL_RULES))
-    rule_suffix = {"strict": "-strict", "thesis": "-thesis-rules", "knee-stop": "-knee-stop"}
     # the problem's other local optimum, the solve from the default guess alone (reference
     # ch6-ba-default-start; docs/chapter6.md "Which local optimum"), under the defaults
     other_sweeps = searches(RunRequest("ch6-ba-default-start", "phase"))
@@ -367,7 +366,8 @@ def _ch6(t: dict[str, Any]) -> list[Claim]:
                                          delta=c["rough_delta"], seed=s)) for s in seeds),
               f"walks at {c['rough_avg_speed']} m/s", rough),
         *(Claim("ch6-delta-bar" + ("" if outputs == DEFAULT_PHASE_OUTPUTS else f"-{outputs}")
-                + ("" if rules == DEFAULT_FALL_RULES else rule_suffix[rules]), 6,
+                + ("" if rules == DEFAULT_FALL_RULES
+                   else "-thesis-rules" if rules == "thesis" else f"-{rules}"), 6,
                 db_claim + f" (fall rules {rules!r}, outputs {outputs!r}"
                 + (": the defaults)" if (outputs, rules) == readings[0] else ")"),
                 searches(RunRequest("ch6-ba", "phase", limits=FALL_RULES[rules],

@@ -197,8 +197,6 @@ FALL_RULES: dict[str, FallLimits] = {
     # limit"
     "knee-stop": FallLimits(knee_min=0.0, knee_stop=1e4, knee_stop_damping=100.0),
 }
-# The set a run gets when none is asked for is DEFAULT_FALL_RULES (bipedcli.readings);
-# ``FallLimits()`` stays ``strict`` so every stored spec reads back as it was written.
 
 
 def limits_from_spec(d: dict[str, Any] | None) -> FallLimits:
